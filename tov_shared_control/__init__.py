@@ -1,0 +1,13 @@
+"""Task-oriented velocity manipulability (TOV) force cues for haptic shared-control grasping.
+
+The core library (this package minus ``nodes`` and ``session``) imports no ROS:
+
+- :mod:`.path`        object paths ``rTo(s)``: waypoints, sampling, body twists
+- :mod:`.kinematics`  serial arms from URDF (Pinocchio), batched FK / Jacobian / Hessian
+- :mod:`.ik`          joint path along the gripper path by continuation
+- :mod:`.tov`         TOV cost ``H``, exact gradient, the paper's variant, finite differences
+- :mod:`.cue`         gradient -> force cue on the master
+- :mod:`.master`      haptic master dynamics and simulated operators
+"""
+
+__version__ = "0.1.0"

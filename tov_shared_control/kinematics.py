@@ -1,0 +1,259 @@
+"""Serial arms from a URDF, on Pinocchio, with batched kinematics for the TOV hot path.
+
+Pinocchio parses the URDF and is the reference implementation; :class:`RobotModel` keeps
+the chain from the base to the tool frame as constant arrays so that forward kinematics,
+the tool-frame (LOCAL) Jacobian and its derivatives are evaluated for *all* path samples
+at once with numpy, instead of one Pinocchio call per sample.
+
+Conventions (DESIGN.md §2). Joint ``j`` has world pose ``T_j = T_base Π_{i≤j} M_i exp(q_i S_i)``
+(``M_i`` its placement in the parent joint, ``S_i`` its unit screw in its own frame); the
+tool pose is ``T_g = T_n M_tip``. The LOCAL (tool-frame) geometric Jacobian has columns
+
+    J_j = Ad_{T_g⁻¹ T_j} S_j ,        u = (v_g, ω_g) = J q̇   (eq. 1 of the paper)
+
+and its derivatives are Lie brackets (``ad`` of :func:`.lie.ad`):
+
+    ∂J_j/∂q_l = [J_j, J_l] = ad_{J_j} J_l   for l > j,      0 for l ≤ j.
+
+Joints that are not on the path from the base to the tool frame (fingers, a second arm)
+are locked at their neutral value.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError
+from .lie import inverse, make_transform, skew
+
+_AXIS_TOLERANCE = 1e-9
+
+
+@dataclass(frozen=True)
+class ChainState:
+    """Batched kinematics at joint vectors ``q`` (N, n)."""
+
+    q: np.ndarray
+    joint_poses: np.ndarray  # (N, n, 4, 4) world poses of the joint frames
+    tip_pose: np.ndarray  # (N, 4, 4) world pose of the tool frame
+    jacobian: np.ndarray  # (N, 6, n) tool-frame (LOCAL) Jacobian
+
+
+class RobotModel:
+    """A serial arm: the chain from the base to ``tip_frame`` of a Pinocchio model."""
+
+    def __init__(self, model: pin.Model, tip_frame: str, base_pose: np.ndarray | None = None,
+                 source: str = "robot"):
+        if not model.existFrame(tip_frame):
+            frames = ", ".join(sorted({f.name for f in model.frames if f.name != "universe"}))
+            raise InputError(source, "tip", f"unknown frame {tip_frame!r} (frames: {frames})")
+        model = _lock_joints_off_chain(model, model.frames[model.getFrameId(tip_frame)].parentJoint)
+        frame = model.frames[model.getFrameId(tip_frame)]
+        chain = _support_chain(model, frame.parentJoint)
+        if not chain:
+            raise InputError(source, "tip", f"frame {tip_frame!r} is not moved by any joint")
+        self.model = model
+        self.data = model.createData()
+        self.source = source
+        self.tip_frame = tip_frame
+        self.tip_frame_id = model.getFrameId(tip_frame)
+        self.base_pose = np.eye(4) if base_pose is None else np.array(base_pose, dtype=float)
+        self.joint_names: list[str] = [model.names[j] for j in chain]
+        self.nq = len(chain)
+        self.lower = np.array(model.lowerPositionLimit, dtype=float)
+        self.upper = np.array(model.upperPositionLimit, dtype=float)
+        self.velocity_limit = np.array(model.velocityLimit, dtype=float)
+        self._placements = np.array([model.jointPlacements[j].homogeneous for j in chain])
+        self._tip_placement = np.array(frame.placement.homogeneous)
+        self.screws = _joint_screws(model, chain, source)
+        self._revolute = np.linalg.norm(self.screws[:, 3:], axis=1) > 0.5
+        generators = np.zeros((self.nq, 4, 4))
+        for j, screw in enumerate(self.screws):
+            if self._revolute[j]:
+                generators[j, :3, :3] = skew(screw[3:])
+            else:
+                generators[j, :3, 3] = screw[:3]
+        self._generators = generators
+        self._generators_squared = generators @ generators
+
+    @classmethod
+    def from_urdf(cls, urdf: str | Path, tip_frame: str, base_pose: np.ndarray | None = None) -> "RobotModel":
+        source = str(urdf)
+        if not Path(urdf).is_file():
+            raise InputError(source, "", "URDF file not found")
+        try:
+            model = pin.buildModelFromUrdf(source)
+        except (RuntimeError, ValueError) as error:
+            first_line = str(error).strip().splitlines()[0] if str(error).strip() else "parse error"
+            raise InputError(source, "", f"cannot parse URDF ({first_line})") from None
+        return cls(model, tip_frame, base_pose, source)
+
+    # -- validation --------------------------------------------------------------------
+    def check_configuration(self, q: Sequence[float], name: str = "q") -> np.ndarray:
+        """``q`` as a float array of length ``nq``, or a ``ValueError`` naming ``name``."""
+        try:
+            array = np.asarray(q, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: expected {self.nq} numbers") from None
+        if array.shape != (self.nq,):
+            raise ValueError(f"{name}: expected {self.nq} joint values ({', '.join(self.joint_names)}), got {array.size}")
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"{name}: non-finite joint value")
+        return array
+
+    def limit_violations(self, q: np.ndarray, margin: float = 0.0) -> np.ndarray:
+        """Boolean (..., n): joint outside ``[lower + margin, upper − margin]``."""
+        return (q < self.lower + margin) | (q > self.upper - margin)
+
+    # -- batched kinematics (hot path) --------------------------------------------------
+    def forward(self, q: np.ndarray) -> ChainState:
+        """Joint and tool poses and the tool-frame Jacobian at every row of ``q`` (N, n)."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        first = np.where(self._revolute, np.sin(q), q)[..., None, None]
+        second = np.where(self._revolute, 1.0 - np.cos(q), 0.0)[..., None, None]
+        motion = np.eye(4) + first * self._generators + second * self._generators_squared
+        local = self._placements @ motion  # (N, n, 4, 4)
+        joint_poses = np.empty_like(local)
+        current = np.broadcast_to(self.base_pose, local[:, 0].shape)
+        for j in range(self.nq):
+            current = current @ local[:, j]
+            joint_poses[:, j] = current
+        tip_pose = current @ self._tip_placement
+        relative = inverse(tip_pose)[:, None] @ joint_poses  # T_g⁻¹ T_j
+        rotation, position = relative[..., :3, :3], relative[..., :3, 3]
+        angular = np.einsum("...ij,...j->...i", rotation, self.screws[:, 3:])
+        linear = np.einsum("...ij,...j->...i", rotation, self.screws[:, :3]) + np.cross(position, angular)
+        jacobian = np.swapaxes(np.concatenate([linear, angular], axis=-1), -1, -2)
+        return ChainState(q=q, joint_poses=joint_poses, tip_pose=tip_pose, jacobian=jacobian)
+
+    def tip_pose(self, q: np.ndarray) -> np.ndarray:
+        """World pose of the tool frame, (4, 4) for one ``q`` or (N, 4, 4) for rows of ``q``."""
+        q = np.asarray(q, dtype=float)
+        pose = self.forward(q).tip_pose
+        return pose[0] if q.ndim == 1 else pose
+
+    @staticmethod
+    def jacobian_derivative(jacobian: np.ndarray) -> np.ndarray:
+        """``∂J/∂q`` as (N, n, 6, n): ``out[:, l, :, j] = ∂J_j/∂q_l`` (module docstring)."""
+        columns = np.swapaxes(jacobian, -1, -2)  # (N, n, 6)
+        n = columns.shape[1]
+        out = np.zeros(columns.shape[:1] + (n, 6, n))
+        brackets = np.einsum("njab,nlb->nlaj", _ad_columns(columns), columns)  # ad_{J_j} J_l
+        later = np.triu(np.ones((n, n), dtype=bool), k=1)  # later[j, l]: l > j
+        out[:] = np.where(later.T[None, :, None, :], brackets, 0.0)
+        return out
+
+    @staticmethod
+    def hessian_contraction(jacobian: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """``g[l] = wᵀ (∂J/∂q_l) z`` for every sample, (N, n), without forming the tensor.
+
+        ``wᵀ ad_{J_j} J_l = (ad_{J_j}ᵀ w)ᵀ J_l`` with ``ad_Aᵀ w = (−ω_A × w_v, −v_A × w_v − ω_A × w_ω)``.
+        """
+        columns = np.swapaxes(jacobian, -1, -2)  # (N, n, 6)
+        v, omega = columns[..., :3], columns[..., 3:]
+        wv, ww = w[:, None, :3], w[:, None, 3:]
+        coadjoint = np.concatenate([-np.cross(omega, wv), -np.cross(v, wv) - np.cross(omega, ww)], axis=-1)
+        pairs = coadjoint @ jacobian  # (N, n, n): pairs[:, j, l] = wᵀ ad_{J_j} J_l
+        n = jacobian.shape[-1]
+        later = np.triu(np.ones((n, n)), k=1)
+        return np.einsum("nj,njl,jl->nl", z, pairs, later)
+
+    # -- Pinocchio reference (tests, cross-checks) ----------------------------------------
+    def pinocchio_tip_pose(self, q: np.ndarray) -> np.ndarray:
+        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
+        return self.base_pose @ self.data.oMf[self.tip_frame_id].homogeneous
+
+    def pinocchio_jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Tool-frame (LOCAL) Jacobian by Pinocchio; a base pose does not change it."""
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        return np.array(pin.getFrameJacobian(self.model, self.data, self.tip_frame_id, pin.LOCAL))
+
+    def pinocchio_joint_hessian(self, q: np.ndarray, joint_index: int) -> np.ndarray:
+        """``∂J_ij/∂q_l`` of joint ``joint_index``'s LOCAL Jacobian, axes (i, j, l).
+
+        Pinocchio's Python binding returns the tensor with its axes reversed.
+        """
+        q = np.asarray(q, dtype=float)
+        joint_id = self.model.getJointId(self.joint_names[joint_index])
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.computeJointKinematicHessians(self.model, self.data, q)
+        raw = pin.getJointKinematicHessian(self.model, self.data, joint_id, pin.LOCAL)
+        return np.transpose(np.asarray(raw), (2, 1, 0))
+
+    def joint_pose(self, q: np.ndarray, joint_index: int) -> np.ndarray:
+        return self.forward(q).joint_poses[0, joint_index]
+
+
+def _ad_columns(columns: np.ndarray) -> np.ndarray:
+    from .lie import ad
+
+    return ad(columns)
+
+
+def _support_chain(model: pin.Model, joint_id: int) -> list[int]:
+    chain = []
+    while joint_id > 0:
+        chain.append(joint_id)
+        joint_id = model.parents[joint_id]
+    return chain[::-1]
+
+
+def _lock_joints_off_chain(model: pin.Model, tip_joint: int) -> pin.Model:
+    keep = set(_support_chain(model, tip_joint))
+    locked = [j for j in range(1, model.njoints) if j not in keep]
+    if not locked:
+        return model
+    return pin.buildReducedModel(model, locked, pin.neutral(model))
+
+
+def _joint_screws(model: pin.Model, chain: list[int], source: str) -> np.ndarray:
+    """Unit screw ``S_j`` (6,) of each chain joint in its own frame; 1-dof joints only."""
+    data = model.createData()
+    q = pin.neutral(model)
+    pin.computeJointJacobians(model, data, q)
+    screws = []
+    for j in chain:
+        joint = model.joints[j]
+        name = model.names[j]
+        if joint.nq != 1 or joint.nv != 1:
+            raise InputError(source, f"joint {name}",
+                             f"{joint.shortname()} is not a 1-dof revolute or prismatic joint")
+        screw = np.array(pin.getJointJacobian(model, data, j, pin.LOCAL))[:, joint.idx_v]
+        linear, angular = np.linalg.norm(screw[:3]), np.linalg.norm(screw[3:])
+        revolute = abs(angular - 1.0) < _AXIS_TOLERANCE and linear < _AXIS_TOLERANCE
+        prismatic = abs(linear - 1.0) < _AXIS_TOLERANCE and angular < _AXIS_TOLERANCE
+        if not (revolute or prismatic):
+            raise InputError(source, f"joint {name}", "is neither revolute nor prismatic")
+        screws.append(screw)
+    return np.array(screws)
+
+
+def viper_dh_wrist_and_approach(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form wrist centre and approach axis of the Viper s850 (DESIGN.md §5).
+
+    Independent of the URDF: used by the tests to check it.
+    """
+    a1, d1, a2, a3, d4 = 0.075, 0.335, 0.365, 0.090, 0.405
+    c1, s1 = np.cos(q[0]), np.sin(q[0])
+    c2, s2 = np.cos(q[1]), np.sin(q[1])
+    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
+    c4, s4 = np.cos(q[3]), np.sin(q[3])
+    c5, s5 = np.cos(q[4]), np.sin(q[4])
+    reach = -c23 * a3 + s23 * d4 + a1 + a2 * c2
+    wrist = np.array([c1 * reach, s1 * reach, s23 * a3 + c23 * d4 - a2 * s2 + d1])
+    approach = np.array([
+        c1 * (c23 * c4 * s5 + s23 * c5) - s1 * s4 * s5,
+        s1 * (c23 * c4 * s5 + s23 * c5) + c1 * s4 * s5,
+        -s23 * c4 * s5 + c23 * c5,
+    ])
+    return wrist, approach
+
+
+def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    return make_transform(rotation, translation)

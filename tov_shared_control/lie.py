@@ -1,0 +1,159 @@
+"""Batched SO(3)/SE(3) helpers on numpy arrays (leading axes are batch axes).
+
+Homogeneous transforms are ``(..., 4, 4)`` arrays; twists are ``(v, ω)`` 6-vectors, the
+ordering Pinocchio and DESIGN.md use.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+_SMALL_ANGLE = 1e-6
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """``[w]×`` for ``w`` of shape (..., 3)."""
+    w = np.asarray(w, dtype=float)
+    out = np.zeros(w.shape[:-1] + (3, 3))
+    out[..., 0, 1], out[..., 0, 2] = -w[..., 2], w[..., 1]
+    out[..., 1, 0], out[..., 1, 2] = w[..., 2], -w[..., 0]
+    out[..., 2, 0], out[..., 2, 1] = -w[..., 1], w[..., 0]
+    return out
+
+
+def exp3(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix ``exp([w]×)`` (Rodrigues), batched."""
+    w = np.asarray(w, dtype=float)
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    k = skew(w)
+    small = theta < _SMALL_ANGLE
+    safe = np.where(small, 1.0, theta)
+    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(safe) / safe)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    return np.eye(3) + a * k + b * (k @ k)
+
+
+def log3(rotation: np.ndarray) -> np.ndarray:
+    """Rotation vector ``w`` with ``exp3(w) = rotation``, ``|w| ≤ π``, batched.
+
+    Accurate away from ``|w| = π``, where the axis of a half-turn is recovered from the
+    symmetric part instead.
+    """
+    rotation = np.asarray(rotation, dtype=float)
+    vee = 0.5 * np.stack(
+        [
+            rotation[..., 2, 1] - rotation[..., 1, 2],
+            rotation[..., 0, 2] - rotation[..., 2, 0],
+            rotation[..., 1, 0] - rotation[..., 0, 1],
+        ],
+        axis=-1,
+    )
+    sin_theta = np.linalg.norm(vee, axis=-1)
+    cos_theta = 0.5 * (np.trace(rotation, axis1=-2, axis2=-1) - 1.0)
+    theta = np.arctan2(sin_theta, cos_theta)
+    small = sin_theta < _SMALL_ANGLE
+    scale = np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, sin_theta))
+    w = vee * scale[..., None]
+    near_pi = small & (cos_theta < 0.0)
+    if np.any(near_pi):
+        w = np.array(w)
+        for index in zip(*np.nonzero(near_pi)) if w.ndim > 1 else [()]:
+            sym = 0.5 * (rotation[index] + np.eye(3))
+            column = int(np.argmax(np.diag(sym)))
+            axis = sym[:, column] / np.sqrt(max(sym[column, column], 1e-300))
+            w[index] = np.pi * axis / np.linalg.norm(axis)
+    return w
+
+
+def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
+    """Stack ``rotation`` (..., 3, 3) and ``translation`` (..., 3) into (..., 4, 4)."""
+    rotation = np.asarray(rotation, dtype=float)
+    translation = np.asarray(translation, dtype=float)
+    out = np.zeros(np.broadcast_shapes(rotation.shape[:-2], translation.shape[:-1]) + (4, 4))
+    out[..., :3, :3] = rotation
+    out[..., :3, 3] = translation
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def inverse(transform: np.ndarray) -> np.ndarray:
+    """Inverse of homogeneous transforms, batched."""
+    rotation_t = np.swapaxes(transform[..., :3, :3], -1, -2)
+    return make_transform(rotation_t, -np.einsum("...ij,...j->...i", rotation_t, transform[..., :3, 3]))
+
+
+def exp6(xi: np.ndarray) -> np.ndarray:
+    """``exp(ξ)`` for twists ``ξ = (v, ω)``, batched (the SE(3) exponential)."""
+    xi = np.asarray(xi, dtype=float)
+    v, w = xi[..., :3], xi[..., 3:]
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    k = skew(w)
+    small = theta < _SMALL_ANGLE
+    safe = np.where(small, 1.0, theta)
+    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
+    c = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    left_jacobian = np.eye(3) + b * k + c * (k @ k)
+    return make_transform(exp3(w), np.einsum("...ij,...j->...i", left_jacobian, v))
+
+
+def log6(transform: np.ndarray) -> np.ndarray:
+    """Twist ``ξ`` with ``exp6(ξ) = transform``, batched."""
+    w = log3(transform[..., :3, :3])
+    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    k = skew(w)
+    small = theta < _SMALL_ANGLE
+    safe = np.where(small, 1.0, theta)
+    half = 0.5 * safe
+    coefficient = np.where(
+        small, 1.0 / 12.0 + theta**2 / 720.0, (1.0 - half * np.cos(half) / np.sin(half)) / safe**2
+    )
+    inverse_left_jacobian = np.eye(3) - 0.5 * k + coefficient * (k @ k)
+    v = np.einsum("...ij,...j->...i", inverse_left_jacobian, transform[..., :3, 3])
+    return np.concatenate([v, w], axis=-1)
+
+
+def ad(twist: np.ndarray) -> np.ndarray:
+    """Lie-bracket matrix ``ad_V = [[ω]×, [v]×; 0, [ω]×]`` of twists ``V = (v, ω)``, batched.
+
+    ``ad_V W`` is the bracket ``[V, W]``. DESIGN.md §2 calls it ``M(u)``.
+    """
+    twist = np.asarray(twist, dtype=float)
+    out = np.zeros(twist.shape[:-1] + (6, 6))
+    sw = skew(twist[..., 3:])
+    out[..., :3, :3] = sw
+    out[..., :3, 3:] = skew(twist[..., :3])
+    out[..., 3:, 3:] = sw
+    return out
+
+
+def quaternion_to_matrix(quaternion_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of unit quaternions ``(x, y, z, w)``, batched."""
+    x, y, z, w = np.moveaxis(np.asarray(quaternion_xyzw, dtype=float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+            np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+            np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion ``(x, y, z, w)`` with ``w ≥ 0`` of one rotation matrix."""
+    r = np.asarray(rotation, dtype=float)
+    trace = np.trace(r)
+    if trace > 0.0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * np.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-300))
+        q = [0.0] * 4
+        q[i] = 0.25 * s
+        q[j] = (r[j, i] + r[i, j]) / s
+        q[k] = (r[k, i] + r[i, k]) / s
+        q[3] = (r[k, j] - r[j, k]) / s
+    q = np.array(q)
+    q /= np.linalg.norm(q)
+    return -q if q[3] < 0 else q
