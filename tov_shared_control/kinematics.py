@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
-from .lie import inverse, make_transform, skew
+from .lie import ad, cross, skew
 
 _AXIS_TOLERANCE = 1e-9
 
@@ -62,6 +62,7 @@ class RobotModel:
         self.tip_frame = tip_frame
         self.tip_frame_id = model.getFrameId(tip_frame)
         self.base_pose = np.eye(4) if base_pose is None else np.array(base_pose, dtype=float)
+        self._base_is_identity = bool(np.array_equal(self.base_pose, np.eye(4)))
         self.joint_names: list[str] = [model.names[j] for j in chain]
         self.nq = len(chain)
         self.lower = np.array(model.lowerPositionLimit, dtype=float)
@@ -71,14 +72,17 @@ class RobotModel:
         self._tip_placement = np.array(frame.placement.homogeneous)
         self.screws = _joint_screws(model, chain, source)
         self._revolute = np.linalg.norm(self.screws[:, 3:], axis=1) > 0.5
+        self._all_revolute = bool(self._revolute.all())
+        self._screw_directions = np.where(self._revolute[:, None], self.screws[:, 3:], self.screws[:, :3])
         generators = np.zeros((self.nq, 4, 4))
         for j, screw in enumerate(self.screws):
             if self._revolute[j]:
                 generators[j, :3, :3] = skew(screw[3:])
             else:
                 generators[j, :3, 3] = screw[:3]
-        self._generators = generators
-        self._generators_squared = generators @ generators
+        # M_j exp(q S_j) = M_j + f1(q) M_j G_j + f2(q) M_j G_j² (Rodrigues; f2 = 0 for prismatic)
+        self._placed_generators = self._placements @ generators
+        self._placed_generators_squared = self._placements @ generators @ generators
 
     @classmethod
     def from_urdf(cls, urdf: str | Path, tip_frame: str, base_pose: np.ndarray | None = None) -> "RobotModel":
@@ -113,21 +117,33 @@ class RobotModel:
     def forward(self, q: np.ndarray) -> ChainState:
         """Joint and tool poses and the tool-frame Jacobian at every row of ``q`` (N, n)."""
         q = np.atleast_2d(np.asarray(q, dtype=float))
-        first = np.where(self._revolute, np.sin(q), q)[..., None, None]
-        second = np.where(self._revolute, 1.0 - np.cos(q), 0.0)[..., None, None]
-        motion = np.eye(4) + first * self._generators + second * self._generators_squared
-        local = self._placements @ motion  # (N, n, 4, 4)
+        if self._all_revolute:
+            first, second = np.sin(q)[..., None, None], (1.0 - np.cos(q))[..., None, None]
+        else:
+            first = np.where(self._revolute, np.sin(q), q)[..., None, None]
+            second = np.where(self._revolute, 1.0 - np.cos(q), 0.0)[..., None, None]
+        local = self._placements + first * self._placed_generators + second * self._placed_generators_squared
         joint_poses = np.empty_like(local)
-        current = np.broadcast_to(self.base_pose, local[:, 0].shape)
-        for j in range(self.nq):
+        current = local[:, 0] if self._base_is_identity else self.base_pose @ local[:, 0]
+        joint_poses[:, 0] = current
+        for j in range(1, self.nq):
             current = current @ local[:, j]
             joint_poses[:, j] = current
         tip_pose = current @ self._tip_placement
-        relative = inverse(tip_pose)[:, None] @ joint_poses  # T_g⁻¹ T_j
-        rotation, position = relative[..., :3, :3], relative[..., :3, 3]
-        angular = np.einsum("...ij,...j->...i", rotation, self.screws[:, 3:])
-        linear = np.einsum("...ij,...j->...i", rotation, self.screws[:, :3]) + np.cross(position, angular)
-        jacobian = np.swapaxes(np.concatenate([linear, angular], axis=-1), -1, -2)
+        # World-frame columns at the tool point, then rotated into the tool frame.
+        rotations = joint_poses[..., :3, :3]
+        directions = self._screw_directions  # R_j d_j as a sum of columns: faster than a batched matmul
+        axes = (rotations[..., 0] * directions[:, 0, None] + rotations[..., 1] * directions[:, 1, None]
+                + rotations[..., 2] * directions[:, 2, None])  # (N, n, 3)
+        lever = tip_pose[:, None, :3, 3] - joint_poses[..., :3, 3]
+        if self._all_revolute:
+            linear, angular = cross(axes, lever), axes
+        else:
+            linear = np.where(self._revolute[:, None], cross(axes, lever), axes)
+            angular = np.where(self._revolute[:, None], axes, 0.0)
+        world = np.concatenate([linear, angular], axis=1)  # (N, 2n, 3)
+        local_columns = (world @ tip_pose[:, :3, :3]).reshape(len(q), 2, self.nq, 3)
+        jacobian = np.concatenate([local_columns[:, 0], local_columns[:, 1]], axis=-1).swapaxes(-1, -2)
         return ChainState(q=q, joint_poses=joint_poses, tip_pose=tip_pose, jacobian=jacobian)
 
     def tip_pose(self, q: np.ndarray) -> np.ndarray:
@@ -142,7 +158,7 @@ class RobotModel:
         columns = np.swapaxes(jacobian, -1, -2)  # (N, n, 6)
         n = columns.shape[1]
         out = np.zeros(columns.shape[:1] + (n, 6, n))
-        brackets = np.einsum("njab,nlb->nlaj", _ad_columns(columns), columns)  # ad_{J_j} J_l
+        brackets = np.einsum("njab,nlb->nlaj", ad(columns), columns)  # ad_{J_j} J_l
         later = np.triu(np.ones((n, n), dtype=bool), k=1)  # later[j, l]: l > j
         out[:] = np.where(later.T[None, :, None, :], brackets, 0.0)
         return out
@@ -156,7 +172,7 @@ class RobotModel:
         columns = np.swapaxes(jacobian, -1, -2)  # (N, n, 6)
         v, omega = columns[..., :3], columns[..., 3:]
         wv, ww = w[:, None, :3], w[:, None, 3:]
-        coadjoint = np.concatenate([-np.cross(omega, wv), -np.cross(v, wv) - np.cross(omega, ww)], axis=-1)
+        coadjoint = np.concatenate([-cross(omega, wv), -cross(v, wv) - cross(omega, ww)], axis=-1)
         pairs = coadjoint @ jacobian  # (N, n, n): pairs[:, j, l] = wᵀ ad_{J_j} J_l
         n = jacobian.shape[-1]
         later = np.triu(np.ones((n, n)), k=1)
@@ -185,15 +201,6 @@ class RobotModel:
         pin.computeJointKinematicHessians(self.model, self.data, q)
         raw = pin.getJointKinematicHessian(self.model, self.data, joint_id, pin.LOCAL)
         return np.transpose(np.asarray(raw), (2, 1, 0))
-
-    def joint_pose(self, q: np.ndarray, joint_index: int) -> np.ndarray:
-        return self.forward(q).joint_poses[0, joint_index]
-
-
-def _ad_columns(columns: np.ndarray) -> np.ndarray:
-    from .lie import ad
-
-    return ad(columns)
 
 
 def _support_chain(model: pin.Model, joint_id: int) -> list[int]:
@@ -254,6 +261,3 @@ def viper_dh_wrist_and_approach(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     ])
     return wrist, approach
 
-
-def make_pose(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
-    return make_transform(rotation, translation)

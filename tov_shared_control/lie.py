@@ -20,6 +20,13 @@ def skew(w: np.ndarray) -> np.ndarray:
     return out
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a × b`` along the last axis, broadcast; several times faster than ``np.cross`` on small batches."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
+
+
 def exp3(w: np.ndarray) -> np.ndarray:
     """Rotation matrix ``exp([w]×)`` (Rodrigues), batched."""
     w = np.asarray(w, dtype=float)
@@ -78,7 +85,7 @@ def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
 def inverse(transform: np.ndarray) -> np.ndarray:
     """Inverse of homogeneous transforms, batched."""
     rotation_t = np.swapaxes(transform[..., :3, :3], -1, -2)
-    return make_transform(rotation_t, -np.einsum("...ij,...j->...i", rotation_t, transform[..., :3, 3]))
+    return make_transform(rotation_t, -(rotation_t @ transform[..., :3, 3, None])[..., 0])
 
 
 def exp6(xi: np.ndarray) -> np.ndarray:

@@ -1,0 +1,314 @@
+"""Task-oriented velocity manipulability (TOV) of a grasp and its gradient.
+
+For a grasp ``X = oTg`` the gripper follows ``rTg(s) = rTo(s) X`` with tool twist
+(eq. 12 of the paper, DESIGN.md §2)
+
+    ω_g = gRo ω_o ,     v_g = gRo (v_o + ω_o × t),     u = (v_g, ω_g),  ū = u / |u|
+
+and the TOV cost (eqs. 5–7) is
+
+    h(s) = ūᵀ (J Jᵀ)⁻¹ ū = |J⁻¹ ū|²,    a(s) = 1/√h(s),    H(X) = ∫₀¹ h ds.
+
+Integrals use the midpoint rule of :mod:`.path` (``H ≈ (1/N) Σ h(s_k)``), and the gradient
+is that of this discretised ``H``, so it is exact for every ``N``. The joint velocity
+integral is ``∫ |dq/ds| ds`` with ``dq/ds = J⁻¹ u``; for a square ``J``, ``h |u|² = |dq/ds|²``.
+
+Exact gradient (DESIGN.md §2). Perturb ``X ← X exp(ξ)``, ``ξ = (δv, δω)`` in ``F_g``. Then
+``δu = ad_u ξ`` and ``δq = J⁻¹ ξ`` at every ``s``. With ``z = J⁻¹ ū``, ``w = J⁻ᵀ z = (J Jᵀ)⁻¹ ū``,
+``g_q[l] = wᵀ (∂J/∂q_l) z`` and ``P = (I − ūūᵀ)/|u|``:
+
+    ∇h = 2 (P ad_u)ᵀ w − 2 J⁻ᵀ g_q,           ∇H = ∫ ∇h ds.
+
+Paper variant (eqs. 13–20): the quaternion parameterisation ``x = (t, ρ)``, with
+``∂q/∂t = J_v† gRo`` and ``∂q/∂ρ = J_ω† gRo T†(ρ)`` (block pseudo-inverses instead of
+``J⁻¹``). It is converted to the ``ξ`` convention by ``∇_v = gRo ∂H/∂t`` and
+``∇_ω = gRo T(ρ)ᵀ ∂H/∂ρ`` so that it can be compared with the exact form; the paper's own
+cue matrix ``Q`` uses ``T† = 4 Tᵀ`` instead, i.e. a rotational cue four times larger.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from .ik import IKSettings, JointPath, PathIK
+from .kinematics import RobotModel
+from .lie import cross, exp6, inverse, matrix_to_quaternion, skew
+from .path import ObjectPath
+
+GradientMode = Literal["none", "exact", "paper", "fd"]
+GRADIENT_MODES: tuple[str, ...] = ("none", "exact", "paper", "fd")
+DEFAULT_FD_STEP = 1e-6
+
+
+@dataclass
+class TOVResult:
+    """TOV of one grasp. ``H`` is ``inf`` when no joint path exists (``ik_ok`` false)."""
+
+    H: float
+    gradient: np.ndarray | None
+    s: np.ndarray
+    h: np.ndarray
+    joint_speed: np.ndarray
+    joint_velocity_integral: float
+    status: str
+    message: str
+    grasp: np.ndarray
+    joint_path: JointPath = field(repr=False)
+
+    @property
+    def ik_ok(self) -> bool:
+        return self.joint_path.ok
+
+    @property
+    def samples(self) -> int:
+        return len(self.s)
+
+    @property
+    def a(self) -> np.ndarray:
+        with np.errstate(divide="ignore"):
+            return 1.0 / np.sqrt(self.h)
+
+    @property
+    def a_min(self) -> float:
+        return float(np.min(self.a)) if np.all(np.isfinite(self.h)) else 0.0
+
+    @property
+    def a_mean(self) -> float:
+        return float(np.mean(self.a)) if np.all(np.isfinite(self.h)) else 0.0
+
+    def summary(self) -> dict:
+        """JSON-ready figures (``tov_eval --json``, diagnostics)."""
+        def number(x: float) -> float | None:
+            return float(x) if np.isfinite(x) else None
+
+        return {
+            "H": number(self.H),
+            "gradient_body": None if self.gradient is None else [float(x) for x in self.gradient],
+            "joint_velocity_integral": number(self.joint_velocity_integral),
+            "a_min": self.a_min,
+            "a_mean": self.a_mean,
+            "samples": self.samples,
+            "ik_ok": bool(self.ik_ok),
+            "status": self.status,
+            "message": self.message,
+        }
+
+
+class TOVProblem:
+    """TOV of grasps for one robot and one object path, sampled at ``samples`` midpoints.
+
+    ``task_axes`` selects a position task (planar arms); ``None`` is the full 6-dof task.
+    """
+
+    def __init__(self, robot: RobotModel, path: ObjectPath, samples: int = 100,
+                 ik: IKSettings = IKSettings(), task_axes: Sequence[int] | None = None,
+                 fd_step: float = DEFAULT_FD_STEP):
+        self.robot = robot
+        self.path = path
+        self.ik = PathIK(robot, ik, task_axes)
+        self.task_axes = self.ik.task_axes
+        if not fd_step > 0:
+            raise ValueError(f"fd_step must be > 0, got {fd_step}")
+        self.fd_step = fd_step
+        sampled = path.sample(samples)
+        self.s = sampled.s
+        # Row 0 is s = 0, where the joint path is anchored at the current configuration.
+        self.rows = np.concatenate([[0.0], sampled.s])
+        self._object_poses = np.concatenate([sampled.start[None], sampled.poses])
+        self._object_twists = np.concatenate([path.body_twist(np.array([0.0])), sampled.twists])
+
+    @property
+    def samples(self) -> int:
+        return len(self.s)
+
+    # -- gripper path of a grasp ------------------------------------------------------------
+    def grasp_at(self, q: np.ndarray) -> np.ndarray:
+        """The grasp ``oTg = rTo(0)⁻¹ rTg(q)`` of the gripper at configuration ``q``."""
+        return inverse(self._object_poses[0]) @ self.robot.tip_pose(self.robot.check_configuration(q))
+
+    def tool_twists(self, grasp: np.ndarray, twists: np.ndarray) -> np.ndarray:
+        """``u = Ad_{X⁻¹} V_o`` (eq. 12) for object twists (M, 6)."""
+        rotation_t = grasp[:3, :3].T
+        v_o, omega_o = twists[:, :3], twists[:, 3:]
+        v = (v_o + cross(omega_o, grasp[:3, 3])) @ rotation_t.T
+        return np.concatenate([v, omega_o @ rotation_t.T], axis=-1)
+
+    def _task_twists(self, grasp: np.ndarray, object_poses: np.ndarray, twists: np.ndarray) -> np.ndarray:
+        u = self.tool_twists(grasp, twists)
+        if self.task_axes is None:
+            return u
+        # Position task: gripper point velocity in the world frame, selected axes.
+        gripper_rotation = object_poses[:, :3, :3] @ grasp[:3, :3]
+        world = np.einsum("nij,nj->ni", gripper_rotation, u[:, :3])
+        return world[:, list(self.task_axes)]
+
+    def _gripper_path(self, grasp: np.ndarray):
+        """``s ↦ (rTo(s) X, u(s))``; the sample rows are computed once."""
+        rows = self.rows
+        at_rows = self._object_poses @ grasp, self._task_twists(grasp, self._object_poses, self._object_twists)
+
+        def at(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            if s is rows:
+                return at_rows
+            poses = self.path.pose(s)
+            return poses @ grasp, self._task_twists(grasp, poses, self.path.body_twist(s))
+
+        return at
+
+    # -- evaluation -------------------------------------------------------------------------
+    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, gradient: GradientMode = "none",
+                 warm_start: TOVResult | None = None) -> TOVResult:
+        """TOV of ``grasp`` with the joint path starting at ``q_start``.
+
+        ``warm_start``: the result for a nearby grasp (the previous haptic cycle); its joint
+        path, moved by ``δq = J⁻¹ ξ``, seeds a batched Newton solve.
+        """
+        if gradient not in GRADIENT_MODES:
+            raise ValueError(f"gradient must be one of {GRADIENT_MODES}, got {gradient!r}")
+        grasp = _checked_pose(grasp)
+        q_start = self.robot.check_configuration(q_start, "q_start")
+        if gradient in ("exact", "paper") and self.task_axes is not None:
+            raise ValueError("the exact and paper gradients need the full 6-dof task; use gradient='fd'")
+        guess = self._warm_guess(grasp, warm_start)
+        joint_path = self.ik.solve(self.rows, self._gripper_path(grasp), q_start, guess,
+                                   None if guess is None else warm_start.joint_path.jacobian_inverse)
+        result = self._cost(grasp, joint_path)
+        if gradient == "exact":
+            result.gradient = self._exact_gradient(grasp, joint_path)
+        elif gradient == "paper":
+            result.gradient = self._paper_gradient(grasp, joint_path)
+        elif gradient == "fd":
+            result.gradient = self.finite_difference_gradient(grasp, q_start, result)
+        return result
+
+    def _warm_guess(self, grasp: np.ndarray, warm_start: TOVResult | None) -> np.ndarray | None:
+        previous = None if warm_start is None else warm_start.joint_path
+        if previous is None or previous.jacobian_inverse is None:
+            return None
+        if len(previous.q) != len(self.rows):
+            return None
+        if self.task_axes is None:
+            xi = pin.log6(inverse(warm_start.grasp) @ grasp).vector
+            rhs = np.broadcast_to(xi, (len(self.rows), 6))
+        else:
+            moved = (self._object_poses @ (grasp - warm_start.grasp))[:, :3, 3]
+            rhs = moved[:, list(self.task_axes)]
+        return previous.q + (previous.jacobian_inverse @ rhs[..., None])[..., 0]
+
+    def _cost(self, grasp: np.ndarray, joint_path: JointPath) -> TOVResult:
+        n = self.samples
+        if joint_path.rates is None:
+            inf = np.full(n, np.inf)
+            return TOVResult(np.inf, None, self.s, inf, inf, np.inf, joint_path.status,
+                             joint_path.message, grasp, joint_path)
+        u = joint_path.twists[1:]
+        speed = np.linalg.norm(joint_path.rates[1:], axis=-1)  # |dq/ds|
+        h = (speed / np.linalg.norm(u, axis=-1)) ** 2
+        return TOVResult(float(np.mean(h)), None, self.s, h, speed, float(np.mean(speed)),
+                         joint_path.status, joint_path.message, grasp, joint_path)
+
+    def _sample_terms(self, grasp: np.ndarray, joint_path: JointPath):
+        """Per-sample ``u, |u|, ū, J, J⁻¹, z, w, g_q`` of the exact gradient (module docstring)."""
+        u = joint_path.twists[1:]
+        norm = np.linalg.norm(u, axis=-1, keepdims=True)
+        unit = u / norm
+        jacobian = joint_path.state.jacobian[1:]
+        jacobian_inverse = joint_path.jacobian_inverse[1:]
+        inverse_transpose = np.swapaxes(jacobian_inverse, -1, -2)
+        z = (jacobian_inverse @ unit[..., None])[..., 0]
+        w = (inverse_transpose @ z[..., None])[..., 0]
+        g_q = RobotModel.hessian_contraction(jacobian, w, z)
+        return u, norm, unit, jacobian, inverse_transpose, z, w, g_q
+
+    def _exact_gradient(self, grasp: np.ndarray, joint_path: JointPath) -> np.ndarray | None:
+        if joint_path.rates is None:
+            return None
+        u, norm, unit, _, inverse_transpose, _, w, g_q = self._sample_terms(grasp, joint_path)
+        projected = (w - unit * np.sum(unit * w, axis=-1, keepdims=True)) / norm  # P w
+        # (ad_u)ᵀ x = (−ω × x_v, −v × x_v − ω × x_ω)
+        v, omega = u[:, :3], u[:, 3:]
+        twist_term = np.concatenate([
+            -cross(omega, projected[:, :3]),
+            -cross(v, projected[:, :3]) - cross(omega, projected[:, 3:]),
+        ], axis=-1)
+        joint_term = (inverse_transpose @ g_q[..., None])[..., 0]  # J⁻ᵀ g_q
+        return np.mean(2.0 * twist_term - 2.0 * joint_term, axis=0)
+
+    def _paper_gradient(self, grasp: np.ndarray, joint_path: JointPath) -> np.ndarray | None:
+        if joint_path.rates is None:
+            return None
+        u, norm, unit, jacobian, _, _, w, g_q = self._sample_terms(grasp, joint_path)
+        rotation = grasp[:3, :3]  # oRg
+        quaternion = matrix_to_quaternion(rotation)
+        twists = self._object_twists[1:]
+        v_o, omega_o = twists[:, :3], twists[:, 3:]
+        lever = v_o + cross(omega_o, grasp[:3, 3])
+        # ∂u/∂t (eq. 15): [gRo [ω_o]× ; 0]; ∂u/∂ρ_k (eqs. 15–16): [∂R/∂ρ_kᵀ lever ; ∂R/∂ρ_kᵀ ω_o]
+        du_dt = np.zeros((len(u), 6, 3))
+        du_dt[:, :3, :] = rotation.T @ skew(omega_o)
+        dr = _rotation_quaternion_derivative(quaternion)  # (4, 3, 3)
+        du_drho = np.concatenate([
+            np.einsum("kji,nj->nik", dr, lever), np.einsum("kji,nj->nik", dr, omega_o)], axis=1)
+        projected = (w - unit * np.sum(unit * w, axis=-1, keepdims=True)) / norm
+        rate = _quaternion_rate_matrix(quaternion)  # T(ρ), 4 × 3
+        linear_pinv = np.linalg.pinv(jacobian[:, :3, :])  # J_v†, (N, n, 3)
+        angular_pinv = np.linalg.pinv(jacobian[:, 3:, :])  # J_ω†
+        dq_dt = linear_pinv @ rotation.T  # eq. 20
+        dq_drho = angular_pinv @ rotation.T @ np.linalg.pinv(rate)
+        dh_dt = 2 * np.einsum("ni,nik->nk", projected, du_dt) - 2 * np.einsum("nl,nlk->nk", g_q, dq_dt)
+        dh_drho = 2 * np.einsum("ni,nik->nk", projected, du_drho) - 2 * np.einsum("nl,nlk->nk", g_q, dq_drho)
+        dH_dt, dH_drho = dh_dt.mean(axis=0), dh_drho.mean(axis=0)
+        return np.concatenate([rotation.T @ dH_dt, rotation.T @ rate.T @ dH_drho])
+
+    def finite_difference_gradient(self, grasp: np.ndarray, q_start: np.ndarray,
+                                   base: TOVResult | None = None, step: float | None = None) -> np.ndarray | None:
+        """Central differences of ``H(X exp(±ε e_i))``, each solved by warm-started IK."""
+        step = self.fd_step if step is None else step
+        base = base or self.evaluate(grasp, q_start)
+        if not np.isfinite(base.H):
+            return None
+        gradient = np.empty(6)
+        for i in range(6):
+            values = []
+            for sign in (1.0, -1.0):
+                xi = np.zeros(6)
+                xi[i] = sign * step
+                perturbed = self.evaluate(grasp @ exp6(xi), q_start, warm_start=base)
+                values.append(perturbed.H)
+            gradient[i] = (values[0] - values[1]) / (2 * step)
+        return gradient if np.all(np.isfinite(gradient)) else None
+
+
+def relative_error(estimate: np.ndarray, reference: np.ndarray) -> float:
+    """``|estimate − reference| / |reference|``."""
+    return float(np.linalg.norm(np.asarray(estimate) - reference) / np.linalg.norm(reference))
+
+
+def _checked_pose(pose: np.ndarray) -> np.ndarray:
+    pose = np.asarray(pose, dtype=float)
+    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+        raise ValueError("grasp must be a finite 4 × 4 homogeneous transform")
+    rotation = pose[:3, :3]
+    if np.max(np.abs(rotation.T @ rotation - np.eye(3))) > 1e-6 or np.dot(np.cross(rotation[:, 0], rotation[:, 1]), rotation[:, 2]) < 0:
+        raise ValueError("grasp rotation is not a rotation matrix")
+    return pose
+
+
+def _rotation_quaternion_derivative(q: np.ndarray) -> np.ndarray:
+    """``∂R/∂ρ_k`` (4, 3, 3) of the unit-quaternion formula, ``ρ = (x, y, z, w)``."""
+    x, y, z, w = q
+    return 2.0 * np.array([
+        [[0, y, z], [y, -2 * x, -w], [z, w, -2 * x]],
+        [[-2 * y, x, w], [x, 0, z], [-w, z, -2 * y]],
+        [[-2 * z, -w, x], [w, -2 * z, y], [x, y, 0]],
+        [[0, -z, y], [z, 0, -x], [-y, x, 0]],
+    ])
+
+
+def _quaternion_rate_matrix(q: np.ndarray) -> np.ndarray:
+    """``T(ρ)`` of eq. 14: ``ρ̇ = T(ρ) ω`` for ``ω`` in the object frame (``Ṙ = [ω]× R``)."""
+    x, y, z, w = q
+    return 0.5 * np.array([[w, z, -y], [-z, w, x], [y, -x, w], [-x, -y, -z]])
