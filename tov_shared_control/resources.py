@@ -20,7 +20,7 @@ def share_directory() -> Path:
 
         try:
             candidates.append(Path(get_package_share_directory(PACKAGE)))
-        except PackageNotFoundError:
+        except (PackageNotFoundError, OSError):  # OSError: no AMENT_PREFIX_PATH (not a ROS install)
             pass
     except ImportError:
         pass

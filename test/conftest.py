@@ -1,0 +1,39 @@
+"""Shared fixtures. Every test that touches DDS runs in its own ROS_DOMAIN_ID, localhost only."""
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+from tov_shared_control.kinematics import RobotModel
+from tov_shared_control.resources import robot_file
+from tov_shared_control.session.domain import claim_domain
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """A DomainLease for this test; ROS_DOMAIN_ID is set in os.environ for its duration."""
+    lease = claim_domain()
+    monkeypatch.setenv("ROS_DOMAIN_ID", str(lease.domain_id))
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    yield lease
+    lease.release()
+
+
+@pytest.fixture(scope="session")
+def viper() -> RobotModel:
+    return RobotModel.from_urdf(robot_file("viper_s850"), "gripper")
+
+
+@pytest.fixture(scope="session")
+def planar() -> RobotModel:
+    return RobotModel.from_urdf(robot_file("planar_2link"), "gripper")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(12345)
