@@ -193,14 +193,18 @@ class RobotModel:
     def pinocchio_joint_hessian(self, q: np.ndarray, joint_index: int) -> np.ndarray:
         """``∂J_ij/∂q_l`` of joint ``joint_index``'s LOCAL Jacobian, axes (i, j, l).
 
-        Pinocchio's Python binding returns the tensor with its axes reversed.
+        Pinocchio's Python binding returns the column-major C++ tensor (6, nv, nv) as a
+        row-major array of that shape: its memory read in order is the tensor with its axes
+        reversed, (nv, nv, 6). For nv = 6 that is a plain axis reversal; for other nv the
+        returned shape is not the memory layout, so the memory is reshaped explicitly.
         """
         q = np.asarray(q, dtype=float)
         joint_id = self.model.getJointId(self.joint_names[joint_index])
         pin.computeJointJacobians(self.model, self.data, q)
         pin.computeJointKinematicHessians(self.model, self.data, q)
-        raw = pin.getJointKinematicHessian(self.model, self.data, joint_id, pin.LOCAL)
-        return np.transpose(np.asarray(raw), (2, 1, 0))
+        raw = np.ascontiguousarray(pin.getJointKinematicHessian(self.model, self.data, joint_id, pin.LOCAL))
+        nv = self.model.nv
+        return np.transpose(raw.reshape(nv, nv, 6), (2, 1, 0))
 
 
 def _support_chain(model: pin.Model, joint_id: int) -> list[int]:
