@@ -1,0 +1,243 @@
+"""Node parameters from a spec table, validated at start-up and at run time, and ``run_node``.
+
+Every node lists its parameters as :class:`ParameterSpec` rows (name, default, description,
+accepted range or choices, read-only) and builds a :class:`Parameters` from them. It then
+
+- declares each one with a ``ParameterDescriptor`` (description, ``FloatingPointRange`` /
+  ``IntegerRange``, read-only flag), so the ranges are visible to parameter tools;
+- validates the start-up values: a bad one raises :class:`ParameterError`, a ``ValueError``
+  whose one-line message is ``"parameter <name>: <problem and accepted range>"``;
+  :func:`run_node` prints it as ``"<exe>: parameter <name>: ..."`` and returns exit code 2;
+- validates every run-time change the same way in an ``on_set_parameters`` callback and
+  refuses a bad one (``SetParametersResult(successful=False, reason=...)``); accepted
+  changes are handed to the node's ``on_change`` hook after they are set.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+import rclpy
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
+from rclpy.context import Context
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+EXIT_OK = 0
+EXIT_BAD_PARAMETER = 2
+
+Check = Callable[[Any], "str | None"]
+
+
+class ParameterError(ValueError):
+    """A bad parameter value: ``str(error)`` is ``"parameter <name>: <problem>"``."""
+
+    def __init__(self, name: str, problem: str):
+        self.name = name
+        self.problem = problem
+        super().__init__(f"parameter {name}: {problem}")
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """One parameter: its default fixes the type (float, int, bool, str or list of floats).
+
+    ``range`` is an inclusive ``(low, high)`` for numbers; ``choices`` the accepted strings;
+    ``length`` the length of a list parameter; ``check`` an extra test returning a problem
+    description (or ``None``) for values the range cannot express (a file must exist, a
+    quaternion must be unit).
+    """
+
+    name: str
+    default: Any
+    description: str
+    range: tuple[float, float] | None = None
+    choices: tuple[str, ...] | None = None
+    length: int | None = None
+    read_only: bool = False
+    check: Check | None = None
+
+    @property
+    def kind(self) -> type:
+        return type(self.default)
+
+    def accepted(self) -> str:
+        """What the parameter accepts, in words (for error messages and descriptions)."""
+        if self.choices is not None:
+            return "one of " + "|".join(self.choices)
+        if self.kind is bool:
+            return "true or false"
+        if self.kind is list:
+            return f"a list of {self.length} numbers"
+        if self.kind is str:
+            return "a string"
+        noun = "an integer" if self.kind is int else "a number"
+        if self.range is None:
+            return noun
+        low, high = self.range
+        return f"{noun} in [{_number(low)}, {_number(high)}]"
+
+    def descriptor(self) -> ParameterDescriptor:
+        descriptor = ParameterDescriptor(name=self.name, read_only=self.read_only,
+                                         description=f"{self.description} ({self.accepted()})")
+        if self.range is not None and self.kind is float:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(self.range[0]), to_value=float(self.range[1]), step=0.0)]
+        elif self.range is not None and self.kind is int:
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(self.range[0]), to_value=int(self.range[1]), step=1)]
+        if self.choices is not None:
+            descriptor.additional_constraints = "one of: " + ", ".join(self.choices)
+        return descriptor
+
+    def problem(self, value: Any) -> str | None:
+        """Why ``value`` is not accepted, or ``None``."""
+        accepted = self.accepted()
+        if self.kind is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                return f"expected {accepted}, got {value!r}"
+            if not math.isfinite(value):
+                return f"expected {accepted}, got {value!r}"
+            if self.range is not None and not self.range[0] <= value <= self.range[1]:
+                return f"{value!r} is out of range: expected {accepted}"
+        elif self.kind is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                return f"expected {accepted}, got {value!r}"
+            if self.range is not None and not self.range[0] <= value <= self.range[1]:
+                return f"{value!r} is out of range: expected {accepted}"
+        elif self.kind is bool:
+            if not isinstance(value, bool):
+                return f"expected {accepted}, got {value!r}"
+        elif self.kind is str:
+            if not isinstance(value, str):
+                return f"expected {accepted}, got {value!r}"
+            if self.choices is not None and value not in self.choices:
+                return f"unknown value {value!r}: expected {accepted}"
+        elif self.kind is list:
+            try:
+                numbers = [float(v) for v in value]
+            except (TypeError, ValueError):
+                return f"expected {accepted}, got {value!r}"
+            if self.length is not None and len(numbers) != self.length:
+                return f"expected {accepted}, got {len(numbers)}"
+            if not all(math.isfinite(v) for v in numbers):
+                return f"expected {accepted}, got a non-finite value"
+        if self.check is not None:
+            return self.check(value)
+        return None
+
+
+def _number(value: float) -> str:
+    return "inf" if value == math.inf else "-inf" if value == -math.inf else f"{value:g}"
+
+
+class Parameters:
+    """The declared, validated parameters of ``node``; ``params["name"]`` is the current value.
+
+    ``on_change(changed)`` is called with ``{name: value}`` after an accepted run-time change.
+    ``cross_check(values)`` may return a problem ``(name, text)`` for combinations of values
+    (it sees the would-be values of all parameters) or ``None``.
+    """
+
+    def __init__(self, node: Node, specs: Sequence[ParameterSpec],
+                 on_change: Callable[[dict[str, Any]], None] | None = None,
+                 cross_check: Callable[[Mapping[str, Any]], "tuple[str, str] | None"] | None = None):
+        self.specs = {spec.name: spec for spec in specs}
+        self._on_change = on_change
+        self._cross_check = cross_check
+        self._values: dict[str, Any] = {}
+        for spec in specs:
+            try:
+                value = node.declare_parameter(spec.name, spec.default, spec.descriptor()).value
+            except InvalidParameterTypeException:
+                written = " written with a decimal point" if spec.kind is float else ""
+                raise ParameterError(spec.name, f"wrong type: expected {spec.accepted()}{written}") from None
+            except InvalidParameterValueException:
+                raise ParameterError(spec.name, f"out of range: expected {spec.accepted()}") from None
+            problem = spec.problem(value)
+            if problem is not None:
+                raise ParameterError(spec.name, problem)
+            self._values[spec.name] = list(value) if spec.kind is list else value
+        self._check_combination(self._values)
+        node.add_on_set_parameters_callback(self._validate)
+        node.add_post_set_parameters_callback(self._apply)
+
+    def __getitem__(self, name: str) -> Any:
+        return self._values[name]
+
+    def values(self) -> dict[str, Any]:
+        return dict(self._values)
+
+    def _check_combination(self, values: Mapping[str, Any]) -> None:
+        if self._cross_check is None:
+            return
+        found = self._cross_check(values)
+        if found is not None:
+            raise ParameterError(*found)
+
+    def _validate(self, parameters: list[Parameter]) -> SetParametersResult:
+        proposed = dict(self._values)
+        for parameter in parameters:
+            spec = self.specs.get(parameter.name)
+            if spec is None:
+                continue
+            problem = spec.problem(parameter.value)
+            if problem is not None:
+                return SetParametersResult(successful=False, reason=str(ParameterError(spec.name, problem)))
+            proposed[spec.name] = parameter.value
+        try:
+            self._check_combination(proposed)
+        except ParameterError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters: list[Parameter]) -> None:
+        changed = {}
+        for parameter in parameters:
+            spec = self.specs.get(parameter.name)
+            if spec is not None:
+                value = list(parameter.value) if spec.kind is list else parameter.value
+                self._values[spec.name] = changed[spec.name] = value
+        if changed and self._on_change is not None:
+            self._on_change(changed)
+
+
+def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = None) -> int:
+    """Run one node until SIGINT/SIGTERM; the exit code for ``main()``.
+
+    ``node_factory(context=...)`` builds the node in a context of its own. A
+    :class:`ParameterError` (or another ``ValueError`` from bad input) while building it is
+    printed as one line ``"<exe>: <error>"`` on stderr and gives exit code 2.
+    """
+    executable = os.path.basename(sys.argv[0]) or "node"
+    context = Context()
+    try:
+        rclpy.init(args=args, context=context)
+    except Exception as error:  # rclpy reports bad --ros-args as RCLError
+        print(f"{executable}: {str(error).strip().splitlines()[0]}", file=sys.stderr)
+        return EXIT_BAD_PARAMETER
+    node = None
+    executor = SingleThreadedExecutor(context=context)
+    try:
+        try:
+            node = node_factory(context=context)
+        except (ValueError, ParameterException) as error:
+            print(f"{executable}: {error}", file=sys.stderr)
+            return EXIT_BAD_PARAMETER
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return EXIT_OK
