@@ -1,0 +1,143 @@
+"""Haptic master dynamics (eq. 22) and the simulated operators."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tov_shared_control.lie import exp3, log3, make_transform
+from tov_shared_control.master import (GoalOperator, HapticMaster, Impedance, MasterParameters,
+                                       PassiveOperator, ScriptedOperator, advance)
+
+DEFAULT = MasterParameters()
+vectors = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array).filter(
+    lambda v: np.linalg.norm(v) > 0.1)
+
+
+def run(master: HapticMaster, seconds: float, cue=np.zeros(6), operator=PassiveOperator(), check=None):
+    for _ in range(int(round(seconds / master.parameters.dt))):
+        advance(master, operator, cue)
+        if check is not None:
+            check(master)
+
+
+@given(linear=vectors, angular=vectors, offset=st.floats(0.0, 0.145))
+@settings(max_examples=15, deadline=None)
+def test_energy_decays_without_forces(linear, angular, offset):
+    # Start anywhere along x, including inside the wall zone, moving at up to ~0.9 m/s and ~2.6 rad/s.
+    master = HapticMaster(initial_pose=make_transform(np.eye(3), [offset, 0.0, 0.0]))
+    master.twist = np.concatenate([linear, 3.0 * angular])
+    energies = [master.energy()]
+    run(master, 1.5, check=lambda m: energies.append(m.energy()))
+    energies = np.array(energies)
+    assert energies[0] > 1e-3
+    assert np.all(np.diff(energies) <= 1e-9 * energies[0])
+    assert energies[-1] < 1e-4 * energies[0]
+    rotation = master.pose[:3, :3]
+    np.testing.assert_allclose(rotation @ rotation.T, np.eye(3), atol=1e-12)
+
+
+@pytest.mark.parametrize("cue", [np.array([1.0, -0.5, 0.2, 0.01, 0.0, -0.005]),
+                                 np.array([0.0, 0.3, -0.6, 0.0, 0.008, 0.004])])
+def test_constant_cue_gives_steady_velocity_f_over_b(cue):
+    master = HapticMaster()
+    run(master, 0.7, cue=cue)  # 7 time constants m/B = I/B = 0.1 s
+    expected = cue / np.array([DEFAULT.damping_linear] * 3 + [DEFAULT.damping_angular] * 3)
+    np.testing.assert_allclose(master.twist, expected, rtol=2e-3, atol=1e-6)
+    # The pose moved by ∫v dt = f/B (t − τ(1 − e^{−t/τ})) (continuous-time solution).
+    tau, t = 0.1, 0.7
+    travel = expected * (t - tau * (1.0 - np.exp(-t / tau)))
+    np.testing.assert_allclose(master.pose[:3, 3], travel[:3], rtol=2e-2, atol=1e-9)
+    np.testing.assert_allclose(log3(master.pose[:3, :3]), travel[3:], rtol=2e-2, atol=1e-9)
+
+
+@given(direction=vectors, magnitude=st.floats(5.0, 200.0))
+@settings(max_examples=10, deadline=None)
+def test_workspace_is_never_left(direction, magnitude):
+    cue = np.concatenate([magnitude * direction / np.linalg.norm(direction), 2.0 * direction])
+    lower, upper = np.array(DEFAULT.workspace_lower), np.array(DEFAULT.workspace_upper)
+
+    def inside(master):
+        assert np.all(master.pose[:3, 3] >= lower) and np.all(master.pose[:3, 3] <= upper)
+        assert np.linalg.norm(log3(master.pose[:3, :3])) <= DEFAULT.max_angle + 1e-12
+
+    run(HapticMaster(), 1.5, cue=cue, check=inside)
+
+
+def test_wall_is_a_spring_at_its_face():
+    force, torque = 10.0, 0.5
+    master = HapticMaster()
+    run(master, 2.0, cue=np.array([force, 0, 0, 0, 0, torque]))
+    # Equilibrium: the wall spring balances the push, k·depth = f.
+    face = DEFAULT.workspace_upper[0] - DEFAULT.wall_width
+    assert master.pose[0, 3] == pytest.approx(face + force / DEFAULT.wall_stiffness, abs=1e-5)
+    angle_face = DEFAULT.max_angle - DEFAULT.wall_width_angular
+    angle = log3(master.pose[:3, :3])
+    assert angle[2] == pytest.approx(angle_face + torque / DEFAULT.wall_angular_stiffness, abs=1e-4)
+
+
+def goal_pose():
+    return make_transform(exp3(np.array([0.1, -0.2, 0.15])), [0.05, -0.03, 0.02])
+
+
+def test_goal_operator_converges_to_its_goal():
+    goal = goal_pose()
+    master = HapticMaster()
+    operator = GoalOperator(goal)
+    forces = []
+    for _ in range(3000):
+        forces.append(advance(master, operator, np.zeros(6)))
+    np.testing.assert_allclose(master.pose, goal, atol=1e-4)
+    forces = np.array(forces)
+    assert np.linalg.norm(forces[:, :3], axis=1).max() <= Impedance().max_force + 1e-12
+    assert np.linalg.norm(forces[:, 3:], axis=1).max() <= Impedance().max_torque + 1e-12
+
+
+@pytest.mark.parametrize("scale", [1.0, 2.0])
+def test_goal_operator_yields_to_a_cue_in_proportion(scale):
+    goal = goal_pose()
+    impedance = Impedance()
+    cue = scale * np.array([1.0, -0.5, 0.0, 0.0, 0.02, 0.0])
+    master = HapticMaster()
+    run(master, 4.0, cue=cue, operator=GoalOperator(goal, impedance))
+    displacement = master.pose[:3, 3] - goal[:3, 3]
+    np.testing.assert_allclose(displacement, cue[:3] / impedance.stiffness_linear, atol=1e-5)
+    rotation = log3(master.pose[:3, :3] @ goal[:3, :3].T)
+    np.testing.assert_allclose(rotation, cue[3:] / impedance.stiffness_angular, atol=1e-4)
+
+
+def test_scripted_operator_tracks_with_the_predicted_lag():
+    start = np.eye(4)
+    middle = make_transform(exp3(np.array([0.0, 0.0, 0.4])), [0.10, 0.0, 0.0])
+    end = make_transform(np.eye(3), [0.10, 0.08, 0.0])
+    operator = ScriptedOperator([0.0, 2.0, 3.0], [start, middle, end])
+    master = HapticMaster()
+    run(master, 1.5, operator=operator)
+    reference, reference_twist = operator.reference(master.time)
+    np.testing.assert_allclose(reference_twist, [0.05, 0, 0, 0, 0, 0.2], atol=1e-12)
+    # On a ramp the device damping needs a constant lag: K_h e = B_m v_ref.
+    impedance = Impedance()
+    lag = reference[:3, 3] - master.pose[:3, 3]
+    assert lag[0] == pytest.approx(DEFAULT.damping_linear * 0.05 / impedance.stiffness_linear, rel=0.05)
+    angular_lag = log3(reference[:3, :3] @ master.pose[:3, :3].T)[2]
+    assert angular_lag == pytest.approx(DEFAULT.damping_angular * 0.2 / impedance.stiffness_angular, rel=0.05)
+    run(master, 3.0, operator=operator)
+    np.testing.assert_allclose(master.pose, end, atol=1e-4)
+
+
+@pytest.mark.parametrize("name, value", [("mass", 0.0), ("mass", -1.0), ("inertia", 0.0),
+                                         ("inertia", [0.01, -0.01, 0.01]), ("damping_linear", 0.0),
+                                         ("damping_angular", -0.1), ("wall_stiffness", float("nan"))])
+def test_bad_device_parameters_name_the_parameter(name, value):
+    with pytest.raises(ValueError, match=f"^{name}:"):
+        MasterParameters(**{name: value})
+
+
+def test_bad_operator_parameters_name_the_parameter():
+    with pytest.raises(ValueError, match="^operator_max_force:"):
+        Impedance(max_force=0.0)
+    with pytest.raises(ValueError, match="^script_waypoints:.*increasing"):
+        ScriptedOperator([0.0, 0.0], [np.eye(4), np.eye(4)])
+    with pytest.raises(ValueError, match="^initial_pose:.*outside"):
+        HapticMaster(initial_pose=make_transform(np.eye(3), [0.5, 0.0, 0.0]))

@@ -1,0 +1,308 @@
+"""Haptic master device dynamics and simulated operators (DESIGN.md §2, paper eq. 22).
+
+The master is a 6-dof Cartesian device with pose ``x = (p, R) ∈ SE(3)`` relative to its base
+``F_m`` (``master_base``) and velocity ``ẋ = (v, ω)`` in ``F_m`` (``v = ṗ``, ``Ṙ = [ω]× R``):
+
+    M ẍ + C(x, ẋ) ẋ = τ + τ_h ,      τ = −B_m ẋ + f + τ_w                    (eq. 22)
+
+``M = diag(m, m, m, I_x, I_y, I_z)`` (constant, in ``F_m``), ``C`` a device model (zero for a
+gravity-compensated Cartesian device, the default), ``B_m`` the rendered damping, ``f`` the
+force cue, ``τ_h`` the operator's wrench and ``τ_w`` the workspace walls. Integration is
+semi-implicit at ``dt``: the damping (device and walls) is implicit, the springs explicit,
+
+    (M + dt·B) ẋ⁺ = M ẋ + dt (f + τ_h + τ_w,spring − C ẋ),
+    p⁺ = p + dt·v⁺ ,   R⁺ = exp([dt·ω⁺]×) R          (the rotation stays on SO(3)),
+
+so the damping never destabilises the step, and the spring part is stable while
+``dt·√(k/m) < 2`` (``~0.06`` for the defaults at 1 kHz).
+
+Workspace: a box ``[lower, upper]`` for the position and a maximum angle ``|log R| ≤ θ_max``
+of the orientation from the base axes. Within ``wall_width`` (``wall_width_angular``) of the
+boundary a stiff
+spring-damper pushes back; the boundary itself is an end stop (the pose is projected back
+and the outward velocity removed), so the device never leaves the workspace.
+
+Operators produce ``τ_h`` from the time and the master state:
+
+- :class:`PassiveOperator`: ``τ_h = 0``; the hand follows the cues (the paper's experiment 1).
+- :class:`GoalOperator`: an impedance pull towards an intended pose,
+  ``τ_h = sat(K_h (x_goal ⊖ x) − D_h ẋ)``, ``x_goal ⊖ x = (p_g − p, log(R_g Rᵀ))`` in ``F_m``.
+  The pull is bounded (``max_force``, ``max_torque``): at rest ``K_h (x_goal ⊖ x) + f = 0``,
+  so a cue ``f`` moves the equilibrium by ``K_h⁻¹ f`` — the operator yields to the cue.
+- :class:`ScriptedOperator`: tracks a timed list of master poses with an impedance
+  ``τ_h = sat(K_h (x_ref(t) ⊖ x) + D_h (ẋ_ref(t) − ẋ))``.
+
+Goals and scripts are master poses in ``master_base``; a goal given as a grasp relative to
+the object must be mapped to master coordinates by whoever sets it (the session).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from .lie import exp3, log3, make_transform
+
+CoriolisModel = Callable[[np.ndarray, np.ndarray], np.ndarray]
+"""``C(x, ẋ)``: (pose 4x4, twist 6) -> (6, 6) matrix."""
+
+
+def _positive(name: str, value: float | Sequence[float], size: int = 1) -> np.ndarray:
+    array = np.asarray(value, dtype=float).reshape(-1)
+    if array.size == 1 and size > 1:
+        array = np.full(size, array[0])
+    if array.size != size:
+        raise ValueError(f"{name}: expected {size} value(s), got {array.size}")
+    if not np.all(np.isfinite(array)) or np.any(array <= 0.0):
+        raise ValueError(f"{name}: must be positive and finite, got {array.tolist()}")
+    return array
+
+
+def _non_negative(name: str, value: float) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value < 0.0:
+        raise ValueError(f"{name}: must be non-negative and finite, got {value}")
+    return value
+
+
+def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """``target ⊖ pose = (p_t − p, log(R_t Rᵀ))``: the twist (in the base frame) from pose to target."""
+    return np.concatenate([target[:3, 3] - pose[:3, 3], log3(target[:3, :3] @ pose[:3, :3].T)])
+
+
+def saturate(vector: np.ndarray, limit: float) -> np.ndarray:
+    """``vector`` scaled down to norm ``limit`` if longer (keeps the direction)."""
+    norm = float(np.linalg.norm(vector))
+    return vector * (limit / norm) if norm > limit else vector
+
+
+@dataclass(frozen=True)
+class MasterParameters:
+    """Device model and workspace. Units: kg, kg·m², N·s/m, N·m·s/rad, m, rad, N/m, N·m/rad."""
+
+    mass: float = 0.5
+    inertia: float | Sequence[float] = 0.005
+    damping_linear: float = 5.0
+    damping_angular: float = 0.05
+    workspace_lower: Sequence[float] = (-0.15, -0.15, -0.15)
+    workspace_upper: Sequence[float] = (0.15, 0.15, 0.15)
+    max_angle: float = 1.2
+    wall_width: float = 0.01
+    wall_width_angular: float = 0.1
+    wall_stiffness: float = 2000.0
+    wall_damping: float = 20.0
+    wall_angular_stiffness: float = 20.0
+    wall_angular_damping: float = 0.2
+    dt: float = 0.001
+
+    def __post_init__(self):
+        _positive("mass", self.mass)
+        _positive("inertia", self.inertia, 3)
+        for name in ("damping_linear", "damping_angular", "wall_width", "wall_width_angular", "wall_stiffness",
+                     "wall_damping", "wall_angular_stiffness", "wall_angular_damping", "dt"):
+            _positive(name, getattr(self, name))
+        lower = np.asarray(self.workspace_lower, dtype=float).reshape(-1)
+        upper = np.asarray(self.workspace_upper, dtype=float).reshape(-1)
+        if lower.size != 3 or upper.size != 3:
+            raise ValueError("workspace_lower/workspace_upper: expected 3 values each")
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+            raise ValueError("workspace_lower/workspace_upper: non-finite value")
+        if np.any(upper - lower <= 2.0 * self.wall_width):
+            raise ValueError("workspace_upper: must exceed workspace_lower by more than 2·wall_width on every axis")
+        if not (self.wall_width_angular < self.max_angle < np.pi):
+            raise ValueError(f"max_angle: must be in (wall_width_angular, π), got {self.max_angle}")
+
+    @property
+    def inertia_matrix(self) -> np.ndarray:
+        return np.diag(np.concatenate([np.full(3, float(self.mass)), _positive("inertia", self.inertia, 3)]))
+
+    @property
+    def damping_matrix(self) -> np.ndarray:
+        return np.diag([self.damping_linear] * 3 + [self.damping_angular] * 3)
+
+
+class HapticMaster:
+    """The master device of eq. 22, integrated one ``dt`` at a time by :meth:`step`."""
+
+    def __init__(self, parameters: MasterParameters = MasterParameters(),
+                 initial_pose: np.ndarray | None = None, coriolis: CoriolisModel | None = None):
+        self.parameters = parameters
+        self.coriolis = coriolis
+        self._inertia = parameters.inertia_matrix
+        self._damping = parameters.damping_matrix
+        self._lower = np.asarray(parameters.workspace_lower, dtype=float)
+        self._upper = np.asarray(parameters.workspace_upper, dtype=float)
+        pose = np.eye(4) if initial_pose is None else np.array(initial_pose, dtype=float)
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise ValueError("initial_pose: expected a finite 4x4 transform")
+        if np.any(pose[:3, 3] < self._lower) or np.any(pose[:3, 3] > self._upper):
+            raise ValueError(f"initial_pose: position {pose[:3, 3].tolist()} is outside the workspace")
+        if np.linalg.norm(log3(pose[:3, :3])) > parameters.max_angle:
+            raise ValueError("initial_pose: orientation beyond max_angle")
+        self.pose = pose
+        self.twist = np.zeros(6)
+        self.time = 0.0
+
+    def energy(self) -> float:
+        """Kinetic energy plus the potential stored in the walls (J)."""
+        p = self.parameters
+        kinetic = 0.5 * self.twist @ self._inertia @ self.twist
+        depth = self._wall_depth()
+        angle_depth = max(0.0, float(np.linalg.norm(log3(self.pose[:3, :3]))) - (p.max_angle - p.wall_width_angular))
+        return float(kinetic + 0.5 * p.wall_stiffness * depth @ depth + 0.5 * p.wall_angular_stiffness * angle_depth**2)
+
+    def _wall_depth(self) -> np.ndarray:
+        """Signed depth (3,) into the wall zone per axis: > 0 near ``upper``, < 0 near ``lower``."""
+        width = self.parameters.wall_width
+        position = self.pose[:3, 3]
+        return (np.maximum(0.0, position - (self._upper - width))
+                + np.minimum(0.0, position - (self._lower + width)))
+
+    def step(self, cue: np.ndarray, human: np.ndarray | None = None) -> None:
+        """Advance by ``dt`` under the cue ``f`` and the operator wrench ``τ_h`` (6-vectors in ``F_m``)."""
+        p = self.parameters
+        dt = p.dt
+        cue = np.asarray(cue, dtype=float)
+        human = np.zeros(6) if human is None else np.asarray(human, dtype=float)
+        depth = self._wall_depth()
+        rotation_vector = log3(self.pose[:3, :3])
+        angle = float(np.linalg.norm(rotation_vector))
+        angle_depth = angle - (p.max_angle - p.wall_width_angular)
+        spring = np.zeros(6)
+        damping = self._damping.copy()
+        spring[:3] = -p.wall_stiffness * depth
+        damping[:3, :3] += np.diag(np.where(depth != 0.0, p.wall_damping, 0.0))
+        if angle_depth > 0.0:
+            axis = rotation_vector / angle
+            spring[3:] = -p.wall_angular_stiffness * angle_depth * axis
+            damping[3:, 3:] += p.wall_angular_damping * np.outer(axis, axis)
+        drive = cue + human + spring
+        if self.coriolis is not None:
+            drive = drive - self.coriolis(self.pose, self.twist) @ self.twist
+        twist = np.linalg.solve(self._inertia + dt * damping, self._inertia @ self.twist + dt * drive)
+        position = self.pose[:3, 3] + dt * twist[:3]
+        rotation = exp3(dt * twist[3:]) @ self.pose[:3, :3]
+        # End stops: project back onto the workspace and remove the outward velocity.
+        below, above = position < self._lower, position > self._upper
+        position = np.clip(position, self._lower, self._upper)
+        twist[:3] = np.where(below, np.maximum(twist[:3], 0.0), np.where(above, np.minimum(twist[:3], 0.0), twist[:3]))
+        rotation_vector = log3(rotation)
+        angle = float(np.linalg.norm(rotation_vector))
+        if angle > p.max_angle:
+            axis = rotation_vector / angle
+            rotation = exp3(p.max_angle * axis)
+            twist[3:] -= max(0.0, float(twist[3:] @ axis)) * axis
+        self.pose = make_transform(rotation, position)
+        self.twist = twist
+        self.time += dt
+
+
+class Operator(Protocol):
+    """A (simulated) human: the wrench ``τ_h`` on the master at time ``t``."""
+
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray: ...
+
+
+class PassiveOperator:
+    """``τ_h = 0``: the hand rests on the device and follows the cues."""
+
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray:
+        return np.zeros(6)
+
+
+@dataclass(frozen=True)
+class Impedance:
+    """The operator's arm: stiffness, damping and the bounds of its pull."""
+
+    stiffness_linear: float = 100.0
+    stiffness_angular: float = 1.0
+    damping_linear: float = 10.0
+    damping_angular: float = 0.1
+    max_force: float = 5.0
+    max_torque: float = 0.3
+    noise: float = 0.0
+    """Standard deviation (N; N·m per 0.1 m for torques) of white force noise (tremor)."""
+
+    def __post_init__(self):
+        for name in ("stiffness_linear", "stiffness_angular", "max_force", "max_torque"):
+            _positive(f"operator_{name}", getattr(self, name))
+        for name in ("damping_linear", "damping_angular", "noise"):
+            _non_negative(f"operator_{name}", getattr(self, name))
+
+    def render(self, error: np.ndarray, velocity_error: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        force = self.stiffness_linear * error[:3] + self.damping_linear * velocity_error[:3]
+        torque = self.stiffness_angular * error[3:] + self.damping_angular * velocity_error[3:]
+        if self.noise > 0.0 and rng is not None:
+            force = force + rng.normal(0.0, self.noise, 3)
+            torque = torque + rng.normal(0.0, 0.1 * self.noise, 3)
+        return np.concatenate([saturate(force, self.max_force), saturate(torque, self.max_torque)])
+
+
+@dataclass
+class GoalOperator:
+    """Impedance pull towards ``goal`` (a master pose in ``master_base``), bounded."""
+
+    goal: np.ndarray
+    impedance: Impedance = Impedance()
+    seed: int | None = None
+    _rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self.goal = np.array(self.goal, dtype=float)
+        if self.goal.shape != (4, 4) or not np.all(np.isfinite(self.goal)):
+            raise ValueError("operator_goal: expected a finite 4x4 transform")
+        self._rng = np.random.default_rng(self.seed)
+
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray:
+        return self.impedance.render(pose_error(self.goal, pose), -np.asarray(twist), self._rng)
+
+
+@dataclass
+class ScriptedOperator:
+    """Tracks the poses ``poses[k]`` reached at ``times[k]`` (geodesic in between, held outside)."""
+
+    times: Sequence[float]
+    poses: Sequence[np.ndarray]
+    impedance: Impedance = Impedance()
+    seed: int | None = None
+    _rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self):
+        self.times = np.asarray(self.times, dtype=float).reshape(-1)
+        self.poses = np.asarray(self.poses, dtype=float)
+        if self.times.size < 1 or self.poses.shape != (self.times.size, 4, 4):
+            raise ValueError(f"script_waypoints: expected one 4x4 pose per time, got {self.times.size} times "
+                             f"and poses of shape {self.poses.shape}")
+        if not (np.all(np.isfinite(self.times)) and np.all(np.isfinite(self.poses))):
+            raise ValueError("script_waypoints: non-finite value")
+        if np.any(np.diff(self.times) <= 0.0):
+            raise ValueError("script_waypoints: times must be strictly increasing")
+        self._rng = np.random.default_rng(self.seed)
+
+    def reference(self, time: float) -> tuple[np.ndarray, np.ndarray]:
+        """Reference pose and twist (in ``master_base``) at ``time``."""
+        times, poses = self.times, self.poses
+        if time <= times[0] or times.size == 1:
+            return poses[0], np.zeros(6)
+        if time >= times[-1]:
+            return poses[-1], np.zeros(6)
+        k = int(np.searchsorted(times, time, side="right")) - 1
+        duration = times[k + 1] - times[k]
+        segment = pose_error(poses[k + 1], poses[k])  # (Δp, log(R_{k+1} R_kᵀ))
+        alpha = (time - times[k]) / duration
+        pose = make_transform(exp3(alpha * segment[3:]) @ poses[k][:3, :3], poses[k][:3, 3] + alpha * segment[:3])
+        return pose, segment / duration
+
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray:
+        reference, reference_twist = self.reference(time)
+        return self.impedance.render(pose_error(reference, pose), reference_twist - np.asarray(twist), self._rng)
+
+
+def advance(master: HapticMaster, operator: Operator, cue: np.ndarray, steps: int = 1) -> np.ndarray:
+    """``steps`` master steps with the operator in the loop; returns the last operator wrench."""
+    human = np.zeros(6)
+    for _ in range(steps):
+        human = operator.wrench(master.time, master.pose, master.twist)
+        master.step(cue, human)
+    return human
