@@ -1,0 +1,202 @@
+"""``tov_bench``: wall time of H and of its gradient as the cue node computes them.
+
+Setting: the Viper s850, trajectory T2, the top grasp of the default scene
+(:data:`.scene.TOP_GRASP_Q`), for each sample count N:
+
+(a) ``h_only``: H alone, cold — continuation IK along s from ``q_start``, no warm start.
+(b) ``h_grad``: H and the exact gradient as one haptic cycle runs them: warm-started from
+    the previous cycle's result after a grasp change of 0.1 mm and 0.1 mrad (a 1 kHz loop
+    with the master moving at 10 cm/s), ``q_start`` being the IK of the new grasp at s = 0.
+    The change reverses every :data:`STEPS_PER_SWEEP` cycles so the grasp stays within
+    5 mm / 5 mrad of the start.
+(c) ``fd``: the same cycles with central finite differences of the same H instead of the
+    exact gradient (:meth:`.TOVProblem.finite_difference_gradient`, 12 warm-started
+    evaluations, same IK tolerance).
+
+Reported: median and p99 of each (ms), the speed-up (c)/(b) of the medians, and the largest
+relative error of the exact gradient against (c) over the timed grasps. Timing uses
+``time.perf_counter`` after a warm-up, with the garbage collector off in the timing loops.
+``--json`` prints a list with one object per N; the machine is described on stderr.
+"""
+from __future__ import annotations
+
+import gc
+import json
+import sys
+import time
+from dataclasses import dataclass
+from typing import Callable, Sequence
+
+import numpy as np
+
+from ..errors import InputError
+from ..kinematics import RobotModel
+from ..lie import exp6
+from ..path import load_path
+from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
+from ..scene import TOP_GRASP_Q
+from ..tov import TOVProblem, TOVResult, relative_error
+from .common import Parser, machine_description, run
+
+PROG = "tov_bench"
+TRAJECTORY = "t2"
+STEP_TRANSLATION = 1e-4  # m per cycle: 10 cm/s at 1 kHz
+STEP_ROTATION = 1e-4  # rad per cycle
+STEPS_PER_SWEEP = 50
+WARMUP = 5
+
+
+@dataclass(frozen=True)
+class Timing:
+    median_ms: float
+    p99_ms: float
+
+    @classmethod
+    def of(cls, seconds: Sequence[float]) -> "Timing":
+        ms = 1e3 * np.asarray(seconds)
+        return cls(float(np.median(ms)), float(np.percentile(ms, 99)))
+
+    def to_dict(self) -> dict:
+        return {"median": self.median_ms, "p99": self.p99_ms}
+
+
+def grasp_cycle(problem: TOVProblem, q_start: np.ndarray) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """One sweep out and back: the grasps of ``2·STEPS_PER_SWEEP`` cycles and their ``q_start``.
+
+    Each cycle moves the grasp by ``exp(±ξ)`` (0.1 mm and 0.1 mrad along a fixed oblique
+    direction); ``q_start`` follows by Newton IK of the new grasp at ``s = 0``.
+    """
+    direction = np.array([1.0, -2.0, 0.5, 0.3, 1.0, -0.7])
+    xi = np.concatenate([STEP_TRANSLATION * direction[:3] / np.linalg.norm(direction[:3]),
+                         STEP_ROTATION * direction[3:] / np.linalg.norm(direction[3:])])
+    start_pose = problem.path.pose(np.array([0.0]))[0]
+    grasp, q = problem.grasp_at(q_start), np.array(q_start, dtype=float)
+    grasps, configurations = [], []
+    for cycle in range(2 * STEPS_PER_SWEEP):
+        sign = 1.0 if cycle < STEPS_PER_SWEEP else -1.0
+        grasp = grasp @ exp6(sign * xi)
+        q, _, _, _, converged, _ = problem.ik.newton(q[None], (start_pose @ grasp)[None])
+        if not converged.all():
+            raise RuntimeError("the benchmark's start configuration does not follow the grasp")
+        q = q[0]
+        grasps.append(grasp)
+        configurations.append(q)
+    return grasps, configurations
+
+
+def timed(call: Callable[[], object], repeats: int) -> list[float]:
+    """Wall times of ``repeats`` calls after a warm-up, with the garbage collector off."""
+    for _ in range(WARMUP):
+        call()
+    times = []
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        for _ in range(repeats):
+            start = time.perf_counter()
+            call()
+            times.append(time.perf_counter() - start)
+    finally:
+        if enabled:
+            gc.enable()
+    return times
+
+
+def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> dict:
+    """The figures of one sample count (module docstring)."""
+    problem = TOVProblem(robot, load_path(TRAJECTORY), samples)
+    grasp = problem.grasp_at(TOP_GRASP_Q)
+    reference = problem.evaluate(grasp, TOP_GRASP_Q)
+    if reference.status != "ok":
+        raise RuntimeError(f"the top grasp is not feasible at N = {samples}: {reference.message}")
+    h_only = timed(lambda: problem.evaluate(grasp, TOP_GRASP_Q), slow_repeats)
+
+    grasps, configurations = grasp_cycle(problem, TOP_GRASP_Q)
+    exact: dict[int, np.ndarray] = {}
+    errors: list[float] = []
+
+    def cycles(mode: str) -> Callable[[], None]:
+        """Consecutive haptic cycles along the sweep, from the top grasp, each warm-started."""
+        previous, count = reference, 0
+
+        def call() -> None:
+            nonlocal previous, count
+            k = count % len(grasps)
+            result = problem.evaluate(grasps[k], configurations[k], mode, warm_start=previous)
+            if result.gradient is None:
+                raise RuntimeError(f"no gradient at cycle {count} ({result.status}: {result.message})")
+            if mode == "exact":
+                exact[k] = result.gradient
+            else:
+                errors.append(relative_error(exact[k], result.gradient))
+            previous, count = result, count + 1
+        return call
+
+    # (b) runs through the whole sweep at least once, so (c) can be compared at every grasp.
+    h_grad = timed(cycles("exact"), max(repeats, len(grasps) - WARMUP))
+    fd = timed(cycles("fd"), slow_repeats)
+    b, c = Timing.of(h_grad), Timing.of(fd)
+    return {
+        "samples": samples,
+        "h_only_ms": Timing.of(h_only).to_dict(),
+        "h_grad_ms": b.to_dict(),
+        "fd_ms": c.to_dict(),
+        "speedup_vs_fd": c.median_ms / b.median_ms,
+        "grad_rel_error": max(errors),
+    }
+
+
+def table(records: list[dict], machine: dict) -> str:
+    lines = [
+        f"tov_bench: Viper s850, trajectory {TRAJECTORY.upper()}, top grasp; "
+        f"{machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, "
+        f"numpy {machine['numpy']}, Pinocchio {machine['pinocchio']}",
+        "times in ms, median / p99; (a) H cold, (b) H + exact gradient warm (1 kHz cycle), "
+        "(c) central differences warm",
+        f"{'N':>5}  {'(a) H only':>15}  {'(b) H + gradient':>17}  {'(c) finite diff':>17}  "
+        f"{'(c)/(b)':>8}  {'grad rel err':>12}",
+    ]
+    for r in records:
+        def cell(key: str, width: int) -> str:
+            return f"{r[key]['median']:.3f} / {r[key]['p99']:.3f}".rjust(width)
+        lines.append(f"{r['samples']:>5}  {cell('h_only_ms', 15)}  {cell('h_grad_ms', 17)}  "
+                     f"{cell('fd_ms', 17)}  {r['speedup_vs_fd']:>8.1f}  {r['grad_rel_error']:>12.2e}")
+    return "\n".join(lines)
+
+
+def build_parser() -> Parser:
+    parser = Parser(prog=PROG, description="Wall time of the TOV cost and its gradient (module docstring of "
+                                           "tov_shared_control.cli.bench).")
+    parser.add_argument("--samples", type=int, nargs="+", default=[25, 50, 100, 200],
+                        help="sample counts N (default: %(default)s)")
+    parser.add_argument("--repeats", type=int, default=300,
+                        help="timed cycles of (b), H + exact gradient (default: %(default)s)")
+    parser.add_argument("--slow-repeats", type=int, default=60,
+                        help="timed runs of (a) cold H and (c) finite differences (default: %(default)s)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON (machine on stderr)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return run(PROG, lambda: _main(args))
+
+
+def _main(args) -> int:
+    for option, values in (("--samples", args.samples), ("--repeats", [args.repeats]),
+                           ("--slow-repeats", [args.slow_repeats])):
+        if any(value < 1 for value in values):
+            raise InputError(option, "", f"must be positive integers, got {values}")
+    robot = RobotModel.from_urdf(robot_file(DEFAULT_URDF), DEFAULT_TIP)
+    machine = machine_description()
+    records = [bench(robot, n, args.repeats, args.slow_repeats) for n in args.samples]
+    if args.json:
+        print(json.dumps({"machine": machine}), file=sys.stderr)
+        print(json.dumps(records, indent=2))
+    else:
+        print(table(records, machine))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

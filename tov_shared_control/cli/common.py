@@ -1,0 +1,91 @@
+"""What the command-line tools share: one-line errors with exit code 2, number lists, the machine.
+
+Every tool reports bad input as a single line ``"<tool>: <file or option>: <key>: <problem>"``
+on stderr and exits with code 2 (no traceback); see :class:`.errors.InputError`.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import sys
+from pathlib import Path
+from typing import Callable, NoReturn, Sequence
+
+from ..errors import InputError
+
+EXIT_BAD_INPUT = 2
+
+
+class Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line on stderr and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: {message} (see --help)\n")
+
+
+def run(prog: str, body: Callable[[], int]) -> int:
+    """Run ``body``; an :class:`InputError` becomes one stderr line and exit code 2."""
+    try:
+        return body()
+    except InputError as error:
+        print(f"{prog}: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:  # the reader went away (`| head`): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+
+
+def parse_numbers(text: str, source: str, key: str = "") -> list[float]:
+    """``"0.1 -0.2, 3"`` → ``[0.1, -0.2, 3.0]`` (separated by spaces and/or commas)."""
+    numbers = []
+    for token in text.replace(",", " ").split():
+        try:
+            numbers.append(float(token))
+        except ValueError:
+            raise InputError(source, key, f"{token!r} is not a number") from None
+    if not numbers:
+        raise InputError(source, key, "expected a list of numbers, got nothing")
+    return numbers
+
+
+def parse_axes(text: str, source: str) -> tuple[int, ...]:
+    """Task axes ``"0 1"`` → ``(0, 1)``: distinct position axes among 0 (x), 1 (y), 2 (z)."""
+    axes = []
+    for token in text.replace(",", " ").split():
+        if token not in ("0", "1", "2"):
+            raise InputError(source, "", f"{token!r} is not a position axis (0, 1 or 2)")
+        axes.append(int(token))
+    if not axes or len(set(axes)) != len(axes):
+        raise InputError(source, "", "expected distinct axes among 0, 1, 2, e.g. \"0 1\"")
+    return tuple(axes)
+
+
+def machine_description() -> dict:
+    """CPU model, core count, Python and numerical library versions of this machine."""
+    import numpy
+    import pinocchio
+
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "numpy": numpy.__version__,
+        "pinocchio": pinocchio.__version__,
+    }
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.lower().startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
+
+
+def format_vector(values: Sequence[float], digits: int = 4) -> str:
+    return "[" + " ".join(f"{value:+.{digits}f}" for value in values) + "]"

@@ -1,0 +1,272 @@
+"""``tov_eval``: the TOV of a grasp (or a ranked list of grasps) for any URDF arm, offline.
+
+A candidate grasp is given by the arm configuration ``q0`` at which the gripper holds the
+object at the start of the path: the grasp is ``oTg = rTo(0)⁻¹ FK(q0)``
+(:meth:`.TOVProblem.grasp_at`), and the joint path along the object path starts at ``q0``.
+
+    tov_eval --urdf arm.urdf --tip tool0 --path my_path.yaml --q0 "0 -1.2 2.1 0 0.6 0" --json
+    tov_eval --path t2 --grasps candidates.yaml          # ranked by H, best first
+
+Output: a readable block (or, with ``--json``, one JSON object: :meth:`.TOVResult.summary`
+plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by H, infeasible last).
+
+Exit codes: 0 when the evaluation ran, *also when the grasp is infeasible*: an IK failure,
+a branch jump or a joint-limit violation is a result (``status`` and ``message`` say which),
+not an error. 2 for bad input (a missing or malformed file, an unknown frame, a wrong joint
+count, a non-numeric value), with one line on stderr naming the file or option and the key.
+
+Grasps file (YAML): a list of candidates, each a mapping with a unique ``name`` and the arm
+configuration ``q`` (one number per joint of the chain to ``--tip``, radians or metres)::
+
+    - name: top
+      q: [-0.463648, -1.208687, 3.943448, 0.0, 0.406832, 2.677945]
+    - name: top_yaw_90
+      q: [...]
+"""
+from __future__ import annotations
+
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import yaml
+
+from ..errors import InputError
+from ..kinematics import RobotModel
+from ..lie import matrix_to_quaternion
+from ..path import PAPER_TRAJECTORIES, load_path
+from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
+from ..scene import TOP_GRASP_Q
+from ..tov import TOVProblem
+from .common import Parser, format_vector, parse_axes, parse_numbers, run
+
+PROG = "tov_eval"
+GRADIENTS = ("exact", "paper", "fd")
+
+
+@dataclass(frozen=True)
+class Setup:
+    """Everything needed to rebuild the evaluator in a worker process (picklable)."""
+
+    urdf: str
+    tip: str
+    path: str
+    samples: int
+    gradient: str
+    task_axes: tuple[int, ...] | None
+
+
+@dataclass(frozen=True)
+class Candidate:
+    name: str
+    q: np.ndarray
+
+
+class Evaluator:
+    """One robot, one path, one gradient mode: evaluates candidate configurations ``q0``."""
+
+    def __init__(self, setup: Setup):
+        self.setup = setup
+        self.robot = RobotModel.from_urdf(setup.urdf, setup.tip)
+        if setup.path not in PAPER_TRAJECTORIES and not Path(setup.path).is_file():
+            raise InputError(setup.path, "", f"no such path file (nor one of {', '.join(PAPER_TRAJECTORIES)})")
+        path = load_path(setup.path)
+        try:
+            self.problem = TOVProblem(self.robot, path, setup.samples, task_axes=setup.task_axes)
+        except ValueError as error:  # the task does not fit the arm (planar arm without axes, ...)
+            raise InputError(setup.urdf, "--task-axes", str(error)) from None
+
+    def check(self, q: Sequence[float], source: str, key: str) -> np.ndarray:
+        try:
+            return self.robot.check_configuration(q, "q")
+        except ValueError as error:
+            raise InputError(source, key, str(error).removeprefix("q: ")) from None
+
+    def evaluate(self, candidate: Candidate) -> dict[str, Any]:
+        grasp = self.problem.grasp_at(candidate.q)
+        result = self.problem.evaluate(grasp, candidate.q, gradient=self.setup.gradient)
+        record = {"name": candidate.name, **result.summary()}
+        record["gradient_method"] = self.setup.gradient
+        record["grasp"] = {
+            "position": [float(x) for x in grasp[:3, 3]],
+            "quaternion_xyzw": [float(x) for x in matrix_to_quaternion(grasp[:3, :3])],
+        }
+        record["q0"] = [float(x) for x in candidate.q]
+        return record
+
+
+def rank(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Feasible grasps by increasing H, then the infeasible ones in their given order."""
+    def key(indexed: tuple[int, dict[str, Any]]) -> tuple[int, float, int]:
+        index, record = indexed
+        feasible = record["status"] == "ok" and record["H"] is not None
+        return (0, record["H"], index) if feasible else (1, 0.0, index)
+
+    ranked = [record for _, record in sorted(enumerate(records), key=key)]
+    return [{"rank": i + 1, **record} for i, record in enumerate(ranked)]
+
+
+def load_candidates(file: str, evaluator: Evaluator) -> list[Candidate]:
+    """The grasps file (module docstring), validated against the robot's joint count."""
+    try:
+        text = Path(file).read_text()
+    except OSError as error:
+        raise InputError(file, "", f"cannot read ({error.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        raise InputError(file, f"line {mark.line + 1}" if mark is not None else "", "malformed YAML") from None
+    if not isinstance(data, list) or not data:
+        raise InputError(file, "", "expected a non-empty list of grasps, each {name: str, q: [numbers]}")
+    candidates: list[Candidate] = []
+    names: set[str] = set()
+    for index, entry in enumerate(data):
+        key = f"[{index}]"
+        if not isinstance(entry, dict):
+            raise InputError(file, key, "expected a mapping {name: str, q: [numbers]}")
+        unknown = sorted(set(map(str, entry)) - {"name", "q"})
+        if unknown:
+            raise InputError(file, f"{key}.{unknown[0]}", "unknown key (expected name, q)")
+        name = entry.get("name")
+        if not isinstance(name, str) or not name.strip():
+            raise InputError(file, f"{key}.name", "missing or not a non-empty string")
+        if name in names:
+            raise InputError(file, f"{key}.name", f"duplicate name {name!r}")
+        names.add(name)
+        q = entry.get("q")
+        if not isinstance(q, list) or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in q):
+            raise InputError(file, f"{key}.q", "missing or not a list of numbers")
+        candidates.append(Candidate(name, evaluator.check(q, file, f"{key}.q")))
+    return candidates
+
+
+# Worker processes of --grasps: one evaluator each, built once.
+_worker: Evaluator | None = None
+
+
+def _start_worker(setup: Setup) -> None:
+    global _worker
+    _worker = Evaluator(setup)
+
+
+def _evaluate_in_worker(candidate: Candidate) -> dict[str, Any]:
+    assert _worker is not None
+    return _worker.evaluate(candidate)
+
+
+def evaluate_all(evaluator: Evaluator, candidates: list[Candidate]) -> list[dict[str, Any]]:
+    """Evaluate candidates on all cores (in this process when one core or one candidate)."""
+    workers = min(os.cpu_count() or 1, len(candidates))
+    if workers <= 1:
+        return [evaluator.evaluate(candidate) for candidate in candidates]
+    with ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
+                             initargs=(evaluator.setup,)) as pool:
+        return list(pool.map(_evaluate_in_worker, candidates))
+
+
+def build_parser() -> Parser:
+    parser = Parser(
+        prog=PROG,
+        description="TOV of a grasp along an object path: H, manipulability along the path, "
+                    "and the gradient dH/dξ in the gripper frame.",
+        epilog="Exit code 0 also for an infeasible grasp (see 'status'); 2 for bad input.")
+    parser.add_argument("--urdf", help=f"robot URDF (default: the packaged {DEFAULT_URDF})")
+    parser.add_argument("--tip", default=DEFAULT_TIP, help="tool frame of the gripper (default: %(default)s)")
+    parser.add_argument("--path", default="t2",
+                        help=f"object path: {', '.join(PAPER_TRAJECTORIES)} or a path YAML file (default: %(default)s)")
+    parser.add_argument("--q0", help="arm configuration at the grasp, \"q1 ... qn\" (default for the "
+                                     "packaged robot: the top grasp of the default scene)")
+    parser.add_argument("--grasps", metavar="FILE", help="YAML list of candidates {name, q}: evaluate and rank them")
+    parser.add_argument("--samples", type=int, default=100, help="path samples N (default: %(default)s)")
+    parser.add_argument("--gradient", choices=GRADIENTS,
+                        help="exact (default), paper (eqs. 13-20) or fd (central differences; "
+                             "the default with --task-axes)")
+    parser.add_argument("--task-axes", metavar="AXES",
+                        help="position task on these world axes, e.g. \"0 1\" for a planar arm")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return run(PROG, lambda: _main(args))
+
+
+def _main(args) -> int:
+    if args.samples < 1:
+        raise InputError("--samples", "", f"must be a positive integer, got {args.samples}")
+    if args.grasps is not None and args.q0 is not None:
+        raise InputError("--q0", "", "give either --q0 or --grasps, not both")
+    task_axes = None if args.task_axes is None else parse_axes(args.task_axes, "--task-axes")
+    gradient = args.gradient or ("exact" if task_axes is None else "fd")
+    if task_axes is not None and gradient != "fd":
+        raise InputError("--gradient", "", f"{gradient} needs the full 6-dof task; use fd with --task-axes")
+    default_robot = str(robot_file(DEFAULT_URDF))
+    urdf = args.urdf or default_robot
+    evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes))
+
+    if args.grasps is not None:
+        records = rank(evaluate_all(evaluator, load_candidates(args.grasps, evaluator)))
+        print(json.dumps(records, indent=2) if args.json else _ranking_text(records, evaluator.setup))
+        return 0
+
+    if args.q0 is not None:
+        q0 = evaluator.check(parse_numbers(args.q0, "--q0"), "--q0", "")
+    elif Path(urdf).resolve() == Path(default_robot).resolve() and args.tip == DEFAULT_TIP:
+        q0 = TOP_GRASP_Q
+    else:
+        raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robot)")
+    record = evaluator.evaluate(Candidate("q0", q0))
+    del record["name"]
+    print(json.dumps(record, indent=2) if args.json else _result_text(record, evaluator.setup))
+    return 0
+
+
+def _result_text(record: dict[str, Any], setup: Setup) -> str:
+    def number(value: float | None, unit: str = "") -> str:
+        return "inf" if value is None else f"{value:.6g}{unit}"
+
+    lines = [
+        f"robot {Path(setup.urdf).name} (tip {setup.tip}), path {setup.path}, {record['samples']} samples",
+        f"q0                       {format_vector(record['q0'])}",
+        f"grasp position (m)       {format_vector(record['grasp']['position'])}",
+        f"grasp quaternion xyzw    {format_vector(record['grasp']['quaternion_xyzw'])}",
+        f"status                   {record['status']}" + (f" ({record['message']})" if record["message"] else ""),
+        f"H                        {number(record['H'])}",
+        f"a_min / a_mean           {record['a_min']:.6g} / {record['a_mean']:.6g}",
+        f"joint velocity integral  {number(record['joint_velocity_integral'])}",
+    ]
+    gradient = record["gradient_body"]
+    if gradient is None:
+        lines.append(f"gradient ({setup.gradient})          none (no joint path)")
+    else:
+        translation, rotation = np.array(gradient[:3]), np.array(gradient[3:])
+        lines.append(f"gradient translation     {format_vector(translation)}  |{np.linalg.norm(translation):.4g}| per m")
+        lines.append(f"gradient rotation        {format_vector(rotation)}  |{np.linalg.norm(rotation):.4g}| per rad")
+        lines.append(f"  ({setup.gradient} gradient dH/dξ in the gripper frame, ξ = (δv, δω))")
+    return "\n".join(lines)
+
+
+def _ranking_text(records: list[dict[str, Any]], setup: Setup) -> str:
+    width = max(len("name"), *(len(record["name"]) for record in records))
+    lines = [f"robot {Path(setup.urdf).name} (tip {setup.tip}), path {setup.path}, "
+             f"{setup.samples} samples, {setup.gradient} gradient; ranked by H",
+             f"{'rank':>4}  {'name':<{width}}  {'H':>10}  {'a_min':>8}  {'|grad|':>9}  status"]
+    for record in records:
+        gradient = record["gradient_body"]
+        lines.append(
+            f"{record['rank']:>4}  {record['name']:<{width}}  "
+            f"{'inf' if record['H'] is None else format(record['H'], '.6g'):>10}  {record['a_min']:>8.4f}  "
+            f"{'-' if gradient is None else format(float(np.linalg.norm(gradient)), '.4g'):>9}  "
+            f"{record['status']}" + (f" ({record['message']})" if record["message"] else ""))
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
