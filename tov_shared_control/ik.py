@@ -46,6 +46,9 @@ class IKSettings:
     """Largest trapezoidal inconsistency (rad) between consecutive samples; more is a branch jump."""
     max_bisections: int = 10
     check_joint_limits: bool = True
+    max_condition: float = 1e8
+    """Largest condition number ``|J|_F |J⁻¹|_F`` of the task Jacobian at a sample; beyond it
+    the sample is singular (``J⁻¹u`` is then dominated by rounding, not by the path)."""
 
     def __post_init__(self) -> None:
         if not (self.tolerance > 0 and np.isfinite(self.tolerance)):
@@ -54,6 +57,8 @@ class IKSettings:
             raise ValueError(f"ik max_iterations must be ≥ 1, got {self.max_iterations}")
         if not self.branch_tolerance > 0:
             raise ValueError(f"ik branch_tolerance must be > 0, got {self.branch_tolerance}")
+        if not self.max_condition > 1:
+            raise ValueError(f"ik max_condition must be > 1, got {self.max_condition}")
 
 
 @dataclass
@@ -214,9 +219,13 @@ class PathIK:
             return JointPath(s, q, state, jacobian, False, status, message, newton_iterations=iterations)
 
         rates = (jacobian_inverse @ twists[..., None])[..., 0]
-        finite = np.all(np.isfinite(rates), axis=-1)
-        if not finite.all():
-            return failure("singular", f"the Jacobian is singular at s = {s[int(np.argmin(finite))]:.3f}")
+        condition = np.sqrt(np.einsum("nij,nij->n", jacobian, jacobian)
+                            * np.einsum("nij,nij->n", jacobian_inverse, jacobian_inverse))
+        regular = np.all(np.isfinite(rates), axis=-1) & (condition <= self.settings.max_condition)
+        if not regular.all():
+            k = int(np.argmin(regular))
+            return failure("singular", f"the Jacobian is singular at s = {s[k]:.3f} "
+                                       f"(condition number {condition[k]:.3g})")
         ds = np.diff(s)[:, None]
         mismatch = np.max(np.abs(np.diff(q, axis=0) - 0.5 * (rates[1:] + rates[:-1]) * ds), axis=-1)
         if np.any(mismatch > self.settings.branch_tolerance):
