@@ -1,0 +1,153 @@
+"""Velocity-controlled slave arm: eq. 23 mapping, DLS, limits, staleness, singularities."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from tov_shared_control.lie import log3
+from tov_shared_control.scene import TOP_GRASP_Q
+from tov_shared_control.slave import SlaveArm, SlaveSettings, SlaveStatus
+
+QUARTER_TURN_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+twists = st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array)
+
+
+def fk_twist(robot, q, qdot, h=1e-6):
+    """World twist of the gripper (point velocity, angular velocity) by central differences of FK."""
+    plus, minus = robot.tip_pose(q + h * qdot), robot.tip_pose(q - h * qdot)
+    linear = (plus[:3, 3] - minus[:3, 3]) / (2 * h)
+    angular = log3(plus[:3, :3] @ minus[:3, :3].T) / (2 * h)
+    return np.concatenate([linear, angular])
+
+
+@given(master=twists)
+@settings(max_examples=30, deadline=None)
+def test_dls_gives_the_commanded_twist_far_from_singularities(viper, master):
+    arm = SlaveArm(viper, TOP_GRASP_Q, SlaveSettings(linear_scale=0.5, angular_scale=2.0,
+                                                     master_rotation=QUARTER_TURN_Z, velocity_scale=1.0))
+    master = master * np.array([0.1, 0.1, 0.1, 0.3, 0.3, 0.3])
+    arm.command(master, 0.0)
+    step = arm.step(0.0, 1e-3)
+    assert step.status is SlaveStatus.OK
+    # Eq. 23 by hand: rRm rotates master x to world y and master y to world −x.
+    expected = np.array([-0.5 * master[1], 0.5 * master[0], 0.5 * master[2],
+                         -2.0 * master[4], 2.0 * master[3], 2.0 * master[5]])
+    achieved = fk_twist(viper, TOP_GRASP_Q, step.joint_velocity)
+    # DLS bias ~ λ²/σ_min² = 1e-4/0.22² ≈ 2e-3 of the command.
+    np.testing.assert_allclose(achieved, expected, atol=5e-3 * np.linalg.norm(expected) + 1e-9)
+
+
+@given(commands=st.lists(twists, min_size=5, max_size=12), start=st.sampled_from(["grasp", "near_limits"]))
+@settings(max_examples=15, deadline=None)
+def test_limits_are_never_crossed_and_joint_speed_is_bounded(viper, commands, start):
+    margin, scale = 0.05, 0.8
+    q0 = TOP_GRASP_Q.copy()
+    if start == "near_limits":
+        q0[[1, 2, 4]] = [viper.upper[1] - 0.1, viper.lower[2] + 0.12, viper.upper[4] - 0.08]
+    arm = SlaveArm(viper, q0, SlaveSettings(joint_limit_margin=margin, velocity_scale=scale))
+    dt, time = 0.004, 0.0
+    for command in commands:
+        arm.command(command * np.array([1.0, 1.0, 1.0, 3.0, 3.0, 3.0]), time)
+        for _ in range(40):
+            step = arm.step(time, dt)
+            time += dt
+            assert np.all(arm.q >= viper.lower + margin - 1e-12) and np.all(arm.q <= viper.upper - margin + 1e-12)
+            assert np.all(np.abs(step.joint_velocity) <= scale * viper.velocity_limit + 1e-9)
+
+
+def test_joint_limit_stops_on_the_margin(viper):
+    margin = 0.05
+    arm = SlaveArm(viper, TOP_GRASP_Q, SlaveSettings(joint_limit_margin=margin))
+    # Rotating the gripper about the world z axis through the base turns joint 1 (+ joint 6).
+    statuses = []
+    for k in range(3000):
+        time = k * 0.002
+        base_axis_turn = np.zeros(6)
+        base_axis_turn[5] = 1.0
+        position = arm.tip_pose[:3, 3]
+        base_axis_turn[:3] = np.cross(base_axis_turn[3:], position)  # point velocity of a rigid turn
+        arm.command(base_axis_turn, time)
+        statuses.append(arm.step(time, 0.002).status)
+    assert SlaveStatus.JOINT_LIMIT in statuses
+    assert np.any(np.isclose(arm.q, viper.upper - margin, atol=1e-12) | np.isclose(arm.q, viper.lower + margin, atol=1e-12))
+
+
+def test_stale_command_halts(viper):
+    arm = SlaveArm(viper, TOP_GRASP_Q, SlaveSettings(command_timeout=0.1))
+    assert arm.step(0.0, 0.002).status is SlaveStatus.STALE_COMMAND  # nothing received yet
+    np.testing.assert_array_equal(arm.q, TOP_GRASP_Q)
+    arm.command(np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), 1.0)
+    moving = arm.step(1.05, 0.002)
+    assert moving.status is SlaveStatus.OK and np.linalg.norm(moving.joint_velocity) > 0.0
+    held = arm.q.copy()
+    stale = arm.step(1.11, 0.002)
+    assert stale.status is SlaveStatus.STALE_COMMAND and "old" in stale.message
+    np.testing.assert_array_equal(stale.joint_velocity, 0.0)
+    np.testing.assert_array_equal(arm.q, held)
+
+
+def wrist_configuration(q5):
+    q = TOP_GRASP_Q.copy()
+    q[4] = q5
+    return q
+
+
+def speed_of_joint_5(viper, q5, direction):
+    """Achieved q̇5 when the command asks for q̇5 = direction·0.2 rad/s (others still)."""
+    arm = SlaveArm(viper, wrist_configuration(q5))
+    requested = np.zeros(6)
+    requested[4] = 0.2 * direction
+    world = fk_twist(viper, arm.q, requested)
+    arm.command(world, 0.0)  # master_base = world, Λ = I
+    step = arm.step(0.0, 1e-4)
+    return step
+
+
+def test_singularity_slow_down_is_monotone_and_stops(viper):
+    settings_ = SlaveSettings()
+    q5_values = np.linspace(0.35, 0.03, 33)  # towards the wrist singularity q5 = 0
+    conditions, speeds, statuses = [], [], []
+    for q5 in q5_values:
+        step = speed_of_joint_5(viper, q5, -1.0)
+        conditions.append(step.condition)
+        speeds.append(abs(step.joint_velocity[4]))
+        statuses.append(step.status)
+    conditions, speeds = np.array(conditions), np.array(speeds)
+    assert np.all(np.diff(conditions) > 0.0)
+    assert np.all(np.diff(speeds) <= 1e-12)
+    free = conditions < settings_.singularity_decelerate
+    assert np.allclose(speeds[free], 0.2, rtol=0.02)
+    stopped = conditions >= settings_.singularity_hard_stop
+    assert stopped.any() and np.all(speeds[stopped] == 0.0)
+    assert all(s is SlaveStatus.SINGULAR_STOP for s, stop in zip(statuses, stopped) if stop)
+    slowed = ~free & ~stopped
+    assert slowed.any() and all(s is SlaveStatus.NEAR_SINGULARITY for s, slow in zip(statuses, slowed) if slow)
+    # Linear ramp between the thresholds (then DLS damping shaves a little more).
+    ramp = (settings_.singularity_hard_stop - conditions[slowed]) / (
+        settings_.singularity_hard_stop - settings_.singularity_decelerate)
+    np.testing.assert_allclose(speeds[slowed], 0.2 * ramp, rtol=0.03)
+
+
+def test_motion_away_from_a_singularity_is_free(viper):
+    step = speed_of_joint_5(viper, 0.05, +1.0)
+    assert step.condition > SlaveSettings().singularity_hard_stop
+    assert step.status is not SlaveStatus.SINGULAR_STOP
+    assert step.joint_velocity[4] > 0.1
+
+
+@pytest.mark.parametrize("name, value", [("linear_scale", 0.0), ("command_timeout", -1.0),
+                                         ("damping", -0.1), ("velocity_scale", float("nan"))])
+def test_bad_settings_name_the_parameter(name, value):
+    with pytest.raises(ValueError, match=f"^{name}:"):
+        SlaveSettings(**{name: value})
+
+
+def test_bad_initial_configuration(viper):
+    q = TOP_GRASP_Q.copy()
+    q[4] = 3.0
+    with pytest.raises(ValueError, match="^initial_joint_positions: joint_5"):
+        SlaveArm(viper, q)
+    with pytest.raises(ValueError, match="^initial_joint_positions"):
+        SlaveArm(viper, q[:5])

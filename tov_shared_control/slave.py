@@ -1,0 +1,190 @@
+"""Velocity-controlled slave arm: master twist -> joint motion (DESIGN.md §2, paper eq. 23).
+
+The master twist ``(v_M, ω_M)`` (in ``master_base``) commands the gripper twist in ``world``
+
+    (v_g, ω_g) = Λ · (rRm v_M, rRm ω_M),      Λ = diag(λ_v I₃, λ_ω I₃)            (eq. 23)
+
+(``v_g`` is the velocity of the gripper point). The tool-frame (LOCAL) Jacobian wants it in
+the gripper frame, ``u = (R_gᵀ v_g, R_gᵀ ω_g)``, and damped least squares gives
+
+    q̇ = Jᵀ (J Jᵀ + λ² I)⁻¹ u .
+
+Then, as MoveIt Servo does, in this order:
+
+1. singularities: with ``κ = cond(J)``, if the motion increases ``κ`` (checked by a short
+   look-ahead along ``q̇``) it is scaled by ``(κ_stop − κ)/(κ_stop − κ_dec)`` between the
+   ``decelerate`` and ``hard_stop`` thresholds and stopped beyond; motion away is free;
+2. joint speed: ``q̇`` is scaled as a whole (same direction) to ``|q̇_j| ≤ s·q̇_max,j``;
+3. joint limits: a joint never passes ``[lower + margin, upper − margin]``; a step that would
+   is shortened to land on the bound and the velocity into the limit is zeroed;
+4. a command older than ``command_timeout`` (or none yet) halts the arm.
+
+:meth:`SlaveArm.step` integrates ``q ← q + dt·q̇`` and reports a :class:`SlaveStatus` that
+says why the arm is not doing exactly what it was told.
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .kinematics import RobotModel
+
+_LOOK_AHEAD = 1e-3
+"""Joint-space step (rad) used to tell whether a motion approaches a singularity."""
+
+
+class SlaveStatus(str, enum.Enum):
+    OK = "ok"
+    STALE_COMMAND = "stale_command"
+    NEAR_SINGULARITY = "near_singularity"
+    SINGULAR_STOP = "singular_stop"
+    JOINT_LIMIT = "joint_limit"
+    VELOCITY_LIMITED = "velocity_limited"
+
+
+@dataclass(frozen=True)
+class SlaveSettings:
+    linear_scale: float = 1.0
+    angular_scale: float = 1.0
+    master_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    """``rRm``: the orientation of ``master_base`` in ``world``."""
+    command_timeout: float = 0.1
+    damping: float = 0.01
+    joint_limit_margin: float = 0.02
+    velocity_scale: float = 0.5
+    """Fraction of the URDF joint velocity limits the arm may use."""
+    singularity_decelerate: float = 17.0
+    singularity_hard_stop: float = 30.0
+
+    def __post_init__(self):
+        for name in ("linear_scale", "angular_scale", "command_timeout", "velocity_scale"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value <= 0.0:
+                raise ValueError(f"{name}: must be positive and finite, got {value}")
+        for name in ("damping", "joint_limit_margin"):
+            value = float(getattr(self, name))
+            if not np.isfinite(value) or value < 0.0:
+                raise ValueError(f"{name}: must be non-negative and finite, got {value}")
+        rotation = np.asarray(self.master_rotation, dtype=float)
+        if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) \
+                or np.linalg.det(rotation) < 0.0:
+            raise ValueError("master_base_rotation: not a rotation")
+        if not 1.0 <= self.singularity_decelerate < self.singularity_hard_stop:
+            raise ValueError(f"singularity_hard_stop: must exceed singularity_decelerate "
+                             f"({self.singularity_decelerate}) ≥ 1, got {self.singularity_hard_stop}")
+
+    @property
+    def scaling(self) -> np.ndarray:
+        """``Λ`` (6,) diagonal."""
+        return np.array([self.linear_scale] * 3 + [self.angular_scale] * 3, dtype=float)
+
+
+@dataclass(frozen=True)
+class SlaveStep:
+    status: SlaveStatus
+    joint_velocity: np.ndarray
+    condition: float
+    """``cond(J)`` before the step."""
+    message: str
+
+
+class SlaveArm:
+    """The arm at joint positions :attr:`q`, driven by :meth:`command` and :meth:`step`."""
+
+    def __init__(self, robot: RobotModel, q0: np.ndarray, settings: SlaveSettings = SlaveSettings()):
+        self.robot = robot
+        self.settings = settings
+        q0 = robot.check_configuration(q0, "initial_joint_positions")
+        outside = robot.limit_violations(q0)
+        if outside.any():
+            name = robot.joint_names[int(np.argmax(outside))]
+            raise ValueError(f"initial_joint_positions: {name} is outside its limits")
+        self._scaling = settings.scaling
+        self._rotation = np.asarray(settings.master_rotation, dtype=float)
+        self._speed_limit = settings.velocity_scale * robot.velocity_limit
+        self._low = robot.lower + settings.joint_limit_margin
+        self._high = robot.upper - settings.joint_limit_margin
+        self._command = np.zeros(6)
+        self._command_time: float | None = None
+        self._set_state(q0)
+        self.joint_velocity = np.zeros(robot.nq)
+
+    def _set_state(self, q: np.ndarray) -> None:
+        state = self.robot.forward(q[None])
+        self.q = q
+        self.tip_pose = state.tip_pose[0]
+        self.jacobian = state.jacobian[0]
+
+    def command(self, master_twist: np.ndarray, time: float) -> None:
+        """A new master twist (``master_base``), received at ``time`` (s)."""
+        master_twist = np.asarray(master_twist, dtype=float)
+        if master_twist.shape != (6,) or not np.all(np.isfinite(master_twist)):
+            raise ValueError("master twist: expected 6 finite numbers")
+        self._command = master_twist
+        self._command_time = float(time)
+
+    def gripper_twist(self, master_twist: np.ndarray) -> np.ndarray:
+        """World-frame gripper twist of eq. 23: ``Λ · (rRm v_M, rRm ω_M)``."""
+        rotated = np.concatenate([self._rotation @ master_twist[:3], self._rotation @ master_twist[3:]])
+        return self._scaling * rotated
+
+    def dls_velocity(self, world_twist: np.ndarray) -> np.ndarray:
+        """``q̇ = Jᵀ(JJᵀ + λ²I)⁻¹u`` with ``u`` the world twist in the gripper frame."""
+        rotation_t = self.tip_pose[:3, :3].T
+        u = np.concatenate([rotation_t @ world_twist[:3], rotation_t @ world_twist[3:]])
+        jacobian = self.jacobian
+        damped = jacobian @ jacobian.T + self.settings.damping**2 * np.eye(6)
+        return jacobian.T @ np.linalg.solve(damped, u)
+
+    def step(self, time: float, dt: float) -> SlaveStep:
+        """Move for ``dt`` under the latest command (stale after ``command_timeout`` at ``time``)."""
+        settings = self.settings
+        condition = float(np.linalg.cond(self.jacobian))
+        if self._command_time is None or time - self._command_time > settings.command_timeout:
+            self.joint_velocity = np.zeros(self.robot.nq)
+            age = "no command yet" if self._command_time is None else \
+                f"last command {time - self._command_time:.3f} s old (timeout {settings.command_timeout} s)"
+            return SlaveStep(SlaveStatus.STALE_COMMAND, self.joint_velocity, condition, f"halted: {age}")
+        qdot = self.dls_velocity(self.gripper_twist(self._command))
+        status, message = SlaveStatus.OK, "ok"
+
+        scale = self._singularity_scale(qdot, condition)
+        if scale < 1.0:
+            qdot = scale * qdot
+            if scale == 0.0:
+                status, message = SlaveStatus.SINGULAR_STOP, f"stopped: cond(J) = {condition:.1f} ≥ hard_stop"
+            else:
+                status, message = SlaveStatus.NEAR_SINGULARITY, f"slowed to {scale:.2f}: cond(J) = {condition:.1f}"
+
+        ratio = float(np.max(np.abs(qdot) / self._speed_limit))
+        if ratio > 1.0:
+            qdot = qdot / ratio
+            if status is SlaveStatus.OK:
+                status, message = SlaveStatus.VELOCITY_LIMITED, f"joint speed scaled by {1.0 / ratio:.2f}"
+
+        q_next = self.q + dt * qdot
+        blocked = (q_next < self._low) & (qdot < 0.0) | (q_next > self._high) & (qdot > 0.0)
+        if blocked.any():
+            bound = np.where(qdot < 0.0, np.minimum(self._low, self.q), np.maximum(self._high, self.q))
+            q_next = np.where(blocked, bound, q_next)
+            qdot = np.where(blocked, (q_next - self.q) / dt, qdot)
+            if status is not SlaveStatus.SINGULAR_STOP:
+                names = ", ".join(n for n, b in zip(self.robot.joint_names, blocked) if b)
+                status, message = SlaveStatus.JOINT_LIMIT, f"at the joint limit margin: {names}"
+
+        self.joint_velocity = qdot
+        self._set_state(q_next)
+        return SlaveStep(status, qdot, condition, message)
+
+    def _singularity_scale(self, qdot: np.ndarray, condition: float) -> float:
+        settings = self.settings
+        speed = float(np.linalg.norm(qdot))
+        if condition <= settings.singularity_decelerate or speed == 0.0:
+            return 1.0
+        ahead = self.robot.forward((self.q + _LOOK_AHEAD * qdot / speed)[None]).jacobian[0]
+        if np.linalg.cond(ahead) <= condition:
+            return 1.0  # moving away from the singularity
+        span = settings.singularity_hard_stop - settings.singularity_decelerate
+        return float(np.clip((settings.singularity_hard_stop - condition) / span, 0.0, 1.0))
