@@ -171,3 +171,16 @@ def joint_state_to_q(message: JointState, robot: RobotModel, what: str = "joint_
     if missing:
         raise ValueError(f"{what}: missing joint {missing[0]!r}")
     return _finite([message.position[index[name]] for name in robot.joint_names], f"{what}.position")
+
+
+def q_to_joint_state(names: Sequence[str], q: np.ndarray, stamp: Time,
+                     velocity: np.ndarray | None = None) -> JointState:
+    """``sensor_msgs/JointState`` with ``names``, positions ``q`` and, if given, velocities."""
+    q = _finite(q, "joint_states.position")
+    if len(names) != q.size:
+        raise ValueError(f"joint_states: {len(names)} names but {q.size} positions")
+    message = JointState(name=list(names), position=[float(v) for v in q])
+    if velocity is not None:
+        message.velocity = [float(v) for v in _finite(velocity, "joint_states.velocity")]
+    message.header.stamp = stamp
+    return message
