@@ -9,8 +9,9 @@ import argparse
 import os
 import platform
 import sys
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Callable, NoReturn, Sequence
+from typing import Callable, Iterator, NoReturn, Sequence
 
 from ..errors import InputError
 
@@ -36,6 +37,21 @@ def run(prog: str, body: Callable[[], int]) -> int:
     except BrokenPipeError:  # the reader went away (`| head`): stop quietly
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+
+
+@contextmanager
+def native_stderr_silenced() -> Iterator[None]:
+    """Discard what native libraries write to file descriptor 2 (urdfdom prints its parse errors
+    there before Pinocchio raises); the Python exception still carries the message."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
 
 
 def parse_numbers(text: str, source: str, key: str = "") -> list[float]:

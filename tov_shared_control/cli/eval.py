@@ -43,7 +43,7 @@ from ..path import PAPER_TRAJECTORIES, load_path
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
 from ..scene import TOP_GRASP_Q
 from ..tov import TOVProblem
-from .common import Parser, format_vector, parse_axes, parse_numbers, run
+from .common import Parser, format_vector, native_stderr_silenced, parse_axes, parse_numbers, run
 
 PROG = "tov_eval"
 GRADIENTS = ("exact", "paper", "fd")
@@ -72,7 +72,8 @@ class Evaluator:
 
     def __init__(self, setup: Setup):
         self.setup = setup
-        self.robot = RobotModel.from_urdf(setup.urdf, setup.tip)
+        with native_stderr_silenced():
+            self.robot = RobotModel.from_urdf(setup.urdf, setup.tip)
         if setup.path not in PAPER_TRAJECTORIES and not Path(setup.path).is_file():
             raise InputError(setup.path, "", f"no such path file (nor one of {', '.join(PAPER_TRAJECTORIES)})")
         path = load_path(setup.path)

@@ -1,0 +1,233 @@
+"""tov_eval: the JSON and text figures, ranking of a grasps file, and one-line input errors.
+
+The planar arm's figures are checked against closed-form two-link kinematics; the Viper's
+against the default scene's definition and against properties (yaw invariance, Jensen
+bounds, exact vs. finite-difference gradient).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from tov_shared_control.cli.eval import main
+from tov_shared_control.resources import config_file, robot_file
+from tov_shared_control.scene import OBJECT_START_POSITION, TOP_GRASP_Q
+
+REPO = Path(__file__).resolve().parent.parent
+EXAMPLE = config_file("grasps", "viper_t2_candidates.yaml")
+PLANAR = str(robot_file("planar_2link"))
+SUMMARY_KEYS = {"H", "gradient_body", "joint_velocity_integral", "a_min", "a_mean", "samples",
+                "ik_ok", "status", "message", "grasp", "q0"}
+# q of a grasp from behind, approach horizontal: joint 5 leaves its limits early along T2.
+INFEASIBLE_Q = "-0.302885 -0.277963 3.007902 -0.328622 1.96266 3.012095"
+
+
+def cli(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    """``tov_eval`` as a process, on this source tree."""
+    env = {**os.environ, "PYTHONPATH": str(REPO)}
+    return subprocess.run([sys.executable, "-m", "tov_shared_control.cli.eval", *args], cwd=cwd or REPO,
+                          env=env, capture_output=True, text=True, timeout=60)
+
+
+def call(capsys, *args: str) -> tuple[int, str, str]:
+    """``tov_eval`` in this process: (exit code, stdout, stderr)."""
+    try:
+        code = main(list(args))
+    except SystemExit as stop:  # argparse usage errors
+        code = stop.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def figures(capsys, *args: str):
+    code, out, err = call(capsys, *args, "--json")
+    assert code == 0, err
+    return json.loads(out)
+
+
+def test_default_is_the_top_grasp_of_the_scene_on_t2(tmp_path):
+    done = cli("--json", cwd=tmp_path)  # not from the checkout: finds the packaged config
+    assert done.returncode == 0, done.stderr
+    record = json.loads(done.stdout)
+    assert SUMMARY_KEYS <= set(record)
+    assert record["status"] == "ok" and record["ik_ok"] is True and record["samples"] == 100
+    np.testing.assert_allclose(record["q0"], TOP_GRASP_Q)
+    # Top grasp: tool point 3 cm above the CoM, approach (z) down: a half turn about x.
+    np.testing.assert_allclose(record["grasp"]["position"], [0.0, 0.0, 0.03], atol=1e-5)
+    assert abs(abs(record["grasp"]["quaternion_xyzw"][0]) - 1.0) < 1e-6
+    gradient = np.array(record["gradient_body"])
+    assert gradient.shape == (6,) and np.all(np.isfinite(gradient)) and np.linalg.norm(gradient) > 0
+    # h = 1/a²: max h ≥ H = mean h ≥ 1/mean(a)² (Jensen).
+    H, a_min, a_mean = record["H"], record["a_min"], record["a_mean"]
+    assert 0 < a_min <= a_mean
+    assert 1 / a_mean ** 2 <= H <= 1 / a_min ** 2
+    assert record["joint_velocity_integral"] > 0
+
+
+def test_text_output_shows_the_same_figures(capsys):
+    record = figures(capsys, "--samples", "30")
+    code, out, _ = call(capsys, "--samples", "30")
+    assert code == 0
+    assert f"{record['H']:.6g}" in out and "status                   ok" in out
+    assert "gradient translation" in out and "gradient rotation" in out
+    assert f"{np.linalg.norm(record['gradient_body'][:3]):.4g}" in out
+
+
+def test_exact_gradient_agrees_with_finite_differences(capsys):
+    exact = figures(capsys, "--samples", "25", "--gradient", "exact")
+    fd = figures(capsys, "--samples", "25", "--gradient", "fd")
+    paper = figures(capsys, "--samples", "25", "--gradient", "paper")
+    assert exact["H"] == pytest.approx(fd["H"], rel=1e-12) and exact["samples"] == 25
+    reference = np.array(fd["gradient_body"])
+    assert np.linalg.norm(np.array(exact["gradient_body"]) - reference) <= 1e-6 * np.linalg.norm(reference)
+    assert paper["gradient_method"] == "paper" and np.all(np.isfinite(paper["gradient_body"]))
+
+
+def two_link(q: np.ndarray, l1: float = 0.50, l2: float = 0.40):
+    """Tip position and position Jacobian of the planar arm (closed form)."""
+    c1, s1, c12, s12 = np.cos(q[0]), np.sin(q[0]), np.cos(q[0] + q[1]), np.sin(q[0] + q[1])
+    tip = np.array([l1 * c1 + l2 * c12, l1 * s1 + l2 * s12])
+    jacobian = np.array([[-l1 * s1 - l2 * s12, -l2 * s12], [l1 * c1 + l2 * c12, l2 * c12]])
+    return tip, jacobian
+
+
+def two_link_ik(p: np.ndarray, elbow_sign: float, l1: float = 0.50, l2: float = 0.40) -> np.ndarray:
+    q2 = elbow_sign * np.arccos((p @ p - l1 ** 2 - l2 ** 2) / (2 * l1 * l2))
+    q1 = np.arctan2(p[1], p[0]) - np.arctan2(l2 * np.sin(q2), l1 + l2 * np.cos(q2))
+    return np.array([q1, q2])
+
+
+def test_planar_arm_from_its_own_urdf_matches_closed_form(capsys, tmp_path):
+    move = np.array([0.05, 0.30, 0.10])  # the object translates; z is outside the planar task
+    path = tmp_path / "slide.yaml"
+    path.write_text(yaml.safe_dump({"frame_id": "world", "waypoints": [
+        {"position": [0.4, -0.2, 0.1], "orientation": [0, 0, 0, 1]},
+        {"position": (np.array([0.4, -0.2, 0.1]) + move).tolist(), "orientation": [0, 0, 0, 1]}]}))
+    q0 = np.array([-1.0, 1.5])
+    samples = 40
+    record = figures(capsys, "--urdf", PLANAR, "--path", str(path), "--q0", "-1 1.5",
+                     "--task-axes", "0 1", "--samples", str(samples))
+    assert record["status"] == "ok" and record["gradient_method"] == "fd"
+    # Independent: the tip translates with the object; elbow-up closed-form IK at the midpoints.
+    s = (np.arange(samples) + 0.5) / samples
+    start, _ = two_link(q0)
+    u = move[:2]
+    h, speed = [], []
+    for sk in s:
+        _, jacobian = two_link(two_link_ik(start + sk * u, np.sign(q0[1])))
+        h.append(np.sum(np.linalg.solve(jacobian, u / np.linalg.norm(u)) ** 2))
+        speed.append(np.linalg.norm(np.linalg.solve(jacobian, u)))
+    assert record["H"] == pytest.approx(np.mean(h), rel=1e-9)
+    assert record["joint_velocity_integral"] == pytest.approx(np.mean(speed), rel=1e-9)
+    assert record["a_min"] == pytest.approx(np.min(1 / np.sqrt(h)), rel=1e-9)
+    # A rotation about the gripper point, or a move along z, does not change a planar position task.
+    np.testing.assert_allclose(record["gradient_body"][2:], 0.0, atol=1e-6)
+    assert np.linalg.norm(record["gradient_body"][:2]) > 0.1
+
+
+def test_grasps_file_is_ranked_by_H_with_infeasible_last(capsys):
+    done = cli("--grasps", str(EXAMPLE), "--samples", "40", "--json")  # worker processes
+    assert done.returncode == 0, done.stderr
+    records = json.loads(done.stdout)
+    entries = yaml.safe_load(EXAMPLE.read_text())
+    assert [r["rank"] for r in records] == list(range(1, len(entries) + 1))
+    assert sorted(r["name"] for r in records) == sorted(e["name"] for e in entries)
+    feasible = [r for r in records if r["status"] == "ok"]
+    assert records[:len(feasible)] == feasible, "an infeasible grasp ranked before a feasible one"
+    assert [r["H"] for r in feasible] == sorted(r["H"] for r in feasible)
+    assert len(feasible) >= 3 and len(feasible) < len(records)  # the example shows both
+    by_name = {r["name"]: r for r in records}
+    for entry in entries:  # every candidate holds the object, and is the same as a --q0 run
+        record = by_name[entry["name"]]
+        assert np.linalg.norm(record["grasp"]["position"]) < 0.05
+        single = figures(capsys, "--samples", "40", "--q0", " ".join(map(str, entry["q"])))
+        assert single["H"] == record["H"] and single["status"] == record["status"]
+    # Turning the grasp about the approach axis turns only joint 6: H does not change.
+    assert by_name["top_yaw_90"]["H"] == pytest.approx(by_name["top"]["H"], rel=1e-9)
+
+
+def test_text_ranking_lists_every_candidate_in_order(capsys):
+    code, out, _ = call(capsys, "--grasps", str(EXAMPLE), "--samples", "20")
+    assert code == 0
+    lines = out.strip().splitlines()[2:]
+    ranked = figures(capsys, "--grasps", str(EXAMPLE), "--samples", "20")
+    assert [line.split()[1] for line in lines] == [r["name"] for r in ranked]
+
+
+def test_an_infeasible_grasp_is_a_result_not_an_error(capsys):
+    code, out, err = call(capsys, "--q0", INFEASIBLE_Q, "--samples", "40", "--json")
+    assert code == 0, err
+    record = json.loads(out)
+    assert record["status"] == "joint_limits" and "joint_5" in record["message"]
+    code, out, _ = call(capsys, "--q0", INFEASIBLE_Q, "--samples", "40")
+    assert code == 0 and "joint_limits" in out
+
+
+def write(tmp_path: Path, name: str, text: str) -> str:
+    path = tmp_path / name
+    path.write_text(text)
+    return str(path)
+
+
+SIX = "0.1 -1.2 3.9 0 0.4 2.6"
+BAD_INPUT = {
+    "missing urdf": (lambda t: ["--urdf", str(t / "nowhere.urdf"), "--q0", SIX], ["nowhere.urdf", "not found"]),
+    "unknown frame": (lambda t: ["--tip", "hand"], ["viper_s850.urdf", "tip", "'hand'"]),
+    "wrong joint count": (lambda t: ["--q0", "0.1 0.2 0.3"], ["--q0", "expected 6", "got 3"]),
+    "non-numeric q0": (lambda t: ["--q0", "0.1 0.2 x 0 0 0"], ["--q0", "'x' is not a number"]),
+    "malformed path": (lambda t: ["--path", write(t, "bad.yaml", "waypoints: [\n  - {position: [")],
+                       ["bad.yaml", "malformed YAML"]),
+    "path without waypoints": (lambda t: ["--path", write(t, "empty.yaml", "frame_id: world\n")],
+                               ["empty.yaml", "waypoints"]),
+    "unknown path": (lambda t: ["--path", "t7"], ["t7", "no such path file"]),
+    "grasps malformed": (lambda t: ["--grasps", write(t, "g.yaml", "- name: a\n  q: [1, 2\n")],
+                         ["g.yaml", "malformed YAML"]),
+    "grasps not a list": (lambda t: ["--grasps", write(t, "g.yaml", "top: [1, 2]\n")], ["g.yaml", "list"]),
+    "grasp without q": (lambda t: ["--grasps", write(t, "g.yaml", f"- name: a\n  q: [{SIX.replace(' ', ',')}]\n"
+                                                                    "- name: b\n")], ["g.yaml", "[1].q", "missing"]),
+    "grasp joint count": (lambda t: ["--grasps", write(t, "g.yaml", "- name: a\n  q: [1, 2]\n")],
+                          ["g.yaml", "[0].q", "expected 6", "got 2"]),
+    "grasp non-numeric": (lambda t: ["--grasps", write(t, "g.yaml", "- name: a\n  q: [1, 2, a, 4, 5, 6]\n")],
+                          ["g.yaml", "[0].q", "numbers"]),
+    "duplicate name": (lambda t: ["--grasps", write(t, "g.yaml", f"- {{name: a, q: [{SIX.replace(' ', ',')}]}}\n" * 2)],
+                       ["g.yaml", "[1].name", "duplicate"]),
+    "unknown key": (lambda t: ["--grasps", write(t, "g.yaml", "- {name: a, qq: [1]}\n")], ["g.yaml", "[0].qq"]),
+    "q0 and grasps": (lambda t: ["--q0", SIX, "--grasps", str(EXAMPLE)], ["--q0", "--grasps"]),
+    "own urdf without q0": (lambda t: ["--urdf", PLANAR, "--task-axes", "0 1"], ["--q0", "required"]),
+    "exact gradient on a position task": (lambda t: ["--urdf", PLANAR, "--q0", "-1 1.5", "--task-axes", "0 1",
+                                                     "--gradient", "exact"], ["--gradient", "fd"]),
+    "planar arm without task axes": (lambda t: ["--urdf", PLANAR, "--q0", "-1 1.5"],
+                                     ["planar_2link.urdf", "--task-axes", "2 joints"]),
+    "bad task axis": (lambda t: ["--task-axes", "0 5"], ["--task-axes", "'5'"]),
+    "samples": (lambda t: ["--samples", "0"], ["--samples", "positive"]),
+    "unknown gradient": (lambda t: ["--gradient", "newton"], ["--gradient", "newton"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_INPUT))
+def test_bad_input_is_one_line_and_exit_code_2(capsys, tmp_path, case):
+    arguments, expected = BAD_INPUT[case]
+    code, out, err = call(capsys, *arguments(tmp_path), "--json")
+    assert code == 2
+    assert out == ""
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tov_eval: "), err
+    for text in expected:
+        assert text in lines[0]
+
+
+def test_bad_files_never_show_a_traceback(tmp_path):
+    urdf = write(tmp_path, "broken.urdf", "<robot name='x'><link name='a'>")
+    for arguments in (["--urdf", urdf, "--q0", SIX], ["--grasps", write(tmp_path, "g.yaml", ": : :\n")]):
+        done = cli(*arguments)
+        assert done.returncode == 2 and done.stdout == ""
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("tov_eval: ") and "Traceback" not in done.stderr, done.stderr
+        assert Path(arguments[1]).name in lines[0]
