@@ -172,11 +172,16 @@ class PathIK:
         settings = self.settings
         q_path = np.empty((len(s), self.robot.nq))
         total_iterations = 0
-        q, _, _, inverse, converged, iterations = self.newton(q_start[None], targets[:1])
+        q, _, jacobian, inverse, converged, iterations = self.newton(q_start[None], targets[:1])
         total_iterations += iterations
         if not converged[0]:
             return JointPath(s, np.tile(q_start, (len(s), 1)), None, None, False, "unreachable",
                              "the gripper pose at s = 0 is not reachable from the current configuration",
+                             newton_iterations=total_iterations)
+        condition = condition_number(jacobian, inverse)[0]
+        if not condition <= settings.max_condition:  # no direction to continue along
+            return JointPath(s, np.tile(q[0], (len(s), 1)), None, None, False, "singular",
+                             f"the Jacobian is singular at s = 0 (condition number {condition:.3g})",
                              newton_iterations=total_iterations)
         q_path[0] = q[0]
         rate = (inverse @ twists[:1, :, None])[0, :, 0]
@@ -219,8 +224,7 @@ class PathIK:
             return JointPath(s, q, state, jacobian, False, status, message, newton_iterations=iterations)
 
         rates = (jacobian_inverse @ twists[..., None])[..., 0]
-        condition = np.sqrt(np.einsum("nij,nij->n", jacobian, jacobian)
-                            * np.einsum("nij,nij->n", jacobian_inverse, jacobian_inverse))
+        condition = condition_number(jacobian, jacobian_inverse)
         regular = np.all(np.isfinite(rates), axis=-1) & (condition <= self.settings.max_condition)
         if not regular.all():
             k = int(np.argmin(regular))
@@ -240,6 +244,14 @@ class PathIK:
                 result.ok, result.status, result.limit_violation = False, "joint_limits", violation
                 result.message = f"{self.robot.joint_names[j]} leaves its limits at s = {s[k]:.3f}"
         return result
+
+
+def condition_number(matrix: np.ndarray, matrix_inverse: np.ndarray) -> np.ndarray:
+    """Batched ``|A|_F |A⁻¹|_F`` (an upper bound of the 2-norm condition number, NaN or inf
+    for a singular ``A``)."""
+    with np.errstate(invalid="ignore", over="ignore"):
+        return np.sqrt(np.einsum("nij,nij->n", matrix, matrix)
+                       * np.einsum("nij,nij->n", matrix_inverse, matrix_inverse))
 
 
 SMALL_ROTATION_ERROR = 0.1  # rad: below it, sin θ ≈ θ is accurate enough for a Newton step
