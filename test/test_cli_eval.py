@@ -18,7 +18,7 @@ import yaml
 
 from tov_shared_control.cli.eval import main
 from tov_shared_control.resources import config_file, robot_file
-from tov_shared_control.scene import OBJECT_START_POSITION, TOP_GRASP_Q
+from tov_shared_control.scene import TOP_GRASP_Q
 
 REPO = Path(__file__).resolve().parent.parent
 EXAMPLE = config_file("grasps", "viper_t2_candidates.yaml")

@@ -54,9 +54,10 @@ def clean_environment(**extra: str) -> dict[str, str]:
     return env
 
 
-@pytest.fixture(scope="module")
-def workspace(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("colcon_ws")
+@pytest.fixture(scope="module", params=["install", "symlink-install"])
+def workspace(request, tmp_path_factory) -> Path:
+    """A built workspace: a plain install, and a --symlink-install (what developers use)."""
+    root = tmp_path_factory.mktemp(f"colcon_{request.param}")
     source = root / "src" / PACKAGE
     source.mkdir(parents=True)
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
@@ -76,7 +77,8 @@ def workspace(tmp_path_factory) -> Path:
     assert colcon.is_file(), "colcon-core is not installed in this Python environment"
     done = subprocess.run(
         [str(colcon), "build", "--base-paths", "src", "--build-base", "build", "--install-base", "install",
-         "--executor", "sequential", "--event-handlers", "console_direct-"],
+         "--executor", "sequential", "--event-handlers", "console_direct-",
+         *(["--symlink-install"] if request.param == "symlink-install" else [])],
         cwd=root, env=clean_environment(COLCON_HOME=str(root / "colcon_home"), COLCON_LOG_PATH=str(root / "log")),
         capture_output=True, text=True, timeout=BUILD_TIMEOUT)
     assert done.returncode == 0, f"colcon build failed:\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
@@ -115,7 +117,9 @@ def test_tov_eval_runs_as_ros2_run_would_start_it(workspace, tmp_path):
     install = (workspace / "install").resolve()
     assert Path(package_prefix).resolve() == install / PACKAGE
     assert Path(share).resolve() == install / PACKAGE / "share" / PACKAGE
-    assert Path(module).resolve().is_relative_to(install)
+    # The workspace's package (installed, or linked to its build/src with --symlink-install).
+    assert Path(module).resolve().is_relative_to(workspace.resolve())
+    assert not Path(module).resolve().is_relative_to(REPO)
 
     executable = Path(package_prefix) / "lib" / PACKAGE / "tov_eval"
     done = in_install_environment(workspace, [str(executable), "--json", "--samples", "30"], elsewhere)

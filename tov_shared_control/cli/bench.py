@@ -35,7 +35,7 @@ from ..lie import exp6
 from ..path import load_path
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
 from ..scene import TOP_GRASP_Q
-from ..tov import TOVProblem, TOVResult, relative_error
+from ..tov import TOVProblem, relative_error
 from .common import Parser, machine_description, run
 
 PROG = "tov_bench"
@@ -171,7 +171,7 @@ def build_parser() -> Parser:
                         help="sample counts N (default: %(default)s)")
     parser.add_argument("--repeats", type=int, default=300,
                         help="timed cycles of (b), H + exact gradient (default: %(default)s)")
-    parser.add_argument("--slow-repeats", type=int, default=60,
+    parser.add_argument("--slow-repeats", type=int, default=100,
                         help="timed runs of (a) cold H and (c) finite differences (default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON (machine on stderr)")
     return parser
