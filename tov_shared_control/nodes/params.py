@@ -11,6 +11,9 @@ accepted range or choices, read-only) and builds a :class:`Parameters` from them
 - validates every run-time change the same way in an ``on_set_parameters`` callback and
   refuses a bad one (``SetParametersResult(successful=False, reason=...)``); accepted
   changes are handed to the node's ``on_change`` hook after they are set.
+
+:func:`load_robot` turns the usual ``urdf``/``tip_frame`` parameters into a ``RobotModel``
+(same error style); :func:`run_node` is the body of every node's ``main()``.
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ import math
 import os
 import sys
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import rclpy
@@ -29,6 +33,13 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from ..errors import InputError
+from ..kinematics import RobotModel
+from ..resources import robot_file
+
+PACKAGED_ROBOTS = ("viper_s850", "planar_2link")
 
 EXIT_OK = 0
 EXIT_BAD_PARAMETER = 2
@@ -85,7 +96,10 @@ class ParameterSpec:
         return f"{noun} in [{_number(low)}, {_number(high)}]"
 
     def descriptor(self) -> ParameterDescriptor:
+        # Floats are dynamically typed so that an integer (``rate: 250``) is accepted too;
+        # ``problem`` then checks the type and range of every value.
         descriptor = ParameterDescriptor(name=self.name, read_only=self.read_only,
+                                         dynamic_typing=self.kind is float,
                                          description=f"{self.description} ({self.accepted()})")
         if self.range is not None and self.kind is float:
             descriptor.floating_point_range = [FloatingPointRange(
@@ -96,6 +110,14 @@ class ParameterSpec:
         if self.choices is not None:
             descriptor.additional_constraints = "one of: " + ", ".join(self.choices)
         return descriptor
+
+    def normalised(self, value: Any) -> Any:
+        """An accepted value as the spec's type (``float`` for an integer, ``list`` for an array)."""
+        if self.kind is float:
+            return float(value)
+        if self.kind is list:
+            return [float(v) for v in value]
+        return value
 
     def problem(self, value: Any) -> str | None:
         """Why ``value`` is not accepted, or ``None``."""
@@ -164,7 +186,7 @@ class Parameters:
             problem = spec.problem(value)
             if problem is not None:
                 raise ParameterError(spec.name, problem)
-            self._values[spec.name] = list(value) if spec.kind is list else value
+            self._values[spec.name] = spec.normalised(value)
         self._check_combination(self._values)
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
@@ -203,10 +225,31 @@ class Parameters:
         for parameter in parameters:
             spec = self.specs.get(parameter.name)
             if spec is not None:
-                value = list(parameter.value) if spec.kind is list else parameter.value
-                self._values[spec.name] = changed[spec.name] = value
+                self._values[spec.name] = changed[spec.name] = spec.normalised(parameter.value)
         if changed and self._on_change is not None:
             self._on_change(changed)
+
+
+def urdf_file(spec: str) -> Path:
+    """The URDF named by a ``urdf`` parameter: a packaged robot (``viper_s850``) or a file."""
+    if spec and "/" not in spec and not spec.endswith(".urdf"):
+        return robot_file(spec)
+    return Path(spec)
+
+
+def check_urdf(spec: str) -> str | None:
+    """The ``check`` of a ``urdf`` parameter spec."""
+    if not urdf_file(spec).is_file():
+        return f"URDF file {spec!r} not found (expected a file or a packaged robot: {', '.join(PACKAGED_ROBOTS)})"
+    return None
+
+
+def load_robot(urdf: str, tip_frame: str) -> RobotModel:
+    """The robot of the ``urdf`` and ``tip_frame`` parameters, or a :class:`ParameterError` naming one."""
+    try:
+        return RobotModel.from_urdf(urdf_file(urdf), tip_frame)
+    except InputError as error:
+        raise ParameterError("tip_frame" if error.key == "tip" else "urdf", str(error)) from None
 
 
 def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = None) -> int:
@@ -219,7 +262,8 @@ def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = Non
     executable = os.path.basename(sys.argv[0]) or "node"
     context = Context()
     try:
-        rclpy.init(args=args, context=context)
+        # rclpy installs SIGINT/SIGTERM handlers only for the default context unless asked.
+        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.ALL)
     except Exception as error:  # rclpy reports bad --ros-args as RCLError
         print(f"{executable}: {str(error).strip().splitlines()[0]}", file=sys.stderr)
         return EXIT_BAD_PARAMETER

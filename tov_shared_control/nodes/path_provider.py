@@ -1,0 +1,51 @@
+"""``path_provider`` node: the object path and the object pose (DESIGN.md §4).
+
+Publishes ``/object/path`` (nav_msgs/Path, frame ``world``, reliable + transient-local depth
+1, so late subscribers get it) once from the ``path`` parameter (a YAML file of DESIGN.md §5
+or one of the paper's trajectories ``t1|t2|t3``), and ``/object/pose`` at ``pose_rate``:
+the path start ``rTo(0)``, where the object sits before the grasp. A path that does not load
+stops the node at start-up with one line naming the file and the key (exit code 2).
+"""
+from __future__ import annotations
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.node import Node
+
+from ..conversions import matrix_to_pose_stamped, object_path_to_path
+from ..errors import InputError
+from ..path import load_path
+from .params import ParameterError, ParameterSpec, Parameters, run_node
+from .tov_cue import LATCHED, OBJECT_PATH, OBJECT_POSE, OUTPUT, WORLD
+
+NODE_NAME = "path_provider"
+
+SPECS = (
+    ParameterSpec("path", "t2", "object path: a YAML file or t1|t2|t3", read_only=True),
+    ParameterSpec("pose_rate", 20.0, "/object/pose rate [Hz]", range=(10.0, 1000.0), read_only=True),
+)
+
+
+class PathProviderNode(Node):
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        self.params = Parameters(self, SPECS)
+        try:
+            path = load_path(self.params["path"])
+        except InputError as error:
+            raise ParameterError("path", str(error)) from None
+        if path.frame_id != WORLD:
+            raise ParameterError("path", f"{path.source}: frame_id: {path.frame_id!r}, expected {WORLD!r}")
+        self.path = path
+        self.start = path.pose(0.0)
+        self.path_publisher = self.create_publisher(Path, OBJECT_PATH, LATCHED)
+        self.pose_publisher = self.create_publisher(PoseStamped, OBJECT_POSE, OUTPUT)
+        self.path_publisher.publish(object_path_to_path(path, self.get_clock().now().to_msg()))
+        self.create_timer(1.0 / self.params["pose_rate"], self._publish_pose)
+
+    def _publish_pose(self) -> None:
+        self.pose_publisher.publish(matrix_to_pose_stamped(self.start, WORLD, self.get_clock().now().to_msg()))
+
+
+def main(args=None) -> int:
+    return run_node(PathProviderNode, args)

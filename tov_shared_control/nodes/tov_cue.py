@@ -1,0 +1,350 @@
+"""``tov_cue`` node (executable ``tov_cue_node``): TOV and its gradient at the current grasp,
+rendered as the force cue on the haptic master (DESIGN.md §2, §4).
+
+Inputs: ``/slave/gripper_pose`` and ``/object/pose`` (PoseStamped, frame ``world``),
+``/object/path`` (nav_msgs/Path, latched; its poses are the waypoints of an
+:class:`~tov_shared_control.path.ObjectPath`) and ``/slave/joint_states`` (matched by name
+to the URDF). Every cycle of the ``rate`` timer:
+
+    grasp   oTg = (rTo)⁻¹ · rTg                    (/object/pose, /slave/gripper_pose)
+    result  = TOVProblem.evaluate(oTg, q, gradient, warm_start=previous result)
+    wrench  = CueShaper.update(∇H, rRg, dt)        (gains, frames, saturation, rate limit)
+
+and publishes ``/master/cue_wrench`` (frame ``master_base``), ``/tov/cost`` (H),
+``/tov/diagnostics`` (10 Hz and on every state change) and, at ``marker_rate``,
+``/tov/markers`` (the path, translational manipulability ellipsoids of ``J_v J_vᵀ`` along the
+gripper path, the cue arrow). The ``TOVProblem`` is rebuilt only when the path (or
+``samples``) changes.
+
+Faults never raise out of a callback. A message with non-finite numbers, a zero or
+non-unit quaternion, a frame other than ``world``, an empty or degenerate path or a joint
+state without the URDF's joints marks its topic as faulty (``invalid_input``, diagnostics
+ERROR naming the topic and the problem) until a good message arrives on it. A gripper pose,
+object pose or joint state older than ``stale_timeout`` is ``stale`` (WARN). In both cases,
+and when IK fails along the path, the cue ramps to zero within two cycles
+(:mod:`..cue`). When no joint path exists, H is unavailable: ``/tov/cost`` is not published
+(no fake number enters the logs) and the diagnostics report ``H = inf`` with the reason.
+
+Compute stays in the timer and is timed (``compute_ms``); a cycle that overruns its period
+does not queue: the rcl timer skips the missed periods and the rate limit uses the real dt.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, PoseStamped, Vector3, WrenchStamped
+from nav_msgs.msg import Path
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, Float64, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+from .. import cue
+from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, numpy_to_wrench_stamped,
+                           path_to_object_path, pose_stamped_to_matrix)
+from ..lie import inverse, quaternion_to_matrix
+from ..path import ObjectPath
+from ..resources import DEFAULT_TIP, DEFAULT_URDF
+from ..tov import TOVProblem, TOVResult
+from .params import ParameterSpec, Parameters, check_urdf, load_robot, run_node
+
+NODE_NAME = "tov_cue"
+WORLD = "world"
+MASTER_BASE = "master_base"
+GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES = (
+    "/slave/gripper_pose", "/object/pose", "/object/path", "/slave/joint_states")
+TIMED_INPUTS = (GRIPPER_POSE, OBJECT_POSE, JOINT_STATES)
+DIAGNOSTICS_PERIOD = 0.1  # s
+PATH_MARKER_POINTS = 50
+ELLIPSOID_COUNT = 5
+ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axis
+ARROW_SCALE = 0.05  # marker metres per newton
+
+ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump",
+                "singular", "joint_limits"}
+
+LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+OUTPUT = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _quaternion_problem(value: Any) -> str | None:
+    try:
+        checked_quaternion(value)
+    except ValueError as error:
+        return str(error).split(": ", 1)[-1]
+    return None
+
+
+SPECS = (
+    ParameterSpec("urdf", DEFAULT_URDF, "robot URDF: a file or a packaged robot name",
+                  read_only=True, check=check_urdf),
+    ParameterSpec("tip_frame", DEFAULT_TIP, "gripper frame of the URDF", read_only=True),
+    ParameterSpec("samples", 100, "samples N of the path integral (midpoint rule)", range=(10, 2000)),
+    ParameterSpec("gradient", "exact", "gradient of H: exact, or the paper's eqs. 13-20",
+                  choices=("exact", "paper")),
+    ParameterSpec("gain_force", 0.5, "K_f [N per unit of grad_v H]", range=(0.0, 100.0)),
+    ParameterSpec("gain_torque", 0.05, "K_tau [N m per unit of grad_w H]", range=(0.0, 10.0)),
+    ParameterSpec("max_force", 3.0, "cue force norm limit [N]", range=(0.01, 50.0)),
+    ParameterSpec("max_torque", 0.3, "cue torque norm limit [N m]", range=(0.001, 5.0)),
+    ParameterSpec("max_force_rate", 30.0, "cue force rate limit [N/s]", range=(0.1, 10000.0)),
+    ParameterSpec("max_torque_rate", 3.0, "cue torque rate limit [N m/s]", range=(0.01, 1000.0)),
+    ParameterSpec("stale_timeout", 0.1, "inputs older than this are stale [s]", range=(0.005, 10.0)),
+    ParameterSpec("master_base_rotation", [0.0, 0.0, 0.0, 1.0],
+                  "orientation of master_base in world, quaternion x y z w", length=4,
+                  check=_quaternion_problem),
+    ParameterSpec("guidance", True, "render the cue (false: zero wrench, H still published)"),
+    ParameterSpec("rate", 250.0, "cue cycle rate [Hz]", range=(10.0, 1000.0), read_only=True),
+    ParameterSpec("marker_rate", 5.0, "/tov/markers rate [Hz]", range=(0.1, 30.0), read_only=True),
+)
+CUE_PARAMETERS = {"gain_force", "gain_torque", "max_force", "max_torque", "max_force_rate",
+                  "max_torque_rate", "master_base_rotation"}
+
+
+@dataclass
+class _Input:
+    """Latest good value of one topic, when it arrived (monotonic s), and a pending fault."""
+
+    value: Any = None
+    received: float = -math.inf
+    fault: str | None = None
+
+
+@dataclass
+class _Cycle:
+    """What one cycle computed (for diagnostics and markers)."""
+
+    state: str
+    message: str
+    result: TOVResult | None
+    output: cue.CueOutput
+    compute_ms: float
+
+
+class TOVCueNode(Node):
+    def __init__(self, *, context=None, parameter_overrides=None):
+        super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
+        self.params = Parameters(self, SPECS, on_change=self._parameters_changed)
+        self.robot = load_robot(self.params["urdf"], self.params["tip_frame"])
+        self.shaper = cue.CueShaper(self._cue_settings())
+        self._inputs = {topic: _Input() for topic in (GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES)}
+        self._path: ObjectPath | None = None
+        self._problem: TOVProblem | None = None
+        self._previous: TOVResult | None = None
+        self._last_cycle_time: float | None = None
+        self._cycle: _Cycle | None = None
+        self._reported_state: str | None = None
+        self._last_diagnostics = -math.inf
+        self._window_start = time.monotonic()
+        self._window_cycles = 0
+        self._window_compute_max = 0.0
+
+        self.wrench_publisher = self.create_publisher(WrenchStamped, "/master/cue_wrench", OUTPUT)
+        self.cost_publisher = self.create_publisher(Float64, "/tov/cost", OUTPUT)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/tov/diagnostics", OUTPUT)
+        self.marker_publisher = self.create_publisher(MarkerArray, "/tov/markers", OUTPUT)
+        self.create_subscription(PoseStamped, GRIPPER_POSE, self._on_gripper_pose, LATEST)
+        self.create_subscription(PoseStamped, OBJECT_POSE, self._on_object_pose, LATEST)
+        self.create_subscription(Path, OBJECT_PATH, self._on_path, LATCHED)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, LATEST)
+        self.create_timer(1.0 / self.params["rate"], self._on_timer)
+        self.create_timer(1.0 / self.params["marker_rate"], self._publish_markers)
+
+    # -- parameters -------------------------------------------------------------------------
+    def _cue_settings(self) -> cue.CueSettings:
+        p = self.params
+        rotation = quaternion_to_matrix(checked_quaternion(p["master_base_rotation"], "master_base_rotation"))
+        return cue.CueSettings(gain_force=p["gain_force"], gain_torque=p["gain_torque"],
+                               max_force=p["max_force"], max_torque=p["max_torque"],
+                               max_force_rate=p["max_force_rate"], max_torque_rate=p["max_torque_rate"],
+                               master_rotation=rotation)
+
+    def _parameters_changed(self, changed: dict[str, Any]) -> None:
+        if CUE_PARAMETERS & changed.keys():
+            self.shaper.configure(self._cue_settings())
+        if "samples" in changed and self._path is not None:
+            self._use_path(self._path)
+
+    # -- inputs -----------------------------------------------------------------------------
+    def _store(self, topic: str, convert: Callable[[], Any]) -> None:
+        entry = self._inputs[topic]
+        try:
+            value = convert()
+        except ValueError as error:
+            entry.fault = str(error)
+            return
+        entry.value, entry.received, entry.fault = value, time.monotonic(), None
+
+    @staticmethod
+    def _world_pose(message: PoseStamped, topic: str) -> np.ndarray:
+        if message.header.frame_id != WORLD:
+            raise ValueError(f"{topic}: frame_id {message.header.frame_id!r}, expected {WORLD!r}")
+        return pose_stamped_to_matrix(message, topic)
+
+    def _on_gripper_pose(self, message: PoseStamped) -> None:
+        self._store(GRIPPER_POSE, lambda: self._world_pose(message, GRIPPER_POSE))
+
+    def _on_object_pose(self, message: PoseStamped) -> None:
+        self._store(OBJECT_POSE, lambda: self._world_pose(message, OBJECT_POSE))
+
+    def _on_joint_states(self, message: JointState) -> None:
+        self._store(JOINT_STATES, lambda: joint_state_to_q(message, self.robot, JOINT_STATES))
+
+    def _on_path(self, message: Path) -> None:
+        def convert() -> ObjectPath:
+            if message.header.frame_id != WORLD:
+                raise ValueError(f"{OBJECT_PATH}: frame_id {message.header.frame_id!r}, expected {WORLD!r}")
+            return path_to_object_path(message, OBJECT_PATH)
+
+        self._store(OBJECT_PATH, convert)
+        entry = self._inputs[OBJECT_PATH]
+        if entry.fault is not None:
+            self._path = self._problem = self._previous = None
+        elif self._path is None or not np.array_equal(entry.value.waypoint_poses(), self._path.waypoint_poses()):
+            self._use_path(entry.value)
+
+    def _use_path(self, path: ObjectPath) -> None:
+        self._path = path
+        self._problem = TOVProblem(self.robot, path, self.params["samples"])
+        self._previous = None
+
+    # -- the cycle ----------------------------------------------------------------------------
+    def _evaluate(self, now: float) -> tuple[np.ndarray | None, np.ndarray | None, str, str, TOVResult | None]:
+        """``(gradient, rRg, state, message, result)`` of this cycle."""
+        for topic, entry in self._inputs.items():
+            if entry.fault is not None:
+                return None, None, cue.INVALID_INPUT, entry.fault, None
+        timeout = self.params["stale_timeout"]
+        for topic in TIMED_INPUTS:
+            age = now - self._inputs[topic].received
+            if not math.isfinite(age):
+                return None, None, cue.STALE, f"waiting for {topic}", None
+            if age > timeout:
+                return None, None, cue.STALE, f"no {topic} for {age:.3f} s (stale_timeout {timeout:g} s)", None
+        if self._problem is None:
+            return None, None, cue.STALE, f"waiting for {OBJECT_PATH}", None
+        gripper = self._inputs[GRIPPER_POSE].value
+        grasp = inverse(self._inputs[OBJECT_POSE].value) @ gripper
+        try:
+            result = self._problem.evaluate(grasp, self._inputs[JOINT_STATES].value,
+                                            gradient=self.params["gradient"], warm_start=self._previous)
+        except ValueError as error:
+            self._previous = None
+            return None, None, cue.INVALID_INPUT, str(error), None
+        self._previous = result if result.ik_ok else None
+        message = result.message or ("H = %.4g" % result.H)
+        return result.gradient, gripper[:3, :3], result.status, message, result
+
+    def _on_timer(self) -> None:
+        start = time.perf_counter()
+        now = time.monotonic()
+        dt = 0.0 if self._last_cycle_time is None else now - self._last_cycle_time
+        self._last_cycle_time = now
+        try:
+            gradient, rotation, state, message, result = self._evaluate(now)
+        except Exception as error:  # a bug must not stop the ramp-out of the cue
+            gradient, rotation, state, message, result = (
+                None, None, "internal_error", f"{type(error).__name__}: {error}", None)
+            self._previous = None
+        if not self.params["guidance"] and state == cue.OK:
+            gradient, state, message = None, cue.GUIDANCE_OFF, f"guidance off ({message})"
+        output = self.shaper.update(gradient, rotation, dt, state)
+        compute_ms = 1e3 * (time.perf_counter() - start)
+        self._cycle = _Cycle(output.state, message, result, output, compute_ms)
+        stamp = self.get_clock().now().to_msg()
+        self.wrench_publisher.publish(numpy_to_wrench_stamped(output.wrench, MASTER_BASE, stamp))
+        if result is not None and math.isfinite(result.H):
+            self.cost_publisher.publish(Float64(data=result.H))
+        self._window_cycles += 1
+        self._window_compute_max = max(self._window_compute_max, compute_ms)
+        if output.state != self._reported_state or now - self._last_diagnostics >= DIAGNOSTICS_PERIOD:
+            self._publish_diagnostics(now, stamp)
+
+    # -- diagnostics and markers ---------------------------------------------------------------
+    def _publish_diagnostics(self, now: float, stamp) -> None:
+        cycle = self._cycle
+        result = cycle.result
+        elapsed = now - self._window_start
+        level = (DiagnosticStatus.OK if cycle.state == cue.OK
+                 else DiagnosticStatus.ERROR if cycle.state in ERROR_STATES else DiagnosticStatus.WARN)
+        values = {
+            "state": cycle.state,
+            "H": f"{result.H:.9g}" if result is not None else "inf",
+            "a_min": f"{result.a_min:.9g}" if result is not None else "0",
+            "joint_velocity_integral": f"{result.joint_velocity_integral:.9g}" if result is not None else "inf",
+            "compute_ms": f"{cycle.compute_ms:.3f}",
+            "compute_ms_max": f"{self._window_compute_max:.3f}",
+            "rate_hz": f"{self._window_cycles / elapsed:.1f}" if elapsed > 0 else "0",
+            "samples": str(self._problem.samples if self._problem is not None else self.params["samples"]),
+            "ik_ok": str(bool(result is not None and result.ik_ok)).lower(),
+            "force_norm": f"{np.linalg.norm(cycle.output.wrench[:3]):.6g}",
+            "torque_norm": f"{np.linalg.norm(cycle.output.wrench[3:]):.6g}",
+            "saturated": str(cycle.output.saturated).lower(),
+            "rate_limited": str(cycle.output.rate_limited).lower(),
+        }
+        status = DiagnosticStatus(level=level, name=f"{NODE_NAME}: force cue", hardware_id=NODE_NAME,
+                                  message=f"{cycle.state}: {cycle.message}",
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        self.diagnostics_publisher.publish(DiagnosticArray(status=[status], header=_header(stamp)))
+        self._reported_state = cycle.state
+        self._last_diagnostics = now
+        self._window_start, self._window_cycles, self._window_compute_max = now, 0, 0.0
+
+    def _publish_markers(self) -> None:
+        stamp = self.get_clock().now().to_msg()
+        markers = [Marker(action=Marker.DELETEALL, header=_header(stamp))]
+        if self._path is not None:
+            points = self._path.pose(np.linspace(0.0, 1.0, PATH_MARKER_POINTS))[:, :3, 3]
+            markers.append(_marker(stamp, "path", 0, Marker.LINE_STRIP, (0.2, 0.6, 1.0, 1.0),
+                                   scale=Vector3(x=0.005), points=[_point(p) for p in points]))
+        cycle = self._cycle
+        result = None if cycle is None else cycle.result
+        if result is not None and result.joint_path.state is not None:
+            state = result.joint_path.state
+            for i, row in enumerate(np.linspace(0, len(state.q) - 1, ELLIPSOID_COUNT).round().astype(int)):
+                markers.append(_ellipsoid(stamp, i, state.tip_pose[row], state.jacobian[row, :3, :]))
+            gripper = self._inputs[GRIPPER_POSE].value
+            force = self.shaper.settings.master_rotation @ cycle.output.wrench[:3]  # rRm f
+            start = gripper[:3, 3]
+            markers.append(_marker(stamp, "cue", 0, Marker.ARROW, (1.0, 0.3, 0.1, 1.0),
+                                   scale=Vector3(x=0.008, y=0.016, z=0.02),
+                                   points=[_point(start), _point(start + ARROW_SCALE * force)]))
+        self.marker_publisher.publish(MarkerArray(markers=markers))
+
+
+def _header(stamp) -> Header:
+    return Header(stamp=stamp, frame_id=WORLD)
+
+
+def _point(p: np.ndarray) -> Point:
+    return Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
+
+
+def _marker(stamp, namespace: str, index: int, kind: int, rgba, **fields) -> Marker:
+    r, g, b, a = rgba
+    return Marker(header=_header(stamp), ns=namespace, id=index, type=kind, action=Marker.ADD,
+                  color=ColorRGBA(r=r, g=g, b=b, a=a), **fields)
+
+
+def _ellipsoid(stamp, index: int, tip_pose: np.ndarray, linear_jacobian: np.ndarray) -> Marker:
+    """SPHERE scaled to the translational velocity ellipsoid ``J_v J_vᵀ`` (gripper frame) at ``tip_pose``."""
+    eigenvalues, axes = np.linalg.eigh(linear_jacobian @ linear_jacobian.T)
+    if np.linalg.det(axes) < 0:
+        axes[:, 0] = -axes[:, 0]
+    pose = np.eye(4)
+    pose[:3, :3] = tip_pose[:3, :3] @ axes
+    pose[:3, 3] = tip_pose[:3, 3]
+    diameters = 2.0 * ELLIPSOID_SCALE * np.sqrt(np.clip(eigenvalues, 0.0, None))
+    return _marker(stamp, "ellipsoids", index, Marker.SPHERE, (0.3, 0.9, 0.4, 0.4), pose=matrix_to_pose(pose),
+                   scale=Vector3(x=float(diameters[0]), y=float(diameters[1]), z=float(diameters[2])))
+
+
+def main(args=None) -> int:
+    return run_node(TOVCueNode, args)
