@@ -252,14 +252,16 @@ def load_robot(urdf: str, tip_frame: str) -> RobotModel:
         raise ParameterError("tip_frame" if error.key == "tip" else "urdf", str(error)) from None
 
 
-def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = None) -> int:
+def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = None,
+             executable: str | None = None) -> int:
     """Run one node until SIGINT/SIGTERM; the exit code for ``main()``.
 
     ``node_factory(context=...)`` builds the node in a context of its own. A
     :class:`ParameterError` (or another ``ValueError`` from bad input) while building it is
-    printed as one line ``"<exe>: <error>"`` on stderr and gives exit code 2.
+    printed as one line ``"<exe>: <error>"`` on stderr and gives exit code 2; ``<exe>`` is
+    ``executable``, by default the program name.
     """
-    executable = os.path.basename(sys.argv[0]) or "node"
+    executable = executable or os.path.basename(sys.argv[0]) or "node"
     context = Context()
     try:
         # rclpy installs SIGINT/SIGTERM handlers only for the default context unless asked.

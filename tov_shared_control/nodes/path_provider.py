@@ -48,4 +48,4 @@ class PathProviderNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(PathProviderNode, args)
+    return run_node(PathProviderNode, args, "path_provider")

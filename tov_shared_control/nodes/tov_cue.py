@@ -347,4 +347,4 @@ def _ellipsoid(stamp, index: int, tip_pose: np.ndarray, linear_jacobian: np.ndar
 
 
 def main(args=None) -> int:
-    return run_node(TOVCueNode, args)
+    return run_node(TOVCueNode, args, "tov_cue_node")
