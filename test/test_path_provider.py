@@ -1,0 +1,102 @@
+"""path_provider node: latched path, object pose at the path start, bad files exit 2."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path as FilePath
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Path
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from tov_shared_control.conversions import path_to_object_path, pose_stamped_to_matrix
+from tov_shared_control.nodes.path_provider import PathProviderNode
+from tov_shared_control.nodes.tov_cue import LATCHED
+from tov_shared_control.path import ObjectPath
+
+pytestmark = pytest.mark.ros
+REPOSITORY = FilePath(__file__).resolve().parent.parent
+WAIT = 10.0
+
+CUSTOM = """frame_id: world
+waypoints:
+  - position: [0.40, -0.15, 0.10]
+    orientation: [0.0, 0.0, 0.0, 1.0]
+  - position: [0.40, 0.10, 0.25]
+    orientation: [0.0, 0.7071068, 0.0, 0.7071068]
+  - position: [0.30, 0.10, 0.30]
+    orientation: [0.0, 0.7071068, 0.0, 0.7071068]
+"""
+
+
+def test_publishes_the_latched_path_and_its_start_pose(ros_domain, tmp_path):
+    file = tmp_path / "custom.yaml"
+    file.write_text(CUSTOM)
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    provider = PathProviderNode(context=context, parameter_overrides=[Parameter("path", value=str(file)),
+                                                                      Parameter("pose_rate", value=50)])
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(provider)
+    # publish a while before anyone listens: the path must still arrive (transient local)
+    end = time.monotonic() + 0.3
+    while time.monotonic() < end:
+        executor.spin_once(timeout_sec=0.01)
+    listener = Node("listener", context=context)
+    paths: list[Path] = []
+    poses: list[tuple[float, PoseStamped]] = []
+    listener.create_subscription(Path, "/object/path", paths.append, LATCHED)
+    listener.create_subscription(PoseStamped, "/object/pose", lambda m: poses.append((time.monotonic(), m)), 10)
+    executor.add_node(listener)
+    try:
+        end = time.monotonic() + WAIT
+        while time.monotonic() < end and not (paths and len(poses) >= 30):
+            executor.spin_once(timeout_sec=0.01)
+        assert paths and len(poses) >= 30
+        expected = ObjectPath.from_dict({"frame_id": "world", "waypoints": [
+            {"position": [0.40, -0.15, 0.10], "orientation": [0.0, 0.0, 0.0, 1.0]},
+            {"position": [0.40, 0.10, 0.25], "orientation": [0.0, 0.7071068, 0.0, 0.7071068]},
+            {"position": [0.30, 0.10, 0.30], "orientation": [0.0, 0.7071068, 0.0, 0.7071068]}]})
+        assert paths[0].header.frame_id == "world" and len(paths[0].poses) == 3
+        np.testing.assert_allclose(path_to_object_path(paths[0]).waypoint_poses(), expected.waypoint_poses(),
+                                   atol=1e-9)
+        start = np.eye(4)
+        start[:3, 3] = [0.40, -0.15, 0.10]
+        assert all(m.header.frame_id == "world" for _, m in poses)
+        np.testing.assert_allclose(pose_stamped_to_matrix(poses[-1][1]), start, atol=1e-12)
+        rate = (len(poses) - 1) / (poses[-1][0] - poses[0][0])
+        assert rate >= 10.0
+    finally:
+        executor.shutdown()
+        listener.destroy_node()
+        provider.destroy_node()
+        rclpy.shutdown(context=context)
+
+
+@pytest.mark.parametrize("content, expected", [
+    (None, "cannot read"),
+    ("frame_id: world\nwaypoints: [{position: [0, 0, 0], orientation: [0, 0, 0, 1]}]\n",
+     "waypoints: need at least 2 waypoints"),
+    ("frame_id: world\nwaypoints:\n  - {position: [0, 0], orientation: [0, 0, 0, 1]}\n"
+     "  - {position: [1, 0, 0], orientation: [0, 0, 0, 1]}\n", "waypoints[0].position"),
+    ("frame_id: map\nwaypoints:\n  - {position: [0, 0, 0], orientation: [0, 0, 0, 1]}\n"
+     "  - {position: [1, 0, 0], orientation: [0, 0, 0, 1]}\n", "frame_id: 'map', expected 'world'"),
+])
+def test_bad_path_file_exits_2_naming_file_and_key(ros_domain, tmp_path, content, expected):
+    file = tmp_path / "bad.yaml"
+    if content is not None:
+        file.write_text(content)
+    code = "import sys; from tov_shared_control.nodes.path_provider import main; sys.exit(main())"
+    run = subprocess.run([sys.executable, "-c", code, "--ros-args", "-p", f"path:={file}"],
+                         capture_output=True, text=True, timeout=60, cwd=REPOSITORY)
+    assert run.returncode == 2
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1, run.stderr
+    assert lines[0].startswith(f"path_provider: parameter path: {file}") and expected in lines[0], lines[0]
