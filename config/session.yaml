@@ -3,7 +3,9 @@
 # node section also works alone: `<exe> --ros-args --params-file config/session.yaml`.
 
 path_provider:
-  ros__parameters: {}
+  ros__parameters:
+    path: t2                  # a path YAML file or t1|t2|t3
+    pose_rate: 20.0           # /object/pose [Hz], 10..1000
 
 slave_arm:
   ros__parameters: {}
@@ -12,4 +14,19 @@ haptic_master:
   ros__parameters: {}
 
 tov_cue:
-  ros__parameters: {}
+  ros__parameters:
+    urdf: viper_s850          # a URDF file or a packaged robot
+    tip_frame: gripper
+    samples: 100              # 10..2000
+    gradient: exact           # exact|paper
+    gain_force: 0.5           # N per unit of grad_v H, 0..100
+    gain_torque: 0.05         # N m per unit of grad_w H, 0..10
+    max_force: 3.0            # N, 0.01..50
+    max_torque: 0.3           # N m, 0.001..5
+    max_force_rate: 30.0      # N/s, 0.1..10000
+    max_torque_rate: 3.0      # N m/s, 0.01..1000
+    stale_timeout: 0.1        # s, 0.005..10
+    master_base_rotation: [0.0, 0.0, 0.0, 1.0]   # master_base in world, x y z w
+    guidance: true
+    rate: 250.0               # Hz, 10..1000
+    marker_rate: 5.0          # Hz, 0.1..30
