@@ -1,0 +1,124 @@
+"""``tov_session``: run one shared-control session, record it, summarise it.
+
+    tov_session [--trajectory t1|t2|t3|FILE] [--operator passive|goal|none] [--guidance on|off]
+                [--duration S] [--bag DIR] [--config FILE] [--set NODE.PARAM=VALUE ...]
+                [--seed N] [--quiet] [--no-plot]
+
+Writes ``DIR/`` (rosbag2 bag, MCAP storage: ``metadata.yaml``, ``DIR_0.mcap``), ``DIR/summary.json``
+(schema: :data:`.bag.SUMMARY_KEYS`), ``DIR/session.yaml`` (the parameters of the run),
+``DIR/logs/`` (each node's stdout and stderr) and ``DIR.png`` (H and |f| over time).
+An existing ``DIR`` is replaced if it is a bag (or empty), refused otherwise.
+
+Exit codes: 0 the session ran (to ``--duration``, until the master settled, or until
+SIGINT/SIGTERM); 1 a node died or did not come up (named on stderr and in the summary);
+2 bad input (options, config file, path file, bag directory).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import signal
+import sys
+import time
+from pathlib import Path
+
+from ..errors import InputError
+from ..resources import config_file
+from .bag import METADATA_FILE, SUMMARY_FILE, write_summary
+from .orchestrator import (EXIT_BAD_INPUT, OPERATORS, Session, SessionOptions, Status, load_config,
+                           session_parameters)
+
+PROGRAM = "tov_session"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROGRAM, description="Run, record and summarise one shared-control session.")
+    p.add_argument("--trajectory", default="t2", help="object path: t1, t2, t3 or a path YAML file (default t2)")
+    p.add_argument("--operator", default="goal", choices=OPERATORS, help="simulated operator (default goal)")
+    p.add_argument("--guidance", default="on", choices=("on", "off"), help="render the TOV force cue (default on)")
+    p.add_argument("--duration", type=float, default=30.0,
+                   help="session length in s after start-up (default 30); it ends earlier once the master settled")
+    p.add_argument("--bag", type=Path, default=None, help="bag directory (default bags/session_<UTC time>)")
+    p.add_argument("--config", type=Path, default=None, help="params file (default: the package's session.yaml)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                   help="override one parameter of a node (or of tov_session); repeatable")
+    p.add_argument("--seed", type=int, default=None, help="random seed of the simulated operator")
+    p.add_argument("--quiet", action="store_true", help="no status line")
+    p.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
+    return p
+
+
+def prepare_bag_directory(bag: Path) -> None:
+    """Remove an existing bag at ``bag``; refuse to touch a directory that is not a bag."""
+    if not bag.exists():
+        return
+    if not bag.is_dir():
+        raise InputError(str(bag), "--bag", "exists and is not a directory")
+    entries = list(bag.iterdir())
+    is_bag = any(e.name in (METADATA_FILE, SUMMARY_FILE) or e.suffix == ".mcap" for e in entries)
+    if entries and not is_bag:
+        raise InputError(str(bag), "--bag", "exists and is not a bag directory; not overwriting it")
+    shutil.rmtree(bag)
+
+
+def _print_status(status: Status) -> None:
+    end = "\r" if sys.stdout.isatty() else "\n"
+    print(status.line(), end=end, flush=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    bag = args.bag if args.bag is not None else Path("bags") / time.strftime("session_%Y%m%d_%H%M%S", time.gmtime())
+    options = SessionOptions(trajectory=args.trajectory, operator=args.operator, guidance=args.guidance,
+                             duration=args.duration, bag=bag, config=args.config,
+                             overrides=args.overrides, seed=args.seed, quiet=args.quiet)
+    config = args.config if args.config is not None else config_file("session.yaml")
+    try:
+        if not args.duration > 0:
+            raise InputError("--duration", "", f"expected a positive number of seconds, got {args.duration}")
+        parameters, settings = session_parameters(load_config(config), options, str(config))
+        prepare_bag_directory(bag)
+    except InputError as error:
+        print(f"{PROGRAM}: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+    session = Session(options, parameters, settings, None if args.quiet else _print_status)
+    previous = {number: signal.signal(number, lambda *_: session.request_stop())
+                for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        outcome = session.run()
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+    if not args.quiet and sys.stdout.isatty():
+        print()
+    if outcome.message:
+        print(f"{PROGRAM}: {outcome.message}", file=sys.stderr)
+
+    from .analysis import format_summary, load_robot, load_session, session_summary
+
+    data = load_session(bag)
+    summary = session_summary(data, load_robot(settings.robot), trajectory=args.trajectory,
+                              operator=args.operator, guidance=args.guidance, exit_code=outcome.exit_code,
+                              failed_node=outcome.failed_node, bag=str(bag))
+    write_summary(bag, summary)
+    if outcome.cpu:
+        (bag / "logs" / "cpu.json").write_text(json.dumps(
+            {"percent_of_one_core": outcome.cpu, "total": sum(outcome.cpu.values())}, indent=2) + "\n")
+    if not args.quiet:
+        print(f"session ended: {outcome.reason} (ROS_DOMAIN_ID {outcome.domain_id})")
+        if outcome.cpu:
+            print(f"cpu (% of one core): total {sum(outcome.cpu.values()):.0f}; "
+                  + ", ".join(f"{name} {value:.0f}" for name, value in outcome.cpu.items()))
+    print(format_summary(summary))
+    if not args.no_plot and len(data.cost_t):
+        from .plots import plot_cost_and_cue
+
+        png = plot_cost_and_cue(data, bag.parent / f"{bag.name}.png")
+        print(f"plot: {png}")
+    return outcome.exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

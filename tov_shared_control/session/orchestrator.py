@@ -1,0 +1,557 @@
+"""One shared-control session: the four nodes as processes, a recorder, a supervised run.
+
+:class:`Session` runs, in order:
+
+1. configuration: the YAML params file (one ``ros__parameters`` section per node, plus the
+   ``tov_session`` section of :class:`SessionSettings`), the session options mapped onto node
+   parameters (:data:`OPTION_PARAMETERS`) and ``--set node.param=value`` overrides, merged
+   into ``<bag>/session.yaml`` (the exact parameters of the run, kept with the bag);
+2. an unused ``ROS_DOMAIN_ID`` heard only on this machine (:func:`.domain.claim_domain`), so
+   concurrent sessions never hear each other;
+3. the nodes, each its own process in its own process group, killed by the kernel if this
+   process dies (``PR_SET_PDEATHSIG``), stdout/stderr to ``<bag>/logs/<node>.{stdout,stderr}``;
+4. the recorder (:mod:`.recorder`) in this process, on its own executor thread;
+5. start-up: bounded wait until every node is in the graph and every topic has delivered a
+   message; the error names the nodes that did not come up and their silent topics;
+6. the run, until ``duration`` (from the end of start-up) or until the master has settled
+   (speed below ``settle_speed`` for ``settle_time_s`` after ``min_time_s``), a stop request
+   (SIGINT/SIGTERM: :meth:`Session.request_stop`), or a node dying; a status line per second;
+7. the stop: SIGINT to every node, SIGTERM after ``stop_timeout_s``, SIGKILL after
+   ``kill_timeout_s``; then the recorder stops and the bag is finalised.
+
+The outcome's exit code is 0 for a completed or requested stop, 1 if a node died or did not
+come up (``failed_node`` names it, the message quotes its last stderr lines).
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+import yaml
+
+from ..errors import InputError
+from ..path import PAPER_TRAJECTORIES, load_path
+from .bag import TOPIC_TYPES, BagWriter
+from .domain import DomainLease, claim_domain
+
+EXIT_OK = 0
+EXIT_NODE_FAILED = 1
+EXIT_BAD_INPUT = 2
+SETTINGS_SECTION = "tov_session"
+PACKAGE = "tov_shared_control"
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    name: str        # ROS node name
+    executable: str  # console script
+    module: str      # tov_shared_control.nodes.<module>, its main() runs the node
+
+
+NODES: tuple[NodeSpec, ...] = (
+    NodeSpec("path_provider", "path_provider", "path_provider"),
+    NodeSpec("slave_arm", "slave_arm_sim", "slave_arm"),
+    NodeSpec("haptic_master", "haptic_master_sim", "haptic_master"),
+    NodeSpec("tov_cue", "tov_cue_node", "tov_cue"),
+)
+NODE_NAMES = tuple(spec.name for spec in NODES)
+
+# Which node publishes each topic of the contract (DESIGN.md §4), for start-up errors.
+PUBLISHER_OF: dict[str, str] = {
+    "/object/path": "path_provider", "/object/pose": "path_provider",
+    "/slave/joint_states": "slave_arm", "/slave/gripper_pose": "slave_arm",
+    "/master/pose": "haptic_master", "/master/twist": "haptic_master",
+    "/operator/wrench": "haptic_master", "/master/cue_wrench": "tov_cue",
+    "/tov/cost": "tov_cue", "/tov/diagnostics": "tov_cue", "/tov/markers": "tov_cue",
+}
+
+# Topics that must deliver before the session starts. /tov/cost is published only while a
+# joint path exists for the current grasp, so it may be legitimately silent.
+REQUIRED_TOPICS = tuple(topic for topic in TOPIC_TYPES if topic != "/tov/cost")
+
+# Session options -> (node, parameter).
+OPTION_PARAMETERS: dict[str, tuple[str, str]] = {
+    "trajectory": ("path_provider", "path"),
+    "operator": ("haptic_master", "operator"),
+    "guidance": ("tov_cue", "guidance"),
+    "seed": ("haptic_master", "seed"),
+}
+OPERATORS = ("passive", "goal", "none")
+
+
+@dataclass
+class SessionSettings:
+    """The ``tov_session`` section of the config (orchestrator timing and thresholds)."""
+
+    startup_timeout_s: float = 30.0   # every node up and every topic flowing within this
+    settle_speed: float = 0.002       # m/s: master linear speed below which it is at rest
+    settle_angular_speed: float = 0.02  # rad/s: master angular speed below which it is at rest
+    settle_time_s: float = 2.0        # at rest this long ends the session ...
+    min_time_s: float = 5.0           # ... but not before this
+    stop_timeout_s: float = 3.0       # SIGINT -> SIGTERM after this
+    kill_timeout_s: float = 2.0       # SIGTERM -> SIGKILL after this
+    flush_period_s: float = 0.5       # bag chunk flush period (≤ 1 s)
+    robot: str = "viper_s850"         # robot (packaged name or URDF) for the summary's recomputation
+
+    @classmethod
+    def from_section(cls, section: Any, source: str) -> "SessionSettings":
+        if section is None:
+            return cls()
+        if not isinstance(section, dict):
+            raise InputError(source, SETTINGS_SECTION, "expected a mapping")
+        known = {f.name: f for f in fields(cls)}
+        values: dict[str, Any] = {}
+        for key, value in section.items():
+            if key not in known:
+                raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"unknown key (known: {', '.join(known)})")
+            if known[key].type == "str" or isinstance(known[key].default, str):
+                if not isinstance(value, str):
+                    raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"expected a string, got {value!r}")
+            elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
+                raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"expected a number ≥ 0, got {value!r}")
+            values[key] = value
+        settings = cls(**values)
+        if not 0 < settings.flush_period_s <= 1.0:
+            raise InputError(source, f"{SETTINGS_SECTION}.flush_period_s", "expected a value in (0, 1] s")
+        return settings
+
+
+@dataclass
+class SessionOptions:
+    trajectory: str = "t2"
+    operator: str = "goal"
+    guidance: str = "on"
+    duration: float = 30.0
+    bag: Path = Path("bags/session")
+    config: Path | None = None
+    overrides: list[str] = field(default_factory=list)
+    seed: int | None = None
+    quiet: bool = False
+
+
+# -- configuration -------------------------------------------------------------------------------
+def load_config(path: Path) -> dict[str, Any]:
+    """The params file as ``{section: {...}}``; a malformed file raises InputError(file, key)."""
+    source = str(path)
+    try:
+        text = path.read_text()
+    except OSError as error:
+        raise InputError(source, "", f"cannot read: {error.strerror or error}") from None
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise InputError(source, where, f"malformed YAML: {problem}") from None
+    if document is None:
+        document = {}
+    if not isinstance(document, dict):
+        raise InputError(source, "", "expected a mapping of node sections")
+    for name, section in document.items():
+        if name == SETTINGS_SECTION:
+            continue
+        if name not in NODE_NAMES and name != "/**":
+            raise InputError(source, str(name), f"unknown section (nodes: {', '.join(NODE_NAMES)}; "
+                                                f"orchestrator: {SETTINGS_SECTION})")
+        if not isinstance(section, dict) or set(section) != {"ros__parameters"}:
+            raise InputError(source, str(name), "expected exactly one key 'ros__parameters'")
+        parameters = section["ros__parameters"]
+        if parameters is None:
+            section["ros__parameters"] = parameters = {}
+        if not isinstance(parameters, dict):
+            raise InputError(source, f"{name}.ros__parameters", "expected a mapping of parameters")
+        for key, value in parameters.items():
+            _check_parameter_value(source, f"{name}.ros__parameters.{key}", value)
+    return document
+
+
+def _check_parameter_value(source: str, key: str, value: Any) -> None:
+    """A ROS parameter value: a scalar or a non-empty list of one scalar type."""
+    scalar = (bool, int, float, str)
+    if isinstance(value, scalar):
+        return
+    if isinstance(value, list) and value and all(isinstance(v, scalar) for v in value) \
+            and len({type(v) for v in value}) == 1:
+        return
+    raise InputError(source, key, f"not a ROS parameter value (a scalar or a list of one type): {value!r}")
+
+
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """``node.param=value`` -> (node, param, value); the value is a YAML scalar or list."""
+    key, separator, raw = text.partition("=")
+    node, dot, parameter = key.strip().partition(".")
+    if not separator or not dot or not node or not parameter:
+        raise InputError("--set", text, "expected node.parameter=value")
+    if node not in NODE_NAMES and node != SETTINGS_SECTION:
+        raise InputError("--set", key, f"unknown node {node!r} (nodes: {', '.join(NODE_NAMES)}; "
+                                       f"orchestrator: {SETTINGS_SECTION})")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError:
+        value = raw
+    if value is None:
+        raise InputError("--set", key, "empty value")
+    _check_parameter_value("--set", key, value)
+    return node, parameter, value
+
+
+def resolve_trajectory(spec: str) -> str:
+    """A paper trajectory name as is, a path file made absolute; the file is validated."""
+    load_path(spec)  # raises InputError naming the file and key
+    return spec if spec in PAPER_TRAJECTORIES else str(Path(spec).resolve())
+
+
+def session_parameters(document: dict[str, Any], options: SessionOptions, source: str
+                       ) -> tuple[dict[str, Any], SessionSettings]:
+    """The node sections with the options and overrides applied, and the orchestrator settings."""
+    merged = {name: {"ros__parameters": dict(document.get(name, {}).get("ros__parameters", {}))}
+              for name in NODE_NAMES}
+    if "/**" in document:
+        merged["/**"] = {"ros__parameters": dict(document["/**"]["ros__parameters"])}
+    settings_section = dict(document.get(SETTINGS_SECTION) or {}) if isinstance(
+        document.get(SETTINGS_SECTION, {}), dict) else document.get(SETTINGS_SECTION)
+    option_values = {"trajectory": resolve_trajectory(options.trajectory), "operator": options.operator,
+                     "guidance": options.guidance == "on", "seed": options.seed}
+    for option, value in option_values.items():
+        if value is not None:
+            node, parameter = OPTION_PARAMETERS[option]
+            merged[node]["ros__parameters"][parameter] = value
+    for text in options.overrides:
+        node, parameter, value = parse_override(text)
+        if node == SETTINGS_SECTION:
+            settings_section = dict(settings_section or {})
+            settings_section[parameter] = value
+        else:
+            merged[node]["ros__parameters"][parameter] = value
+    return merged, SessionSettings.from_section(settings_section, source)
+
+
+# -- node processes ------------------------------------------------------------------------------
+_LIBC = ctypes.CDLL(None, use_errno=True)
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent(parent_pid: int) -> Callable[[], None]:
+    def setup() -> None:  # runs in the child between fork and exec
+        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+        if os.getppid() != parent_pid:  # the parent died before prctl took effect
+            os._exit(1)
+    return setup
+
+
+def node_command(spec: NodeSpec, params_file: Path) -> tuple[list[str], dict[str, str]]:
+    """How to start ``spec`` with the same code as this process: its console script for an
+    installed package, else its ``main()`` through this interpreter with the source on the path."""
+    import tov_shared_control
+
+    package_dir = Path(tov_shared_control.__file__).resolve().parent
+    ros_args = ["--ros-args", "--params-file", str(params_file), "-r", f"__node:={spec.name}"]
+    script = Path(sys.executable).parent / spec.executable
+    installed = Path(sys.prefix).resolve() in package_dir.parents
+    if installed and script.is_file():
+        return [str(script), *ros_args], {}
+    code = (f"import sys; sys.argv[0] = {spec.executable!r}; "
+            f"from {PACKAGE}.nodes.{spec.module} import main; sys.exit(main())")
+    python_path = os.pathsep.join(filter(None, [str(package_dir.parent), os.environ.get("PYTHONPATH")]))
+    return [sys.executable, "-c", code, *ros_args], {"PYTHONPATH": python_path}
+
+
+class NodeProcess:
+    """One node's process and its log files."""
+
+    def __init__(self, spec: NodeSpec, params_file: Path, log_dir: Path, env: dict[str, str]):
+        self.spec = spec
+        command, extra_env = node_command(spec, params_file)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self.stderr_path = log_dir / f"{spec.name}.stderr"
+        self._stdout = open(log_dir / f"{spec.name}.stdout", "wb")
+        self._stderr = open(self.stderr_path, "wb")
+        self.process = subprocess.Popen(
+            command, env={**env, **extra_env, "PYTHONUNBUFFERED": "1"}, stdin=subprocess.DEVNULL,
+            stdout=self._stdout, stderr=self._stderr, start_new_session=True,
+            preexec_fn=_die_with_parent(os.getpid()))
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
+    def poll(self) -> int | None:
+        return self.process.poll()
+
+    def signal(self, number: int) -> None:
+        if self.process.poll() is None:
+            try:
+                os.kill(self.process.pid, number)
+            except ProcessLookupError:
+                pass
+
+    def stderr_tail(self, lines: int = 8) -> list[str]:
+        self._stderr.flush()
+        try:
+            with open(self.stderr_path, "rb") as stream:
+                tail = deque(stream, maxlen=lines)
+        except OSError:
+            return []
+        return [line.decode(errors="replace").rstrip() for line in tail if line.strip()]
+
+    def close(self) -> None:
+        self._stdout.close()
+        self._stderr.close()
+
+
+def cpu_seconds(pid: int) -> float | None:
+    """User + system CPU time (s) of a live process, from ``/proc/<pid>/stat``."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def stop_processes(processes: Iterable[NodeProcess], stop_timeout: float, kill_timeout: float) -> None:
+    """SIGINT, then SIGTERM after ``stop_timeout``, then SIGKILL after ``kill_timeout``."""
+    processes = list(processes)
+    for number, timeout in ((signal.SIGINT, stop_timeout), (signal.SIGTERM, kill_timeout), (signal.SIGKILL, 5.0)):
+        alive = [p for p in processes if p.poll() is None]
+        if not alive:
+            return
+        for process in alive:
+            process.signal(number)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline and any(p.poll() is None for p in alive):
+            time.sleep(0.02)
+
+
+# -- the session ---------------------------------------------------------------------------------
+@dataclass
+class SessionOutcome:
+    exit_code: int
+    failed_node: str | None
+    message: str
+    reason: str          # duration | settled | stopped | node_died | startup_failed
+    domain_id: int
+    bag: Path
+    node_pids: dict[str, int]
+    cpu: dict[str, float] = field(default_factory=dict)
+    """CPU use during the run phase, in % of one core, per process (the recorder is ``tov_session``)."""
+
+
+@dataclass
+class Status:
+    elapsed_s: float
+    H: float | None
+    force: float | None
+    distance: float | None
+
+    def line(self) -> str:
+        def value(x: float | None, unit: str, digits: str) -> str:
+            return "n/a" if x is None else f"{x:{digits}}{unit}"
+        return (f"t={self.elapsed_s:6.1f} s  H={value(self.H, '', '9.4f')}  "
+                f"|f|={value(self.force, ' N', '6.3f')}  d={value(self.distance, ' m', '6.3f')}")
+
+
+class Session:
+    """Runs one session; call :meth:`run` once (from the main thread)."""
+
+    def __init__(self, options: SessionOptions, parameters: dict[str, Any], settings: SessionSettings,
+                 status_sink: Callable[[Status], None] | None = None):
+        self.options = options
+        self.parameters = parameters
+        self.settings = settings
+        self._status_sink = status_sink
+        self._stop = threading.Event()
+        self._reason = "stopped"
+        self._cpu: dict[str, float] = {}
+
+    def request_stop(self) -> None:
+        """Ask for a clean stop (safe from a signal handler)."""
+        self._stop.set()
+
+    def run(self) -> SessionOutcome:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+
+        from .recorder import Recorder
+
+        bag = self.options.bag
+        writer = BagWriter(bag)
+        params_file = bag / "session.yaml"
+        params_file.write_text(yaml.safe_dump(self.parameters, sort_keys=False))
+        lease = claim_domain()
+        env = lease.environment()
+        env["ROS_LOG_DIR"] = str((bag / "logs" / "ros").resolve())
+        for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR"):
+            os.environ[key] = env[key]
+        os.environ.pop("ROS_LOCALHOST_ONLY", None)
+        processes: list[NodeProcess] = []
+        context = Context()
+        executor = None
+        spinner = None
+        recorder = None
+        node = None
+        failed, message = None, ""
+        try:
+            # Start the nodes before any extra thread exists (fork safety of preexec_fn).
+            for spec in NODES:
+                processes.append(NodeProcess(spec, params_file, bag / "logs", env))
+            rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
+            node = rclpy.create_node("tov_session_recorder", context=context)
+            recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
+            executor = SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+            spinner = threading.Thread(target=executor.spin, name="recorder", daemon=True)
+            spinner.start()
+            failed, message = self._wait_until_up(node, recorder, processes)
+            if failed is None and not self._stop.is_set():
+                failed, message = self._supervise(recorder, processes)
+            elif failed is not None:
+                self._reason = "startup_failed"
+        finally:
+            stop_processes(processes, self.settings.stop_timeout_s, self.settings.kill_timeout_s)
+            if executor is not None:
+                executor.shutdown(timeout_sec=2.0)
+            if spinner is not None:
+                spinner.join(timeout=2.0)
+            if recorder is not None:
+                recorder.stop()
+            writer.close()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
+            for process in processes:
+                process.close()
+            domain_id = lease.domain_id
+            lease.release()
+        return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
+                              self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu)
+
+    # -- phases ----------------------------------------------------------------------------------
+    def _died(self, processes: list[NodeProcess], when: str) -> tuple[str | None, str]:
+        for process in processes:
+            code = process.poll()
+            if code is not None:
+                how = f"was killed by signal {-code}" if code < 0 else f"exited with code {code}"
+                tail = process.stderr_tail()
+                text = f"node {process.name} {how} {when}"
+                if tail:
+                    text += "; last stderr lines:\n  " + "\n  ".join(tail)
+                return process.name, text
+        return None, ""
+
+    def _wait_until_up(self, node, recorder, processes: list[NodeProcess]) -> tuple[str | None, str]:
+        deadline = time.monotonic() + self.settings.startup_timeout_s
+        while not self._stop.is_set():
+            failed, text = self._died(processes, "during start-up")
+            if failed is not None:
+                return failed, text
+            names = set(node.get_node_names())
+            counts = recorder.counts()
+            silent = [topic for topic in REQUIRED_TOPICS if counts[topic] == 0]
+            down = [spec.name for spec in NODES
+                    if spec.name not in names or any(PUBLISHER_OF[t] == spec.name for t in silent)]
+            if not down:
+                return None, ""
+            if time.monotonic() > deadline:
+                first = down[0]
+                details = []
+                for name in down:
+                    quiet = [t for t in silent if PUBLISHER_OF[t] == name]
+                    details.append(f"{name} ({'not in the ROS graph' if name not in names else 'no messages on ' + ', '.join(quiet)})")
+                return first, (f"node {first} did not come up within {self.settings.startup_timeout_s:g} s: "
+                               + "; ".join(details))
+            time.sleep(0.05)
+        return None, ""
+
+    def _supervise(self, recorder, processes: list[NodeProcess]) -> tuple[str | None, str]:
+        settings = self.settings
+        start = time.monotonic()
+        next_status = start
+        rest_since: float | None = None
+        cpu_start = self._cpu_sample(processes)
+        while True:
+            now = time.monotonic()
+            elapsed = now - start
+            failed, text = self._died(processes, f"{elapsed:.1f} s into the session")
+            if failed is not None:
+                self._reason = "node_died"
+                return failed, text
+            self._cpu = self._cpu_use(cpu_start, self._cpu_sample(processes), elapsed)
+            if self._stop.is_set():
+                self._reason = "stopped"
+                return None, ""
+            if elapsed >= self.options.duration:
+                self._reason = "duration"
+                return None, ""
+            twist = recorder.latest("/master/twist")
+            if twist is not None:
+                linear = twist[1].twist.linear
+                angular = twist[1].twist.angular
+                at_rest = (math.sqrt(linear.x ** 2 + linear.y ** 2 + linear.z ** 2) < settings.settle_speed
+                           and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2) < settings.settle_angular_speed)
+                rest_since = (rest_since or now) if at_rest else None
+                if rest_since is not None and elapsed >= settings.min_time_s \
+                        and now - rest_since >= settings.settle_time_s:
+                    self._reason = "settled"
+                    return None, ""
+            if self._status_sink is not None and now >= next_status:
+                self._status_sink(self._status(recorder, elapsed))
+                next_status += 1.0
+            self._stop.wait(0.1)
+
+    @staticmethod
+    def _cpu_sample(processes: list[NodeProcess]) -> dict[str, float | None]:
+        sample = {p.name: cpu_seconds(p.pid) for p in processes}
+        sample["tov_session"] = cpu_seconds(os.getpid())
+        return sample
+
+    @staticmethod
+    def _cpu_use(start: dict[str, float | None], end: dict[str, float | None], wall: float) -> dict[str, float]:
+        if wall <= 0:
+            return {}
+        return {name: 100.0 * (end[name] - start[name]) / wall for name in start
+                if start[name] is not None and end.get(name) is not None}
+
+    @staticmethod
+    def _status(recorder, elapsed: float) -> Status:
+        from ..conversions import pose_stamped_to_matrix
+
+        cost = recorder.latest("/tov/cost")
+        cue = recorder.latest("/master/cue_wrench")
+        gripper = recorder.latest("/slave/gripper_pose")
+        target = recorder.latest("/object/pose")
+        force = None
+        if cue is not None:
+            f = cue[1].wrench.force
+            force = math.sqrt(f.x ** 2 + f.y ** 2 + f.z ** 2)
+        distance = None
+        if gripper is not None and target is not None:
+            try:
+                distance = float(np.linalg.norm(pose_stamped_to_matrix(gripper[1])[:3, 3]
+                                                - pose_stamped_to_matrix(target[1])[:3, 3]))
+            except ValueError:
+                distance = None
+        return Status(elapsed, None if cost is None else float(cost[1].data), force, distance)
+
+
+def _no_signal_handlers():
+    """rclpy must not install its own SIGINT handler: the session handles the signals."""
+    from rclpy.signals import SignalHandlerOptions
+
+    return SignalHandlerOptions.NO

@@ -1,0 +1,205 @@
+"""``tov_replay``: republish a recorded session, or analyse it.
+
+    tov_replay BAG [--rate R] [--topics T [T ...]] [--keep-stamps]
+    tov_replay BAG --analyze [--out DIR] [--robot NAME|URDF] [--max-points N]
+
+Republishing sends every recorded message on its topic at the recorded timing (scaled by
+``--rate``), in this process's ``ROS_DOMAIN_ID``, with the QoS the publishers offered
+(``/object/path`` latched: reliable + transient-local), so the cue node or any subscriber
+can be run again against a recorded session. Header stamps are shifted by the replay's
+start offset (so staleness checks see fresh inputs) unless ``--keep-stamps``.
+
+``--analyze`` recomputes H along the recorded grasp trajectory with the core library
+(:mod:`.analysis`), compares it with the recorded ``/tov/cost`` (max and median difference),
+prints the session summary and the topic rates, and writes ``DIR/<bag>_cost.png`` (H and the
+joint velocity integral over time, as the paper's Fig. 5) and ``DIR/<bag>_gripper_path.png``
+(3D and projections) and ``DIR/<bag>_analysis.json`` (summary, differences, rates). DIR defaults to the bag's parent directory.
+
+A bag whose writer was killed is read up to its last complete chunk (with a warning).
+Exit codes: 0 done (or stopped by SIGINT/SIGTERM), 2 bad input (no such bag, no messages).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+import warnings
+from pathlib import Path
+
+from .bag import LATCHED_TOPICS, IncompleteBagWarning, bag_info, message_class, read_raw
+
+PROGRAM = "tov_replay"
+EXIT_OK = 0
+EXIT_BAD_INPUT = 2
+NANOSECONDS = 1_000_000_000
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=PROGRAM, description="Republish or analyse a recorded session bag.")
+    p.add_argument("bag", type=Path, help="bag directory (rosbag2, MCAP storage)")
+    p.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default 1)")
+    p.add_argument("--topics", nargs="+", default=None, help="republish only these topics")
+    p.add_argument("--keep-stamps", action="store_true", help="do not shift header stamps to the replay time")
+    p.add_argument("--analyze", action="store_true", help="recompute H, compare, summarise and plot instead")
+    p.add_argument("--out", type=Path, default=None, help="where --analyze writes its PNGs (default: beside the bag)")
+    p.add_argument("--robot", default=None, help="robot for --analyze: packaged name or URDF (default: the session's)")
+    p.add_argument("--max-points", type=int, default=2000, help="--analyze: at most this many H recomputations")
+    return p
+
+
+# -- republishing ---------------------------------------------------------------------------------
+def _qos(topic: str, offered):
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    latched = topic in LATCHED_TOPICS or any(o.durability == "transient_local" for o in offered)
+    best_effort = bool(offered) and all(o.reliability == "best_effort" for o in offered)
+    return QoSProfile(depth=1 if latched else 100,
+                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _restamped(data: bytes, type_name: str, offset_ns: int) -> bytes:
+    """``data`` with ``header.stamp`` shifted by ``offset_ns`` (unchanged if it has no header)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from ..conversions import nanoseconds_to_time, time_to_nanoseconds
+
+    kind = message_class(type_name)
+    if "header" not in kind.get_fields_and_field_types():
+        return data
+    message = deserialize_message(data, kind)
+    message.header.stamp = nanoseconds_to_time(time_to_nanoseconds(message.header.stamp) + offset_ns)
+    if type_name == "nav_msgs/msg/Path":
+        for pose in message.poses:
+            pose.header.stamp = nanoseconds_to_time(time_to_nanoseconds(pose.header.stamp) + offset_ns)
+    return serialize_message(message)
+
+
+def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restamp: bool = True,
+           stop: threading.Event | None = None, context=None) -> int:
+    """Republish ``bag``; returns the number of messages sent. ``stop`` ends it early."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+
+    if not rate > 0:
+        raise ValueError(f"--rate: expected a positive factor, got {rate}")
+    stop = stop or threading.Event()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IncompleteBagWarning)
+        info = bag_info(bag)
+    wanted = [t for t in (topics or info.topics) if t in info.topics]
+    if topics:
+        unknown = sorted(set(topics) - set(info.topics))
+        if unknown:
+            raise ValueError(f"{bag}: no topic {unknown[0]!r} in the bag (topics: {', '.join(sorted(info.topics))})")
+    own_context = context is None
+    context = context or Context()
+    if own_context:
+        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("tov_replay", context=context)
+    sent = 0
+    try:
+        publishers = {t: node.create_publisher(message_class(info.topics[t].type_name), t,
+                                               _qos(t, info.topics[t].qos)) for t in wanted}
+        time.sleep(0.5)  # let subscribers discover the publishers before the first message
+        first_ns = None
+        start_wall = time.time_ns()
+        for topic, type_name, t_ns, data in read_raw(bag, wanted):
+            if stop.is_set():
+                break
+            if first_ns is None:
+                first_ns = t_ns
+            due = start_wall + int((t_ns - first_ns) / rate)
+            delay = (due - time.time_ns()) / NANOSECONDS
+            if delay > 0 and stop.wait(delay):
+                break
+            if restamp:
+                data = _restamped(data, type_name, time.time_ns() - t_ns)
+            publishers[topic].publish(data)
+            sent += 1
+        if any(t in LATCHED_TOPICS for t in wanted):
+            stop.wait(0.2)  # keep latched samples available to late joiners for a moment
+    finally:
+        node.destroy_node()
+        if own_context:
+            rclpy.try_shutdown(context=context)
+    return sent
+
+
+# -- analysis -----------------------------------------------------------------------------------------
+def _session_robot(bag: Path) -> str:
+    """The cue node's ``urdf`` parameter from the bag's ``session.yaml``, else the default."""
+    import yaml
+
+    from ..resources import DEFAULT_URDF
+
+    try:
+        parameters = yaml.safe_load((bag / "session.yaml").read_text())
+        return str(parameters["tov_cue"]["ros__parameters"].get("urdf", DEFAULT_URDF))
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError):
+        return DEFAULT_URDF
+
+
+def analyze(bag: Path, out: Path | None = None, robot_name: str | None = None, max_points: int = 2000) -> dict:
+    """Recompute, compare, summarise and plot one bag; returns the report (also printed)."""
+    from .analysis import (format_summary, load_robot, load_session, recompute_cost, session_summary,
+                           topic_rates)
+    from .bag import read_summary
+    from .plots import plot_cost_history, plot_gripper_path
+
+    data = load_session(bag)
+    if data.start_ns == 0:
+        raise ValueError(f"{bag}: the bag holds no message of the analysed topics")
+    robot = load_robot(robot_name or _session_robot(bag))
+    recomputed = recompute_cost(data, robot, max_points=max_points)
+    try:
+        recorded = read_summary(bag)
+        context = {k: recorded[k] for k in ("trajectory", "operator", "guidance", "exit_code", "failed_node")}
+    except (FileNotFoundError, ValueError):
+        context = {"trajectory": "?", "operator": "?", "guidance": "?", "exit_code": 0, "failed_node": None}
+    summary = session_summary(data, robot, bag=str(bag), **context)
+    out = out or bag.parent
+    cost_png = plot_cost_history(data, recomputed, out / f"{bag.name}_cost.png")
+    path_png = plot_gripper_path(data, out / f"{bag.name}_gripper_path.png")
+    difference = recomputed.difference()
+    print(format_summary(summary))
+    print(f"H recomputed at {difference['compared']} of {len(data.cost_t)} recorded /tov/cost samples: "
+          + ("no comparable sample" if difference["max_abs"] is None else
+             f"|ΔH| max {difference['max_abs']:.3g} median {difference['median_abs']:.3g} "
+             f"(relative max {difference['max_rel']:.3g} median {difference['median_rel']:.3g})"))
+    rates = topic_rates(data)
+    print("rates (Hz): " + ", ".join(f"{t} {r:.1f}" for t, r in rates.items()))
+    print(f"plots: {cost_png}, {path_png}")
+    return {"summary": summary, "difference": difference, "rates": rates,
+            "plots": [str(cost_png), str(path_png)]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    with warnings.catch_warnings():
+        warnings.simplefilter("once", IncompleteBagWarning)
+        warnings.formatwarning = lambda message, *_: f"{PROGRAM}: warning: {message}\n"
+        try:
+            if args.analyze:
+                report = analyze(args.bag, args.out, args.robot, args.max_points)
+                report_file = (args.out or args.bag.parent) / f"{args.bag.name}_analysis.json"
+                report_file.write_text(json.dumps(report, indent=2) + "\n")
+                print(f"report: {report_file}")
+                return EXIT_OK
+            stop = threading.Event()
+            for number in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(number, lambda *_: stop.set())
+            sent = replay(args.bag, args.rate, args.topics, not args.keep_stamps, stop)
+            print(f"{PROGRAM}: sent {sent} messages")
+            return EXIT_OK
+        except (FileNotFoundError, ValueError) as error:
+            print(f"{PROGRAM}: {error}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
