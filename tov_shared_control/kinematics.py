@@ -80,9 +80,11 @@ class RobotModel:
                 generators[j, :3, :3] = skew(screw[3:])
             else:
                 generators[j, :3, 3] = screw[:3]
-        # M_j exp(q S_j) = M_j + f1(q) M_j G_j + f2(q) M_j G_j² (Rodrigues; f2 = 0 for prismatic)
-        self._placed_generators = self._placements @ generators
-        self._placed_generators_squared = self._placements @ generators @ generators
+        # M_j exp(q S_j) = M_j + f1(q) M_j G_j + f2(q) M_j G_j² (Rodrigues; f1 = sin q and
+        # f2 = 1 − cos q for a revolute joint, f1 = q and f2 = 0 for a prismatic one): one
+        # matmul of the coefficients (1, f1, f2) with this (n, 3, 16) basis gives every M_j exp(q S_j).
+        self._local_basis = np.stack([self._placements, self._placements @ generators,
+                                      self._placements @ generators @ generators], axis=1).reshape(self.nq, 3, 16)
 
     @classmethod
     def from_urdf(cls, urdf: str | Path, tip_frame: str, base_pose: np.ndarray | None = None) -> "RobotModel":
@@ -115,36 +117,51 @@ class RobotModel:
 
     # -- batched kinematics (hot path) --------------------------------------------------
     def forward(self, q: np.ndarray) -> ChainState:
-        """Joint and tool poses and the tool-frame Jacobian at every row of ``q`` (N, n)."""
+        """Joint and tool poses and the tool-frame Jacobian at every row of ``q`` (N, n).
+
+        Arrays are joint-major internally, so that each step of the chain product is one
+        contiguous batched matmul. Tool-frame columns: with the world axis ``a_j = R_j d_j``
+        and ``r_j = R_gᵀ (p_j − p_g)``, ``ω_j = R_gᵀ a_j`` and ``v_j = r_j × ω_j`` (revolute),
+        ``v_j = R_gᵀ a_j`` and ``ω_j = 0`` (prismatic).
+        """
         q = np.atleast_2d(np.asarray(q, dtype=float))
+        count, n = q.shape
+        angles = q.T
+        coefficients = np.empty((3, n, count))
+        coefficients[0] = 1.0
         if self._all_revolute:
-            first, second = np.sin(q)[..., None, None], (1.0 - np.cos(q))[..., None, None]
+            np.sin(angles, out=coefficients[1])
+            np.cos(angles, out=coefficients[2])
+            np.subtract(1.0, coefficients[2], out=coefficients[2])
         else:
-            first = np.where(self._revolute, np.sin(q), q)[..., None, None]
-            second = np.where(self._revolute, 1.0 - np.cos(q), 0.0)[..., None, None]
-        local = self._placements + first * self._placed_generators + second * self._placed_generators_squared
-        joint_poses = np.empty_like(local)
-        current = local[:, 0] if self._base_is_identity else self.base_pose @ local[:, 0]
-        joint_poses[:, 0] = current
-        for j in range(1, self.nq):
-            current = current @ local[:, j]
-            joint_poses[:, j] = current
-        tip_pose = current @ self._tip_placement
-        # World-frame columns at the tool point, then rotated into the tool frame.
-        rotations = joint_poses[..., :3, :3]
-        directions = self._screw_directions  # R_j d_j as a sum of columns: faster than a batched matmul
-        axes = (rotations[..., 0] * directions[:, 0, None] + rotations[..., 1] * directions[:, 1, None]
-                + rotations[..., 2] * directions[:, 2, None])  # (N, n, 3)
-        lever = tip_pose[:, None, :3, 3] - joint_poses[..., :3, 3]
+            revolute = self._revolute[:, None]
+            coefficients[1] = np.where(revolute, np.sin(angles), angles)
+            coefficients[2] = np.where(revolute, 1.0 - np.cos(angles), 0.0)
+        local = (coefficients.transpose(1, 2, 0) @ self._local_basis).reshape(n, count, 4, 4)
+        poses = np.empty_like(local)
+        if self._base_is_identity:
+            poses[0] = local[0]
+        else:
+            np.matmul(self.base_pose, local[0], out=poses[0])
+        for j in range(1, n):
+            np.matmul(poses[j - 1], local[j], out=poses[j])
+        tip_pose = poses[-1] @ self._tip_placement
+        rotations = poses[..., :3, :3]
+        directions = self._screw_directions[:, None]  # R_j d_j as a sum of columns: faster than a matmul
+        axes = (rotations[..., 0] * directions[..., 0, None] + rotations[..., 1] * directions[..., 1, None]
+                + rotations[..., 2] * directions[..., 2, None])  # (n, N, 3)
+        world = np.concatenate([axes, poses[..., :3, 3] - tip_pose[:, :3, 3]], axis=0)  # (2n, N, 3)
+        in_tool = world.transpose(1, 0, 2) @ tip_pose[:, :3, :3]  # rows (R_gᵀ x)ᵀ, (N, 2n, 3)
+        axes, levers = in_tool[:, :n], in_tool[:, n:]
+        jacobian = np.empty((count, 6, n))
         if self._all_revolute:
-            linear, angular = cross(axes, lever), axes
+            jacobian[:, :3] = cross(levers, axes).transpose(0, 2, 1)
+            jacobian[:, 3:] = axes.transpose(0, 2, 1)
         else:
-            linear = np.where(self._revolute[:, None], cross(axes, lever), axes)
-            angular = np.where(self._revolute[:, None], axes, 0.0)
-        world = np.concatenate([linear, angular], axis=1)  # (N, 2n, 3)
-        local_columns = (world @ tip_pose[:, :3, :3]).reshape(len(q), 2, self.nq, 3)
-        jacobian = np.concatenate([local_columns[:, 0], local_columns[:, 1]], axis=-1).swapaxes(-1, -2)
-        return ChainState(q=q, joint_poses=joint_poses, tip_pose=tip_pose, jacobian=jacobian)
+            revolute = self._revolute[:, None]
+            jacobian[:, :3] = np.where(revolute, cross(levers, axes), axes).transpose(0, 2, 1)
+            jacobian[:, 3:] = np.where(revolute, axes, 0.0).transpose(0, 2, 1)
+        return ChainState(q=q, joint_poses=poses.swapaxes(0, 1), tip_pose=tip_pose, jacobian=jacobian)
 
     def tip_pose(self, q: np.ndarray) -> np.ndarray:
         """World pose of the tool frame, (4, 4) for one ``q`` or (N, 4, 4) for rows of ``q``."""
