@@ -218,7 +218,7 @@ class TOVCueNode(Node):
     # -- the cycle ----------------------------------------------------------------------------
     def _evaluate(self, now: float) -> tuple[np.ndarray | None, np.ndarray | None, str, str, TOVResult | None]:
         """``(gradient, rRg, state, message, result)`` of this cycle."""
-        for topic, entry in self._inputs.items():
+        for entry in self._inputs.values():
             if entry.fault is not None:
                 return None, None, cue.INVALID_INPUT, entry.fault, None
         timeout = self.params["stale_timeout"]
