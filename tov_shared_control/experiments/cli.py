@@ -1,0 +1,107 @@
+"""``tov_experiment {two_link,exp1,exp2,accuracy,all} --out DIR``: the paper's experiments.
+
+Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
+beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
+Progress bars go to stderr. Exit codes: 0 done, 2 bad input (one line on stderr).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from ..errors import InputError
+from . import accuracy, exp1, exp2, report, runner, trials, two_link
+from .tables import write_csv
+
+EXPERIMENTS = ("two_link", "exp1", "exp2", "accuracy")
+BACKEND_NOTES = {
+    "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
+                  "operator models, slave controller, TOV cue shaper, at the node rates); it does NOT go "
+                  "through DDS.",
+}
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="tov_experiment", description=__doc__.splitlines()[0])
+    p.add_argument("experiment", choices=EXPERIMENTS + ("all",))
+    p.add_argument("--out", required=True, type=Path, help="output directory")
+    p.add_argument("--from-csv", action="store_true", help="only regenerate the figures and report.md from the CSVs")
+    p.add_argument("--points", type=int, default=81, help="two_link: grasp points along the edge (≥ 2)")
+    p.add_argument("--grasps", type=int, default=100, help="accuracy: random grasps per trajectory (≥ 1)")
+    p.add_argument("--trials", type=int, default=6, help="exp2: trials per trajectory and condition (≥ 1)")
+    p.add_argument("--duration", type=float, default=15.0, help="exp2: seconds per trial (> 0)")
+    p.add_argument("--exp1-duration", type=float, default=20.0, help="exp1: seconds per run (> 0)")
+    p.add_argument("--trajectories", default="t1,t2,t3", help="exp2: comma-separated subset of t1,t2,t3")
+    p.add_argument("--backend", choices=runner.BACKENDS, default=runner.BACKENDS[0],
+                   help="how exp1/exp2 run the node system")
+    return p
+
+
+def _check(args: argparse.Namespace) -> None:
+    if args.points < 2:
+        raise InputError("--points", "", f"need at least 2 grasp points, got {args.points}")
+    for name in ("grasps", "trials"):
+        if getattr(args, name) < 1:
+            raise InputError(f"--{name}", "", f"must be ≥ 1, got {getattr(args, name)}")
+    for name in ("duration", "exp1_duration"):
+        if not getattr(args, name) > 0:
+            raise InputError("--" + name.replace("_", "-"), "", f"must be > 0, got {getattr(args, name)}")
+    names = tuple(t.strip() for t in args.trajectories.split(",") if t.strip())
+    if not names or any(t not in ("t1", "t2", "t3") for t in names):
+        raise InputError("--trajectories", "", f"expected a comma-separated subset of t1,t2,t3, got {args.trajectories!r}")
+    args.trajectories = names
+
+
+def run(args: argparse.Namespace) -> Path:
+    out: Path = args.out
+    chosen = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
+    if args.from_csv:
+        return report.write(out, chosen)
+    out.mkdir(parents=True, exist_ok=True)
+    if "exp1" in chosen or "exp2" in chosen:
+        report.update_setup(out, "backend", {"name": args.backend, "note": BACKEND_NOTES[args.backend]})
+        report.update_setup(out, "node_system", trials.setup())
+    for name in chosen:
+        started = time.monotonic()
+        if name == "two_link":
+            rows, path_rows = two_link.run(args.points)
+            write_csv(out / report.CSV["two_link"], two_link.COLUMNS, rows)
+            write_csv(out / report.CSV["two_link_path"], two_link.PATH_COLUMNS, path_rows)
+            info = two_link.setup()
+        elif name == "exp1":
+            tables = exp1.run(args.exp1_duration)
+            write_csv(out / report.CSV["exp1"], exp1.COLUMNS, tables["exact"])
+            write_csv(out / report.CSV["exp1_paper"], exp1.COLUMNS, tables["paper"])
+            info = {"trajectory": exp1.TRAJECTORY, "duration_s": args.exp1_duration, "operator": "passive"}
+        elif name == "exp2":
+            rows = exp2.run(args.trials, args.duration, args.trajectories)
+            write_csv(out / report.CSV["exp2"], exp2.COLUMNS, rows)
+            info = {"trials": args.trials, "duration_s": args.duration, "operator": "goal",
+                    "trajectories": list(args.trajectories)}
+        else:
+            rows, info = accuracy.run(args.grasps)
+            write_csv(out / report.CSV["accuracy"], accuracy.COLUMNS, rows)
+        info["wall_time_s"] = time.monotonic() - started
+        report.update_setup(out, name, info)
+    return report.write(out, chosen)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        _check(args)
+        file = run(args)
+    except (InputError, ValueError) as error:
+        print(f"tov_experiment: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("tov_experiment: interrupted", file=sys.stderr)
+        return 130
+    print(file)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

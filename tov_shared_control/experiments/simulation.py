@@ -1,0 +1,129 @@
+"""One shared-control trial simulated in one process with the classes the nodes run.
+
+The loop is the node system's data flow, at the node rates, without DDS:
+
+* ``haptic_master``: :class:`~..master.HapticMaster` (eq. 22) at ``MASTER_RATE`` with the
+  operator model (:class:`~..master.PassiveOperator` or :class:`~..master.GoalOperator`) and
+  the latest cue wrench held between cue cycles;
+* ``slave_arm``: :class:`~..slave.SlaveArm` (eq. 23) at ``SLAVE_RATE``, commanded by the
+  latest master twist;
+* ``tov_cue``: at ``CUE_RATE``, the grasp ``oTg = rTo(0)⁻¹ rTg`` of the current gripper pose,
+  :meth:`~..tov.TOVProblem.evaluate` with the arm's configuration as the start of the joint
+  path (warm-started from the previous cycle) and :class:`~..cue.CueShaper` (eq. 21);
+  with guidance off the shaper gets no gradient (``guidance_off``) and renders zero.
+
+The object stays at the path start ``rTo(0)`` during the approach. A goal operator aims at a
+grasp ``oTg*``; it is mapped to the master pose that puts the gripper there under the
+velocity coupling (``Λ = I``, ``rRm = I``): ``p*_M = p_M0 + (p*_g − p_g0)``,
+``R*_M = R*_g R_g0ᵀ R_M0``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..cue import GUIDANCE_OFF, OK, CueSettings, CueShaper
+from ..ik import PathIK
+from ..kinematics import RobotModel
+from ..lie import inverse, make_transform
+from ..master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator
+from ..path import ObjectPath
+from ..slave import SlaveArm, SlaveSettings
+from ..tov import TOVProblem, TOVResult
+
+MASTER_RATE = 1000.0
+SLAVE_RATE = 250.0
+CUE_RATE = 50.0
+SAMPLES = 100
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One approach: the start grasp (where the gripper is at t = 0), the operator and the cue."""
+
+    start_grasp: np.ndarray
+    duration: float
+    guidance: bool = True
+    goal_grasp: np.ndarray | None = None
+    """``None``: passive operator (follows the cues); a 4x4 ``oTg``: goal operator."""
+    impedance: Impedance = Impedance()
+    gradient: str = "exact"
+    cue: CueSettings = CueSettings()
+    master: MasterParameters = MasterParameters()
+    slave: SlaveSettings = SlaveSettings()
+    seed: int = 0
+
+
+@dataclass
+class Trace:
+    """The trial along time at the cue rate, and its final grasp."""
+
+    t: list[float] = field(default_factory=list)
+    H: list[float] = field(default_factory=list)
+    joint_velocity_integral: list[float] = field(default_factory=list)
+    force_norm: list[float] = field(default_factory=list)
+    final_grasp: np.ndarray | None = None
+    final: TOVResult | None = None
+
+
+def start_configuration(robot: RobotModel, object_start: np.ndarray, grasp: np.ndarray,
+                        seed_configuration: np.ndarray) -> np.ndarray:
+    """The arm configuration with the gripper at ``object_start · grasp``, on the seed's branch."""
+    q, _, _, _, converged, _ = PathIK(robot).newton(seed_configuration[None], (object_start @ grasp)[None])
+    if not converged[0]:
+        raise ValueError("the start grasp is not reachable from the seed configuration")
+    return q[0]
+
+
+def master_goal(gripper_start: np.ndarray, gripper_goal: np.ndarray, master_start: np.ndarray) -> np.ndarray:
+    """The master pose that brings the gripper from ``gripper_start`` to ``gripper_goal`` (Λ = I)."""
+    rotation = gripper_goal[:3, :3] @ gripper_start[:3, :3].T @ master_start[:3, :3]
+    return make_transform(rotation, master_start[:3, 3] + gripper_goal[:3, 3] - gripper_start[:3, 3])
+
+
+def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarray,
+             problem: TOVProblem | None = None) -> Trace:
+    """Run ``trial`` for ``trial.duration`` seconds of simulated time."""
+    problem = problem or TOVProblem(robot, path, samples=SAMPLES)
+    object_start = path.pose(0.0)
+    slave = SlaveArm(robot, start_configuration(robot, object_start, trial.start_grasp, q_seed), trial.slave)
+    master = HapticMaster(trial.master)
+    if trial.goal_grasp is None:
+        operator = PassiveOperator()
+    else:
+        goal = master_goal(slave.tip_pose, object_start @ trial.goal_grasp, master.pose)
+        operator = GoalOperator(goal, trial.impedance, seed=trial.seed)
+    shaper = CueShaper(trial.cue)
+    slave_every = int(round(MASTER_RATE / SLAVE_RATE))
+    cue_every = int(round(MASTER_RATE / CUE_RATE))
+    steps = int(round(trial.duration * MASTER_RATE))
+    dt_slave, dt_cue = slave_every / MASTER_RATE, cue_every / MASTER_RATE
+    object_inverse = inverse(object_start)
+    trace, previous, wrench = Trace(), None, np.zeros(6)
+    for k in range(steps + 1):
+        time = k / MASTER_RATE
+        if k % cue_every == 0:
+            grasp = object_inverse @ slave.tip_pose
+            result = problem.evaluate(grasp, slave.q, trial.gradient if trial.guidance else "none",
+                                      warm_start=previous)
+            previous = result if result.ik_ok else None
+            if trial.guidance:
+                output = shaper.update(result.gradient, slave.tip_pose[:3, :3], dt_cue,
+                                       OK if result.ik_ok else result.status)
+            else:
+                output = shaper.update(None, None, dt_cue, GUIDANCE_OFF)
+            wrench = output.wrench
+            trace.t.append(time)
+            trace.H.append(result.H)
+            trace.joint_velocity_integral.append(result.joint_velocity_integral)
+            trace.force_norm.append(float(np.linalg.norm(wrench[:3])))
+            trace.final_grasp, trace.final = grasp, result
+        if k == steps:
+            break
+        human = operator.wrench(master.time, master.pose, master.twist)
+        master.step(wrench, human)
+        if (k + 1) % slave_every == 0:
+            slave.command(master.twist, time)
+            slave.step(time, dt_slave)
+    return trace
