@@ -35,6 +35,8 @@ PROGRAM = "tov_replay"
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 NANOSECONDS = 1_000_000_000
+DISCOVERY_WAIT_S = 0.5  # before the first message, so that subscribers have matched
+LATCHED_HOLD_S = 1.0  # after the last message, so that late subscribers get the latched ones
 
 
 def parser() -> argparse.ArgumentParser:
@@ -105,7 +107,7 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
     try:
         publishers = {t: node.create_publisher(message_class(info.topics[t].type_name), t,
                                                _qos(t, info.topics[t].qos)) for t in wanted}
-        time.sleep(0.5)  # let subscribers discover the publishers before the first message
+        stop.wait(DISCOVERY_WAIT_S)
         first_ns = None
         start_wall = time.time_ns()
         for topic, type_name, t_ns, data in read_raw(bag, wanted):
@@ -122,7 +124,7 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
             publishers[topic].publish(data)
             sent += 1
         if any(t in LATCHED_TOPICS for t in wanted):
-            stop.wait(0.2)  # keep latched samples available to late joiners for a moment
+            stop.wait(LATCHED_HOLD_S)  # keep latched samples available to late joiners for a moment
     finally:
         node.destroy_node()
         if own_context:
