@@ -260,19 +260,30 @@ def test_path_in_another_frame_is_refused(bench):
     assert bench.spin_until(lambda: bench.status_is(DiagnosticStatus.ERROR, "'map'")), bench.describe()
 
 
-def test_unreachable_grasp_gives_no_cost_and_a_zero_wrench(bench):
-    bench.wait_engaged()
+def _far_object(bench: Bench) -> None:
     # The object is said to be 1.5 m away: the grasp relative to it puts the gripper path
     # far outside the workspace.
     bench.object_pose = make_transform(np.eye(3), np.array([1.9, -0.2, 0.1]))
-    assert bench.spin_until(lambda: bench.status_is(DiagnosticStatus.ERROR)
+
+
+def _wrist_singular(bench: Bench) -> None:
+    bench.q = TOP_GRASP_Q.copy()
+    bench.q[4] = 0.0  # q5 = 0: wrist singularity at s = 0
+
+
+@pytest.mark.parametrize("make_infeasible, reason", [(_far_object, ""), (_wrist_singular, "singular")])
+def test_infeasible_grasp_gives_no_cost_and_a_zero_wrench(bench, make_infeasible, reason):
+    bench.wait_engaged()
+    make_infeasible(bench)
+    assert bench.spin_until(lambda: bench.status_is(DiagnosticStatus.ERROR, reason)
                             and _values(bench.last_status())["ik_ok"] == "false"), bench.describe()
     assert _values(bench.last_status())["H"] == "inf"
     assert bench.spin_until(lambda: np.array_equal(bench.wrenches[-1], np.zeros(6)))
     count = len(bench.costs)
     spin_for(bench.executor, 0.2)
     assert len(bench.costs) == count  # H unavailable: /tov/cost is not published
-    bench.object_pose = OBJECT_START.copy()
+    assert np.all(np.isfinite(np.array(bench.wrenches)))
+    bench.object_pose, bench.q = OBJECT_START.copy(), TOP_GRASP_Q.copy()
     bench.wait_engaged()
 
 

@@ -21,9 +21,12 @@ non-unit quaternion, a frame other than ``world``, an empty or degenerate path o
 state without the URDF's joints marks its topic as faulty (``invalid_input``, diagnostics
 ERROR naming the topic and the problem) until a good message arrives on it. A gripper pose,
 object pose or joint state older than ``stale_timeout`` is ``stale`` (WARN). In both cases,
-and when IK fails along the path, the cue ramps to zero within two cycles
-(:mod:`..cue`). When no joint path exists, H is unavailable: ``/tov/cost`` is not published
-(no fake number enters the logs) and the diagnostics report ``H = inf`` with the reason.
+when there is no feasible joint path along the path (IK failure, singular Jacobian, branch
+jump, joint limits: diagnostics ERROR with the reason), the cue ramps to zero within two
+cycles (:mod:`..cue`). When no joint path exists, H is unavailable: ``/tov/cost`` is not
+published (no fake number enters the logs) and the diagnostics report ``H = inf``. A path
+that exists but leaves the joint limits still has its (finite) H published. Near a
+singularity the gradient is large but finite: the cue is saturated and rate-limited.
 
 Compute stays in the timer and is timed (``compute_ms``); a cycle that overruns its period
 does not queue: the rcl timer skips the missed periods and the rate limit uses the real dt.
@@ -240,7 +243,9 @@ class TOVCueNode(Node):
             return None, None, cue.INVALID_INPUT, str(error), None
         self._previous = result if result.ik_ok else None
         message = result.message or ("H = %.4g" % result.H)
-        return result.gradient, gripper[:3, :3], result.status, message, result
+        # Only a feasible joint path guides (a path past the joint limits has a finite H but
+        # is not one the robot can follow).
+        return result.gradient if result.ik_ok else None, gripper[:3, :3], result.status, message, result
 
     def _on_timer(self) -> None:
         start = time.perf_counter()
