@@ -1,6 +1,7 @@
 """path_provider node: latched path, object pose at the path start, bad files exit 2."""
 from __future__ import annotations
 
+import signal
 import subprocess
 import sys
 import time
@@ -100,3 +101,41 @@ def test_bad_path_file_exits_2_naming_file_and_key(ros_domain, tmp_path, content
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1, run.stderr
     assert lines[0].startswith(f"path_provider: parameter path: {file}") and expected in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_stops_cleanly_on_sigint_and_sigterm(ros_domain, signal_number):
+    code = "import sys; from tov_shared_control.nodes.path_provider import main; sys.exit(main())"
+    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, cwd=REPOSITORY)
+    try:
+        assert _hear_object_pose(ros_domain.domain_id), "no /object/pose from the node"
+        assert process.poll() is None
+        process.send_signal(signal_number)
+        _, stderr = process.communicate(timeout=20)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(timeout=10)
+    assert process.returncode == 0, stderr
+    assert "Traceback" not in stderr
+
+
+def _hear_object_pose(domain_id: int) -> bool:
+    """Whether an /object/pose arrives within WAIT (the node is up and spinning)."""
+    context = Context()
+    rclpy.init(context=context, domain_id=domain_id)
+    listener = Node("listener", context=context)
+    heard: list[PoseStamped] = []
+    listener.create_subscription(PoseStamped, "/object/pose", heard.append, 10)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(listener)
+    try:
+        end = time.monotonic() + WAIT
+        while not heard and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        return bool(heard)
+    finally:
+        executor.shutdown()
+        listener.destroy_node()
+        rclpy.shutdown(context=context)
