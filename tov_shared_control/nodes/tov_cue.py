@@ -86,6 +86,7 @@ def _quaternion_problem(value: Any) -> str | None:
     return None
 
 
+DEFAULT_CUE = cue.CueSettings()
 SPECS = (
     ParameterSpec("urdf", DEFAULT_URDF, "robot URDF: a file or a packaged robot name",
                   read_only=True, check=check_urdf),
@@ -93,12 +94,12 @@ SPECS = (
     ParameterSpec("samples", 100, "samples N of the path integral (midpoint rule)", range=(10, 2000)),
     ParameterSpec("gradient", "exact", "gradient of H: exact, or the paper's eqs. 13-20",
                   choices=("exact", "paper")),
-    ParameterSpec("gain_force", 0.5, "K_f [N per unit of grad_v H]", range=(0.0, 100.0)),
-    ParameterSpec("gain_torque", 0.05, "K_tau [N m per unit of grad_w H]", range=(0.0, 10.0)),
-    ParameterSpec("max_force", 3.0, "cue force norm limit [N]", range=(0.01, 50.0)),
-    ParameterSpec("max_torque", 0.3, "cue torque norm limit [N m]", range=(0.001, 5.0)),
-    ParameterSpec("max_force_rate", 30.0, "cue force rate limit [N/s]", range=(0.1, 10000.0)),
-    ParameterSpec("max_torque_rate", 3.0, "cue torque rate limit [N m/s]", range=(0.01, 1000.0)),
+    ParameterSpec("gain_force", DEFAULT_CUE.gain_force, "K_f [N per unit of grad_v H]", range=(0.0, 100.0)),
+    ParameterSpec("gain_torque", DEFAULT_CUE.gain_torque, "K_tau [N m per unit of grad_w H]", range=(0.0, 10.0)),
+    ParameterSpec("max_force", DEFAULT_CUE.max_force, "cue force norm limit [N]", range=(0.01, 50.0)),
+    ParameterSpec("max_torque", DEFAULT_CUE.max_torque, "cue torque norm limit [N m]", range=(0.001, 5.0)),
+    ParameterSpec("max_force_rate", DEFAULT_CUE.max_force_rate, "cue force rate limit [N/s]", range=(0.1, 10000.0)),
+    ParameterSpec("max_torque_rate", DEFAULT_CUE.max_torque_rate, "cue torque rate limit [N m/s]", range=(0.01, 1000.0)),
     ParameterSpec("stale_timeout", 0.1, "inputs older than this are stale [s]", range=(0.005, 10.0)),
     ParameterSpec("master_base_rotation", [0.0, 0.0, 0.0, 1.0],
                   "orientation of master_base in world, quaternion x y z w", length=4,
@@ -132,6 +133,8 @@ class _Cycle:
 
 
 class TOVCueNode(Node):
+    """The ``tov_cue`` node (module docstring); ``parameter_overrides`` as for any rclpy node."""
+
     def __init__(self, *, context=None, parameter_overrides=None):
         super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
         self.params = Parameters(self, SPECS, on_change=self._parameters_changed)
