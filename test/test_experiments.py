@@ -1,0 +1,180 @@
+"""tov_experiment: a reduced run of every experiment (few points, one trial), the CSV
+columns, the direction of the paper's claims, and the helpers checked by hand computations."""
+from __future__ import annotations
+
+import io
+
+import numpy as np
+import pytest
+
+from tov_shared_control.experiments import accuracy, cli, exp1, exp2, report, trials, two_link
+from tov_shared_control.experiments.progress import ProgressBar
+from tov_shared_control.experiments.tables import column, read_csv
+from tov_shared_control.lie import log3
+
+LINKS = (0.50, 0.40)  # planar_2link.urdf
+
+
+@pytest.fixture(scope="module")
+def reduced_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("experiments")
+    code = cli.main(["all", "--out", str(out), "--points", "9", "--grasps", "3", "--trials", "1",
+                     "--duration", "4", "--exp1-duration", "3", "--trajectories", "t1"])
+    assert code == 0
+    return out
+
+
+def test_csv_columns_figures_and_report(reduced_run):
+    out = reduced_run
+    expected = {
+        "two_link.csv": ["grasp_offset", "a_mean", "joint_velocity_integral", "H"],
+        "exp1.csv": ["t", "H", "joint_velocity_integral", "force_norm"],
+        "exp1_paper.csv": ["t", "H", "joint_velocity_integral", "force_norm"],
+        "exp2.csv": ["trajectory", "guidance", "trial", "H", "joint_velocity_integral", "grasp_x", "grasp_y",
+                     "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw"],
+    }
+    for name, columns in expected.items():
+        assert (out / name).read_text().splitlines()[0].split(",") == columns
+    assert len(read_csv(out / "two_link.csv", expected["two_link.csv"])) == 9
+    assert len(read_csv(out / "exp2.csv", expected["exp2.csv"])) == 2
+    for png in ("two_link.png", "exp1.png", "exp2.png", "accuracy.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"]({png})" in (out / "report.md").read_text()
+    text = (out / "report.md").read_text()
+    for paper_number in ("40 %", "25 %"):  # T1 only in the reduced run
+        assert paper_number in text
+    assert "does NOT go through DDS" in text and "## Setup" in text
+
+
+def test_report_is_regenerated_from_the_csv_files(reduced_run):
+    first = (reduced_run / "report.md").read_text()
+    (reduced_run / "report.md").unlink()
+    (reduced_run / "exp2.png").unlink()
+    assert cli.main(["all", "--out", str(reduced_run), "--from-csv"]) == 0
+    assert (reduced_run / "report.md").read_text() == first
+    assert (reduced_run / "exp2.png").exists()
+
+
+def test_from_csv_without_csv_is_a_one_line_error(tmp_path, capsys):
+    assert cli.main(["exp2", "--out", str(tmp_path), "--from-csv"]) == 2
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1 and "exp2.csv" in error
+
+
+@pytest.mark.parametrize("argument", [["--points", "1"], ["--trials", "0"], ["--duration", "-1"],
+                                      ["--trajectories", "t4"]])
+def test_bad_options_exit_2(tmp_path, capsys, argument):
+    assert cli.main(["all", "--out", str(tmp_path)] + argument) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_two_link_claim_direction(reduced_run):
+    rows = read_csv(reduced_run / "two_link.csv", two_link.COLUMNS)
+    claim = report.two_link_claim(rows)
+    jvi = column(rows, "joint_velocity_integral")
+    # The grasp of largest mean radius is (within one grid step) the one of least joint motion,
+    # and it is strictly better than the worst grasp of the edge.
+    assert claim["coincide"]
+    best = int(np.argmax(column(rows, "a_mean")))
+    assert jvi[best] < 0.9 * np.max(jvi)
+
+
+def test_two_link_ellipses_match_the_closed_form_arm(reduced_run):
+    """J Jᵀ and the tool point in two_link_path.csv against the textbook 2-link formulas."""
+    l1, l2 = LINKS
+    for row in read_csv(reduced_run / "two_link_path.csv", two_link.PATH_COLUMNS):
+        q1, q2 = row["q1"], row["q2"]
+        jacobian = np.array([[-l1 * np.sin(q1) - l2 * np.sin(q1 + q2), -l2 * np.sin(q1 + q2)],
+                             [l1 * np.cos(q1) + l2 * np.cos(q1 + q2), l2 * np.cos(q1 + q2)]])
+        jjt = jacobian @ jacobian.T
+        assert np.allclose([row["jjt_xx"], row["jjt_xy"], row["jjt_yy"]], [jjt[0, 0], jjt[0, 1], jjt[1, 1]], atol=1e-9)
+        assert np.allclose([row["x"], row["y"]], [l1 * np.cos(q1) + l2 * np.cos(q1 + q2),
+                                                  l1 * np.sin(q1) + l2 * np.sin(q1 + q2)], atol=1e-9)
+        # the tool point is the grasp point: on the object's top edge, carried along the path
+        pose = two_link.half_circle_path().pose(row["s"]) @ two_link.grasp(row["grasp_offset"])
+        assert np.allclose(pose[:2, 3], [row["x"], row["y"]], atol=1e-9)
+
+
+def test_half_circle_path_geometry():
+    path = two_link.half_circle_path()
+    s = np.linspace(0.0, 1.0, 257)
+    poses = path.pose(s)
+    radius = np.linalg.norm(poses[:, :2, 3] - two_link.CIRCLE_CENTER, axis=-1)
+    assert np.allclose(radius[::4], two_link.CIRCLE_RADIUS, atol=1e-12)  # waypoints lie on the circle
+    assert np.max(np.abs(radius - two_link.CIRCLE_RADIUS)) < 2e-4  # chords stay close to it
+    assert np.allclose(log3(poses[-1, :3, :3]), [0.0, 0.0, two_link.OBJECT_TURN])
+    assert np.allclose(poses[-1, :2, 3], two_link.CIRCLE_CENTER + [0.0, two_link.CIRCLE_RADIUS])
+
+
+def test_exp1_follows_the_cue_downhill(reduced_run):
+    H = column(read_csv(reduced_run / "exp1.csv", exp1.COLUMNS), "H")
+    force = column(read_csv(reduced_run / "exp1.csv", exp1.COLUMNS), "force_norm")
+    summary = exp1.monotonicity(H)
+    assert summary["non_increasing"] >= 0.9 and H[-1] < 0.5 * H[0]
+    assert np.max(force) > 0 and np.max(force) <= trials.CUE.max_force + 1e-9
+
+
+def test_exp2_guidance_lowers_H_and_no_guidance_reaches_the_intended_grasp(reduced_run):
+    rows = read_csv(reduced_run / "exp2.csv", exp2.COLUMNS)
+    off = next(r for r in rows if r["guidance"] == "off")
+    on = next(r for r in rows if r["guidance"] == "on")
+    assert on["H"] < off["H"] and on["joint_velocity_integral"] < off["joint_velocity_integral"]
+    goal = trials.variation(0, 0).goal_grasp[:3, 3]
+    assert np.linalg.norm([off["grasp_x"] - goal[0], off["grasp_y"] - goal[1], off["grasp_z"] - goal[2]]) < 0.01
+    assert np.isclose(np.linalg.norm([off[k] for k in ("grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")]), 1.0)
+
+
+def test_gradient_accuracy_exact_beats_the_paper_form(reduced_run):
+    rows = read_csv(reduced_run / "accuracy.csv", accuracy.COLUMNS)
+    assert len(rows) == 9 and {r["trajectory"] for r in rows} == {"t1", "t2", "t3"}
+    assert np.max(column(rows, "error_exact")) < 1e-5
+    assert np.median(column(rows, "error_paper")) > 1e-3
+
+
+def test_monotonicity_by_hand():
+    summary = exp1.monotonicity(np.array([3.0, 2.0, 2.0, 2.5, 1.0]))
+    assert summary["non_increasing"] == pytest.approx(0.75)
+    assert summary["drop"] == pytest.approx(2.0) and summary["relative_drop"] == pytest.approx(2 / 3)
+    assert summary["largest_increase"] == pytest.approx(0.5)
+
+
+def test_compare_by_hand():
+    rows = [{"trajectory": "t1", "guidance": g, "H": h, "joint_velocity_integral": j}
+            for g, h, j in (("off", 1.0, 2.0), ("off", 1.2, 2.0), ("off", 0.8, 2.0),
+                            ("on", 0.5, 1.0), ("on", 0.6, 1.0), ("on", 0.4, 1.0))]
+    result = {c["measure"]: c for c in exp2.compare(rows)}
+    assert result["H"]["reduction"] == pytest.approx(0.5)
+    assert result["H"]["sd_off"] == pytest.approx(0.2)
+    assert result["H"]["welch_p"] < 0.05
+    assert result["H"]["paper_reduction"] == 0.40
+    # no spread in either group: no test, rather than a meaningless p-value
+    assert result["joint_velocity_integral"]["reduction"] == pytest.approx(0.5)
+    assert np.isnan(result["joint_velocity_integral"]["welch_p"])
+
+
+def test_trial_variation_is_seeded_and_within_its_bounds():
+    a, b = trials.variation(1, 3), trials.variation(1, 3)
+    assert np.array_equal(a.start_grasp, b.start_grasp) and a.stiffness_scale == b.stiffness_scale
+    assert not np.array_equal(a.start_grasp, trials.variation(1, 4).start_grasp)
+    for i in range(6):
+        v = trials.variation(0, i)
+        assert np.linalg.norm(v.start_grasp[:3, 3] - v.goal_grasp[:3, 3]) == pytest.approx(trials.START_DISTANCE)
+        assert v.start_grasp[2, 3] >= v.goal_grasp[2, 3]
+        assert trials.STIFFNESS_RANGE[0] <= v.stiffness_scale <= trials.STIFFNESS_RANGE[1]
+
+
+def test_progress_bar_lines():
+    stream = io.StringIO()
+    bar = ProgressBar(40, "test", stream)
+    for _ in range(40):
+        bar.update()
+    bar.close()
+    lines = stream.getvalue().splitlines()
+    assert 1 <= len(lines) <= 11 and lines[-1].startswith("[" + "#" * ProgressBar.WIDTH + "]")
+    interactive = io.StringIO()
+    bar = ProgressBar(3, "test", interactive, always=True)
+    bar.update(5)
+    bar.close()
+    assert interactive.getvalue().count("\r") == 1 and "3/3" in interactive.getvalue()
+    with pytest.raises(ValueError):
+        ProgressBar(0, "empty")
