@@ -34,9 +34,12 @@ PROGRAM = "tov_session"
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROGRAM, description="Run, record and summarise one shared-control session.")
-    p.add_argument("--trajectory", default="t2", help="object path: t1, t2, t3 or a path YAML file (default t2)")
-    p.add_argument("--operator", default="goal", choices=OPERATORS, help="simulated operator (default goal)")
-    p.add_argument("--guidance", default="on", choices=("on", "off"), help="render the TOV force cue (default on)")
+    p.add_argument("--trajectory", default=None,
+                   help="object path: t1, t2, t3 or a path YAML file (default: the config's, else t2)")
+    p.add_argument("--operator", default=None, choices=OPERATORS,
+                   help="simulated operator (default: the config's, else goal)")
+    p.add_argument("--guidance", default=None, choices=("on", "off"),
+                   help="render the TOV force cue (default: the config's, else on)")
     p.add_argument("--duration", type=float, default=30.0,
                    help="session length in s after start-up (default 30); it ends earlier once the master settled")
     p.add_argument("--bag", type=Path, default=None, help="bag directory (default bags/session_<UTC time>)")
@@ -77,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if not args.duration > 0:
             raise InputError("--duration", "", f"expected a positive number of seconds, got {args.duration}")
-        parameters, settings = session_parameters(load_config(config), options, str(config))
+        parameters, settings, effective = session_parameters(load_config(config), options, str(config))
         prepare_bag_directory(bag)
     except InputError as error:
         print(f"{PROGRAM}: {error}", file=sys.stderr)
@@ -99,8 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     from .analysis import format_summary, load_robot, load_session, session_summary
 
     data = load_session(bag)
-    summary = session_summary(data, load_robot(settings.robot), trajectory=args.trajectory,
-                              operator=args.operator, guidance=args.guidance, exit_code=outcome.exit_code,
+    summary = session_summary(data, load_robot(settings.robot), **effective, exit_code=outcome.exit_code,
                               failed_node=outcome.failed_node, bag=str(bag))
     write_summary(bag, summary)
     if outcome.cpu:

@@ -103,6 +103,8 @@ class SessionSettings:
     kill_timeout_s: float = 2.0       # SIGTERM -> SIGKILL after this
     flush_period_s: float = 0.5       # bag chunk flush period (≤ 1 s)
     robot: str = "viper_s850"         # robot (packaged name or URDF) for the summary's recomputation
+    goal_grasp: list = field(default_factory=lambda: [0.0, 0.0, 0.03, 1.0, 0.0, 0.0, 0.0])
+    """The goal operator's intended grasp oTg (x, y, z, qx, qy, qz, qw): the top grasp by default."""
 
     @classmethod
     def from_section(cls, section: Any, source: str) -> "SessionSettings":
@@ -115,7 +117,9 @@ class SessionSettings:
         for key, value in section.items():
             if key not in known:
                 raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"unknown key (known: {', '.join(known)})")
-            if known[key].type == "str" or isinstance(known[key].default, str):
+            if key == "goal_grasp":
+                _check_pose(source, f"{SETTINGS_SECTION}.{key}", value)
+            elif known[key].type == "str" or isinstance(known[key].default, str):
                 if not isinstance(value, str):
                     raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"expected a string, got {value!r}")
             elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
@@ -127,11 +131,23 @@ class SessionSettings:
         return settings
 
 
+def _check_pose(source: str, key: str, value: Any) -> None:
+    from ..conversions import checked_quaternion
+
+    if not isinstance(value, list) or len(value) != 7 or not all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
+        raise InputError(source, key, f"expected 7 numbers x, y, z, qx, qy, qz, qw, got {value!r}")
+    try:
+        checked_quaternion(value[3:])
+    except ValueError as error:
+        raise InputError(source, key, str(error)) from None
+
+
 @dataclass
 class SessionOptions:
-    trajectory: str = "t2"
-    operator: str = "goal"
-    guidance: str = "on"
+    trajectory: str | None = None  # None: the config's, else SESSION_DEFAULTS
+    operator: str | None = None
+    guidance: str | None = None
     duration: float = 30.0
     bag: Path = Path("bags/session")
     config: Path | None = None
@@ -213,21 +229,67 @@ def resolve_trajectory(spec: str) -> str:
     return spec if spec in PAPER_TRAJECTORIES else str(Path(spec).resolve())
 
 
+def _node_default(module: str, name: str) -> Any:
+    """The default of parameter ``name`` of a node module (its ``SPECS`` table)."""
+    import importlib
+
+    specs = importlib.import_module(f"{PACKAGE}.nodes.{module}").SPECS
+    return next(spec.default for spec in specs if spec.name == name)
+
+
+def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[float]:
+    """The goal operator's master displacement (``haptic_master.operator_goal``) that brings the
+    gripper to the grasp ``goal_grasp`` (oTg: x, y, z, qx, qy, qz, qw) on the object at the path start.
+
+    With the slave coupling (eq. 23) ``ẋ_g = Λ rRm ẋ_M`` integrated along a straight motion,
+    the gripper displacement ``(Δp_g, ΔR_g)`` from its start ``rTg0 = FK(q0)`` needs the master
+    displacement ``Δp = rRmᵀ Δp_g / λ_v``, ``ΔR = exp(rRmᵀ log(ΔR_g) / λ_ω)`` (master_base).
+    """
+    from ..kinematics import RobotModel
+    from ..lie import exp3, log3, make_transform, matrix_to_quaternion, quaternion_to_matrix
+    from ..resources import robot_file
+
+    slave = parameters["slave_arm"]["ros__parameters"]
+
+    def value(name: str) -> Any:
+        return slave[name] if name in slave else _node_default("slave_arm", name)
+
+    urdf = Path(value("urdf"))
+    robot = RobotModel.from_urdf(urdf if urdf.suffix == ".urdf" else robot_file(str(urdf)), value("tip_frame"))
+    gripper_start = robot.tip_pose(np.asarray(value("initial_joint_positions"), dtype=float)[None])[0]
+    object_start = load_path(parameters["path_provider"]["ros__parameters"]["path"]).pose(0.0)
+    goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
+                                         np.asarray(goal_grasp[:3], dtype=float))
+    r_rm = quaternion_to_matrix(np.asarray(value("master_base_rotation"), dtype=float))
+    translation = r_rm.T @ (goal[:3, 3] - gripper_start[:3, 3]) / float(value("linear_scale"))
+    rotation = exp3(r_rm.T @ log3(goal[:3, :3] @ gripper_start[:3, :3].T) / float(value("angular_scale")))
+    return [float(v) for v in translation] + [float(v) for v in matrix_to_quaternion(rotation)]
+
+
+SESSION_DEFAULTS = {"trajectory": "t2", "operator": "goal", "guidance": "on"}
+
+
 def session_parameters(document: dict[str, Any], options: SessionOptions, source: str
-                       ) -> tuple[dict[str, Any], SessionSettings]:
-    """The node sections with the options and overrides applied, and the orchestrator settings."""
+                       ) -> tuple[dict[str, Any], SessionSettings, dict[str, str]]:
+    """The node sections for this run, the orchestrator settings, and the effective
+    trajectory/operator/guidance. Precedence: ``--set`` > option > config file > default."""
     merged = {name: {"ros__parameters": dict(document.get(name, {}).get("ros__parameters", {}))}
               for name in NODE_NAMES}
     if "/**" in document:
         merged["/**"] = {"ros__parameters": dict(document["/**"]["ros__parameters"])}
-    settings_section = dict(document.get(SETTINGS_SECTION) or {}) if isinstance(
-        document.get(SETTINGS_SECTION, {}), dict) else document.get(SETTINGS_SECTION)
-    option_values = {"trajectory": resolve_trajectory(options.trajectory), "operator": options.operator,
-                     "guidance": options.guidance == "on", "seed": options.seed}
+    settings_section = document.get(SETTINGS_SECTION)
+    settings_section = dict(settings_section) if isinstance(settings_section, dict) else settings_section
+    option_values = {"trajectory": options.trajectory, "operator": options.operator,
+                     "guidance": None if options.guidance is None else options.guidance == "on",
+                     "seed": options.seed}
     for option, value in option_values.items():
+        node, parameter = OPTION_PARAMETERS[option]
+        section = merged[node]["ros__parameters"]
         if value is not None:
-            node, parameter = OPTION_PARAMETERS[option]
-            merged[node]["ros__parameters"][parameter] = value
+            section[parameter] = value
+        elif option in SESSION_DEFAULTS and parameter not in section:
+            default = SESSION_DEFAULTS[option]
+            section[parameter] = default == "on" if option == "guidance" else default
     for text in options.overrides:
         node, parameter, value = parse_override(text)
         if node == SETTINGS_SECTION:
@@ -235,7 +297,19 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
             settings_section[parameter] = value
         else:
             merged[node]["ros__parameters"][parameter] = value
-    return merged, SessionSettings.from_section(settings_section, source)
+    settings = SessionSettings.from_section(settings_section, source)
+    provider = merged["path_provider"]["ros__parameters"]
+    if not isinstance(provider["path"], str):
+        raise InputError(source, "path_provider.ros__parameters.path", f"expected a string, got {provider['path']!r}")
+    provider["path"] = resolve_trajectory(provider["path"])
+    master = merged["haptic_master"]["ros__parameters"]
+    if master["operator"] == "goal" and "operator_goal" not in master:
+        master["operator_goal"] = operator_goal(merged, settings.goal_grasp)
+    guidance = merged["tov_cue"]["ros__parameters"]["guidance"]
+    effective = {"trajectory": provider["path"],
+                 "operator": str(master["operator"]),
+                 "guidance": "on" if guidance is True else "off" if guidance is False else str(guidance)}
+    return merged, settings, effective
 
 
 # -- node processes ------------------------------------------------------------------------------
