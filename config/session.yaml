@@ -30,3 +30,16 @@ tov_cue:
     guidance: true
     rate: 250.0               # Hz, 10..1000
     marker_rate: 5.0          # Hz, 0.1..30
+
+tov_session:                  # the orchestrator (not a node); `--set tov_session.KEY=VALUE` works too
+  ros__parameters:
+    startup_timeout_s: 30.0     # every node up and every topic flowing within this
+    settle_speed: 0.002         # m/s: master at rest below this linear speed ...
+    settle_angular_speed: 0.02  # rad/s: ... and this angular speed
+    settle_time_s: 2.0          # at rest this long ends the session, ...
+    min_time_s: 5.0             # ... but not before this
+    stop_timeout_s: 3.0         # SIGINT to the nodes, SIGTERM after this, ...
+    kill_timeout_s: 2.0         # ... SIGKILL after this
+    flush_period_s: 0.5         # bag chunks reach the disk at least this often (≤ 1 s)
+    robot: viper_s850           # robot for the summary's recomputation of the final grasp
+    goal_grasp: [0.0, 0.0, 0.03, 1.0, 0.0, 0.0, 0.0]   # goal operator's intended oTg: x y z qx qy qz qw

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..conversions import (joint_state_to_q, path_to_object_path, pose_stamped_to_matrix,
-                           twist_stamped_to_numpy, wrench_stamped_to_numpy)
+                           time_to_nanoseconds, twist_stamped_to_numpy, wrench_stamped_to_numpy)
 from ..kinematics import RobotModel
 from ..lie import inverse, matrix_to_quaternion
 from ..path import ObjectPath
@@ -42,12 +42,15 @@ class SessionData:
     object_poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
     gripper_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     gripper_poses: np.ndarray = field(default_factory=lambda: np.zeros((0, 4, 4)))
+    gripper_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     joint_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     joint_states: list = field(default_factory=list)
     cost_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     cost: np.ndarray = field(default_factory=lambda: np.zeros(0))
     cue_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     cue: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    cue_stamp_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    cue_receipt_ns: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
     master_twist_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
     master_twist: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     diagnostics_t: np.ndarray = field(default_factory=lambda: np.zeros(0))
@@ -84,6 +87,7 @@ def load_session(bag_dir: str | Path) -> SessionData:
     times: dict[str, list[int]] = {topic: [] for topic in ANALYSED_TOPICS}
     data = SessionData()
     first, last = None, 0
+    stamps: dict[str, list[int]] = {"/slave/gripper_pose": [], "/master/cue_wrench": []}
     for topic, t_ns, message in read_messages(bag_dir, ANALYSED_TOPICS):
         first = t_ns if first is None else min(first, t_ns)
         last = max(last, t_ns)
@@ -112,6 +116,8 @@ def load_session(bag_dir: str | Path) -> SessionData:
             value = message
         series[topic].append(value)
         times[topic].append(t_ns)
+        if topic in stamps:
+            stamps[topic].append(time_to_nanoseconds(message.header.stamp))
     if first is None:
         return data
     data.start_ns, data.end_ns = first, last
@@ -127,6 +133,9 @@ def load_session(bag_dir: str | Path) -> SessionData:
     data.joint_t, data.joint_states = t("/slave/joint_states"), series["/slave/joint_states"]
     data.cost_t, data.cost = t("/tov/cost"), np.asarray(series["/tov/cost"], dtype=float)
     data.cue_t, data.cue = t("/master/cue_wrench"), stack("/master/cue_wrench", (6,))
+    data.gripper_stamp_ns = np.asarray(stamps["/slave/gripper_pose"], dtype=np.int64)
+    data.cue_stamp_ns = np.asarray(stamps["/master/cue_wrench"], dtype=np.int64)
+    data.cue_receipt_ns = np.asarray(times["/master/cue_wrench"], dtype=np.int64)
     data.master_twist_t, data.master_twist = t("/master/twist"), stack("/master/twist", (6,))
     data.diagnostics_t, data.diagnostics = t("/tov/diagnostics"), series["/tov/diagnostics"]
     data.counts = {topic: len(values) for topic, values in times.items()}
@@ -266,6 +275,34 @@ def topic_rates(data: SessionData) -> dict[str, float]:
     return {"/slave/gripper_pose": data.rate(data.gripper_t), "/slave/joint_states": data.rate(data.joint_t),
             "/master/twist": data.rate(data.master_twist_t), "/master/cue_wrench": data.rate(data.cue_t),
             "/tov/cost": data.rate(data.cost_t), "/object/pose": data.rate(data.object_t)}
+
+
+def cue_latency(data: SessionData) -> dict[str, dict[str, float] | int]:
+    """Pose -> cue latency across processes, in ms (p50, p99, max), over the session.
+
+    For each ``/master/cue_wrench`` W, let P be the newest ``/slave/gripper_pose`` whose header
+    stamp is not after W's stamp (the newest pose the cue cycle can have used). Then
+
+    - ``cycle``  = stamp(W) − stamp(P): waiting for the cue timer + computing the cue;
+    - ``transport`` = receipt(W) − stamp(W): DDS delivery to the recorder;
+    - ``end_to_end`` = receipt(W) − stamp(P): gripper pose published -> its cue received.
+
+    Stamps are the publishers' system clock, receipts the recorder's (one machine, one clock).
+    """
+    if not len(data.cue_stamp_ns) or not len(data.gripper_stamp_ns):
+        return {"count": 0}
+    pose_stamps = np.sort(data.gripper_stamp_ns)
+    index = np.searchsorted(pose_stamps, data.cue_stamp_ns, side="right") - 1
+    used = index >= 0
+    pose = pose_stamps[index[used]]
+    parts = {"cycle": data.cue_stamp_ns[used] - pose, "transport": data.cue_receipt_ns[used] - data.cue_stamp_ns[used],
+             "end_to_end": data.cue_receipt_ns[used] - pose}
+    result: dict[str, dict[str, float] | int] = {"count": int(used.sum())}
+    for name, values in parts.items():
+        ms = values / 1e6
+        result[name] = {"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)),
+                        "max": float(ms.max())}
+    return result
 
 
 def format_summary(summary: dict[str, Any]) -> str:

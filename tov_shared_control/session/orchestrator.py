@@ -33,7 +33,7 @@ import sys
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -107,27 +107,24 @@ class SessionSettings:
     """The goal operator's intended grasp oTg (x, y, z, qx, qy, qz, qw): the top grasp by default."""
 
     @classmethod
-    def from_section(cls, section: Any, source: str) -> "SessionSettings":
-        if section is None:
-            return cls()
-        if not isinstance(section, dict):
-            raise InputError(source, SETTINGS_SECTION, "expected a mapping")
+    def from_section(cls, section: dict[str, Any], source: str) -> "SessionSettings":
+        """Settings from the ``ros__parameters`` of the ``tov_session`` section."""
         known = {f.name: f for f in fields(cls)}
         values: dict[str, Any] = {}
         for key, value in section.items():
             if key not in known:
-                raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"unknown key (known: {', '.join(known)})")
+                raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"unknown key (known: {', '.join(known)})")
             if key == "goal_grasp":
-                _check_pose(source, f"{SETTINGS_SECTION}.{key}", value)
+                _check_pose(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", value)
             elif known[key].type == "str" or isinstance(known[key].default, str):
                 if not isinstance(value, str):
-                    raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"expected a string, got {value!r}")
+                    raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"expected a string, got {value!r}")
             elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InputError(source, f"{SETTINGS_SECTION}.{key}", f"expected a number ≥ 0, got {value!r}")
+                raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"expected a number ≥ 0, got {value!r}")
             values[key] = value
         settings = cls(**values)
         if not 0 < settings.flush_period_s <= 1.0:
-            raise InputError(source, f"{SETTINGS_SECTION}.flush_period_s", "expected a value in (0, 1] s")
+            raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.flush_period_s", "expected a value in (0, 1] s")
         return settings
 
 
@@ -176,9 +173,7 @@ def load_config(path: Path) -> dict[str, Any]:
     if not isinstance(document, dict):
         raise InputError(source, "", "expected a mapping of node sections")
     for name, section in document.items():
-        if name == SETTINGS_SECTION:
-            continue
-        if name not in NODE_NAMES and name != "/**":
+        if name not in NODE_NAMES and name not in ("/**", SETTINGS_SECTION):
             raise InputError(source, str(name), f"unknown section (nodes: {', '.join(NODE_NAMES)}; "
                                                 f"orchestrator: {SETTINGS_SECTION})")
         if not isinstance(section, dict) or set(section) != {"ros__parameters"}:
@@ -188,6 +183,8 @@ def load_config(path: Path) -> dict[str, Any]:
             section["ros__parameters"] = parameters = {}
         if not isinstance(parameters, dict):
             raise InputError(source, f"{name}.ros__parameters", "expected a mapping of parameters")
+        if name == SETTINGS_SECTION:
+            continue  # checked by SessionSettings.from_section
         for key, value in parameters.items():
             _check_parameter_value(source, f"{name}.ros__parameters.{key}", value)
     return document
@@ -277,8 +274,7 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
               for name in NODE_NAMES}
     if "/**" in document:
         merged["/**"] = {"ros__parameters": dict(document["/**"]["ros__parameters"])}
-    settings_section = document.get(SETTINGS_SECTION)
-    settings_section = dict(settings_section) if isinstance(settings_section, dict) else settings_section
+    settings_section = dict(document.get(SETTINGS_SECTION, {}).get("ros__parameters", {}))
     option_values = {"trajectory": options.trajectory, "operator": options.operator,
                      "guidance": None if options.guidance is None else options.guidance == "on",
                      "seed": options.seed}
@@ -293,7 +289,6 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
     for text in options.overrides:
         node, parameter, value = parse_override(text)
         if node == SETTINGS_SECTION:
-            settings_section = dict(settings_section or {})
             settings_section[parameter] = value
         else:
             merged[node]["ros__parameters"][parameter] = value
@@ -467,7 +462,8 @@ class Session:
         bag = self.options.bag
         writer = BagWriter(bag)
         params_file = bag / "session.yaml"
-        params_file.write_text(yaml.safe_dump(self.parameters, sort_keys=False))
+        kept = {**self.parameters, SETTINGS_SECTION: {"ros__parameters": asdict(self.settings)}}
+        params_file.write_text(yaml.safe_dump(kept, sort_keys=False))
         lease = claim_domain()
         env = lease.environment()
         env["ROS_LOG_DIR"] = str((bag / "logs" / "ros").resolve())

@@ -148,7 +148,7 @@ def _session_robot(bag: Path) -> str:
 
 def analyze(bag: Path, out: Path | None = None, robot_name: str | None = None, max_points: int = 2000) -> dict:
     """Recompute, compare, summarise and plot one bag; returns the report (also printed)."""
-    from .analysis import (format_summary, load_robot, load_session, recompute_cost, session_summary,
+    from .analysis import (cue_latency, format_summary, load_robot, load_session, recompute_cost, session_summary,
                            topic_rates)
     from .bag import read_summary
     from .plots import plot_cost_history, plot_gripper_path
@@ -175,8 +175,13 @@ def analyze(bag: Path, out: Path | None = None, robot_name: str | None = None, m
              f"(relative max {difference['max_rel']:.3g} median {difference['median_rel']:.3g})"))
     rates = topic_rates(data)
     print("rates (Hz): " + ", ".join(f"{t} {r:.1f}" for t, r in rates.items()))
+    latency = cue_latency(data)
+    if latency["count"]:
+        print("cue latency pose -> wrench (ms, p50/p99): " + ", ".join(
+            f"{name} {latency[name]['p50']:.2f}/{latency[name]['p99']:.2f}"
+            for name in ("cycle", "transport", "end_to_end")))
     print(f"plots: {cost_png}, {path_png}")
-    return {"summary": summary, "difference": difference, "rates": rates,
+    return {"summary": summary, "difference": difference, "rates": rates, "latency_ms": latency,
             "plots": [str(cost_png), str(path_png)]}
 
 
