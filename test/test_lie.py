@@ -5,7 +5,7 @@ import numpy as np
 import pinocchio as pin
 from hypothesis import given, settings, strategies as st
 
-from tov_shared_control.lie import (ad, cross, exp3, exp6, inverse, log3, log6, make_transform,
+from tov_shared_control.lie import (ad, coadjoint_matrix, cross, exp3, exp6, inverse, log3, log6, make_transform,
                                     matrix_to_quaternion, quaternion_to_matrix, skew)
 
 vectors = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
@@ -92,3 +92,11 @@ def test_quaternions_against_pinocchio(w):
     np.testing.assert_allclose(np.abs(np.dot(quaternion, reference)), 1.0, atol=1e-12)
     np.testing.assert_allclose(quaternion_to_matrix(quaternion), rotation, atol=1e-12)
     np.testing.assert_allclose(quaternion_to_matrix(np.stack([quaternion, quaternion]))[1], rotation, atol=1e-12)
+
+
+def test_coadjoint_matrix_is_the_transposed_bracket(rng):
+    w, b = rng.standard_normal((2, 4, 6))
+    coadjoint = coadjoint_matrix(w)
+    np.testing.assert_allclose(coadjoint @ b[..., None], np.swapaxes(ad(b), -1, -2) @ w[..., None], atol=1e-14)
+    np.testing.assert_allclose(coadjoint, -np.swapaxes(coadjoint, -1, -2), atol=0)
+    np.testing.assert_allclose(coadjoint_matrix(w[0]), coadjoint[0], atol=0)

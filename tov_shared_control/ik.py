@@ -111,10 +111,14 @@ class PathIK:
 
     def error(self, tip_pose: np.ndarray, targets: np.ndarray) -> np.ndarray:
         if self.task_axes is None:
-            rotation = tip_pose[:, :3, :3]
-            rotation_t = np.swapaxes(rotation, -1, -2)
-            linear = (rotation_t @ (targets[:, :3, 3] - tip_pose[:, :3, 3])[..., None])[..., 0]
-            return np.concatenate([linear, rotation_error(rotation_t @ targets[:, :3, :3])], axis=-1)
+            # Rᵀ [R* | p* − p] = [Rᵀ R* | Rᵀ (p* − p)] in one product
+            relative = targets[:, :3, :].copy()
+            relative[:, :, 3] -= tip_pose[:, :3, 3]
+            relative = np.swapaxes(tip_pose[:, :3, :3], -1, -2) @ relative
+            error = np.empty((len(targets), 6))
+            error[:, :3] = relative[:, :, 3]
+            error[:, 3:] = rotation_error(relative[:, :, :3])
+            return error
         return (targets[:, :3, 3] - tip_pose[:, :3, 3])[:, list(self.task_axes)]
 
     # -- Newton -----------------------------------------------------------------------------
@@ -136,10 +140,13 @@ class PathIK:
             if converged.all() or iterations == self.settings.max_iterations:
                 return q, state, jacobian, inverse, converged, iterations
             step = (inverse @ error[..., None])[..., 0]
-            step = np.where(np.isfinite(step), step, 0.0)
-            largest = np.max(np.abs(step), axis=-1, keepdims=True)
-            step *= np.minimum(1.0, MAX_NEWTON_STEP / np.maximum(largest, 1e-300))
-            q = q + np.where(converged[:, None], 0.0, step)
+            if not np.max(np.abs(step)) <= MAX_NEWTON_STEP:  # some step is large or not finite
+                step = np.where(np.isfinite(step), step, 0.0)
+                largest = np.max(np.abs(step), axis=-1, keepdims=True)
+                step *= np.minimum(1.0, MAX_NEWTON_STEP / np.maximum(largest, 1e-300))
+            if converged.any():
+                step[converged] = 0.0
+            q = q + step
             iterations += 1
 
     # -- joint paths ----------------------------------------------------------------------
@@ -231,9 +238,9 @@ class PathIK:
             return failure("singular", f"the Jacobian is singular at s = {s[k]:.3f} "
                                        f"(condition number {condition[k]:.3g})")
         ds = np.diff(s)[:, None]
-        mismatch = np.max(np.abs(np.diff(q, axis=0) - 0.5 * (rates[1:] + rates[:-1]) * ds), axis=-1)
-        if np.any(mismatch > self.settings.branch_tolerance):
-            k = int(np.argmax(mismatch > self.settings.branch_tolerance))
+        mismatch = np.abs(np.diff(q, axis=0) - 0.5 * (rates[1:] + rates[:-1]) * ds)
+        if not np.max(mismatch) <= self.settings.branch_tolerance:
+            k = int(np.argmax(np.max(mismatch, axis=-1) > self.settings.branch_tolerance))
             return failure("branch_jump", f"the IK solution jumps between s = {s[k]:.3f} and s = {s[k + 1]:.3f}")
         result = JointPath(s, q, state, jacobian, True, "ok", newton_iterations=iterations,
                            jacobian_inverse=jacobian_inverse, twists=twists, rates=rates)
@@ -261,9 +268,10 @@ def rotation_error(rotation: np.ndarray) -> np.ndarray:
     """Rotation vector of small rotation errors, batched: ``vee(E − Eᵀ)/2`` (= sin θ · axis)
     when every error is small (its derivative at ``E = I`` is that of ``log``, so Newton keeps
     its quadratic convergence), the exact ``log`` otherwise."""
-    vee = 0.5 * np.stack([rotation[:, 2, 1] - rotation[:, 1, 2], rotation[:, 0, 2] - rotation[:, 2, 0],
-                          rotation[:, 1, 0] - rotation[:, 0, 1]], axis=-1)
-    if np.max(np.abs(vee)) < SMALL_ROTATION_ERROR and np.min(np.trace(rotation, axis1=-2, axis2=-1)) > 0.0:
+    vee = rotation[:, (2, 0, 1), (1, 2, 0)] - rotation[:, (1, 2, 0), (2, 0, 1)]
+    vee *= 0.5
+    if (np.max(np.abs(vee)) < SMALL_ROTATION_ERROR
+            and np.min(rotation[:, 0, 0] + rotation[:, 1, 1] + rotation[:, 2, 2]) > 0.0):
         return vee
     return log3(rotation)
 
@@ -275,17 +283,24 @@ MAX_REFINEMENTS = 3
 def refined_inverse(matrix: np.ndarray, guess: np.ndarray | None) -> np.ndarray:
     """Batched ``matrix⁻¹``: Newton–Schulz steps ``X ← X + X (I − A X)`` from a nearby
     ``guess`` (two small matmuls each, far cheaper than a batched LAPACK inverse), or a full
-    solve when there is no guess or it does not converge. Singular rows come out non-finite."""
-    identity = np.eye(matrix.shape[-1])
+    solve when there is no guess or it does not converge. Singular rows come out non-finite.
+
+    A step squares the residual, ``I − A X' = (I − A X)²``, so once ``n |R|²_max`` is below
+    the tolerance the refined ``X'`` is returned without measuring its residual again."""
+    size = matrix.shape[-1]
+    identity = np.eye(size)
     if guess is not None and guess.shape == matrix.shape:
         inverse = guess
         for _ in range(MAX_REFINEMENTS + 1):
             residual = identity - matrix @ inverse
-            if np.max(np.abs(residual)) <= INVERSE_RESIDUAL:
+            largest = np.max(np.abs(residual))
+            if largest <= INVERSE_RESIDUAL:
                 return inverse
-            if not np.max(np.abs(residual)) < 0.5:
+            if not largest < 0.5:
                 break
             inverse = inverse + inverse @ residual
+            if size * largest * largest <= INVERSE_RESIDUAL:
+                return inverse
     try:
         return np.linalg.solve(matrix, np.broadcast_to(identity, matrix.shape))
     except np.linalg.LinAlgError:

@@ -28,7 +28,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
-from .lie import ad, cross, skew
+from .lie import ad, coadjoint_matrix, cross, skew
 
 _AXIS_TOLERANCE = 1e-9
 
@@ -184,16 +184,14 @@ class RobotModel:
     def hessian_contraction(jacobian: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:
         """``g[l] = wᵀ (∂J/∂q_l) z`` for every sample, (N, n), without forming the tensor.
 
-        ``wᵀ ad_{J_j} J_l = (ad_{J_j}ᵀ w)ᵀ J_l`` with ``ad_Aᵀ w = (−ω_A × w_v, −v_A × w_v − ω_A × w_ω)``.
+        The bracket is linear in its first argument, so with the partial sums
+        ``A_l = Σ_{j<l} z_j J_j`` (a matmul with a strictly upper triangle of ones):
+        ``g[l] = Σ_{j<l} z_j wᵀ ad_{J_j} J_l = wᵀ ad_{A_l} J_l = −(ad_{J_l}ᵀ w)ᵀ A_l``, and
+        ``ad_Bᵀ w = Λ(w) B`` (:func:`.lie.coadjoint_matrix`).
         """
-        columns = np.swapaxes(jacobian, -1, -2)  # (N, n, 6)
-        v, omega = columns[..., :3], columns[..., 3:]
-        wv, ww = w[:, None, :3], w[:, None, 3:]
-        coadjoint = np.concatenate([-cross(omega, wv), -cross(v, wv) - cross(omega, ww)], axis=-1)
-        pairs = coadjoint @ jacobian  # (N, n, n): pairs[:, j, l] = wᵀ ad_{J_j} J_l
         n = jacobian.shape[-1]
-        later = np.triu(np.ones((n, n)), k=1)
-        return np.einsum("nj,njl,jl->nl", z, pairs, later)
+        partial = (jacobian * z[:, None, :]) @ np.triu(np.ones((n, n)), k=1)  # A_l
+        return -np.einsum("nal,nal->nl", coadjoint_matrix(w) @ jacobian, partial)
 
     # -- Pinocchio reference (tests, cross-checks) ----------------------------------------
     def pinocchio_tip_pose(self, q: np.ndarray) -> np.ndarray:

@@ -118,18 +118,43 @@ def log6(transform: np.ndarray) -> np.ndarray:
     return np.concatenate([v, w], axis=-1)
 
 
+# Entries (i, j, k, sign) of [a]×: element (i, j) is sign · a_k.
+_SKEW_ENTRIES = ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0), (1, 2, 0, -1.0), (2, 0, 1, -1.0), (2, 1, 0, 1.0))
+
+
+def _skew_block_layout(blocks: tuple[tuple[int, int, int], ...]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat positions in a 6 × 6 matrix, source components and signs of skew blocks
+    ``(row, column, offset)``: the 3 × 3 block at (row, column) is ``[x[offset:offset + 3]]×``."""
+    entries = [((row + i) * 6 + column + j, offset + k, sign)
+               for row, column, offset in blocks for i, j, k, sign in _SKEW_ENTRIES]
+    positions, sources, signs = zip(*entries)
+    return np.array(positions), np.array(sources), np.array(signs)
+
+
+def _skew_blocks(x: np.ndarray, layout: tuple[np.ndarray, np.ndarray, np.ndarray]) -> np.ndarray:
+    positions, sources, signs = layout
+    x = np.asarray(x, dtype=float)
+    out = np.zeros(x.shape[:-1] + (36,))
+    out[..., positions] = x[..., sources] * signs
+    return out.reshape(x.shape[:-1] + (6, 6))
+
+
+_AD_LAYOUT = _skew_block_layout(((0, 0, 3), (0, 3, 0), (3, 3, 3)))
+_COADJOINT_LAYOUT = _skew_block_layout(((0, 3, 0), (3, 0, 0), (3, 3, 3)))
+
+
 def ad(twist: np.ndarray) -> np.ndarray:
     """Lie-bracket matrix ``ad_V = [[ω]×, [v]×; 0, [ω]×]`` of twists ``V = (v, ω)``, batched.
 
     ``ad_V W`` is the bracket ``[V, W]``. DESIGN.md §2 calls it ``M(u)``.
     """
-    twist = np.asarray(twist, dtype=float)
-    out = np.zeros(twist.shape[:-1] + (6, 6))
-    sw = skew(twist[..., 3:])
-    out[..., :3, :3] = sw
-    out[..., :3, 3:] = skew(twist[..., :3])
-    out[..., 3:, 3:] = sw
-    return out
+    return _skew_blocks(twist, _AD_LAYOUT)
+
+
+def coadjoint_matrix(w: np.ndarray) -> np.ndarray:
+    """``Λ(w) = [[0, [w_v]×], [[w_v]×, [w_ω]×]]``, batched: ``ad_Bᵀ w = Λ(w) B`` for every twist ``B``
+    (the transposed bracket as a linear map of ``B``). ``Λ(w)`` is skew-symmetric."""
+    return _skew_blocks(w, _COADJOINT_LAYOUT)
 
 
 def quaternion_to_matrix(quaternion_xyzw: np.ndarray) -> np.ndarray:
