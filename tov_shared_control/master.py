@@ -37,6 +37,7 @@ the object must be mapped to master coordinates by whoever sets it (the session)
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Callable, Protocol, Sequence
 
@@ -69,6 +70,11 @@ def _non_negative(name: str, value: float) -> float:
 def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:
     """``target ⊖ pose = (p_t − p, log(R_t Rᵀ))``: the twist (in the base frame) from pose to target."""
     return np.concatenate([target[:3, 3] - pose[:3, 3], log3(target[:3, :3] @ pose[:3, :3].T)])
+
+
+def _angle(rotation: np.ndarray) -> float:
+    """Rotation angle ``|log R|`` from the trace (cheap; only used for comparisons)."""
+    return math.acos(min(1.0, max(-1.0, 0.5 * (rotation[0, 0] + rotation[1, 1] + rotation[2, 2] - 1.0))))
 
 
 def saturate(vector: np.ndarray, limit: float) -> np.ndarray:
@@ -105,9 +111,9 @@ class MasterParameters:
         lower = np.asarray(self.workspace_lower, dtype=float).reshape(-1)
         upper = np.asarray(self.workspace_upper, dtype=float).reshape(-1)
         if lower.size != 3 or upper.size != 3:
-            raise ValueError("workspace_lower/workspace_upper: expected 3 values each")
+            raise ValueError("workspace_upper: expected 3 values for each of workspace_lower and workspace_upper")
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
-            raise ValueError("workspace_lower/workspace_upper: non-finite value")
+            raise ValueError("workspace_upper: non-finite workspace bound")
         if np.any(upper - lower <= 2.0 * self.wall_width):
             raise ValueError("workspace_upper: must exceed workspace_lower by more than 2·wall_width on every axis")
         if not (self.wall_width_angular < self.max_angle < np.pi):
@@ -130,7 +136,8 @@ class HapticMaster:
         self.parameters = parameters
         self.coriolis = coriolis
         self._inertia = parameters.inertia_matrix
-        self._damping = parameters.damping_matrix
+        self._inertia_diagonal = np.diag(self._inertia).copy()
+        self._damping_diagonal = np.diag(parameters.damping_matrix).copy()
         self._lower = np.asarray(parameters.workspace_lower, dtype=float)
         self._upper = np.asarray(parameters.workspace_upper, dtype=float)
         pose = np.eye(4) if initial_pose is None else np.array(initial_pose, dtype=float)
@@ -149,7 +156,7 @@ class HapticMaster:
         p = self.parameters
         kinetic = 0.5 * self.twist @ self._inertia @ self.twist
         depth = self._wall_depth()
-        angle_depth = max(0.0, float(np.linalg.norm(log3(self.pose[:3, :3]))) - (p.max_angle - p.wall_width_angular))
+        angle_depth = max(0.0, _angle(self.pose[:3, :3]) - (p.max_angle - p.wall_width_angular))
         return float(kinetic + 0.5 * p.wall_stiffness * depth @ depth + 0.5 * p.wall_angular_stiffness * angle_depth**2)
 
     def _wall_depth(self) -> np.ndarray:
@@ -166,30 +173,33 @@ class HapticMaster:
         cue = np.asarray(cue, dtype=float)
         human = np.zeros(6) if human is None else np.asarray(human, dtype=float)
         depth = self._wall_depth()
-        rotation_vector = log3(self.pose[:3, :3])
-        angle = float(np.linalg.norm(rotation_vector))
-        angle_depth = angle - (p.max_angle - p.wall_width_angular)
+        angle_depth = _angle(self.pose[:3, :3]) - (p.max_angle - p.wall_width_angular)
         spring = np.zeros(6)
-        damping = self._damping.copy()
         spring[:3] = -p.wall_stiffness * depth
-        damping[:3, :3] += np.diag(np.where(depth != 0.0, p.wall_damping, 0.0))
-        if angle_depth > 0.0:
-            axis = rotation_vector / angle
-            spring[3:] = -p.wall_angular_stiffness * angle_depth * axis
-            damping[3:, 3:] += p.wall_angular_damping * np.outer(axis, axis)
+        damping = self._damping_diagonal + np.concatenate([np.where(depth != 0.0, p.wall_damping, 0.0), np.zeros(3)])
         drive = cue + human + spring
         if self.coriolis is not None:
             drive = drive - self.coriolis(self.pose, self.twist) @ self.twist
-        twist = np.linalg.solve(self._inertia + dt * damping, self._inertia @ self.twist + dt * drive)
+        momentum = self._inertia_diagonal * self.twist + dt * drive
+        if angle_depth > 0.0:
+            rotation_vector = log3(self.pose[:3, :3])
+            axis = rotation_vector / np.linalg.norm(rotation_vector)
+            momentum[3:] -= dt * p.wall_angular_stiffness * angle_depth * axis
+            matrix = np.diag(self._inertia_diagonal + dt * damping)
+            matrix[3:, 3:] += dt * p.wall_angular_damping * np.outer(axis, axis)
+            twist = np.linalg.solve(matrix, momentum)
+        else:
+            twist = momentum / (self._inertia_diagonal + dt * damping)
         position = self.pose[:3, 3] + dt * twist[:3]
         rotation = exp3(dt * twist[3:]) @ self.pose[:3, :3]
         # End stops: project back onto the workspace and remove the outward velocity.
         below, above = position < self._lower, position > self._upper
-        position = np.clip(position, self._lower, self._upper)
-        twist[:3] = np.where(below, np.maximum(twist[:3], 0.0), np.where(above, np.minimum(twist[:3], 0.0), twist[:3]))
-        rotation_vector = log3(rotation)
-        angle = float(np.linalg.norm(rotation_vector))
-        if angle > p.max_angle:
+        if below.any() or above.any():
+            position = np.clip(position, self._lower, self._upper)
+            twist[:3] = np.where(below, np.maximum(twist[:3], 0.0), np.where(above, np.minimum(twist[:3], 0.0), twist[:3]))
+        if _angle(rotation) > p.max_angle:
+            rotation_vector = log3(rotation)
+            angle = float(np.linalg.norm(rotation_vector))
             axis = rotation_vector / angle
             rotation = exp3(p.max_angle * axis)
             twist[3:] -= max(0.0, float(twist[3:] @ axis)) * axis

@@ -1,0 +1,229 @@
+"""``haptic_master_sim`` (node ``haptic_master``): a simulated haptic master and its operator.
+
+Integrates :class:`~tov_shared_control.master.HapticMaster` (eq. 22) at ``rate`` (1 kHz),
+kept in step with the node clock: every timer tick (at ``publish_rate``) runs as many
+``1/rate`` steps as the clock advanced, then publishes once.
+
+- subscribes ``/master/cue_wrench`` (WrenchStamped, frame ``master_base``): the cue ``f``.
+  A cue received more than ``cue_timeout`` ago, a non-finite one or one in another frame
+  gives ``f = 0``;
+- publishes ``/master/pose`` (PoseStamped), ``/master/twist`` (TwistStamped) and
+  ``/operator/wrench`` (WrenchStamped, the simulated human ``τ_h``), all in ``master_base``.
+
+The operator's goal (``operator_goal``) and script (``script_waypoints``) are displacements
+of the master from its start pose, in ``master_base``: ``p = p₀ + Δp``, ``R = ΔR·R₀``. A
+goal known as a grasp relative to the object has to be mapped to master coordinates by the
+caller (the session does). Operator parameters and ``cue_timeout`` may change at run time;
+the device model is fixed at start-up.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from rclpy.context import Context
+from rclpy.node import Node
+
+from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time,
+                           numpy_to_twist_stamped, numpy_to_wrench_stamped, wrench_stamped_to_numpy)
+from ..lie import make_transform, quaternion_to_matrix
+from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
+                      PassiveOperator, ScriptedOperator, advance)
+from .params import ParameterSpec, Parameters, run_node
+
+FRAME = "master_base"
+NODE_NAME = "haptic_master"
+SCRIPT_STRIDE = 8  # t, Δx, Δy, Δz, Δqx, Δqy, Δqz, Δqw
+MAX_CATCH_UP = 0.05  # s of simulated time run in one tick at most; beyond that the clock is let go
+DEVICE = MasterParameters()
+HAND = Impedance()
+
+
+def _pose_problem(values: list[float]) -> str | None:
+    try:
+        checked_quaternion(values[3:7], "quaternion")
+    except ValueError as error:
+        return str(error)
+    return None
+
+
+def _script_problem(values: list[float]) -> str | None:
+    if len(values) == 0 or len(values) % SCRIPT_STRIDE:
+        return f"expected groups of {SCRIPT_STRIDE} numbers (t, dx, dy, dz, qx, qy, qz, qw), got {len(values)}"
+    for k in range(0, len(values), SCRIPT_STRIDE):
+        problem = _pose_problem(values[k + 1:k + SCRIPT_STRIDE])
+        if problem is not None:
+            return f"waypoint {k // SCRIPT_STRIDE}: {problem}"
+    return None
+
+
+def _positive_range(high: float) -> tuple[float, float]:
+    return (1e-6, high)
+
+
+SPECS = [
+    ParameterSpec("operator", "passive", "simulated operator: passive (τ_h = 0), goal (impedance pull to "
+                  "operator_goal) or none (scripted: tracks script_waypoints)", choices=("passive", "goal", "none")),
+    ParameterSpec("rate", 1000.0, "integration rate of the device model (Hz)", range=(250.0, 5000.0), read_only=True),
+    ParameterSpec("publish_rate", 500.0, "rate of /master/pose, /master/twist, /operator/wrench (Hz)",
+                  range=(10.0, 5000.0), read_only=True),
+    ParameterSpec("cue_timeout", 0.1, "a cue received longer ago than this is ignored (s)", range=(0.001, 10.0)),
+    ParameterSpec("mass", DEVICE.mass, "device mass m (kg)", range=_positive_range(100.0), read_only=True),
+    ParameterSpec("inertia", float(DEVICE.inertia), "device rotational inertia (kg·m², isotropic)",
+                  range=_positive_range(10.0), read_only=True),
+    ParameterSpec("damping_linear", DEVICE.damping_linear, "rendered damping B_m, translation (N·s/m)",
+                  range=_positive_range(1000.0), read_only=True),
+    ParameterSpec("damping_angular", DEVICE.damping_angular, "rendered damping B_m, rotation (N·m·s/rad)",
+                  range=_positive_range(100.0), read_only=True),
+    ParameterSpec("workspace_lower", list(DEVICE.workspace_lower), "workspace box, lower corner (m, master_base)",
+                  length=3, read_only=True),
+    ParameterSpec("workspace_upper", list(DEVICE.workspace_upper), "workspace box, upper corner (m, master_base)",
+                  length=3, read_only=True),
+    ParameterSpec("max_angle", DEVICE.max_angle, "largest rotation from the master_base axes (rad)",
+                  range=(0.01, 3.1), read_only=True),
+    ParameterSpec("wall_width", DEVICE.wall_width, "depth of the virtual wall zone inside the box (m)",
+                  range=_positive_range(0.1), read_only=True),
+    ParameterSpec("wall_stiffness", DEVICE.wall_stiffness, "virtual wall stiffness (N/m)",
+                  range=(1.0, 1e5), read_only=True),
+    ParameterSpec("wall_damping", DEVICE.wall_damping, "virtual wall damping (N·s/m)",
+                  range=_positive_range(1e3), read_only=True),
+    ParameterSpec("initial_pose", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                  "start pose in master_base: x, y, z, qx, qy, qz, qw", length=7, read_only=True,
+                  check=_pose_problem),
+    ParameterSpec("operator_goal", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                  "goal operator: intended displacement from the start pose (dx, dy, dz, qx, qy, qz, qw; "
+                  "master_base)", length=7, check=_pose_problem),
+    ParameterSpec("script_waypoints", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                  "scripted operator: waypoints t, dx, dy, dz, qx, qy, qz, qw (s; displacement from the start "
+                  "pose), times increasing", check=_script_problem),
+    ParameterSpec("operator_stiffness_linear", HAND.stiffness_linear, "operator stiffness K_h (N/m)",
+                  range=_positive_range(1e4)),
+    ParameterSpec("operator_stiffness_angular", HAND.stiffness_angular, "operator stiffness K_h (N·m/rad)",
+                  range=_positive_range(100.0)),
+    ParameterSpec("operator_damping_linear", HAND.damping_linear, "operator damping D_h (N·s/m)",
+                  range=(0.0, 1e3)),
+    ParameterSpec("operator_damping_angular", HAND.damping_angular, "operator damping D_h (N·m·s/rad)",
+                  range=(0.0, 10.0)),
+    ParameterSpec("operator_max_force", HAND.max_force, "largest operator force (N)", range=_positive_range(100.0)),
+    ParameterSpec("operator_max_torque", HAND.max_torque, "largest operator torque (N·m)",
+                  range=_positive_range(10.0)),
+    ParameterSpec("operator_noise", HAND.noise, "operator force noise, standard deviation (N)", range=(0.0, 10.0)),
+    ParameterSpec("seed", 0, "seed of the operator noise", range=(0, 2**31 - 1), read_only=True),
+]
+
+
+def _displaced(start: np.ndarray, displacement: list[float]) -> np.ndarray:
+    """``(p₀ + Δp, ΔR·R₀)`` for a displacement ``(Δp, Δq)`` (quaternion x, y, z, w)."""
+    rotation = quaternion_to_matrix(checked_quaternion(displacement[3:7]))
+    return make_transform(rotation @ start[:3, :3], start[:3, 3] + np.asarray(displacement[:3], dtype=float))
+
+
+def device_parameters(values: Mapping[str, Any]) -> MasterParameters:
+    return MasterParameters(
+        mass=values["mass"], inertia=values["inertia"], damping_linear=values["damping_linear"],
+        damping_angular=values["damping_angular"], workspace_lower=values["workspace_lower"],
+        workspace_upper=values["workspace_upper"], max_angle=values["max_angle"],
+        wall_width=values["wall_width"], wall_stiffness=values["wall_stiffness"],
+        wall_damping=values["wall_damping"], dt=1.0 / values["rate"])
+
+
+def make_master(values: Mapping[str, Any]) -> HapticMaster:
+    return HapticMaster(device_parameters(values), _displaced(np.eye(4), values["initial_pose"]))
+
+
+def make_operator(values: Mapping[str, Any], start: np.ndarray) -> Operator:
+    impedance = Impedance(
+        stiffness_linear=values["operator_stiffness_linear"], stiffness_angular=values["operator_stiffness_angular"],
+        damping_linear=values["operator_damping_linear"], damping_angular=values["operator_damping_angular"],
+        max_force=values["operator_max_force"], max_torque=values["operator_max_torque"],
+        noise=values["operator_noise"])
+    if values["operator"] == "goal":
+        return GoalOperator(_displaced(start, values["operator_goal"]), impedance, seed=values["seed"])
+    if values["operator"] == "none":
+        rows = np.asarray(values["script_waypoints"], dtype=float).reshape(-1, SCRIPT_STRIDE)
+        poses = [_displaced(start, list(row[1:])) for row in rows]
+        return ScriptedOperator(rows[:, 0], poses, impedance, seed=values["seed"])
+    return PassiveOperator()
+
+
+def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
+    """Build the core objects; their ``ValueError`` names the parameter (``"name: problem"``)."""
+    if values["publish_rate"] > values["rate"]:
+        return "publish_rate", f"must not exceed rate ({values['rate']:g} Hz)"
+    try:
+        make_operator(values, make_master(values).pose)
+    except ValueError as error:
+        name, _, problem = str(error).partition(": ")
+        return name, problem
+    return None
+
+
+class HapticMasterNode(Node):
+    def __init__(self, context: Context | None = None, **kwargs):
+        super().__init__(NODE_NAME, context=context, **kwargs)
+        self.params = Parameters(self, SPECS, on_change=self._on_change, cross_check=_cross_check)
+        values = self.params.values()
+        self.master = make_master(values)
+        self.start_pose = self.master.pose.copy()
+        self.operator = make_operator(values, self.start_pose)
+        self.human = np.zeros(6)
+        self._dt = self.master.parameters.dt
+        self._cue = np.zeros(6)
+        self._cue_received: int | None = None  # node-clock nanoseconds
+        self._clock_origin: int | None = None
+        self.pose_publisher = self.create_publisher(PoseStamped, "/master/pose", 10)
+        self.twist_publisher = self.create_publisher(TwistStamped, "/master/twist", 10)
+        self.wrench_publisher = self.create_publisher(WrenchStamped, "/operator/wrench", 10)
+        self.create_subscription(WrenchStamped, "/master/cue_wrench", self._on_cue, 10)
+        self.create_timer(1.0 / values["publish_rate"], self._tick)
+        self.get_logger().info(f"operator {values['operator']}, {values['rate']:g} Hz model, "
+                               f"publishing at {values['publish_rate']:g} Hz")
+
+    def _on_change(self, changed: dict[str, Any]) -> None:
+        if any(name.startswith("operator") or name == "script_waypoints" for name in changed):
+            self.operator = make_operator(self.params.values(), self.start_pose)
+            self.get_logger().info(f"operator now {self.params['operator']}")
+
+    def _on_cue(self, message: WrenchStamped) -> None:
+        try:
+            if message.header.frame_id != FRAME:
+                raise ValueError(f"frame {message.header.frame_id!r}, expected {FRAME!r}")
+            cue = wrench_stamped_to_numpy(message, "cue")
+        except ValueError as error:
+            self._cue_received = None
+            self.get_logger().warn(f"/master/cue_wrench ignored: {error}", throttle_duration_sec=1.0)
+            return
+        self._cue = cue
+        self._cue_received = self.get_clock().now().nanoseconds
+
+    def current_cue(self, now: int) -> np.ndarray:
+        """The cue ``f`` at node-clock time ``now`` (ns): zero when none is fresh."""
+        if self._cue_received is None or now - self._cue_received > self.params["cue_timeout"] * 1e9:
+            return np.zeros(6)
+        return self._cue
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self._clock_origin is None:
+            self._clock_origin = now
+        behind = (now - self._clock_origin) * 1e-9 - self.master.time
+        if behind > MAX_CATCH_UP:  # stalled (suspended, overloaded): do not replay the gap
+            self._clock_origin += int((behind - MAX_CATCH_UP) * 1e9)
+            behind = MAX_CATCH_UP
+        steps = int(behind / self._dt + 1e-9)
+        if steps == 0:
+            return
+        self.human = advance(self.master, self.operator, self.current_cue(now), steps)
+        stamp = nanoseconds_to_time(now)
+        self.pose_publisher.publish(matrix_to_pose_stamped(self.master.pose, FRAME, stamp))
+        self.twist_publisher.publish(numpy_to_twist_stamped(self.master.twist, FRAME, stamp))
+        self.wrench_publisher.publish(numpy_to_wrench_stamped(self.human, FRAME, stamp))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(HapticMasterNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
