@@ -85,6 +85,10 @@ class RobotModel:
         # matmul of the coefficients (1, f1, f2) with this (n, 3, 16) basis gives every M_j exp(q S_j).
         self._local_basis = np.stack([self._placements, self._placements @ generators,
                                       self._placements @ generators @ generators], axis=1).reshape(self.nq, 3, 16)
+        # T_j @ picks_j = [[R_j d_j, p_j], [0, 1]]: the joint's world axis and origin.
+        self._picks = np.zeros((self.nq, 4, 2))
+        self._picks[:, :3, 0] = self._screw_directions
+        self._picks[:, 3, 1] = 1.0
 
     @classmethod
     def from_urdf(cls, urdf: str | Path, tip_frame: str, base_pose: np.ndarray | None = None) -> "RobotModel":
@@ -120,9 +124,8 @@ class RobotModel:
         """Joint and tool poses and the tool-frame Jacobian at every row of ``q`` (N, n).
 
         Arrays are joint-major internally, so that each step of the chain product is one
-        contiguous batched matmul. Tool-frame columns: with the world axis ``a_j = R_j d_j``
-        and ``r_j = R_gᵀ (p_j − p_g)``, ``ω_j = R_gᵀ a_j`` and ``v_j = r_j × ω_j`` (revolute),
-        ``v_j = R_gᵀ a_j`` and ``ω_j = 0`` (prismatic).
+        contiguous batched matmul. Tool-frame columns, with the world axis ``a_j = R_j d_j``:
+        ``J_j = (R_gᵀ ((p_j − p_g) × a_j), R_gᵀ a_j)`` (revolute), ``(R_gᵀ a_j, 0)`` (prismatic).
         """
         q = np.atleast_2d(np.asarray(q, dtype=float))
         count, n = q.shape
@@ -146,21 +149,20 @@ class RobotModel:
         for j in range(1, n):
             np.matmul(poses[j - 1], local[j], out=poses[j])
         tip_pose = poses[-1] @ self._tip_placement
-        rotations = poses[..., :3, :3]
-        directions = self._screw_directions[:, None]  # R_j d_j as a sum of columns: faster than a matmul
-        axes = (rotations[..., 0] * directions[..., 0, None] + rotations[..., 1] * directions[..., 1, None]
-                + rotations[..., 2] * directions[..., 2, None])  # (n, N, 3)
-        world = np.concatenate([axes, poses[..., :3, 3] - tip_pose[:, :3, 3]], axis=0)  # (2n, N, 3)
-        in_tool = world.transpose(1, 0, 2) @ tip_pose[:, :3, :3]  # rows (R_gᵀ x)ᵀ, (N, 2n, 3)
-        axes, levers = in_tool[:, :n], in_tool[:, n:]
-        jacobian = np.empty((count, 6, n))
+        # R_j d_j and p_j of every joint (one GEMM per joint), then both rows of every column
+        # rotated into the tool frame by one product: J_j = R_gᵀ [(p_j − p_g) × a_j ; a_j].
+        picked = (poses.reshape(n, count * 4, 4) @ self._picks).reshape(n, count, 4, 2)
+        axes = picked[..., :3, 0]  # (n, N, 3)
         if self._all_revolute:
-            jacobian[:, :3] = cross(levers, axes).transpose(0, 2, 1)
-            jacobian[:, 3:] = axes.transpose(0, 2, 1)
+            linear = cross(picked[..., :3, 1] - tip_pose[:, :3, 3], axes)
+            angular = axes
         else:
-            revolute = self._revolute[:, None]
-            jacobian[:, :3] = np.where(revolute, cross(levers, axes), axes).transpose(0, 2, 1)
-            jacobian[:, 3:] = np.where(revolute, axes, 0.0).transpose(0, 2, 1)
+            revolute = self._revolute[:, None, None]
+            linear = np.where(revolute, cross(picked[..., :3, 1] - tip_pose[:, :3, 3], axes), axes)
+            angular = np.where(revolute, axes, 0.0)
+        world = np.concatenate([linear, angular], axis=0)  # (2n, N, 3)
+        in_tool = np.swapaxes(tip_pose[:, :3, :3], -1, -2) @ world.transpose(1, 2, 0)  # (N, 3, 2n)
+        jacobian = in_tool.reshape(count, 3, 2, n).transpose(0, 2, 1, 3).reshape(count, 6, n)
         return ChainState(q=q, joint_poses=poses.swapaxes(0, 1), tip_pose=tip_pose, jacobian=jacobian)
 
     def tip_pose(self, q: np.ndarray) -> np.ndarray:

@@ -35,7 +35,7 @@ import pinocchio as pin
 
 from .ik import IKSettings, JointPath, PathIK
 from .kinematics import RobotModel
-from .lie import cross, exp6, inverse, matrix_to_quaternion, skew
+from .lie import coadjoint_matrix, cross, exp6, inverse, matrix_to_quaternion, skew
 from .path import ObjectPath
 
 GradientMode = Literal["none", "exact", "paper", "fd"]
@@ -211,14 +211,14 @@ class TOVProblem:
                          joint_path.status, joint_path.message, grasp, joint_path)
 
     def _sample_terms(self, grasp: np.ndarray, joint_path: JointPath):
-        """Per-sample ``u, |u|, ū, J, J⁻¹, z, w, g_q`` of the exact gradient (module docstring)."""
+        """Per-sample ``u, |u|, ū, J, J⁻ᵀ, z, w, g_q`` of the exact gradient (module docstring);
+        ``z = J⁻¹ ū`` is the joint path's ``dq/ds = J⁻¹ u`` divided by ``|u|``."""
         u = joint_path.twists[1:]
-        norm = np.linalg.norm(u, axis=-1, keepdims=True)
+        norm = np.sqrt(np.einsum("ni,ni->n", u, u))[:, None]
         unit = u / norm
         jacobian = joint_path.state.jacobian[1:]
-        jacobian_inverse = joint_path.jacobian_inverse[1:]
-        inverse_transpose = np.swapaxes(jacobian_inverse, -1, -2)
-        z = (jacobian_inverse @ unit[..., None])[..., 0]
+        inverse_transpose = np.swapaxes(joint_path.jacobian_inverse[1:], -1, -2)
+        z = joint_path.rates[1:] / norm
         w = (inverse_transpose @ z[..., None])[..., 0]
         g_q = RobotModel.hessian_contraction(jacobian, w, z)
         return u, norm, unit, jacobian, inverse_transpose, z, w, g_q
@@ -227,15 +227,11 @@ class TOVProblem:
         if joint_path.rates is None:
             return None
         u, norm, unit, _, inverse_transpose, _, w, g_q = self._sample_terms(grasp, joint_path)
-        projected = (w - unit * np.sum(unit * w, axis=-1, keepdims=True)) / norm  # P w
-        # (ad_u)ᵀ x = (−ω × x_v, −v × x_v − ω × x_ω)
-        v, omega = u[:, :3], u[:, 3:]
-        twist_term = np.concatenate([
-            -cross(omega, projected[:, :3]),
-            -cross(v, projected[:, :3]) - cross(omega, projected[:, 3:]),
-        ], axis=-1)
-        joint_term = (inverse_transpose @ g_q[..., None])[..., 0]  # J⁻ᵀ g_q
-        return np.mean(2.0 * twist_term - 2.0 * joint_term, axis=0)
+        projected = (w - unit * np.einsum("ni,ni->n", unit, w)[:, None]) / norm  # P w
+        # (ad_u)ᵀ P w = Λ(P w) u, and J⁻ᵀ g_q; both summed over the samples in one product each
+        twist_term = np.einsum("nij,nj->i", coadjoint_matrix(projected), u)
+        joint_term = np.einsum("nij,nj->i", inverse_transpose, g_q)
+        return (2.0 / len(u)) * (twist_term - joint_term)
 
     def _paper_gradient(self, grasp: np.ndarray, joint_path: JointPath) -> np.ndarray | None:
         if joint_path.rates is None:
