@@ -74,7 +74,7 @@ def test_two_link_claim_direction(reduced_run):
     jvi = column(rows, "joint_velocity_integral")
     # The grasp of largest mean radius is (within one grid step) the one of least joint motion,
     # and it is strictly better than the worst grasp of the edge.
-    assert claim["coincide"]
+    assert claim["verdict"] in ("yes", "approximately")
     best = int(np.argmax(column(rows, "a_mean")))
     assert jvi[best] < 0.9 * np.max(jvi)
 

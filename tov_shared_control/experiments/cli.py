@@ -2,7 +2,8 @@
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
-Progress bars go to stderr. Exit codes: 0 done, 2 bad input (one line on stderr).
+Progress bars go to stderr. Exit codes: 0 done, 1 a session failed, 2 bad input (one line
+on stderr).
 """
 from __future__ import annotations
 
@@ -20,6 +21,9 @@ BACKEND_NOTES = {
     "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
                   "operator models, slave controller, TOV cue shaper, at the node rates); it does NOT go "
                   "through DDS.",
+    "session": "the node system: one `tov_session` per trial (haptic_master_sim, slave_arm_sim, path_provider, "
+               "tov_cue_node over DDS in their own ROS domain, recorded to MCAP bags under bags/); traces read "
+               "back from the bags.",
 }
 
 
@@ -60,6 +64,7 @@ def run(args: argparse.Namespace) -> Path:
     if args.from_csv:
         return report.write(out, chosen)
     out.mkdir(parents=True, exist_ok=True)
+    trials_runner = runner.Runner(args.backend, out / "bags")
     if "exp1" in chosen or "exp2" in chosen:
         report.update_setup(out, "backend", {"name": args.backend, "note": BACKEND_NOTES[args.backend]})
         report.update_setup(out, "node_system", trials.setup())
@@ -71,12 +76,12 @@ def run(args: argparse.Namespace) -> Path:
             write_csv(out / report.CSV["two_link_path"], two_link.PATH_COLUMNS, path_rows)
             info = two_link.setup()
         elif name == "exp1":
-            tables = exp1.run(args.exp1_duration)
+            tables = exp1.run(args.exp1_duration, trials_runner)
             write_csv(out / report.CSV["exp1"], exp1.COLUMNS, tables["exact"])
             write_csv(out / report.CSV["exp1_paper"], exp1.COLUMNS, tables["paper"])
             info = {"trajectory": exp1.TRAJECTORY, "duration_s": args.exp1_duration, "operator": "passive"}
         elif name == "exp2":
-            rows = exp2.run(args.trials, args.duration, args.trajectories)
+            rows = exp2.run(args.trials, args.duration, args.trajectories, trials_runner)
             write_csv(out / report.CSV["exp2"], exp2.COLUMNS, rows)
             info = {"trials": args.trials, "duration_s": args.duration, "operator": "goal",
                     "trajectories": list(args.trajectories)}
@@ -96,6 +101,9 @@ def main(argv: list[str] | None = None) -> int:
     except (InputError, ValueError) as error:
         print(f"tov_experiment: {error}", file=sys.stderr)
         return 2
+    except RuntimeError as error:
+        print(f"tov_experiment: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("tov_experiment: interrupted", file=sys.stderr)
         return 130

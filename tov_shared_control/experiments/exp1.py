@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .progress import ProgressBar
-from .runner import run_trial
+from .runner import Runner
 from .trials import trial
 
 TRAJECTORY = "t2"
@@ -19,12 +19,13 @@ GRADIENTS = ("exact", "paper")
 NON_INCREASE_TOLERANCE = 1e-9
 
 
-def run(duration: float = 20.0) -> dict[str, list[dict]]:
+def run(duration: float = 20.0, runner: Runner | None = None) -> dict[str, list[dict]]:
     """``{gradient: rows}`` for the exact and the paper gradient."""
+    runner = runner or Runner()
     bar = ProgressBar(len(GRADIENTS), "exp1")
     tables = {}
     for gradient in GRADIENTS:
-        trace = run_trial(trial(None, duration, True, gradient), TRAJECTORY)
+        trace = runner(trial(None, duration, True, gradient), TRAJECTORY, f"exp1_{gradient}")
         tables[gradient] = [{"t": t, "H": h, "joint_velocity_integral": j, "force_norm": f}
                             for t, h, j, f in zip(trace.t, trace.H, trace.joint_velocity_integral, trace.force_norm)]
         bar.update()

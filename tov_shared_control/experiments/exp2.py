@@ -14,7 +14,7 @@ from scipy import stats
 from ..lie import matrix_to_quaternion
 from ..path import PAPER_TRAJECTORIES
 from .progress import ProgressBar
-from .runner import run_trial
+from .runner import Runner
 from .trials import trial, variation
 
 COLUMNS = ("trajectory", "guidance", "trial", "H", "joint_velocity_integral",
@@ -26,18 +26,21 @@ PAPER_REDUCTION = {  # §V-B: reduction with guidance w.r.t. without (fraction);
 }
 
 
-def run(trials: int = 6, duration: float = 15.0, trajectories=PAPER_TRAJECTORIES) -> list[dict]:
+def run(trials: int = 6, duration: float = 15.0, trajectories=PAPER_TRAJECTORIES,
+        runner: Runner | None = None) -> list[dict]:
+    runner = runner or Runner()
     bar = ProgressBar(len(trajectories) * trials * 2, "exp2")
     rows = []
     for index, name in enumerate(trajectories):
         for number in range(trials):
             approach = variation(index, number)
             for guidance in (False, True):
-                trace = run_trial(trial(approach, duration, guidance), name)
+                label = f"exp2_{name}_{'on' if guidance else 'off'}_{number}"
+                trace = runner(trial(approach, duration, guidance), name, label)
                 grasp = trace.final_grasp
                 quaternion = matrix_to_quaternion(grasp[:3, :3])
                 rows.append({"trajectory": name, "guidance": "on" if guidance else "off", "trial": number,
-                             "H": trace.final.H, "joint_velocity_integral": trace.final.joint_velocity_integral,
+                             "H": trace.final_H, "joint_velocity_integral": trace.final_joint_velocity_integral,
                              "grasp_x": grasp[0, 3], "grasp_y": grasp[1, 3], "grasp_z": grasp[2, 3],
                              "grasp_qx": quaternion[0], "grasp_qy": quaternion[1],
                              "grasp_qz": quaternion[2], "grasp_qw": quaternion[3]})

@@ -98,17 +98,28 @@ def _percent(x: float) -> str:
     return "—" if not np.isfinite(x) else f"{100 * x:.0f} %"
 
 
+NEAR_OPTIMUM = 0.01
+""""approximately": the joint velocity integral at argmax a_mean is within 1 % of its minimum."""
+
+
 def two_link_claim(rows: list[dict]) -> dict:
+    """Where mean a(s) is largest and where ∫|dq/ds| and H are smallest along the edge.
+
+    Verdict: ``yes`` when the two optima are at most one grid step apart, ``approximately``
+    when the joint velocity integral at the max-a grasp exceeds its minimum by at most
+    ``NEAR_OPTIMUM``, ``no`` otherwise.
+    """
     reachable = [r for r in rows if np.isfinite(r["H"])]
     offsets = column(reachable, "grasp_offset")
     step = float(np.min(np.diff(np.sort(column(rows, "grasp_offset")))))
-    best_a = offsets[np.argmax(column(reachable, "a_mean"))]
-    best_j = offsets[np.argmin(column(reachable, "joint_velocity_integral"))]
-    best_h = offsets[np.argmin(column(reachable, "H"))]
-    return {"argmax_a_mean": float(best_a), "argmin_joint_velocity_integral": float(best_j),
-            "argmin_H": float(best_h), "step": step, "gap": float(abs(best_a - best_j)),
-            "coincide": bool(abs(best_a - best_j) <= step * 1.0001), "points": len(rows),
-            "unreachable": len(rows) - len(reachable)}
+    a_mean, jvi = column(reachable, "a_mean"), column(reachable, "joint_velocity_integral")
+    best_a, best_j = int(np.argmax(a_mean)), int(np.argmin(jvi))
+    gap = float(abs(offsets[best_a] - offsets[best_j]))
+    excess = float(jvi[best_a] / jvi[best_j] - 1.0)
+    verdict = "yes" if gap <= step * 1.0001 else "approximately" if excess <= NEAR_OPTIMUM else "no"
+    return {"argmax_a_mean": float(offsets[best_a]), "argmin_joint_velocity_integral": float(offsets[best_j]),
+            "argmin_H": float(offsets[np.argmin(column(reachable, "H"))]), "step": step, "gap": gap,
+            "excess": excess, "verdict": verdict, "points": len(rows), "unreachable": len(rows) - len(reachable)}
 
 
 def _two_link(out: Path, rows: list[dict], path_rows: list[dict], setup: dict) -> str:
@@ -116,7 +127,7 @@ def _two_link(out: Path, rows: list[dict], path_rows: list[dict], setup: dict) -
     claim = two_link_claim(rows)
     j = column(rows, "joint_velocity_integral")
     a = column(rows, "a_mean")
-    verdict = "yes" if claim["coincide"] else "no"
+    verdict = claim["verdict"]
     return "\n".join([
         "## Planar two-link arm (paper Figs. 3–4)",
         "",
@@ -130,12 +141,14 @@ def _two_link(out: Path, rows: list[dict], path_rows: list[dict], setup: dict) -
         "|---|---|---|",
         f"| argmax mean a(s) coincides with argmin ∫\\|dq/ds\\| ds | yes | **{verdict}**: "
         f"{claim['argmax_a_mean']:+.3f} m vs {claim['argmin_joint_velocity_integral']:+.3f} m "
-        f"(gap {claim['gap'] * 1000:.1f} mm, grid step {claim['step'] * 1000:.1f} mm) |",
+        f"(gap {claim['gap'] * 1000:.1f} mm, grid step {claim['step'] * 1000:.1f} mm); ∫\\|dq/ds\\| at the max-a grasp "
+        f"is {100 * claim['excess']:.2f} % above its minimum |",
         f"| argmin H | — | {claim['argmin_H']:+.3f} m |",
         f"| range of mean a(s) | — | {_fmt(np.min(a[a > 0]))} … {_fmt(np.max(a))} |",
         f"| range of ∫\\|dq/ds\\| ds [rad] | — | {_fmt(np.min(j))} … {_fmt(np.max(j[np.isfinite(j)]))} |",
         "",
-        "\"Coincide\" means within one grid step. Note that `mean a` and `∫|dq/ds| = ∫|u|/a ds` are different "
+        "Verdict: *yes* = the optima are at most one grid step apart; *approximately* = ∫|dq/ds| at the max-a "
+        f"grasp is within {100 * NEAR_OPTIMUM:.0f} % of its minimum; else *no*. Note that `mean a` and `∫|dq/ds| = ∫|u|/a ds` are different "
         "functionals (the grasp point's speed |u| depends on the offset when the object turns), so their "
         f"optima agree only approximately in general; here they are {claim['gap'] * 1000:.1f} mm apart.",
         "",

@@ -1,17 +1,39 @@
-"""Run approach trials: in one process (:mod:`.simulation`) — one robot model and one TOV
-problem per trajectory, shared by the trials."""
+"""Run approach trials on one of two backends, both returning a :class:`.simulation.Trace`.
+
+``simulation``: in one process with the nodes' core classes (:mod:`.simulation`); one robot
+model and one TOV problem per trajectory, shared by the trials.
+
+``session``: through the node system — one ``tov_session`` run per trial (four node
+processes talking over DDS in their own domain, recorded to an MCAP bag). The trial is given
+to it as parameter overrides: the start grasp as ``slave_arm.initial_joint_positions`` (the
+IK solution on the experiments' branch), the intended grasp as ``tov_session.goal_grasp``,
+the operator stiffness, the seed and the gradient form. The trace is read back from the bag:
+``H`` from ``/tov/cost`` as recorded, the joint velocity integral recomputed with the core
+library at up to ``TRACE_POINTS`` recorded grasps, ``|f|`` from ``/master/cue_wrench``; the
+final grasp and its cost from ``summary.json``.
+"""
 from __future__ import annotations
 
+import json
+import os
+import subprocess
+import sys
 from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
 
 from ..kinematics import RobotModel
+from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
 from ..path import load_path
 from ..resources import robot_file
 from ..scene import TOP_GRASP_Q
 from ..tov import TOVProblem
 from . import simulation
 
-BACKENDS = ("simulation",)
+BACKENDS = ("simulation", "session")
+TRACE_POINTS = 400
+STARTUP_ALLOWANCE_S = 120.0
 
 
 @lru_cache(maxsize=1)
@@ -24,6 +46,78 @@ def _problem(trajectory: str) -> TOVProblem:
     return TOVProblem(viper(), load_path(trajectory), samples=simulation.SAMPLES)
 
 
-def run_trial(trial: simulation.Trial, trajectory: str) -> simulation.Trace:
-    problem = _problem(trajectory)
-    return simulation.simulate(trial, viper(), problem.path, TOP_GRASP_Q, problem)
+class Runner:
+    """``runner(trial, trajectory, name) -> Trace``; ``work`` keeps the session bags."""
+
+    def __init__(self, backend: str = "simulation", work: Path | None = None):
+        if backend not in BACKENDS:
+            raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
+        if backend == "session" and work is None:
+            raise ValueError("the session backend needs a directory for its bags")
+        self.backend = backend
+        self.work = None if work is None else Path(work)
+
+    def __call__(self, trial: simulation.Trial, trajectory: str, name: str) -> simulation.Trace:
+        problem = _problem(trajectory)
+        if self.backend == "simulation":
+            return simulation.simulate(trial, viper(), problem.path, TOP_GRASP_Q, problem)
+        return self._session(trial, trajectory, problem, self.work / name)
+
+    # -- through tov_session ------------------------------------------------------------------
+    def _session(self, trial: simulation.Trial, trajectory: str, problem: TOVProblem, bag: Path) -> simulation.Trace:
+        q0 = simulation.start_configuration(viper(), problem.path.pose(0.0), trial.start_grasp, TOP_GRASP_Q)
+        command = session_command(trial, trajectory, q0, bag)
+        try:
+            done = subprocess.run(command, capture_output=True, text=True,
+                                  timeout=trial.duration + STARTUP_ALLOWANCE_S, env=dict(os.environ))
+        except subprocess.TimeoutExpired:
+            raise RuntimeError(f"tov_session did not finish within {trial.duration + STARTUP_ALLOWANCE_S:.0f} s "
+                               f"(bag {bag})") from None
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or ["no message"])[-1]
+            raise RuntimeError(f"tov_session exited with {done.returncode} for {bag.name}: {last}")
+        return trace_from_bag(bag, problem)
+
+
+def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, bag: Path) -> list[str]:
+    """The ``tov_session`` command line of ``trial`` (same interpreter and package as this one)."""
+    def numbers(values) -> str:
+        return "[" + ", ".join(repr(float(v)) for v in values) + "]"
+
+    command = [sys.executable, "-m", "tov_shared_control.session.cli",
+               "--trajectory", trajectory, "--operator", "passive" if trial.goal_grasp is None else "goal",
+               "--guidance", "on" if trial.guidance else "off", "--duration", repr(float(trial.duration)),
+               "--bag", str(bag), "--seed", str(int(trial.seed)), "--quiet", "--no-plot",
+               "--set", f"slave_arm.initial_joint_positions={numbers(q0)}",
+               "--set", f"tov_cue.gradient={trial.gradient}"]
+    if trial.goal_grasp is not None:
+        goal = np.concatenate([trial.goal_grasp[:3, 3], matrix_to_quaternion(trial.goal_grasp[:3, :3])])
+        command += ["--set", f"tov_session.goal_grasp={numbers(goal)}",
+                    "--set", f"haptic_master.operator_stiffness_linear={trial.impedance.stiffness_linear!r}",
+                    "--set", f"haptic_master.operator_stiffness_angular={trial.impedance.stiffness_angular!r}"]
+    return command
+
+
+def trace_from_bag(bag: Path, problem: TOVProblem) -> simulation.Trace:
+    from ..session.analysis import load_session, recompute_cost
+
+    summary = json.loads((bag / "summary.json").read_text())
+    data = load_session(bag)
+    recomputed = recompute_cost(data, viper(), simulation.SAMPLES, max_points=TRACE_POINTS)
+    trace = simulation.Trace()
+    cue_index = np.searchsorted(data.cue_t, recomputed.at, side="right") - 1
+    force = np.where(cue_index >= 0, np.linalg.norm(data.cue[np.maximum(cue_index, 0), :3], axis=-1)
+                     if len(data.cue) else 0.0, 0.0)
+    trace.t = [float(t) for t in recomputed.at]
+    trace.H = [float(h) for h in recomputed.H_recorded]
+    trace.joint_velocity_integral = [float(j) if np.isfinite(j) else float("inf")
+                                     for j in recomputed.joint_velocity_integral]
+    trace.force_norm = [float(f) for f in force]
+    final = summary.get("final_grasp")
+    if final is not None:
+        trace.final_grasp = make_transform(quaternion_to_matrix(np.asarray(final["orientation"], dtype=float)),
+                                           np.asarray(final["position"], dtype=float))
+    trace.final_H = float(summary["H_end"]) if summary.get("H_end") is not None else float("inf")
+    jvi = summary.get("joint_velocity_integral")
+    trace.final_joint_velocity_integral = float(jvi) if jvi is not None else float("inf")
+    return trace

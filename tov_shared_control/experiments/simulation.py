@@ -30,7 +30,7 @@ from ..lie import inverse, make_transform
 from ..master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator
 from ..path import ObjectPath
 from ..slave import SlaveArm, SlaveSettings
-from ..tov import TOVProblem, TOVResult
+from ..tov import TOVProblem
 
 MASTER_RATE = 1000.0
 SLAVE_RATE = 250.0
@@ -64,7 +64,8 @@ class Trace:
     joint_velocity_integral: list[float] = field(default_factory=list)
     force_norm: list[float] = field(default_factory=list)
     final_grasp: np.ndarray | None = None
-    final: TOVResult | None = None
+    final_H: float = float("inf")
+    final_joint_velocity_integral: float = float("inf")
 
 
 def start_configuration(robot: RobotModel, object_start: np.ndarray, grasp: np.ndarray,
@@ -118,7 +119,8 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
             trace.H.append(result.H)
             trace.joint_velocity_integral.append(result.joint_velocity_integral)
             trace.force_norm.append(float(np.linalg.norm(wrench[:3])))
-            trace.final_grasp, trace.final = grasp, result
+            trace.final_grasp = grasp
+            trace.final_H, trace.final_joint_velocity_integral = result.H, result.joint_velocity_integral
         if k == steps:
             break
         human = operator.wrench(master.time, master.pose, master.twist)
