@@ -76,10 +76,11 @@ def run(args: argparse.Namespace) -> Path:
             write_csv(out / report.CSV["two_link_path"], two_link.PATH_COLUMNS, path_rows)
             info = two_link.setup()
         elif name == "exp1":
-            tables = exp1.run(args.exp1_duration, trials_runner)
+            tables, moved = exp1.run(args.exp1_duration, trials_runner)
             write_csv(out / report.CSV["exp1"], exp1.COLUMNS, tables["exact"])
             write_csv(out / report.CSV["exp1_paper"], exp1.COLUMNS, tables["paper"])
-            info = {"trajectory": exp1.TRAJECTORY, "duration_s": args.exp1_duration, "operator": "passive"}
+            info = {"trajectory": exp1.TRAJECTORY, "duration_s": args.exp1_duration, "operator": "passive",
+                    "grasp_moved": moved}
         elif name == "exp2":
             rows = exp2.run(args.trials, args.duration, args.trajectories, trials_runner)
             write_csv(out / report.CSV["exp2"], exp2.COLUMNS, rows)

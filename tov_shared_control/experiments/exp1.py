@@ -11,7 +11,8 @@ import numpy as np
 
 from .progress import ProgressBar
 from .runner import Runner
-from .trials import trial
+from ..lie import inverse, log3
+from .trials import EXP1_START, trial
 
 TRAJECTORY = "t2"
 COLUMNS = ("t", "H", "joint_velocity_integral", "force_norm")
@@ -19,18 +20,23 @@ GRADIENTS = ("exact", "paper")
 NON_INCREASE_TOLERANCE = 1e-9
 
 
-def run(duration: float = 20.0, runner: Runner | None = None) -> dict[str, list[dict]]:
-    """``{gradient: rows}`` for the exact and the paper gradient."""
+def run(duration: float = 20.0, runner: Runner | None = None) -> tuple[dict[str, list[dict]], dict]:
+    """``{gradient: rows}`` for the exact and the paper gradient, and how far each run moved
+    the grasp from the start (translation [m], rotation [rad])."""
     runner = runner or Runner()
     bar = ProgressBar(len(GRADIENTS), "exp1")
-    tables = {}
+    tables, moved = {}, {}
     for gradient in GRADIENTS:
         trace = runner(trial(None, duration, True, gradient), TRAJECTORY, f"exp1_{gradient}")
         tables[gradient] = [{"t": t, "H": h, "joint_velocity_integral": j, "force_norm": f}
                             for t, h, j, f in zip(trace.t, trace.H, trace.joint_velocity_integral, trace.force_norm)]
+        if trace.final_grasp is not None:
+            relative = inverse(EXP1_START) @ trace.final_grasp
+            moved[gradient] = {"translation_m": float(np.linalg.norm(relative[:3, 3])),
+                               "rotation_rad": float(np.linalg.norm(log3(relative[:3, :3])))}
         bar.update()
     bar.close()
-    return tables
+    return tables, moved
 
 
 def monotonicity(H: np.ndarray) -> dict:

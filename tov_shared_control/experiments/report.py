@@ -179,8 +179,10 @@ def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict) -> str:
               + ("it is not a descent direction everywhere, so H creeps up in places even though it still falls overall."
                  if paper["non_increasing"] < 0.95 else "it also decreases H (nearly) monotonically here."),
               "The passive operator lets the master glide along the cue until the master's workspace walls "
-              "(±0.15 m, 1.2 rad) or a stationary point stop it; the final H is where that happens, "
-              "not necessarily a minimum of H.",
+              "(±0.15 m per axis, 1.2 rad) or a stationary point stop it; the final H is where that happens, "
+              "not necessarily a minimum of H. The grasp moved from its start by "
+              + "; ".join(f"{g}: {m['translation_m'] * 1000:.0f} mm, {m['rotation_rad']:.2f} rad"
+                          for g, m in setup.get("grasp_moved", {}).items()) + ".",
               "", f"![experiment 1]({figure.name})"]
     return "\n".join(lines)
 

@@ -34,7 +34,7 @@ from ..tov import TOVProblem
 
 MASTER_RATE = 1000.0
 SLAVE_RATE = 250.0
-CUE_RATE = 50.0
+CUE_RATE = 250.0  # the tov_cue node's default rate
 SAMPLES = 100
 
 
