@@ -134,10 +134,13 @@ class PathIK:
         while True:
             state = self.robot.forward(q)
             jacobian = self.task_jacobian(state)
-            inverse = refined_inverse(jacobian, inverse)
             error = self.error(state.tip_pose, targets)
             converged = np.max(np.abs(error), axis=-1) <= self.settings.tolerance
-            if converged.all() or iterations == self.settings.max_iterations:
+            done = converged.all() or iterations == self.settings.max_iterations
+            # A Newton step needs only an approximate inverse (residual r adds r |e| to the
+            # next error); the returned one is accurate.
+            inverse = refined_inverse(jacobian, inverse, INVERSE_RESIDUAL if done else STEP_INVERSE_RESIDUAL)
+            if done:
                 return q, state, jacobian, inverse, converged, iterations
             step = (inverse @ error[..., None])[..., 0]
             if not np.max(np.abs(step)) <= MAX_NEWTON_STEP:  # some step is large or not finite
@@ -277,16 +280,19 @@ def rotation_error(rotation: np.ndarray) -> np.ndarray:
 
 
 INVERSE_RESIDUAL = 1e-13
+STEP_INVERSE_RESIDUAL = 1e-6
 MAX_REFINEMENTS = 3
 
 
-def refined_inverse(matrix: np.ndarray, guess: np.ndarray | None) -> np.ndarray:
+def refined_inverse(matrix: np.ndarray, guess: np.ndarray | None,
+                    tolerance: float = INVERSE_RESIDUAL) -> np.ndarray:
     """Batched ``matrix⁻¹``: Newton–Schulz steps ``X ← X + X (I − A X)`` from a nearby
     ``guess`` (two small matmuls each, far cheaper than a batched LAPACK inverse), or a full
     solve when there is no guess or it does not converge. Singular rows come out non-finite.
 
-    A step squares the residual, ``I − A X' = (I − A X)²``, so once ``n |R|²_max`` is below
-    the tolerance the refined ``X'`` is returned without measuring its residual again."""
+    ``tolerance`` bounds the residual ``|I − A X|_max``. A step squares the residual,
+    ``I − A X' = (I − A X)²``, so once ``n |R|²_max`` is below the tolerance the refined
+    ``X'`` is returned without measuring its residual again."""
     size = matrix.shape[-1]
     identity = np.eye(size)
     if guess is not None and guess.shape == matrix.shape:
@@ -294,12 +300,12 @@ def refined_inverse(matrix: np.ndarray, guess: np.ndarray | None) -> np.ndarray:
         for _ in range(MAX_REFINEMENTS + 1):
             residual = identity - matrix @ inverse
             largest = np.max(np.abs(residual))
-            if largest <= INVERSE_RESIDUAL:
+            if largest <= tolerance:
                 return inverse
             if not largest < 0.5:
                 break
             inverse = inverse + inverse @ residual
-            if size * largest * largest <= INVERSE_RESIDUAL:
+            if size * largest * largest <= tolerance:
                 return inverse
     try:
         return np.linalg.solve(matrix, np.broadcast_to(identity, matrix.shape))

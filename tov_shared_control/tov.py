@@ -190,13 +190,11 @@ class TOVProblem:
             return None
         if len(previous.q) != len(self.rows):
             return None
-        if self.task_axes is None:
+        if self.task_axes is None:  # the same ξ at every sample
             xi = pin.log6(inverse(warm_start.grasp) @ grasp).vector
-            rhs = np.broadcast_to(xi, (len(self.rows), 6))
-        else:
-            moved = (self._object_poses @ (grasp - warm_start.grasp))[:, :3, 3]
-            rhs = moved[:, list(self.task_axes)]
-        return previous.q + (previous.jacobian_inverse @ rhs[..., None])[..., 0]
+            return previous.q + previous.jacobian_inverse @ xi
+        moved = (self._object_poses @ (grasp - warm_start.grasp))[:, :3, 3]
+        return previous.q + (previous.jacobian_inverse @ moved[:, list(self.task_axes), None])[..., 0]
 
     def _cost(self, grasp: np.ndarray, joint_path: JointPath) -> TOVResult:
         n = self.samples
@@ -204,9 +202,10 @@ class TOVProblem:
             inf = np.full(n, np.inf)
             return TOVResult(np.inf, None, self.s, inf, inf, np.inf, joint_path.status,
                              joint_path.message, grasp, joint_path)
-        u = joint_path.twists[1:]
-        speed = np.linalg.norm(joint_path.rates[1:], axis=-1)  # |dq/ds|
-        h = (speed / np.linalg.norm(u, axis=-1)) ** 2
+        u, rates = joint_path.twists[1:], joint_path.rates[1:]
+        squared_speed = np.einsum("ni,ni->n", rates, rates)  # |dq/ds|²
+        h = squared_speed / np.einsum("ni,ni->n", u, u)
+        speed = np.sqrt(squared_speed)
         return TOVResult(float(np.mean(h)), None, self.s, h, speed, float(np.mean(speed)),
                          joint_path.status, joint_path.message, grasp, joint_path)
 
@@ -285,12 +284,17 @@ def relative_error(estimate: np.ndarray, reference: np.ndarray) -> float:
 
 def _checked_pose(pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=float)
-    if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+    if pose.shape != (4, 4) or not np.isfinite(pose).all() or pose[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
         raise ValueError("grasp must be a finite 4 × 4 homogeneous transform")
     rotation = pose[:3, :3]
-    if np.max(np.abs(rotation.T @ rotation - np.eye(3))) > 1e-6 or np.dot(np.cross(rotation[:, 0], rotation[:, 1]), rotation[:, 2]) < 0:
+    (a, b, c), (d, e, f), (g, h, i) = rotation.tolist()
+    determinant = a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g)
+    if not determinant > 0 or np.abs(rotation.T @ rotation - _IDENTITY3).max() > 1e-6:
         raise ValueError("grasp rotation is not a rotation matrix")
     return pose
+
+
+_IDENTITY3 = np.eye(3)
 
 
 def _rotation_quaternion_derivative(q: np.ndarray) -> np.ndarray:
