@@ -26,7 +26,7 @@ def fk_twist(robot, q, qdot, h=1e-6):
 @settings(max_examples=30, deadline=None)
 def test_dls_gives_the_commanded_twist_far_from_singularities(viper, master):
     arm = SlaveArm(viper, TOP_GRASP_Q, SlaveSettings(linear_scale=0.5, angular_scale=2.0,
-                                                     master_rotation=QUARTER_TURN_Z, velocity_scale=1.0))
+                                                     master_base_rotation=QUARTER_TURN_Z, velocity_scale=1.0))
     master = master * np.array([0.1, 0.1, 0.1, 0.3, 0.3, 0.3])
     arm.command(master, 0.0)
     step = arm.step(0.0, 1e-3)
@@ -138,7 +138,7 @@ def test_motion_away_from_a_singularity_is_free(viper):
 
 
 @pytest.mark.parametrize("name, value", [("linear_scale", 0.0), ("command_timeout", -1.0),
-                                         ("damping", -0.1), ("velocity_scale", float("nan"))])
+                                         ("dls_damping", -0.1), ("velocity_scale", float("nan"))])
 def test_bad_settings_name_the_parameter(name, value):
     with pytest.raises(ValueError, match=f"^{name}:"):
         SlaveSettings(**{name: value})

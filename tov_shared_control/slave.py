@@ -48,10 +48,10 @@ class SlaveStatus(str, enum.Enum):
 class SlaveSettings:
     linear_scale: float = 1.0
     angular_scale: float = 1.0
-    master_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
+    master_base_rotation: np.ndarray = field(default_factory=lambda: np.eye(3))
     """``rRm``: the orientation of ``master_base`` in ``world``."""
     command_timeout: float = 0.1
-    damping: float = 0.01
+    dls_damping: float = 0.01
     joint_limit_margin: float = 0.02
     velocity_scale: float = 0.5
     """Fraction of the URDF joint velocity limits the arm may use."""
@@ -63,11 +63,11 @@ class SlaveSettings:
             value = float(getattr(self, name))
             if not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f"{name}: must be positive and finite, got {value}")
-        for name in ("damping", "joint_limit_margin"):
+        for name in ("dls_damping", "joint_limit_margin"):
             value = float(getattr(self, name))
             if not np.isfinite(value) or value < 0.0:
                 raise ValueError(f"{name}: must be non-negative and finite, got {value}")
-        rotation = np.asarray(self.master_rotation, dtype=float)
+        rotation = np.asarray(self.master_base_rotation, dtype=float)
         if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) \
                 or np.linalg.det(rotation) < 0.0:
             raise ValueError("master_base_rotation: not a rotation")
@@ -95,21 +95,25 @@ class SlaveArm:
 
     def __init__(self, robot: RobotModel, q0: np.ndarray, settings: SlaveSettings = SlaveSettings()):
         self.robot = robot
-        self.settings = settings
         q0 = robot.check_configuration(q0, "initial_joint_positions")
         outside = robot.limit_violations(q0)
         if outside.any():
             name = robot.joint_names[int(np.argmax(outside))]
             raise ValueError(f"initial_joint_positions: {name} is outside its limits")
-        self._scaling = settings.scaling
-        self._rotation = np.asarray(settings.master_rotation, dtype=float)
-        self._speed_limit = settings.velocity_scale * robot.velocity_limit
-        self._low = robot.lower + settings.joint_limit_margin
-        self._high = robot.upper - settings.joint_limit_margin
+        self.configure(settings)
         self._command = np.zeros(6)
         self._command_time: float | None = None
         self._set_state(q0)
         self.joint_velocity = np.zeros(robot.nq)
+
+    def configure(self, settings: SlaveSettings) -> None:
+        """Use ``settings`` from the next step on (the arm keeps its configuration and command)."""
+        self.settings = settings
+        self._scaling = settings.scaling
+        self._rotation = np.asarray(settings.master_base_rotation, dtype=float)
+        self._speed_limit = settings.velocity_scale * self.robot.velocity_limit
+        self._low = self.robot.lower + settings.joint_limit_margin
+        self._high = self.robot.upper - settings.joint_limit_margin
 
     def _set_state(self, q: np.ndarray) -> None:
         state = self.robot.forward(q[None])
@@ -135,7 +139,7 @@ class SlaveArm:
         rotation_t = self.tip_pose[:3, :3].T
         u = np.concatenate([rotation_t @ world_twist[:3], rotation_t @ world_twist[3:]])
         jacobian = self.jacobian
-        damped = jacobian @ jacobian.T + self.settings.damping**2 * np.eye(6)
+        damped = jacobian @ jacobian.T + self.settings.dls_damping**2 * np.eye(6)
         return jacobian.T @ np.linalg.solve(damped, u)
 
     def step(self, time: float, dt: float) -> SlaveStep:

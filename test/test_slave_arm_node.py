@@ -1,0 +1,104 @@
+"""slave_arm node: the gripper moves as commanded, halts on stale commands, parameter errors."""
+from __future__ import annotations
+
+import subprocess
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from test_haptic_master_node import Harness, console_script
+
+from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
+from tov_shared_control.nodes.slave_arm import SlaveArmNode
+from tov_shared_control.scene import TOP_GRASP_Q
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def harness(ros_domain):
+    h = Harness(ros_domain.domain_id)
+    yield h
+    h.close()
+
+
+def latest_status(statuses) -> str:
+    values = {kv.key: kv.value for kv in statuses[-1][1].status[0].values}
+    return values["status"]
+
+
+def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, viper):
+    # master_base turned 90° about z: master +x is world +y.
+    node = harness.add(SlaveArmNode(context=harness.context, parameter_overrides=[
+        Parameter("master_base_rotation", value=[0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]),
+        Parameter("linear_scale", value=2.0)]))
+    poses = harness.record(PoseStamped, "/slave/gripper_pose")
+    joints = harness.record(JointState, "/slave/joint_states")
+    statuses = harness.record(DiagnosticArray, "/slave/status")
+    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    assert harness.spin_until(lambda: poses and statuses and publisher.get_subscription_count() > 0, timeout=10.0)
+    assert latest_status(statuses) == "stale_command"  # nothing commanded yet
+    assert joints[-1][1].name == viper.joint_names
+    np.testing.assert_allclose(joints[-1][1].position, TOP_GRASP_Q)
+    start = pose_stamped_to_matrix(poses[-1][1])
+    np.testing.assert_allclose(start, viper.tip_pose(TOP_GRASP_Q), atol=1e-9)
+
+    command = numpy_to_twist_stamped([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], "master_base",
+                                     node.get_clock().now().to_msg())
+    harness.spin_for(0.6, every=lambda: publisher.publish(command), period=0.01)
+    assert latest_status(statuses) == "ok"
+    moved = pose_stamped_to_matrix(poses[-1][1])
+    displacement = moved[:3, 3] - start[:3, 3]
+    assert np.linalg.norm(displacement) > 0.015  # 0.04 m/s for ~0.6 s
+    assert displacement @ np.array([0.0, 1.0, 0.0]) > 0.999 * np.linalg.norm(displacement)
+    np.testing.assert_allclose(moved[:3, :3], start[:3, :3], atol=1e-4)  # Euler drift of the joint integration
+
+    # No more commands: after command_timeout (0.1 s) the arm stops where it is.
+    harness.spin_for(0.2)
+    assert latest_status(statuses) == "stale_command"
+    halted = pose_stamped_to_matrix(poses[-1][1])
+    harness.spin_for(0.2)
+    np.testing.assert_array_equal(pose_stamped_to_matrix(poses[-1][1]), halted)
+    assert np.all(np.array(joints[-1][1].velocity) == 0.0)
+    np.testing.assert_allclose(viper.tip_pose(np.array(joints[-1][1].position)), halted, atol=1e-9)
+    assert poses[-1][1].header.frame_id == "world"
+
+
+def test_commands_in_a_wrong_frame_or_with_nan_are_dropped(harness):
+    node = harness.add(SlaveArmNode(context=harness.context))
+    poses = harness.record(PoseStamped, "/slave/gripper_pose")
+    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    assert harness.spin_until(lambda: poses and publisher.get_subscription_count() > 0, timeout=10.0)
+    wrong_frame = numpy_to_twist_stamped([0.05, 0, 0, 0, 0, 0], "world", node.get_clock().now().to_msg())
+    nan = numpy_to_twist_stamped([0.0, 0, 0, 0, 0, 0], "master_base", node.get_clock().now().to_msg())
+    nan.twist.linear.y = float("nan")
+    messages = iter([wrong_frame, nan] * 1000)
+    harness.spin_for(0.4, every=lambda: publisher.publish(next(messages)))
+    np.testing.assert_array_equal(node.arm.q, TOP_GRASP_Q)
+    assert node.last_step.status.value == "stale_command"
+
+
+def test_publishes_at_rate(harness):
+    harness.add(SlaveArmNode(context=harness.context))
+    joints = harness.record(JointState, "/slave/joint_states")
+    poses = harness.record(PoseStamped, "/slave/gripper_pose")
+    assert harness.spin_until(lambda: len(poses) > 0, timeout=10.0)
+    start_joints, start_poses = len(joints), len(poses)
+    harness.spin_for(1.0)
+    assert len(joints) - start_joints >= 250 and len(poses) - start_poses >= 250
+
+
+@pytest.mark.parametrize("override, parameter", [
+    ("rate:=-1.0", "rate"), ("urdf:=missing.urdf", "urdf"), ("tip_frame:=nowhere", "tip_frame"),
+    ("initial_joint_positions:=[0.0,0.0]", "initial_joint_positions"),
+    ("singularity_hard_stop:=5.0", "singularity_hard_stop"),
+    ("master_base_rotation:=[0.0,0.0,0.0,3.0]", "master_base_rotation")])
+def test_bad_parameter_exits_2_with_one_line(ros_domain, override, parameter):
+    result = subprocess.run([console_script("slave_arm_sim"), "--ros-args", "-p", override],
+                            capture_output=True, text=True, timeout=60, env=ros_domain.environment())
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"parameter {parameter}:" in lines[0], result.stderr

@@ -1,0 +1,171 @@
+"""``slave_arm_sim`` (node ``slave_arm``): the simulated velocity-controlled slave arm.
+
+Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under the latest
+``/master/twist`` (TwistStamped, frame ``master_base``; eq. 23: the gripper twist in
+``world`` is ``Λ · rRm ·`` master twist) and publishes
+
+- ``/slave/joint_states`` (JointState, the URDF's joint names, positions and velocities),
+- ``/slave/gripper_pose`` (PoseStamped, frame ``world``),
+- ``/slave/status`` (DiagnosticArray, at 10 Hz and on every change of status): the
+  :class:`~tov_shared_control.slave.SlaveStatus` and why (stale command, singularity,
+  joint limit, joint speed), the Jacobian condition number and the joint positions.
+
+A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
+command arrived for ``command_timeout``). The step uses the node-clock time since the last
+step (at most ``MAX_STEP``). Scaling, frames, limits and thresholds may change at run time;
+the robot and its start configuration are fixed at start-up.
+"""
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.context import Context
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state,
+                           twist_stamped_to_numpy)
+from ..lie import quaternion_to_matrix
+from ..resources import DEFAULT_TIP, DEFAULT_URDF
+from ..scene import TOP_GRASP_Q
+from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
+from .params import ParameterError, ParameterSpec, Parameters, check_urdf, load_robot, run_node
+
+NODE_NAME = "slave_arm"
+WORLD = "world"
+MASTER_BASE = "master_base"
+STATUS_PERIOD = 0.1  # s
+MAX_STEP = 0.02  # s: a longer gap (a stall) is not integrated in one step
+DEFAULTS = SlaveSettings()
+LEVELS = {SlaveStatus.OK: DiagnosticStatus.OK, SlaveStatus.STALE_COMMAND: DiagnosticStatus.WARN,
+          SlaveStatus.NEAR_SINGULARITY: DiagnosticStatus.WARN, SlaveStatus.VELOCITY_LIMITED: DiagnosticStatus.OK,
+          SlaveStatus.JOINT_LIMIT: DiagnosticStatus.WARN, SlaveStatus.SINGULAR_STOP: DiagnosticStatus.ERROR}
+
+
+def _quaternion_problem(values: list[float]) -> str | None:
+    try:
+        checked_quaternion(values, "quaternion")
+    except ValueError as error:
+        return str(error)
+    return None
+
+
+SPECS = [
+    ParameterSpec("urdf", DEFAULT_URDF, "robot: a URDF file or a packaged robot name", read_only=True,
+                  check=check_urdf),
+    ParameterSpec("tip_frame", DEFAULT_TIP, "tool frame the master commands", read_only=True),
+    ParameterSpec("initial_joint_positions", [float(v) for v in TOP_GRASP_Q],
+                  "start configuration (rad, URDF joint order)", read_only=True),
+    ParameterSpec("rate", 500.0, "integration and publishing rate (Hz)", range=(250.0, 2000.0), read_only=True),
+    ParameterSpec("linear_scale", DEFAULTS.linear_scale, "Λ, translation: gripper m/s per master m/s",
+                  range=(1e-3, 100.0)),
+    ParameterSpec("angular_scale", DEFAULTS.angular_scale, "Λ, rotation: gripper rad/s per master rad/s",
+                  range=(1e-3, 100.0)),
+    ParameterSpec("master_base_rotation", [0.0, 0.0, 0.0, 1.0],
+                  "rRm: orientation of master_base in world (qx, qy, qz, qw)", length=4, check=_quaternion_problem),
+    ParameterSpec("command_timeout", DEFAULTS.command_timeout, "halt when the last twist is older (s)",
+                  range=(0.001, 10.0)),
+    ParameterSpec("dls_damping", DEFAULTS.dls_damping, "damped least squares λ", range=(0.0, 1.0)),
+    ParameterSpec("joint_limit_margin", DEFAULTS.joint_limit_margin, "stay this far inside the joint limits (rad)",
+                  range=(0.0, 0.5)),
+    ParameterSpec("velocity_scale", DEFAULTS.velocity_scale, "fraction of the URDF joint velocity limits",
+                  range=(0.01, 1.0)),
+    ParameterSpec("singularity_decelerate", DEFAULTS.singularity_decelerate,
+                  "cond(J) above which motion towards a singularity slows down", range=(1.0, 1e4)),
+    ParameterSpec("singularity_hard_stop", DEFAULTS.singularity_hard_stop,
+                  "cond(J) at which motion towards a singularity stops", range=(1.0, 1e4)),
+]
+
+
+def slave_settings(values: Mapping[str, Any]) -> SlaveSettings:
+    return SlaveSettings(
+        linear_scale=values["linear_scale"], angular_scale=values["angular_scale"],
+        master_base_rotation=quaternion_to_matrix(checked_quaternion(values["master_base_rotation"])),
+        command_timeout=values["command_timeout"], dls_damping=values["dls_damping"],
+        joint_limit_margin=values["joint_limit_margin"], velocity_scale=values["velocity_scale"],
+        singularity_decelerate=values["singularity_decelerate"],
+        singularity_hard_stop=values["singularity_hard_stop"])
+
+
+def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
+    try:
+        slave_settings(values)
+    except ValueError as error:  # "name: problem"
+        name, _, problem = str(error).partition(": ")
+        return name, problem
+    return None
+
+
+class SlaveArmNode(Node):
+    def __init__(self, context: Context | None = None, **kwargs):
+        super().__init__(NODE_NAME, context=context, **kwargs)
+        self.params = Parameters(self, SPECS, on_change=self._on_change, cross_check=_cross_check)
+        values = self.params.values()
+        robot = load_robot(values["urdf"], values["tip_frame"])
+        try:
+            self.arm = SlaveArm(robot, values["initial_joint_positions"], slave_settings(values))
+        except ValueError as error:
+            raise ParameterError("initial_joint_positions", str(error).partition(": ")[2]) from None
+        self.last_step: SlaveStep | None = None
+        self._last_time: int | None = None  # node-clock ns of the last step
+        self._last_status_time = 0
+        self.joint_state_publisher = self.create_publisher(JointState, "/slave/joint_states", 10)
+        self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
+        self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
+        self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
+        self.create_timer(1.0 / values["rate"], self._tick)
+        self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
+
+    def _on_change(self, changed: dict[str, Any]) -> None:
+        self.arm.configure(slave_settings(self.params.values()))
+
+    def _on_twist(self, message: TwistStamped) -> None:
+        try:
+            if message.header.frame_id != MASTER_BASE:
+                raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
+            twist = twist_stamped_to_numpy(message, "twist")
+        except ValueError as error:
+            self.get_logger().warn(f"/master/twist ignored: {error}", throttle_duration_sec=1.0)
+            return
+        self.arm.command(twist, self.get_clock().now().nanoseconds * 1e-9)
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        dt = 0.0 if self._last_time is None else min(MAX_STEP, (now - self._last_time) * 1e-9)
+        self._last_time = now
+        step = self.arm.step(now * 1e-9, dt)
+        stamp = nanoseconds_to_time(now)
+        self.joint_state_publisher.publish(q_to_joint_state(self.arm.robot.joint_names, self.arm.q, stamp,
+                                                            step.joint_velocity))
+        self.pose_publisher.publish(matrix_to_pose_stamped(self.arm.tip_pose, WORLD, stamp))
+        changed = self.last_step is None or step.status is not self.last_step.status
+        if changed:
+            if step.status is SlaveStatus.OK:
+                self.get_logger().info("ok")
+            else:
+                self.get_logger().warn(f"{step.status.value}: {step.message}")
+        self.last_step = step
+        if changed or now - self._last_status_time >= STATUS_PERIOD * 1e9:
+            self._last_status_time = now
+            self.status_publisher.publish(self._status_message(step, stamp))
+
+    def _status_message(self, step: SlaveStep, stamp) -> DiagnosticArray:
+        values = [KeyValue(key="status", value=step.status.value),
+                  KeyValue(key="condition_number", value=f"{step.condition:.3f}")]
+        values += [KeyValue(key=name, value=f"{q:.6f}") for name, q in zip(self.arm.robot.joint_names, self.arm.q)]
+        status = DiagnosticStatus(level=LEVELS[step.status], name=NODE_NAME, message=step.message,
+                                  hardware_id=self.arm.robot.model.name, values=values)
+        message = DiagnosticArray(status=[status])
+        message.header.stamp = stamp
+        return message
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(SlaveArmNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
