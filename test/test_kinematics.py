@@ -207,6 +207,14 @@ def test_forward_and_jacobian_match_pinocchio(name, viper, planar, random_arm, r
         np.testing.assert_allclose(state.jacobian[k], robot.pinocchio_jacobian(q[k]), atol=1e-12)
     np.testing.assert_allclose(state.jacobian[3], fd_tip_jacobian(robot, q[3]), atol=1e-7)
     np.testing.assert_allclose(robot.tip_pose(q[0]), state.tip_pose[0], atol=1e-15)
+    joint_ids = [robot.model.getJointId(name) for name in robot.joint_names]
+    for k in (0, 7):
+        pin.forwardKinematics(robot.model, robot.data, q[k])
+        for j, joint_id in enumerate(joint_ids):
+            np.testing.assert_allclose(state.joint_poses[k, j], robot.data.oMi[joint_id].homogeneous, atol=1e-12)
+    single = robot.forward(q[5])  # one configuration (the slave's use)
+    assert single.jacobian.shape == (1, 6, robot.nq) and single.joint_poses.shape == (1, robot.nq, 4, 4)
+    np.testing.assert_allclose(single.jacobian[0], state.jacobian[5], atol=1e-15)
 
 
 def test_pinocchio_hessian_layout_checked_numerically(viper, rng):

@@ -146,6 +146,21 @@ def test_exact_gradient_matches_fd_on_random_arms(random_arms, record_property):
     assert checked == len(random_arms)
 
 
+@settings(max_examples=15, deadline=None)
+@given(arm_seed=st.integers(0, 2**31 - 1), scene_seed=st.integers(0, 2**31 - 1))
+def test_random_arms_property(tmp_path_factory, arm_seed, scene_seed):
+    """Random 6-dof arms (one prismatic joint, a locked finger) and random 3-waypoint paths."""
+    file = tmp_path_factory.mktemp("arm") / "arm.urdf"
+    file.write_text(random_serial_urdf(np.random.default_rng(arm_seed), prismatic=arm_seed % 6))
+    robot = RobotModel.from_urdf(file, "tool")
+    path, grasp, q_start = random_scene(robot, scene_seed)
+    problem = TOVProblem(robot, path, samples=30, ik=IKSettings(check_joint_limits=False))
+    result = problem.evaluate(grasp, q_start, "exact")
+    assert result.status in FAILED + ("ok",)
+    assume(well_conditioned(result))
+    assert relative_error(result.gradient, fd_gradient(problem, grasp, q_start, result)) <= GRADIENT_TOLERANCE
+
+
 def test_near_singular_gradient(problems, record_property):
     """q5 = 0.01 rad: a wrist close to its singularity (condition number ≈ 400 along t3).
 
