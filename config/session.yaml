@@ -8,10 +8,45 @@ path_provider:
     pose_rate: 20.0           # /object/pose [Hz], 10..1000
 
 slave_arm:
-  ros__parameters: {}
+  ros__parameters:
+    urdf: viper_s850          # a URDF file or a packaged robot
+    tip_frame: gripper
+    initial_joint_positions: [-0.463648, -1.208687, 3.943448, 0.0, 0.406832, 2.677945]   # rad (scene.TOP_GRASP_Q)
+    rate: 500.0               # Hz, 250..2000
+    linear_scale: 1.0         # Λ translation, 0.001..100
+    angular_scale: 1.0        # Λ rotation, 0.001..100
+    master_base_rotation: [0.0, 0.0, 0.0, 1.0]   # master_base in world, x y z w
+    command_timeout: 0.1      # s, 0.001..10: halt when /master/twist is older
+    dls_damping: 0.01         # damped least squares λ, 0..1
+    joint_limit_margin: 0.02  # rad, 0..0.5
+    velocity_scale: 0.5       # fraction of the URDF joint speed limits, 0.01..1
+    singularity_decelerate: 17.0   # cond(J): slow down towards a singularity above, 1..1e4
+    singularity_hard_stop: 30.0    # cond(J): stop towards a singularity at, 1..1e4
 
 haptic_master:
-  ros__parameters: {}
+  ros__parameters:
+    operator: passive         # passive|goal|none (none = scripted: script_waypoints)
+    rate: 1000.0              # Hz model rate, 250..5000
+    publish_rate: 500.0       # Hz, 10..rate
+    cue_timeout: 0.1          # s, 0.001..10: older cues count as zero
+    mass: 0.5                 # kg
+    inertia: 0.005            # kg m^2
+    damping_linear: 5.0       # N s/m
+    damping_angular: 0.05     # N m s/rad
+    workspace_lower: [-0.15, -0.15, -0.15]   # m, master_base
+    workspace_upper: [0.15, 0.15, 0.15]
+    max_angle: 1.2            # rad from the master_base axes
+    initial_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]     # x y z qx qy qz qw in master_base
+    operator_goal: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]    # displacement from the start pose (master_base)
+    script_waypoints: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]   # t dx dy dz qx qy qz qw, repeated
+    operator_stiffness_linear: 100.0   # N/m
+    operator_stiffness_angular: 1.0    # N m/rad
+    operator_damping_linear: 10.0      # N s/m
+    operator_damping_angular: 0.1      # N m s/rad
+    operator_max_force: 5.0            # N
+    operator_max_torque: 0.3           # N m
+    operator_noise: 0.0                # N (standard deviation)
+    seed: 0
 
 tov_cue:
   ros__parameters:
