@@ -37,7 +37,8 @@ haptic_master:
     workspace_upper: [0.15, 0.15, 0.15]
     max_angle: 1.2            # rad from the master_base axes
     initial_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]     # x y z qx qy qz qw in master_base
-    operator_goal: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]    # displacement from the start pose (master_base)
+    # operator_goal: [dx, dy, dz, qx, qy, qz, qw]: displacement from the start pose (master_base);
+    # left out, tov_session derives it from tov_session.goal_grasp (the grasp on the object).
     script_waypoints: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]   # t dx dy dz qx qy qz qw, repeated
     operator_stiffness_linear: 100.0   # N/m
     operator_stiffness_angular: 1.0    # N m/rad

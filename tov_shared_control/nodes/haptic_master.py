@@ -15,6 +15,21 @@ of the master from its start pose, in ``master_base``: ``p = p₀ + Δp``, ``R =
 goal known as a grasp relative to the object has to be mapped to master coordinates by the
 caller (the session does). Operator parameters and ``cue_timeout`` may change at run time;
 the device model is fixed at start-up.
+
+Replacing this simulator with a real device driver (same topics, nothing else changes):
+
+1. Name the node ``haptic_master`` and express everything in ``master_base`` (the device's
+   base frame; ``world`` is reached through the nodes' ``master_base_rotation`` rRm).
+2. Publish the end-effector pose on ``/master/pose`` (PoseStamped) and its velocity
+   ``(v, ω)`` — ω in the base frame, not the body frame — on ``/master/twist`` (TwistStamped)
+   at ≥ 250 Hz, stamped with the time of the reading; the slave halts after 0.1 s of silence.
+3. Subscribe ``/master/cue_wrench`` (WrenchStamped) and render it as ``f`` in eq. 22 on top
+   of the device's own gravity compensation and damping ``B_m``; drop cues older than
+   ~0.1 s, non-finite or in another frame, and keep the device's own force limits.
+4. Publish the measured operator wrench on ``/operator/wrench`` (zeros if the device cannot
+   measure it): the session waits for it at start-up and records it; no control loop uses it.
+5. Run the device loop at its own rate (≥ 1 kHz is usual); only the topics above at their
+   rates are the contract.
 """
 from __future__ import annotations
 
