@@ -162,3 +162,20 @@ def test_bad_parameter_exits_2_with_one_line(ros_domain, override, parameter):
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f"parameter {parameter}:" in lines[0], result.stderr
+
+
+def test_operator_can_change_at_run_time_and_bad_values_are_refused(harness):
+    node = harness.add(HapticMasterNode(context=harness.context))
+    poses = harness.record(PoseStamped, "/master/pose")
+    assert harness.spin_until(lambda: len(poses) > 0, timeout=10.0)
+    refused = node.set_parameters([Parameter("operator_max_force", value=-1.0)])[0]
+    assert not refused.successful and "operator_max_force" in refused.reason
+    refused = node.set_parameters([Parameter("mass", value=2.0)])[0]
+    assert not refused.successful  # the device model is fixed at start-up
+    accepted = node.set_parameters([Parameter("operator_goal", value=[0.0, 0.04, 0.0, 0.0, 0.0, 0.0, 1.0]),
+                                    Parameter("operator", value="goal")])
+    assert all(result.successful for result in accepted)
+    start = node.master.time
+    harness.spin_until(lambda: node.master.time > start + 2.0, timeout=10.0)
+    harness.spin_for(0.05)
+    assert poses[-1][1].pose.position.y == pytest.approx(0.04, abs=1e-3)

@@ -141,3 +141,11 @@ def test_bad_operator_parameters_name_the_parameter():
         ScriptedOperator([0.0, 0.0], [np.eye(4), np.eye(4)])
     with pytest.raises(ValueError, match="^initial_pose:.*outside"):
         HapticMaster(initial_pose=make_transform(np.eye(3), [0.5, 0.0, 0.0]))
+
+
+def test_a_device_coriolis_model_enters_the_dynamics():
+    # C(x, ẋ) = c·I acts like extra damping: the steady velocity becomes f / (B + c).
+    extra = 3.0
+    master = HapticMaster(coriolis=lambda pose, twist: extra * np.eye(6))
+    run(master, 0.7, cue=np.array([1.0, 0, 0, 0, 0, 0]))
+    assert master.twist[0] == pytest.approx(1.0 / (DEFAULT.damping_linear + extra), rel=1e-3)

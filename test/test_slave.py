@@ -151,3 +151,16 @@ def test_bad_initial_configuration(viper):
         SlaveArm(viper, q)
     with pytest.raises(ValueError, match="^initial_joint_positions"):
         SlaveArm(viper, q[:5])
+
+
+def test_joint_speed_limit_keeps_the_direction(viper):
+    arm = SlaveArm(viper, TOP_GRASP_Q, SlaveSettings(velocity_scale=0.2))
+    command = np.array([2.0, -1.0, 0.5, 0.0, 3.0, 1.0])  # far beyond what 20 % of the joint speeds allow
+    unlimited = arm.dls_velocity(arm.gripper_twist(command))
+    arm.command(command, 0.0)
+    step = arm.step(0.0, 1e-3)
+    assert step.status is SlaveStatus.VELOCITY_LIMITED
+    ratio = np.abs(step.joint_velocity) / (0.2 * viper.velocity_limit)
+    assert ratio.max() == pytest.approx(1.0)
+    np.testing.assert_allclose(step.joint_velocity * np.linalg.norm(unlimited) / np.linalg.norm(step.joint_velocity),
+                               unlimited, rtol=1e-9, atol=1e-12)
