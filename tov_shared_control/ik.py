@@ -13,7 +13,9 @@ only if consecutive samples agree with the trapezoidal rule on ``dq/ds``
 
     |q_k − q_{k−1} − ½ (dq_k + dq_{k−1}) Δs|∞ ≤ branch_tolerance,
 
-so a jump to another IK branch is reported as a failure, never silently taken.
+so a jump to another IK branch is reported as a failure, never silently taken. A sample
+whose Jacobian condition number ``|J|_F |J⁻¹|_F`` exceeds ``max_condition`` is reported as
+singular: there ``J⁻¹u`` is rounding, not the path.
 
 A warm start (the joint path of the previous evaluation after a small grasp change ``ξ``,
 moved by ``δq = J⁻¹ ξ``) solves all samples in one batched Newton iteration and falls back

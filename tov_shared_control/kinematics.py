@@ -21,6 +21,7 @@ are locked at their neutral value.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Sequence
 
@@ -191,8 +192,7 @@ class RobotModel:
         ``g[l] = Σ_{j<l} z_j wᵀ ad_{J_j} J_l = wᵀ ad_{A_l} J_l = −(ad_{J_l}ᵀ w)ᵀ A_l``, and
         ``ad_Bᵀ w = Λ(w) B`` (:func:`.lie.coadjoint_matrix`).
         """
-        n = jacobian.shape[-1]
-        partial = (jacobian * z[:, None, :]) @ np.triu(np.ones((n, n)), k=1)  # A_l
+        partial = (jacobian * z[:, None, :]) @ _strict_upper_ones(jacobian.shape[-1])  # A_l
         return -np.einsum("nal,nal->nl", coadjoint_matrix(w) @ jacobian, partial)
 
     # -- Pinocchio reference (tests, cross-checks) ----------------------------------------
@@ -222,6 +222,14 @@ class RobotModel:
         raw = np.ascontiguousarray(pin.getJointKinematicHessian(self.model, self.data, joint_id, pin.LOCAL))
         nv = self.model.nv
         return np.transpose(raw.reshape(nv, nv, 6), (2, 1, 0))
+
+
+@lru_cache(maxsize=None)
+def _strict_upper_ones(n: int) -> np.ndarray:
+    """``U[j, l] = 1`` for ``j < l``: ``X @ U`` sums the columns before each column."""
+    upper = np.triu(np.ones((n, n)), k=1)
+    upper.flags.writeable = False
+    return upper
 
 
 def _support_chain(model: pin.Model, joint_id: int) -> list[int]:
