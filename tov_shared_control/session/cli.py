@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{PROGRAM}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
-    session = Session(options, parameters, settings, None if args.quiet else _print_status)
+    session = Session(options, parameters, settings, None if args.quiet else _print_status,
+                      None if args.quiet else lambda text: print(f"{PROGRAM}: {text}", flush=True))
     previous = {number: signal.signal(number, lambda *_: session.request_stop())
                 for number in (signal.SIGINT, signal.SIGTERM)}
     try:

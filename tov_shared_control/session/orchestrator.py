@@ -439,8 +439,9 @@ class Session:
     """Runs one session; call :meth:`run` once (from the main thread)."""
 
     def __init__(self, options: SessionOptions, parameters: dict[str, Any], settings: SessionSettings,
-                 status_sink: Callable[[Status], None] | None = None):
+                 status_sink: Callable[[Status], None] | None = None, log: Callable[[str], None] | None = None):
         self.options = options
+        self._log = log or (lambda text: None)
         self.parameters = parameters
         self.settings = settings
         self._status_sink = status_sink
@@ -481,6 +482,8 @@ class Session:
             # Start the nodes before any extra thread exists (fork safety of preexec_fn).
             for spec in NODES:
                 processes.append(NodeProcess(spec, params_file, bag / "logs", env))
+            self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); nodes "
+                      + ", ".join(f"{p.name} (pid {p.pid})" for p in processes) + f"; recording to {bag}")
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
@@ -490,6 +493,7 @@ class Session:
             spinner.start()
             failed, message = self._wait_until_up(node, recorder, processes)
             if failed is None and not self._stop.is_set():
+                self._log("all nodes up, every topic flowing: session started")
                 failed, message = self._supervise(recorder, processes)
             elif failed is not None:
                 self._reason = "startup_failed"
