@@ -227,3 +227,24 @@ def test_random_joint_lines(viper, seed):
         line = line_q(q_a, q_b)
         condition = [np.linalg.cond(viper.pinocchio_jacobian(q)) for q in line]
         assert max(condition) > 1e3
+
+
+def test_result_does_not_depend_on_the_row_spacing(viper):
+    """Near the wrist singularity (q5 = 0.01 rad) on T2, q4 sweeps 0.3 rad within s < 0.01:
+    continuation bisects there, and coarse rows must give the same joint values as dense
+    ones (not a false branch jump)."""
+    from tov_shared_control.path import load_path
+    from tov_shared_control.tov import TOVProblem
+
+    q_start = TOP_GRASP_Q.copy()
+    q_start[4] = 0.01
+    problem = TOVProblem(viper, load_path("t2"), samples=10)
+    gripper_path = problem._gripper_path(problem.grasp_at(q_start))
+    dense = problem.ik.solve(np.linspace(0.0, 0.01, 1001), gripper_path, q_start)
+    coarse = problem.ik.solve(np.linspace(0.0, 0.01, 3), gripper_path, q_start)
+    assert dense.ok and coarse.ok
+    assert np.ptp(dense.q[:, 3]) > 0.25  # the fast part of the joint path
+    np.testing.assert_allclose(coarse.q, dense.q[::500], atol=1e-10)
+    # the dense path is continuous by the trapezoidal rule at its own spacing
+    ds = np.diff(dense.s)[:, None]
+    assert np.max(np.abs(np.diff(dense.q, axis=0) - 0.5 * (dense.rates[1:] + dense.rates[:-1]) * ds)) < 1e-4

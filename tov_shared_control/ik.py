@@ -228,10 +228,14 @@ class PathIK:
             q_path[k], rate = current_q, current_rate
         state = self.robot.forward(q_path)
         jacobian = self.task_jacobian(state)
+        # Every step was already checked (after bisection where needed): the rows are not
+        # checked again at their own, coarser spacing, which a fast but continuous joint
+        # motion near a singularity would fail.
         return self._checked(s, q_path, state, jacobian, refined_inverse(jacobian, None), twists,
-                             total_iterations)
+                             total_iterations, check_branches=False)
 
-    def _checked(self, s, q, state, jacobian, jacobian_inverse, twists, iterations) -> JointPath:
+    def _checked(self, s, q, state, jacobian, jacobian_inverse, twists, iterations,
+                 check_branches: bool = True) -> JointPath:
         def failure(status: str, message: str) -> JointPath:
             return JointPath(s, q, state, jacobian, False, status, message, newton_iterations=iterations)
 
@@ -242,11 +246,12 @@ class PathIK:
             k = int(np.argmin(regular))
             return failure("singular", f"the Jacobian is singular at s = {s[k]:.3f} "
                                        f"(condition number {condition[k]:.3g})")
-        ds = np.diff(s)[:, None]
-        mismatch = np.abs(np.diff(q, axis=0) - 0.5 * (rates[1:] + rates[:-1]) * ds)
-        if not np.max(mismatch) <= self.settings.branch_tolerance:
-            k = int(np.argmax(np.max(mismatch, axis=-1) > self.settings.branch_tolerance))
-            return failure("branch_jump", f"the IK solution jumps between s = {s[k]:.3f} and s = {s[k + 1]:.3f}")
+        if check_branches:
+            mismatch = np.abs(np.diff(q, axis=0) - 0.5 * (rates[1:] + rates[:-1]) * np.diff(s)[:, None])
+            if not np.max(mismatch) <= self.settings.branch_tolerance:
+                k = int(np.argmax(np.max(mismatch, axis=-1) > self.settings.branch_tolerance))
+                return failure("branch_jump",
+                               f"the IK solution jumps between s = {s[k]:.3f} and s = {s[k + 1]:.3f}")
         result = JointPath(s, q, state, jacobian, True, "ok", newton_iterations=iterations,
                            jacobian_inverse=jacobian_inverse, twists=twists, rates=rates)
         if self.settings.check_joint_limits:
