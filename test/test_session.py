@@ -1,0 +1,202 @@
+"""tov_session as a user runs it: a subprocess with the four node processes, faults injected."""
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import pytest
+import yaml
+
+from tov_shared_control.path import load_path
+from tov_shared_control.session.bag import (SUMMARY_KEYS, TOPIC_TYPES, IncompleteBagWarning, read_messages,
+                                            read_summary)
+
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+SESSION = "import sys; from tov_shared_control.session.cli import main; sys.exit(main())"
+START_TIMEOUT = 60.0
+pytestmark = pytest.mark.ros
+
+
+def _start(tmp_path: Path, *args: str) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(SOURCE_ROOT), "MPLBACKEND": "Agg"}
+    return subprocess.Popen([sys.executable, "-c", SESSION, *args], cwd=tmp_path, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_status(session: subprocess.Popen) -> list[str]:
+    """Read stdout until the first status line (start-up done); the lines read so far."""
+    lines = []
+    deadline = time.monotonic() + START_TIMEOUT
+    while time.monotonic() < deadline:
+        line = session.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if line.startswith("t="):
+            return lines
+    session.kill()
+    raise AssertionError(f"no status line: {lines} {session.stderr.read()}")
+
+
+def _finish(session: subprocess.Popen, timeout: float = 60.0) -> tuple[int, str, str]:
+    try:
+        out, err = session.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        session.kill()
+        out, err = session.communicate()
+        raise AssertionError(f"session did not end: {out} {err}")
+    return session.returncode, out, err
+
+
+def _processes_mentioning(text: str) -> list[int]:
+    """Live processes whose command line contains ``text`` (the nodes carry the bag's params file)."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if text in command and state != "Z":
+            found.append(int(entry.name))
+    return found
+
+
+def _node_pid(bag: Path, node: str) -> int:
+    for pid in _processes_mentioning(str(bag / "session.yaml")):
+        command = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+        if f"__node:={node}" in command:
+            return pid
+    raise AssertionError(f"no process for node {node}")
+
+
+def _wait_gone(text: str, timeout: float = 10.0) -> list[int]:
+    deadline = time.monotonic() + timeout
+    while _processes_mentioning(text) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return _processes_mentioning(text)
+
+
+def test_session_records_every_topic_and_stops_cleanly_on_sigint(tmp_path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "bags" / "run"
+    session = _start(tmp_path, "--duration", "60", "--bag", str(bag), "--trajectory", "t1",
+                     "--operator", "goal", "--no-plot")
+    _wait_for_status(session)
+    time.sleep(2.0)
+    session.send_signal(signal.SIGINT)
+    code, out, err = _finish(session)
+    assert code == 0, err
+    assert "session ended: stopped" in out
+    assert not _wait_gone(str(bag / "session.yaml"))
+
+    with Reader(bag) as reader:  # finalised: metadata.yaml + MCAP summary
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert set(counts) == set(TOPIC_TYPES)
+    assert counts["/object/path"] == 1
+    assert all(counts[t] > 0 for t in TOPIC_TYPES if t != "/tov/cost")
+    with open(next(bag.glob("*.mcap")), "rb") as stream:
+        decoded = {c.topic for _, c, _, _ in make_reader(stream, decoder_factories=[DecoderFactory()])
+                   .iter_decoded_messages()}
+    assert decoded == set(counts)
+
+    summary = read_summary(bag)
+    assert list(summary) == list(SUMMARY_KEYS)
+    assert (summary["trajectory"], summary["operator"], summary["exit_code"], summary["failed_node"]) == \
+        ("t1", "goal", 0, None)
+    assert summary["duration_s"] > 2.0
+    grasp = summary["final_grasp"]
+    assert len(grasp["position"]) == 3 and abs(sum(v * v for v in grasp["orientation"]) - 1.0) < 1e-6
+
+
+def test_node_with_a_bad_parameter_is_named_and_the_bag_finalised(tmp_path):
+    bag = tmp_path / "bad"
+    code, out, err = _finish(_start(tmp_path, "--duration", "5", "--bag", str(bag), "--quiet",
+                                    "--set", "tov_cue.samples=5"))
+    assert code == 1
+    assert "node tov_cue exited with code 2 during start-up" in err
+    assert "parameter samples" in err
+    assert read_summary(bag)["failed_node"] == "tov_cue"
+    assert (bag / "metadata.yaml").is_file()
+    assert not _wait_gone(str(bag / "session.yaml"))
+
+
+def test_node_killed_mid_session_stops_the_others(tmp_path):
+    bag = tmp_path / "crash"
+    session = _start(tmp_path, "--duration", "60", "--bag", str(bag))
+    _wait_for_status(session)
+    os.kill(_node_pid(bag, "slave_arm"), signal.SIGKILL)
+    code, out, err = _finish(session)
+    assert code == 1
+    assert "node slave_arm was killed by signal 9" in err
+    assert not _wait_gone(str(bag / "session.yaml"))
+    summary = read_summary(bag)
+    assert (summary["failed_node"], summary["exit_code"]) == ("slave_arm", 1)
+    topics = {topic for topic, _, _ in read_messages(bag)}
+    assert "/slave/gripper_pose" in topics
+
+
+def test_sigkill_of_the_orchestrator_leaves_a_readable_bag_and_no_nodes(tmp_path):
+    bag = tmp_path / "killed"
+    session = _start(tmp_path, "--duration", "60", "--bag", str(bag))
+    _wait_for_status(session)
+    time.sleep(2.0)
+    killed_at = time.time_ns()
+    session.kill()
+    session.communicate(timeout=10)
+    assert not _wait_gone(str(bag / "session.yaml")), "node processes outlived the orchestrator"
+    assert not (bag / "metadata.yaml").exists()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        times = [t for _, t, _ in read_messages(bag, ["/slave/gripper_pose"])]
+    assert [w for w in caught if issubclass(w.category, IncompleteBagWarning)]
+    assert times and killed_at - times[-1] < 1_000_000_000  # at most the last second is lost
+
+
+def test_two_concurrent_sessions_never_hear_each_other(tmp_path):
+    runs = {"t1": tmp_path / "a", "t3": tmp_path / "b"}
+    sessions = {name: _start(tmp_path, "--duration", "3", "--trajectory", name, "--bag", str(bag), "--no-plot")
+                for name, bag in runs.items()}
+    domains = set()
+    for name, session in sessions.items():
+        code, out, err = _finish(session, timeout=90)
+        assert code == 0, err
+        domains.add(int(re.search(r"ROS_DOMAIN_ID (\d+)", out).group(1)))
+    assert len(domains) == 2
+    for name, bag in runs.items():
+        paths = [m for _, _, m in read_messages(bag, ["/object/path"])]
+        assert len(paths) == 1  # one path provider heard, not two
+        expected = load_path(name).waypoint_poses()[:, :3, 3]
+        recorded = [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in paths[0].poses]
+        assert len(recorded) == len(expected)
+        assert max(abs(a - b) for r, e in zip(recorded, expected) for a, b in zip(r, e)) < 1e-9
+
+
+def test_malformed_config_and_path_file_exit_2_naming_file_and_key(tmp_path):
+    config = tmp_path / "session.yaml"
+    config.write_text("tov_cue:\n  ros__parameters:\n    samples: {nested: 1}\n")
+    code, _, err = _finish(_start(tmp_path, "--config", str(config), "--bag", str(tmp_path / "x")), timeout=30)
+    assert code == 2
+    assert f"{config}: tov_cue.ros__parameters.samples:" in err and "Traceback" not in err
+
+    config.write_text("tov_cue: [unclosed\n")
+    code, _, err = _finish(_start(tmp_path, "--config", str(config)), timeout=30)
+    assert code == 2 and str(config) in err and "malformed YAML" in err
+
+    path = tmp_path / "path.yaml"
+    path.write_text(yaml.safe_dump({"frame_id": "world", "waypoints": [{"position": [0, 0, 0]}]}))
+    code, _, err = _finish(_start(tmp_path, "--trajectory", str(path), "--bag", str(tmp_path / "y")), timeout=30)
+    assert code == 2 and str(path) in err and "waypoints" in err and "Traceback" not in err
+    assert err.count("\n") == 1  # one line
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
