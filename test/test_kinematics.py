@@ -169,10 +169,6 @@ def _robots(viper, planar, random_arm):
     return {"viper": viper, "planar": planar, "random": random_arm}
 
 
-def _sample_q(robot: RobotModel, rng, count):
-    return random_q(robot, rng, count)
-
-
 def fd_jacobian_derivative(robot: RobotModel, q: np.ndarray, step: float = 1e-6) -> np.ndarray:
     """Central differences of the batched LOCAL Jacobian, (n, 6, n) with [l, :, j] = ∂J_j/∂q_l."""
     out = np.empty((robot.nq, 6, robot.nq))
@@ -199,7 +195,7 @@ def fd_tip_jacobian(robot: RobotModel, q: np.ndarray, step: float = 1e-6) -> np.
 @pytest.mark.parametrize("name", ["viper", "planar", "random"])
 def test_forward_and_jacobian_match_pinocchio(name, viper, planar, random_arm, rng):
     robot = _robots(viper, planar, random_arm)[name]
-    q = _sample_q(robot, rng, 20)
+    q = random_q(robot, rng, 20)
     state = robot.forward(q)
     assert state.jacobian.shape == (20, 6, robot.nq)
     for k in range(len(q)):
@@ -232,7 +228,7 @@ def test_pinocchio_hessian_layout_checked_numerically(viper, rng):
 @pytest.mark.parametrize("name", ["viper", "planar", "random"])
 def test_jacobian_derivative_matches_pinocchio_hessian_and_fd(name, viper, planar, random_arm, rng):
     robot = _robots(viper, planar, random_arm)[name]
-    q = _sample_q(robot, rng, 4)
+    q = random_q(robot, rng, 4)
     jacobian = robot.forward(q).jacobian
     derivative = RobotModel.jacobian_derivative(jacobian)
     assert derivative.shape == (4, robot.nq, 6, robot.nq)
@@ -250,7 +246,7 @@ def test_jacobian_derivative_matches_pinocchio_hessian_and_fd(name, viper, plana
 @pytest.mark.parametrize("name", ["viper", "random"])
 def test_hessian_contraction_matches_tensor(name, viper, planar, random_arm, rng):
     robot = _robots(viper, planar, random_arm)[name]
-    q = _sample_q(robot, rng, 7)
+    q = random_q(robot, rng, 7)
     jacobian = robot.forward(q).jacobian
     w, z = rng.standard_normal((7, 6)), rng.standard_normal((7, robot.nq))
     derivative = fd_jacobian_derivative(robot, q[2])

@@ -366,6 +366,16 @@ def test_summary_and_input_validation(problems):
         problem.evaluate(np.eye(3), TOP_GRASP_Q)
     with pytest.raises(ValueError, match="not a rotation"):
         problem.evaluate(np.diag([1.0, 1.0, -1.0, 1.0]), TOP_GRASP_Q)
+    with pytest.raises(ValueError, match="not a rotation"):
+        problem.evaluate(np.diag([1.0, 1.0, 1.01, 1.0]), TOP_GRASP_Q)
+    sheared = np.eye(4)
+    sheared[3, 0] = 0.1
+    with pytest.raises(ValueError, match="homogeneous"):
+        problem.evaluate(sheared, TOP_GRASP_Q)
+    with pytest.raises(ValueError, match="finite"):
+        problem.evaluate(np.full((4, 4), np.nan), TOP_GRASP_Q)
+    rounded = np.linalg.inv(np.linalg.inv(problem.grasp_at(TOP_GRASP_Q)))  # last row off by rounding only
+    assert problem.evaluate(rounded, TOP_GRASP_Q).status == "ok"
     with pytest.raises(ValueError, match="q_start"):
         problem.evaluate(TOP_GRASP, TOP_GRASP_Q[:5])
     with pytest.raises(ValueError, match="fd_step"):

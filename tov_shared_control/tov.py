@@ -284,7 +284,7 @@ def relative_error(estimate: np.ndarray, reference: np.ndarray) -> float:
 
 def _checked_pose(pose: np.ndarray) -> np.ndarray:
     pose = np.asarray(pose, dtype=float)
-    if pose.shape != (4, 4) or not np.isfinite(pose).all() or pose[3].tolist() != [0.0, 0.0, 0.0, 1.0]:
+    if pose.shape != (4, 4) or not np.isfinite(pose).all() or np.abs(pose[3] - _LAST_ROW).max() > 1e-9:
         raise ValueError("grasp must be a finite 4 × 4 homogeneous transform")
     rotation = pose[:3, :3]
     (a, b, c), (d, e, f), (g, h, i) = rotation.tolist()
@@ -295,6 +295,7 @@ def _checked_pose(pose: np.ndarray) -> np.ndarray:
 
 
 _IDENTITY3 = np.eye(3)
+_LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
 
 
 def _rotation_quaternion_derivative(q: np.ndarray) -> np.ndarray:
