@@ -83,14 +83,22 @@ def test_exact_gradient_matches_fd_on_the_paper_trajectories(problems, name, off
     np.testing.assert_allclose(problem.evaluate(grasp, q_start, "fd").gradient, fd, rtol=1e-12, atol=0)
 
 
-def test_fd_reference_is_sensitive(problems):
-    """Sanity of the reference itself: a wrong sign on one component is far above tolerance."""
+def test_fd_reference_is_independent_and_sensitive(problems):
+    """The reference itself: the library's central differences equal ones written here
+    (cold solves of ``X exp(±ε e_i)``, no warm start), and a wrong sign on one component of
+    the gradient is far above the tolerance."""
     problem = problems["t2"]
     grasp = problem.grasp_at(TOP_GRASP_Q)
     result = problem.evaluate(grasp, TOP_GRASP_Q, "exact")
+    step = 1e-6
+    own = np.array([(problem.evaluate(grasp @ exp6(step * e), TOP_GRASP_Q).H
+                     - problem.evaluate(grasp @ exp6(-step * e), TOP_GRASP_Q).H) / (2 * step) for e in np.eye(6)])
+    library = fd_gradient(problem, grasp, TOP_GRASP_Q, result, step)
+    assert relative_error(library, own) <= 1e-8
+    assert relative_error(result.gradient, own) <= GRADIENT_TOLERANCE
     wrong = result.gradient.copy()
     wrong[3] *= -1
-    assert relative_error(wrong, fd_gradient(problem, grasp, TOP_GRASP_Q, result)) > 1e-2
+    assert relative_error(wrong, own) > 1e-2
 
 
 @pytest.fixture(scope="module")
@@ -287,6 +295,9 @@ def slow_joint_term_difference(problem: TOVProblem, grasp: np.ndarray, result) -
 
 @pytest.mark.parametrize("name", ["t1", "t2", "t3"])
 def test_paper_gradient_differs_only_by_its_joint_term(problems, name, record_property):
+    """The paper's form (eqs. 13–20) at the top grasp is far from central differences —
+    relative errors measured 0.996 (T1), 0.561 (T2), 0.667 (T3) — and the whole difference
+    from the exact gradient is its joint term: ``−2 mean(([J_v†, J_ω†] − J⁻¹)ᵀ g_q)``."""
     problem = problems[name]
     grasp = problem.grasp_at(TOP_GRASP_Q)
     result = problem.evaluate(grasp, TOP_GRASP_Q, "exact")
