@@ -169,18 +169,21 @@ def test_random_arms_property(tmp_path_factory, arm_seed, scene_seed):
     assert relative_error(result.gradient, fd_gradient(problem, grasp, q_start, result)) <= GRADIENT_TOLERANCE
 
 
-def test_near_singular_gradient(problems, record_property):
-    """q5 = 0.01 rad: a wrist close to its singularity (condition number ≈ 400 along t3).
+@pytest.mark.parametrize("name, q5", [("t3", 0.01), ("t2", 0.01), ("t2", 0.003)])
+def test_near_singular_gradient(problems, name, q5, record_property):
+    """A wrist close to its singularity: q5 = 0.01 rad (condition number ≈ 390 along the
+    path) and 0.003 rad (≈ 1300); on T2 the wrist then swings q4 by 0.3 rad within s < 0.01.
 
     Central differences carry a truncation error ε²|H'''|/6 that grows fast near the
-    singularity: measured 3.6e-8 (t1) and 2.1e-8 (t3) at ε = 1e-6 and exactly 100× more at
-    ε = 1e-5, i.e. pure O(ε²) truncation, while the exact gradient agrees with ε = 1e-7 to
-    2e-10 (rounding ~1e-16 H/ε). So we assert the ε² law and ≤ 1e-6 against ε = 1e-7; the
-    exact gradient itself is not less accurate near the singularity.
+    singularity. Measured relative errors of the exact gradient against ε = 1e-5, 1e-6, 1e-7:
+    T3/0.01: 2.1e-6, 2.1e-8, 2.7e-10; T2/0.01: 1.5e-6, 1.5e-8, 5.7e-10; T2/0.003: 5.6e-6,
+    5.5e-8, 5.8e-10. That is exactly 100× per decade of ε down to 1e-6 (pure O(ε²) truncation
+    of the reference), then the rounding floor ~1e-16 H/ε. So we assert the ε² law and
+    ≤ 1e-6 against ε = 1e-7: the exact gradient itself is not less accurate near the singularity.
     """
-    problem = problems["t3"]
+    problem = problems[name]
     q_start = TOP_GRASP_Q.copy()
-    q_start[4] = 0.01
+    q_start[4] = q5
     grasp = problem.grasp_at(q_start)
     result = problem.evaluate(grasp, q_start, "exact")
     assert result.status == "ok"
@@ -190,7 +193,7 @@ def test_near_singular_gradient(problems, record_property):
               for step in (1e-5, 1e-6, 1e-7)]
     for step, error in zip(("1e-5", "1e-6", "1e-7"), errors):
         record_property(f"near_singular_fd_{step}", error)
-    print(f"near-singular (condition {condition:.0f}): exact vs fd at 1e-5, 1e-6, 1e-7: {errors}")
+    print(f"{name}, q5 = {q5} (condition {condition:.0f}): exact vs fd at 1e-5, 1e-6, 1e-7: {errors}")
     assert 50 < errors[0] / errors[1] < 200  # O(ε²): the discrepancy is the reference's
     assert errors[2] <= GRADIENT_TOLERANCE
 
