@@ -178,3 +178,38 @@ def test_progress_bar_lines():
     assert interactive.getvalue().count("\r") == 1 and "3/3" in interactive.getvalue()
     with pytest.raises(ValueError):
         ProgressBar(0, "empty")
+
+
+def test_session_command_sets_the_trial_through_the_session_parameters(tmp_path):
+    """The session backend's command line, parsed by tov_session itself, puts the arm at the
+    start grasp and the goal operator's master goal where the gripper reaches the intended grasp."""
+    orchestrator = pytest.importorskip("tov_shared_control.session.orchestrator")
+    from tov_shared_control.experiments import runner, simulation
+    from tov_shared_control.lie import make_transform, quaternion_to_matrix
+    from tov_shared_control.resources import config_file
+    from tov_shared_control.session.cli import parser as session_parser
+
+    approach = trials.variation(2, 1)
+    trial = trials.trial(approach, 12.0, False, "paper")
+    robot = runner.viper()
+    object_start = runner._problem("t3").path.pose(0.0)
+    q0 = simulation.start_configuration(robot, object_start, trial.start_grasp, trials.TOP_GRASP_Q)
+    command = runner.session_command(trial, "t3", q0, tmp_path / "bag")
+    assert command[1:3] == ["-m", "tov_shared_control.session.cli"]
+    args = session_parser().parse_args(command[3:])
+    options = orchestrator.SessionOptions(trajectory=args.trajectory, operator=args.operator, guidance=args.guidance,
+                                          duration=args.duration, bag=args.bag, overrides=args.overrides,
+                                          seed=args.seed)
+    parameters, _, effective = orchestrator.session_parameters(
+        orchestrator.load_config(config_file("session.yaml")), options, "session.yaml")
+    assert effective["operator"] == "goal" and effective["guidance"] == "off" and args.duration == 12.0
+    slave = parameters["slave_arm"]["ros__parameters"]
+    assert np.allclose(slave["initial_joint_positions"], q0)
+    assert np.allclose(robot.tip_pose(q0[None])[0], object_start @ trial.start_grasp, atol=1e-9)
+    master = parameters["haptic_master"]["ros__parameters"]
+    assert master["operator_stiffness_linear"] == pytest.approx(approach.impedance.stiffness_linear)
+    assert parameters["tov_cue"]["ros__parameters"]["gradient"] == "paper"
+    goal = master["operator_goal"]
+    expected = simulation.master_goal(robot.tip_pose(q0[None])[0], object_start @ approach.goal_grasp, np.eye(4))
+    moved = make_transform(quaternion_to_matrix(np.array(goal[3:])), np.array(goal[:3]))
+    assert np.allclose(moved, expected, atol=1e-9)

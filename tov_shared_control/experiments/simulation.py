@@ -33,7 +33,7 @@ from ..slave import SlaveArm, SlaveSettings
 from ..tov import TOVProblem
 
 MASTER_RATE = 1000.0
-SLAVE_RATE = 250.0
+SLAVE_RATE = 500.0  # the slave_arm node's default rate
 CUE_RATE = 250.0  # the tov_cue node's default rate
 SAMPLES = 100
 
