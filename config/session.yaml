@@ -78,4 +78,5 @@ tov_session:                  # the orchestrator (not a node); `--set tov_sessio
     kill_timeout_s: 2.0         # ... SIGKILL after this
     flush_period_s: 0.5         # bag chunks reach the disk at least this often (≤ 1 s)
     robot: viper_s850           # robot for the summary's recomputation of the final grasp
-    goal_grasp: [0.0, 0.0, 0.03, 1.0, 0.0, 0.0, 0.0]   # goal operator's intended oTg: x y z qx qy qz qw
+    goal_grasp: [0.0, -0.015, 0.026, -0.96593, 0.0, 0.0, 0.25882]   # goal operator's intended oTg
+                                # (x y z qx qy qz qw): the top grasp tilted 30° about x (tilt_x_+30)

@@ -8,9 +8,10 @@
    into ``<bag>/session.yaml`` (the exact parameters of the run, kept with the bag);
 2. an unused ``ROS_DOMAIN_ID`` heard only on this machine (:func:`.domain.claim_domain`), so
    concurrent sessions never hear each other;
-3. the nodes, each its own process in its own process group, killed by the kernel if this
+3. the recorder (:mod:`.recorder`) in this process, on its own executor thread, before the
+   nodes (their discovery announcements then find it at once);
+4. the nodes, each its own process in its own process group, killed by the kernel if this
    process dies (``PR_SET_PDEATHSIG``), stdout/stderr to ``<bag>/logs/<node>.{stdout,stderr}``;
-4. the recorder (:mod:`.recorder`) in this process, on its own executor thread;
 5. start-up: bounded wait until every node is in the graph and every topic has delivered a
    message; the error names the nodes that did not come up and their silent topics;
 6. the run, until ``duration`` (from the end of start-up) or until the master has settled
@@ -24,7 +25,6 @@ come up (``failed_node`` names it, the message quotes its last stderr lines).
 """
 from __future__ import annotations
 
-import ctypes
 import math
 import os
 import signal
@@ -57,13 +57,17 @@ class NodeSpec:
     name: str        # ROS node name
     executable: str  # console script
     module: str      # tov_shared_control.nodes.<module>, its main() runs the node
+    stage: int       # start-up stage: a stage starts once the previous ones are up
 
 
+# The haptic master (with its simulated operator) starts last, once the cue node computes:
+# the operator never moves the arm before the cue exists, and the arm holds still until then
+# (the slave halts without master commands).
 NODES: tuple[NodeSpec, ...] = (
-    NodeSpec("path_provider", "path_provider", "path_provider"),
-    NodeSpec("slave_arm", "slave_arm_sim", "slave_arm"),
-    NodeSpec("haptic_master", "haptic_master_sim", "haptic_master"),
-    NodeSpec("tov_cue", "tov_cue_node", "tov_cue"),
+    NodeSpec("path_provider", "path_provider", "path_provider", 0),
+    NodeSpec("slave_arm", "slave_arm_sim", "slave_arm", 0),
+    NodeSpec("tov_cue", "tov_cue_node", "tov_cue", 0),
+    NodeSpec("haptic_master", "haptic_master_sim", "haptic_master", 1),
 )
 NODE_NAMES = tuple(spec.name for spec in NODES)
 
@@ -103,8 +107,10 @@ class SessionSettings:
     kill_timeout_s: float = 2.0       # SIGTERM -> SIGKILL after this
     flush_period_s: float = 0.5       # bag chunk flush period (≤ 1 s)
     robot: str = "viper_s850"         # robot (packaged name or URDF) for the summary's recomputation
-    goal_grasp: list = field(default_factory=lambda: [0.0, 0.0, 0.03, 1.0, 0.0, 0.0, 0.0])
-    """The goal operator's intended grasp oTg (x, y, z, qx, qy, qz, qw): the top grasp by default."""
+    goal_grasp: list = field(default_factory=lambda: [0.0, -0.015, 0.026, -0.96593, 0.0, 0.0, 0.25882])
+    """The goal operator's intended grasp oTg (x, y, z, qx, qy, qz, qw). Default: the top grasp
+    tilted by 30° about the object's x axis (``tilt_x_+30`` of config/grasps/viper_t2_candidates.yaml),
+    so that the operator moves away from the arm's start at the top grasp."""
 
     @classmethod
     def from_section(cls, section: dict[str, Any], source: str) -> "SessionSettings":
@@ -308,33 +314,29 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
 
 
 # -- node processes ------------------------------------------------------------------------------
-_LIBC = ctypes.CDLL(None, use_errno=True)
-_PR_SET_PDEATHSIG = 1
-
-
-def _die_with_parent(parent_pid: int) -> Callable[[], None]:
-    def setup() -> None:  # runs in the child between fork and exec
-        _LIBC.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-        if os.getppid() != parent_pid:  # the parent died before prctl took effect
-            os._exit(1)
-    return setup
+# Each node runs its module's main() in this interpreter (the same code as the session, from
+# an install or from the source tree). It first asks the kernel to SIGKILL it when the session
+# process dies (PR_SET_PDEATHSIG = 1), and exits if the session already died before that.
+_NODE_BOOT = """\
+import ctypes, os, signal, sys
+ctypes.CDLL(None).prctl(1, signal.SIGKILL)
+if os.getppid() != int(sys.argv[1]):
+    sys.exit(1)
+sys.argv = sys.argv[2:]
+from {package}.nodes.{module} import main
+sys.exit(main())
+"""
 
 
 def node_command(spec: NodeSpec, params_file: Path) -> tuple[list[str], dict[str, str]]:
-    """How to start ``spec`` with the same code as this process: its console script for an
-    installed package, else its ``main()`` through this interpreter with the source on the path."""
+    """The command line and extra environment that start ``spec`` with this process's code."""
     import tov_shared_control
 
-    package_dir = Path(tov_shared_control.__file__).resolve().parent
+    source_root = str(Path(tov_shared_control.__file__).resolve().parent.parent)
+    code = _NODE_BOOT.format(package=PACKAGE, module=spec.module)
     ros_args = ["--ros-args", "--params-file", str(params_file), "-r", f"__node:={spec.name}"]
-    script = Path(sys.executable).parent / spec.executable
-    installed = Path(sys.prefix).resolve() in package_dir.parents
-    if installed and script.is_file():
-        return [str(script), *ros_args], {}
-    code = (f"import sys; sys.argv[0] = {spec.executable!r}; "
-            f"from {PACKAGE}.nodes.{spec.module} import main; sys.exit(main())")
-    python_path = os.pathsep.join(filter(None, [str(package_dir.parent), os.environ.get("PYTHONPATH")]))
-    return [sys.executable, "-c", code, *ros_args], {"PYTHONPATH": python_path}
+    python_path = os.pathsep.join(filter(None, [source_root, os.environ.get("PYTHONPATH")]))
+    return [sys.executable, "-c", code, str(os.getpid()), spec.executable, *ros_args], {"PYTHONPATH": python_path}
 
 
 class NodeProcess:
@@ -349,8 +351,7 @@ class NodeProcess:
         self._stderr = open(self.stderr_path, "wb")
         self.process = subprocess.Popen(
             command, env={**env, **extra_env, "PYTHONUNBUFFERED": "1"}, stdin=subprocess.DEVNULL,
-            stdout=self._stdout, stderr=self._stderr, start_new_session=True,
-            preexec_fn=_die_with_parent(os.getpid()))
+            stdout=self._stdout, stderr=self._stderr, start_new_session=True)
 
     @property
     def name(self) -> str:
@@ -479,11 +480,8 @@ class Session:
         node = None
         failed, message = None, ""
         try:
-            # Start the nodes before any extra thread exists (fork safety of preexec_fn).
-            for spec in NODES:
-                processes.append(NodeProcess(spec, params_file, bag / "logs", env))
-            self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); nodes "
-                      + ", ".join(f"{p.name} (pid {p.pid})" for p in processes) + f"; recording to {bag}")
+            # The recorder's participant exists before the nodes start, so that each node's
+            # discovery announcements find it at once (no wait for the periodic re-announcement).
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
@@ -491,7 +489,16 @@ class Session:
             executor.add_node(node)
             spinner = threading.Thread(target=executor.spin, name="recorder", daemon=True)
             spinner.start()
-            failed, message = self._wait_until_up(node, recorder, processes)
+            self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); recording to {bag}")
+            deadline = time.monotonic() + self.settings.startup_timeout_s
+            for stage in sorted({spec.stage for spec in NODES}):
+                specs = [spec for spec in NODES if spec.stage == stage]
+                for spec in specs:
+                    processes.append(NodeProcess(spec, params_file, bag / "logs", env))
+                self._log("started " + ", ".join(f"{p.name} (pid {p.pid})" for p in processes[-len(specs):]))
+                failed, message = self._wait_until_up(node, recorder, processes, specs, deadline)
+                if failed is not None or self._stop.is_set():
+                    break
             if failed is None and not self._stop.is_set():
                 self._log("all nodes up, every topic flowing: session started")
                 failed, message = self._supervise(recorder, processes)
@@ -529,8 +536,9 @@ class Session:
                 return process.name, text
         return None, ""
 
-    def _wait_until_up(self, node, recorder, processes: list[NodeProcess]) -> tuple[str | None, str]:
-        deadline = time.monotonic() + self.settings.startup_timeout_s
+    def _wait_until_up(self, node, recorder, processes: list[NodeProcess], specs: list[NodeSpec],
+                       deadline: float) -> tuple[str | None, str]:
+        """Until every node of ``specs`` is in the graph and each of its topics has delivered."""
         while not self._stop.is_set():
             failed, text = self._died(processes, "during start-up")
             if failed is not None:
@@ -538,7 +546,7 @@ class Session:
             names = set(node.get_node_names())
             counts = recorder.counts()
             silent = [topic for topic in REQUIRED_TOPICS if counts[topic] == 0]
-            down = [spec.name for spec in NODES
+            down = [spec.name for spec in specs
                     if spec.name not in names or any(PUBLISHER_OF[t] == spec.name for t in silent)]
             if not down:
                 return None, ""

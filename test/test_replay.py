@@ -1,0 +1,141 @@
+"""tov_replay: republishing with the recorded timing and QoS, and --analyze on the shipped session."""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tov_shared_control.session.bag import BagWriter, read_messages, read_summary
+
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+SAMPLE = SOURCE_ROOT / "bags" / "sample_session"
+REPLAY = "import sys; from tov_shared_control.session.replay import main; sys.exit(main())"
+
+
+def _replay(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(SOURCE_ROOT), "MPLBACKEND": "Agg"}
+    return subprocess.run([sys.executable, "-c", REPLAY, *args], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _synthetic_bag(bag: Path, count: int, period_ns: int) -> int:
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMessage
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import Float64
+
+    start = 1_000_000_000_000
+    with BagWriter(bag) as writer:
+        writer.add_topic("/object/path", "nav_msgs/msg/Path")
+        writer.add_topic("/tov/cost", "std_msgs/msg/Float64")
+        writer.add_topic("/slave/gripper_pose", "geometry_msgs/msg/PoseStamped")
+        path = PathMessage()
+        path.header.frame_id = "world"
+        writer.write("/object/path", start, serialize_message(path))
+        for k in range(count):
+            t = start + k * period_ns
+            writer.write("/tov/cost", t, serialize_message(Float64(data=float(k))))
+            pose = PoseStamped()
+            pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(t, 1_000_000_000)
+            writer.write("/slave/gripper_pose", t, serialize_message(pose))
+    return start
+
+
+@pytest.mark.ros
+def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_path):
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from nav_msgs.msg import Path as PathMessage
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import Float64
+
+    from tov_shared_control.session.replay import replay
+
+    count, period_ns, rate = 60, 20_000_000, 2.0
+    _synthetic_bag(tmp_path / "bag", count, period_ns)
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    costs, stamps, paths = [], [], []
+    try:
+        listener = rclpy.create_node("listener", context=context)
+        listener.create_subscription(Float64, "/tov/cost", lambda m: costs.append((time.monotonic(), m.data)), 100)
+        listener.create_subscription(PoseStamped, "/slave/gripper_pose",
+                                     lambda m: stamps.append((time.time_ns(), m.header.stamp)), 100)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(listener)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        sent = replay(tmp_path / "bag", rate=rate, context=context)
+        # a subscriber that joins after the path was sent still gets it (latched) while replay holds it
+        late = threading.Thread(target=lambda: replay(tmp_path / "bag", rate=50.0, topics=["/object/path"],
+                                                      context=context))
+        late.start()
+        time.sleep(0.8)
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        listener.create_subscription(PathMessage, "/object/path", lambda m: paths.append(m), latched)
+        late.join(timeout=30)
+        deadline = time.monotonic() + 5.0
+        while (len(costs) < count or not paths) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=2.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+    assert sent == 1 + 2 * count
+    assert [value for _, value in costs] == [float(k) for k in range(count)]
+    span = costs[-1][0] - costs[0][0]
+    assert span >= 0.9 * (count - 1) * period_ns * 1e-9 / rate  # never ahead of the recorded timing
+    assert len(paths) == 1 and paths[0].header.frame_id == "world"
+    for received_ns, stamp in stamps:  # stamps moved to the replay's time
+        assert abs(received_ns - (stamp.sec * 1_000_000_000 + stamp.nanosec)) < 1_000_000_000
+
+
+def test_analyze_the_shipped_session(tmp_path):
+    assert SAMPLE.is_dir(), "bags/sample_session is missing"
+    result = _replay(str(SAMPLE), "--analyze", "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    report = json.loads((tmp_path / "sample_session_analysis.json").read_text())
+    for png in report["plots"]:
+        assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    difference = report["difference"]
+    assert difference["compared"] > 100
+    # the cue node (another process) and the core library agree on H along the recorded grasps;
+    # they differ only while the gripper moves (inputs a few ms apart)
+    assert difference["median_rel"] < 1e-3
+    recorded = read_summary(SAMPLE)
+    summary = report["summary"]
+    assert summary["H_start"] == recorded["H_start"] and summary["H_end"] == recorded["H_end"]
+    assert np.allclose(summary["final_grasp"]["position"], recorded["final_grasp"]["position"])
+    assert report["rates"]["/slave/gripper_pose"] >= 200.0
+
+
+def test_analyze_a_bag_whose_writer_was_killed(tmp_path):
+    bag = tmp_path / "cut"
+    shutil.copytree(SAMPLE, bag)
+    (bag / "metadata.yaml").unlink()
+    mcap = next(bag.glob("*.mcap"))
+    with open(mcap, "r+b") as stream:
+        stream.truncate(int(mcap.stat().st_size * 0.6))
+    full = sum(1 for _ in read_messages(SAMPLE, ["/tov/cost"]))
+    result = _replay(str(bag), "--analyze", "--out", str(tmp_path))
+    assert result.returncode == 0, result.stderr
+    assert "writer did not finish the bag" in result.stderr
+    assert result.stderr.count("warning:") == 1
+    report = json.loads((tmp_path / "cut_analysis.json").read_text())
+    assert 0 < report["difference"]["compared"] < full
+
+
+def test_replay_of_a_missing_bag_is_exit_2(tmp_path):
+    result = _replay(str(tmp_path / "nothing"), timeout=30)
+    assert result.returncode == 2
+    assert "no such bag directory" in result.stderr and "Traceback" not in result.stderr
