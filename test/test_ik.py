@@ -248,3 +248,32 @@ def test_result_does_not_depend_on_the_row_spacing(viper):
     # the dense path is continuous by the trapezoidal rule at its own spacing
     ds = np.diff(dense.s)[:, None]
     assert np.max(np.abs(np.diff(dense.q, axis=0) - 0.5 * (dense.rates[1:] + dense.rates[:-1]) * ds)) < 1e-4
+
+
+def test_verified_path_accepts_only_nearby_solutions(viper, ik):
+    """A warm solution within branch_tolerance of an accepted path is kept even when the rows
+    are too coarse for the trapezoidal check; one on the flipped wrist is not."""
+    q_b = TOP_GRASP_Q + np.array([0.2, -0.1, 0.2, 0.3, 0.2, 0.1])
+    rows = np.array([0.0, 0.5, 1.0])
+    # coarse rows along a curved joint path: FK of q(s) with q4 = q4(0) + sin(6 s)
+    def curved(s):
+        q = line_q(TOP_GRASP_Q, q_b, s)
+        q[:, 3] = TOP_GRASP_Q[3] + np.sin(6 * s)
+        rate = np.tile(q_b - TOP_GRASP_Q, (len(s), 1))
+        rate[:, 3] = 6 * np.cos(6 * s)
+        return (np.array([viper.pinocchio_tip_pose(x) for x in q]),
+                np.array([viper.pinocchio_jacobian(x) @ r for x, r in zip(q, rate)]))
+    exact = line_q(TOP_GRASP_Q, q_b, rows)
+    exact[:, 3] = TOP_GRASP_Q[3] + np.sin(6 * rows)
+    targets, twists = curved(rows)
+    plain = ik._batched(rows, targets, twists, exact + 1e-4, None)
+    assert plain.status == "branch_jump"  # the trapezoidal rule fails on these coarse rows
+    kept = ik.solve(rows, curved, TOP_GRASP_Q, warm_start=exact + 1e-4, verified_path=exact + 0.01)
+    assert kept.ok and kept.warm
+    np.testing.assert_allclose(kept.q, exact, atol=1e-10)
+    flipped = exact.copy()
+    flipped[1:, 3] -= np.pi
+    flipped[1:, 4] *= -1
+    flipped[1:, 5] -= np.pi
+    refused = ik._batched(rows, targets, twists, flipped, None, verified_path=exact)
+    assert refused.status == "branch_jump"

@@ -444,3 +444,21 @@ def test_planar_arm_cost_and_fd_gradient(planar):
     for mode in ("exact", "paper"):
         with pytest.raises(ValueError, match="6-dof task"):
             problem.evaluate(grasp, q_start, mode)
+
+
+def test_warm_start_near_the_singularity(problems):
+    """Where the rows are too coarse for the trapezoidal check (T2, q5 = 0.01 rad: q4 sweeps
+    0.3 rad in s < 0.01), the warm cycle still solves in one batch, equal to the cold result."""
+    problem = problems["t2"]
+    q_start = TOP_GRASP_Q.copy()
+    q_start[4] = 0.01
+    grasp = problem.grasp_at(q_start)
+    previous = problem.evaluate(grasp, q_start, "exact")
+    assert previous.status == "ok" and not previous.joint_path.warm
+    moved = grasp @ exp6(np.array([1e-4, 0.0, -1e-4, 0.0, 1e-4, 0.0]))
+    q_moved = start_configuration(problem, moved, q_start)
+    warm = problem.evaluate(moved, q_moved, "exact", warm_start=previous)
+    cold = problem.evaluate(moved, q_moved, "exact")
+    assert warm.joint_path.warm and warm.status == cold.status == "ok"
+    np.testing.assert_allclose(warm.joint_path.q, cold.joint_path.q, atol=1e-10)
+    np.testing.assert_allclose(warm.gradient, cold.gradient, rtol=1e-8, atol=1e-8 * np.abs(cold.gradient).max())

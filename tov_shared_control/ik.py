@@ -19,7 +19,8 @@ singular: there ``J⁻¹u`` is rounding, not the path.
 
 A warm start (the joint path of the previous evaluation after a small grasp change ``ξ``,
 moved by ``δq = J⁻¹ ξ``) solves all samples in one batched Newton iteration and falls back
-to continuation if it fails any check.
+to continuation if it fails any check; its branch check also accepts a solution within
+``branch_tolerance`` of that previous, accepted path at every row.
 
 A *position task* (``task_axes``, e.g. ``(0, 1)`` for a planar arm) uses only those rows of
 the world-frame position error and of the world-aligned linear Jacobian.
@@ -156,29 +157,33 @@ class PathIK:
 
     # -- joint paths ----------------------------------------------------------------------
     def solve(self, s: np.ndarray, gripper_path: GripperPathFunction, q_start: np.ndarray,
-              warm_start: np.ndarray | None = None, warm_inverse: np.ndarray | None = None) -> JointPath:
+              warm_start: np.ndarray | None = None, warm_inverse: np.ndarray | None = None,
+              verified_path: np.ndarray | None = None) -> JointPath:
         """Joint path at rows ``s`` (``s[0] = 0``) starting from ``q_start``.
 
         ``warm_start`` (len(s), n) is a guess for every row (row 0 is replaced by ``q_start``);
-        ``warm_inverse`` the Jacobian inverses near it.
+        ``warm_inverse`` the Jacobian inverses near it. ``verified_path``: an accepted joint
+        path at the same rows (the previous evaluation's); a warm solution that stays within
+        ``branch_tolerance`` of it at every row is on its branch, even where the rows are too
+        coarse for the trapezoidal check (fast joint motion near a singularity).
         """
         targets, twists = gripper_path(s)
         if warm_start is not None:
             guess = np.array(warm_start, dtype=float)
             guess[0] = q_start
-            result = self._batched(s, targets, twists, guess, warm_inverse)
+            result = self._batched(s, targets, twists, guess, warm_inverse, verified_path)
             if result.ok or result.status == "joint_limits":
                 result.warm = True
                 return result
         return self._continuation(s, gripper_path, targets, twists, q_start)
 
-    def _batched(self, s, targets, twists, guess, inverse_guess) -> JointPath:
+    def _batched(self, s, targets, twists, guess, inverse_guess, verified_path=None) -> JointPath:
         q, state, jacobian, inverse, converged, iterations = self.newton(guess, targets, inverse_guess)
         if not converged.all():
             k = int(np.argmin(converged))
             return JointPath(s, q, None, None, False, "ik_failed",
                              f"Newton did not converge at s = {s[k]:.3f}", newton_iterations=iterations)
-        return self._checked(s, q, state, jacobian, inverse, twists, iterations)
+        return self._checked(s, q, state, jacobian, inverse, twists, iterations, verified_path=verified_path)
 
     def _continuation(self, s, gripper_path, targets, twists, q_start) -> JointPath:
         settings = self.settings
@@ -235,7 +240,7 @@ class PathIK:
                              total_iterations, check_branches=False)
 
     def _checked(self, s, q, state, jacobian, jacobian_inverse, twists, iterations,
-                 check_branches: bool = True) -> JointPath:
+                 check_branches: bool = True, verified_path: np.ndarray | None = None) -> JointPath:
         def failure(status: str, message: str) -> JointPath:
             return JointPath(s, q, state, jacobian, False, status, message, newton_iterations=iterations)
 
@@ -248,8 +253,10 @@ class PathIK:
                                        f"(condition number {condition[k]:.3g})")
         if check_branches:
             mismatch = np.abs(np.diff(q, axis=0) - 0.5 * (rates[1:] + rates[:-1]) * np.diff(s)[:, None])
-            if not np.max(mismatch) <= self.settings.branch_tolerance:
-                k = int(np.argmax(np.max(mismatch, axis=-1) > self.settings.branch_tolerance))
+            tolerance = self.settings.branch_tolerance
+            if not np.max(mismatch) <= tolerance and not (
+                    verified_path is not None and np.max(np.abs(q - verified_path)) <= tolerance):
+                k = int(np.argmax(np.max(mismatch, axis=-1) > tolerance))
                 return failure("branch_jump",
                                f"the IK solution jumps between s = {s[k]:.3f} and s = {s[k + 1]:.3f}")
         result = JointPath(s, q, state, jacobian, True, "ok", newton_iterations=iterations,

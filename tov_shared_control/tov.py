@@ -173,8 +173,10 @@ class TOVProblem:
         if gradient in ("exact", "paper") and self.task_axes is not None:
             raise ValueError("the exact and paper gradients need the full 6-dof task; use gradient='fd'")
         guess = self._warm_guess(grasp, warm_start)
+        previous = None if guess is None else warm_start.joint_path
         joint_path = self.ik.solve(self.rows, self._gripper_path(grasp), q_start, guess,
-                                   None if guess is None else warm_start.joint_path.jacobian_inverse)
+                                   None if previous is None else previous.jacobian_inverse,
+                                   None if previous is None else previous.q)
         result = self._cost(grasp, joint_path)
         if gradient == "exact":
             result.gradient = self._exact_gradient(grasp, joint_path)
