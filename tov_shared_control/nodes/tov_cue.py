@@ -21,12 +21,13 @@ non-unit quaternion, a frame other than ``world``, an empty or degenerate path o
 state without the URDF's joints marks its topic as faulty (``invalid_input``, diagnostics
 ERROR naming the topic and the problem) until a good message arrives on it. A gripper pose,
 object pose or joint state older than ``stale_timeout`` is ``stale`` (WARN). In both cases,
-when there is no feasible joint path along the path (IK failure, singular Jacobian, branch
-jump, joint limits: diagnostics ERROR with the reason), the cue ramps to zero within two
-cycles (:mod:`..cue`). When no joint path exists, H is unavailable: ``/tov/cost`` is not
-published (no fake number enters the logs) and the diagnostics report ``H = inf``. A path
-that exists but leaves the joint limits still has its (finite) H published. Near a
-singularity the gradient is large but finite: the cue is saturated and rate-limited.
+when no joint path exists along the path (IK failure, singular Jacobian, branch jump:
+diagnostics ERROR with the reason), the cue ramps to zero within two cycles (:mod:`..cue`)
+and H is unavailable: ``/tov/cost`` is not published (no fake number enters the logs) and
+the diagnostics report ``H = inf``. A joint path that exists but leaves the joint limits
+has a finite H and gradient: they are published and rendered, with a WARN saying which
+joint leaves its limits where (on the way downhill such grasps are often passed through).
+Near a singularity the gradient is large but finite: the cue is saturated and rate-limited.
 
 Compute stays in the timer and is timed (``compute_ms``); a cycle that overruns its period
 does not queue: the rcl timer skips the missed periods and the rate limit uses the real dt.
@@ -69,8 +70,7 @@ ELLIPSOID_COUNT = 5
 ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axis
 ARROW_SCALE = 0.05  # marker metres per newton
 
-ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump",
-                "singular", "joint_limits"}
+ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
 
 LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -244,11 +244,10 @@ class TOVCueNode(Node):
         except ValueError as error:
             self._previous = None
             return None, None, cue.INVALID_INPUT, str(error), None
-        self._previous = result if result.ik_ok else None
+        # A joint path that leaves the joint limits still has H and ∇H: it guides (WARN).
+        self._previous = result if math.isfinite(result.H) else None
         message = result.message or ("H = %.4g" % result.H)
-        # Only a feasible joint path guides (a path past the joint limits has a finite H but
-        # is not one the robot can follow).
-        return result.gradient if result.ik_ok else None, gripper[:3, :3], result.status, message, result
+        return result.gradient, gripper[:3, :3], result.status, message, result
 
     def _on_timer(self) -> None:
         start = time.perf_counter()
