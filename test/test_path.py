@@ -110,6 +110,17 @@ def test_duplicate_waypoints_dropped(tmp_path):
     np.testing.assert_allclose(path.pose(1.0), path.pose(0.0), atol=1e-12)
 
 
+def test_poses_must_be_rigid():
+    poses = np.stack([np.eye(4), np.eye(4)])
+    poses[1, :3, 3] = [0.1, 0.0, 0.0]
+    poses[1, 0, 0] = -1.0  # a reflection
+    with pytest.raises(InputError, match=r"mine: waypoints\[1\]: orientation is not a rotation"):
+        ObjectPath.from_poses(poses, source="mine")
+    poses[1, 0, 0] = 1.01
+    with pytest.raises(InputError, match=r"waypoints\[1\]"):
+        ObjectPath.from_poses(poses)
+
+
 def test_quaternion_is_normalised_within_tolerance():
     data = {"waypoints": [GOOD["waypoints"][0], {"position": [0, 0, 0], "orientation": [0, 0, 0, 1.0005]}]}
     rotation = ObjectPath.from_dict(data).rotations[1]

@@ -27,6 +27,7 @@ from .errors import InputError
 from .lie import log3, exp3, make_transform, matrix_to_quaternion, quaternion_to_matrix
 
 QUATERNION_NORM_TOLERANCE = 1e-3
+ROTATION_TOLERANCE = 1e-6
 DUPLICATE_TOLERANCE = 1e-9
 MAX_SEGMENT_ROTATION = np.deg2rad(179.0)
 
@@ -60,6 +61,10 @@ class ObjectPath:
             raise InputError(source, "waypoints", "need positions (K+1, 3) and rotations (K+1, 3, 3)")
         if not (np.all(np.isfinite(positions)) and np.all(np.isfinite(rotations))):
             raise InputError(source, "waypoints", "non-finite number in a waypoint")
+        orthogonality = np.max(np.abs(np.swapaxes(rotations, -1, -2) @ rotations - np.eye(3)), axis=(-2, -1))
+        proper = (orthogonality <= ROTATION_TOLERANCE) & (np.linalg.det(rotations) > 0.0)
+        if not proper.all():
+            raise InputError(source, f"waypoints[{int(np.argmin(proper))}]", "orientation is not a rotation matrix")
         keep = [0]
         for i in range(1, len(positions)):
             j = keep[-1]
