@@ -7,7 +7,8 @@ is the descent direction of H expressed in the master frame,
 
     f* = −K_f · mRr · rRg · ∇_v H ,        τ* = −K_τ · mRr · rRg · ∇_ω H ,
 
-(the paper's ``f = −K ∇H``, eq. 21, with the frame change of its ``Q``), then
+(the paper's cue ``f = −K_m Q ∂H/∂x`` of §IV, the unnumbered equation before eq. 24; its
+``Q`` rotates a gradient taken in the object frame, ours is in the gripper frame), then
 
 1. saturated:    f̂ = f* · min(1, f_max / |f*|)           (same for τ with τ_max);
 2. rate-limited: f_k = f_{k−1} + Δ · min(1, ḟ_max dt / |Δ|),  Δ = f̂ − f_{k−1}
