@@ -18,7 +18,8 @@ def _pyplot():
 
 
 def plot_cost_and_cue(data: SessionData, png: str | Path) -> Path:
-    """H (``/tov/cost``) and the cue force norm |f| (``/master/cue_wrench``) over time."""
+    """H (``/tov/cost``) and the cue force norm |f| (``/master/cue_wrench``) over time (s since
+    the first recorded message), with the start of the operator marked."""
     plt = _pyplot()
     figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
     top.plot(data.cost_t, data.cost, color="tab:red")
@@ -29,6 +30,11 @@ def plot_cost_and_cue(data: SessionData, png: str | Path) -> Path:
     bottom.set_xlabel("time (s)")
     for axis in (top, bottom):
         axis.grid(alpha=0.3)
+        if len(data.master_twist_t):  # the haptic master (with the operator) starts last
+            axis.axvline(data.master_twist_t[0], color="gray", linestyle="--", linewidth=1)
+    if len(data.master_twist_t):
+        top.annotate("operator starts", (data.master_twist_t[0], 1.0), xycoords=("data", "axes fraction"),
+                     xytext=(3, -12), textcoords="offset points", fontsize="small", color="gray")
     return _save(figure, png)
 
 
