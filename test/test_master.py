@@ -149,3 +149,12 @@ def test_a_device_coriolis_model_enters_the_dynamics():
     master = HapticMaster(coriolis=lambda pose, twist: extra * np.eye(6))
     run(master, 0.7, cue=np.array([1.0, 0, 0, 0, 0, 0]))
     assert master.twist[0] == pytest.approx(1.0 / (DEFAULT.damping_linear + extra), rel=1e-3)
+
+
+def test_parameters_the_explicit_step_cannot_integrate_are_refused():
+    # dt·√(k/m) = 0.001·√(2000/0.001) ≈ 1.4: the wall spring would ring or diverge.
+    with pytest.raises(ValueError, match="^wall_stiffness:"):
+        MasterParameters(mass=0.001)
+    with pytest.raises(ValueError, match="^operator_damping_linear:"):
+        Impedance(damping_linear=400.0).check_stable(DEFAULT)  # dt·d/m = 0.8
+    Impedance().check_stable(DEFAULT)

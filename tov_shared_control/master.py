@@ -14,7 +14,8 @@ semi-implicit at ``dt``: the damping (device and walls) is implicit, the springs
     p⁺ = p + dt·v⁺ ,   R⁺ = exp([dt·ω⁺]×) R          (the rotation stays on SO(3)),
 
 so the damping never destabilises the step, and the spring part is stable while
-``dt·√(k/m) < 2`` (``~0.06`` for the defaults at 1 kHz).
+``dt·√(k/m) < 2`` (``~0.06`` for the defaults at 1 kHz; parameters above 0.5 are refused,
+and so is an operator impedance, which acts explicitly, beyond the same bound).
 
 Workspace: a box ``[lower, upper]`` for the position and a maximum angle ``|log R| ≤ θ_max``
 of the orientation from the base axes. Within ``wall_width`` (``wall_width_angular``) of the
@@ -65,6 +66,20 @@ def _non_negative(name: str, value: float) -> float:
     if not np.isfinite(value) or value < 0.0:
         raise ValueError(f"{name}: must be non-negative and finite, got {value}")
     return value
+
+
+STABILITY_MARGIN = 0.5
+"""Largest ``dt·√(k/m)`` (and ``dt·d/m``) accepted for a spring (damper) integrated explicitly."""
+
+
+def check_explicit_stability(name: str, inertia: float, dt: float, stiffness: float = 0.0,
+                             damping: float = 0.0) -> None:
+    """``ValueError`` naming ``name`` unless an explicitly integrated spring (or damper) is well
+    inside its stability region (``dt·√(k/m) < 2``, ``dt·d/m < 2``)."""
+    ratio = max(dt * math.sqrt(stiffness / inertia), dt * damping / inertia)
+    if ratio > STABILITY_MARGIN:
+        raise ValueError(f"{name}: too large for the device inertia {inertia:g} at dt = {dt:g} s "
+                         f"(dt·√(k/m) or dt·d/m = {ratio:.3g} > {STABILITY_MARGIN})")
 
 
 def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:
@@ -118,6 +133,10 @@ class MasterParameters:
             raise ValueError("workspace_upper: must exceed workspace_lower by more than 2·wall_width on every axis")
         if not (self.wall_width_angular < self.max_angle < np.pi):
             raise ValueError(f"max_angle: must be in (wall_width_angular, π), got {self.max_angle}")
+        smallest_inertia = float(np.min(_positive("inertia", self.inertia, 3)))
+        check_explicit_stability("wall_stiffness", self.mass, self.dt, stiffness=self.wall_stiffness)
+        check_explicit_stability("wall_angular_stiffness", smallest_inertia, self.dt,
+                                 stiffness=self.wall_angular_stiffness)
 
     @property
     def inertia_matrix(self) -> np.ndarray:
@@ -239,6 +258,15 @@ class Impedance:
             _positive(f"operator_{name}", getattr(self, name))
         for name in ("damping_linear", "damping_angular", "noise"):
             _non_negative(f"operator_{name}", getattr(self, name))
+
+    def check_stable(self, device: MasterParameters) -> None:
+        """The operator's impedance acts explicitly: ``ValueError`` if it is too stiff for the device."""
+        smallest_inertia = float(np.min(_positive("inertia", device.inertia, 3)))
+        for kind, inertia in (("linear", device.mass), ("angular", smallest_inertia)):
+            check_explicit_stability(f"operator_stiffness_{kind}", inertia, device.dt,
+                                     stiffness=getattr(self, f"stiffness_{kind}"))
+            check_explicit_stability(f"operator_damping_{kind}", inertia, device.dt,
+                                     damping=getattr(self, f"damping_{kind}"))
 
     def render(self, error: np.ndarray, velocity_error: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
         force = self.stiffness_linear * error[:3] + self.damping_linear * velocity_error[:3]

@@ -84,9 +84,9 @@ SPECS = [
     ParameterSpec("publish_rate", 500.0, "rate of /master/pose, /master/twist, /operator/wrench (Hz)",
                   range=(10.0, 5000.0), read_only=True),
     ParameterSpec("cue_timeout", 0.1, "a cue received longer ago than this is ignored (s)", range=(0.001, 10.0)),
-    ParameterSpec("mass", DEVICE.mass, "device mass m (kg)", range=_positive_range(100.0), read_only=True),
+    ParameterSpec("mass", DEVICE.mass, "device mass m (kg)", range=(0.01, 100.0), read_only=True),
     ParameterSpec("inertia", float(DEVICE.inertia), "device rotational inertia (kg·m², isotropic)",
-                  range=_positive_range(10.0), read_only=True),
+                  range=(1e-4, 10.0), read_only=True),
     ParameterSpec("damping_linear", DEVICE.damping_linear, "rendered damping B_m, translation (N·s/m)",
                   range=_positive_range(1000.0), read_only=True),
     ParameterSpec("damping_angular", DEVICE.damping_angular, "rendered damping B_m, rotation (N·m·s/rad)",
@@ -153,6 +153,7 @@ def make_operator(values: Mapping[str, Any], start: np.ndarray) -> Operator:
         damping_linear=values["operator_damping_linear"], damping_angular=values["operator_damping_angular"],
         max_force=values["operator_max_force"], max_torque=values["operator_max_torque"],
         noise=values["operator_noise"])
+    impedance.check_stable(device_parameters(values))
     if values["operator"] == "goal":
         return GoalOperator(_displaced(start, values["operator_goal"]), impedance, seed=values["seed"])
     if values["operator"] == "none":
