@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -113,15 +114,24 @@ def test_bag_is_rosbag2_mcap_readable_by_three_readers(tmp_path):
     assert [m for t, _, m in ours if t == "/tov/cost"][0].data == 1.25
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(cut=st.floats(min_value=0.0, max_value=1.0), drop_metadata=st.booleans())
-def test_cut_bag_reads_a_prefix_of_what_was_written(tmp_path_factory, cut, drop_metadata):
-    """A writer killed at any byte: the reader yields an in-order prefix of the messages."""
+@pytest.fixture(scope="module")
+def flushed_bag(tmp_path_factory):
+    """A bag of 220 messages written in chunks of 15, and what was written."""
     messages = [m for _ in range(20) for m in _messages()]
     messages = [(topic, type_name, k * 1000, data, message)
                 for k, (topic, type_name, _, data, message) in enumerate(messages)]
-    source = tmp_path_factory.mktemp("full") / "bag"
-    _write(source, messages, flush_every=15)
+    bag = tmp_path_factory.mktemp("full") / "bag"
+    _write(bag, messages, flush_every=15)
+    return bag, messages
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(cut=st.floats(min_value=0.0, max_value=1.0), drop_metadata=st.booleans())
+def test_cut_bag_reads_a_prefix_of_what_was_written(tmp_path_factory, flushed_bag, cut, drop_metadata):
+    """A writer killed at any byte: the reader yields an in-order prefix of the messages."""
+    full_bag, messages = flushed_bag
+    source = tmp_path_factory.mktemp("cut") / "bag"
+    shutil.copytree(full_bag, source)
     mcap = next(source.glob("*.mcap"))
     full = mcap.stat().st_size
     size = int(cut * full)
@@ -138,6 +148,18 @@ def test_cut_bag_reads_a_prefix_of_what_was_written(tmp_path_factory, cut, drop_
         assert not incomplete and len(read) == len(messages)
     else:
         assert len(incomplete) == 1
+    # every chunk that was flushed before the cut is read back whole
+    flushed_before_cut = _complete_chunks(full_bag, size)
+    assert len(read) >= min(len(messages), 15 * flushed_before_cut)
+
+
+def _complete_chunks(bag: Path, size: int) -> int:
+    """How many chunks of the finalised ``bag`` end within its first ``size`` bytes."""
+    from mcap.reader import make_reader
+
+    with open(next(bag.glob("*.mcap")), "rb") as stream:
+        indexes = make_reader(stream).get_summary().chunk_indexes
+    return sum(1 for c in indexes if c.chunk_start_offset + c.chunk_length <= size)
 
 
 def test_summary_schema_round_trip_and_rejects_bad_keys(tmp_path):
@@ -186,8 +208,8 @@ def test_recorder_adapts_qos_and_records_everything(ros_domain, tmp_path):
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
         deadline = time.monotonic() + 10.0
-        while (poses.get_subscription_count() == 0 or costs.get_subscription_count() == 0) \
-                and time.monotonic() < deadline:
+        while (poses.get_subscription_count() == 0 or costs.get_subscription_count() == 0
+               or recorder.counts()["/object/path"] == 0) and time.monotonic() < deadline:
             time.sleep(0.02)
         assert recorder.subscribed == {"/object/path", "/slave/gripper_pose", "/tov/cost"}
         sent = 200
