@@ -12,7 +12,7 @@ slave_arm:
     urdf: viper_s850          # a URDF file or a packaged robot
     tip_frame: gripper
     initial_joint_positions: [-0.463648, -1.208687, 3.943448, 0.0, 0.406832, 2.677945]   # rad (scene.TOP_GRASP_Q)
-    rate: 500.0               # Hz, 250..2000
+    rate: 500.0               # Hz, 500..2000
     linear_scale: 1.0         # Λ translation, 0.001..100
     angular_scale: 1.0        # Λ rotation, 0.001..100
     master_base_rotation: [0.0, 0.0, 0.0, 1.0]   # master_base in world, x y z w
@@ -25,28 +25,29 @@ slave_arm:
 
 haptic_master:
   ros__parameters:
-    operator: passive         # passive|goal|none (none = scripted: script_waypoints)
+    # operator: passive|goal|none (none = scripted: script_waypoints); left out, tov_session
+    # uses its --operator option (default goal) and the node alone its default, passive.
     rate: 1000.0              # Hz model rate, 250..5000
     publish_rate: 500.0       # Hz, 10..rate
     cue_timeout: 0.1          # s, 0.001..10: older cues count as zero
-    mass: 0.5                 # kg
-    inertia: 0.005            # kg m^2
-    damping_linear: 5.0       # N s/m
-    damping_angular: 0.05     # N m s/rad
+    mass: 0.5                 # kg, 0.01..100
+    inertia: 0.005            # kg m^2, 1e-4..10
+    damping_linear: 5.0       # N s/m, >0..1000
+    damping_angular: 0.05     # N m s/rad, >0..100
     workspace_lower: [-0.15, -0.15, -0.15]   # m, master_base
     workspace_upper: [0.15, 0.15, 0.15]
-    max_angle: 1.2            # rad from the master_base axes
+    max_angle: 1.2            # rad from the master_base axes, 0.01..3.1
     initial_pose: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]     # x y z qx qy qz qw in master_base
     # operator_goal: [dx, dy, dz, qx, qy, qz, qw]: displacement from the start pose (master_base);
     # left out, tov_session derives it from tov_session.goal_grasp (the grasp on the object).
     script_waypoints: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]   # t dx dy dz qx qy qz qw, repeated
-    operator_stiffness_linear: 100.0   # N/m
-    operator_stiffness_angular: 1.0    # N m/rad
-    operator_damping_linear: 10.0      # N s/m
-    operator_damping_angular: 0.1      # N m s/rad
-    operator_max_force: 5.0            # N
-    operator_max_torque: 0.3           # N m
-    operator_noise: 0.0                # N (standard deviation)
+    operator_stiffness_linear: 100.0   # N/m, >0..1e4 (and dt·sqrt(K/m) <= 0.5)
+    operator_stiffness_angular: 1.0    # N m/rad, >0..100
+    operator_damping_linear: 10.0      # N s/m, 0..1000
+    operator_damping_angular: 0.1      # N m s/rad, 0..10
+    operator_max_force: 5.0            # N, >0..100: the pull is bounded, a cue can win
+    operator_max_torque: 0.3           # N m, >0..10
+    operator_noise: 0.0                # N (standard deviation), 0..10
     seed: 0
 
 tov_cue:
