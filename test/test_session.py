@@ -85,7 +85,8 @@ def _wait_gone(text: str, timeout: float = 10.0) -> list[int]:
     return _processes_mentioning(text)
 
 
-def test_session_records_every_topic_and_stops_cleanly_on_sigint(tmp_path):
+@pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, stop_signal):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.rosbag2 import Reader
@@ -95,7 +96,7 @@ def test_session_records_every_topic_and_stops_cleanly_on_sigint(tmp_path):
                      "--operator", "goal", "--no-plot")
     _wait_for_status(session)
     time.sleep(2.0)
-    session.send_signal(signal.SIGINT)
+    session.send_signal(stop_signal)
     code, out, err = _finish(session)
     assert code == 0, err
     assert "session ended: stopped" in out
