@@ -92,10 +92,11 @@ def load_session(bag_dir: str | Path) -> SessionData:
         first = t_ns if first is None else min(first, t_ns)
         last = max(last, t_ns)
         if topic == "/object/path":
+            times[topic].append(t_ns)
             try:
                 data.path = path_to_object_path(message)
             except ValueError:
-                continue
+                pass
             continue
         if topic in ("/object/pose", "/slave/gripper_pose"):
             value: Any = pose_stamped_to_matrix(message, topic)

@@ -43,7 +43,7 @@ import yaml
 from ..errors import InputError
 from ..path import PAPER_TRAJECTORIES, load_path
 from .bag import TOPIC_TYPES, BagWriter
-from .domain import DomainLease, claim_domain
+from .domain import claim_domain
 
 EXIT_OK = 0
 EXIT_NODE_FAILED = 1
@@ -388,10 +388,10 @@ class NodeProcess:
 def cpu_seconds(pid: int) -> float | None:
     """User + system CPU time (s) of a live process, from ``/proc/<pid>/stat``."""
     try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except (OSError, IndexError):
         return None
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def stop_processes(processes: Iterable[NodeProcess], stop_timeout: float, kill_timeout: float) -> None:
