@@ -164,3 +164,22 @@ def test_joint_speed_limit_keeps_the_direction(viper):
     assert ratio.max() == pytest.approx(1.0)
     np.testing.assert_allclose(step.joint_velocity * np.linalg.norm(unlimited) / np.linalg.norm(step.joint_velocity),
                                unlimited, rtol=1e-9, atol=1e-12)
+
+
+def test_a_start_inside_the_margin_may_leave_it_but_not_go_deeper(viper):
+    margin = 0.1
+    q0 = TOP_GRASP_Q.copy()
+    q0[4] = viper.upper[4] - 0.5 * margin  # already inside the margin
+    arm = SlaveArm(viper, q0, SlaveSettings(joint_limit_margin=margin))
+    deeper = np.zeros(6)
+    deeper[4] = 0.3
+    world = fk_twist(viper, q0, deeper)
+    arm.command(world, 0.0)
+    step = arm.step(0.0, 0.01)
+    assert step.status is SlaveStatus.JOINT_LIMIT and step.joint_velocity[4] == 0.0
+    assert arm.q[4] == q0[4] and np.all(np.isfinite(arm.q))
+    arm.command(-world, 0.0)
+    step = arm.step(0.0, 0.01)
+    assert step.joint_velocity[4] < 0.0 and arm.q[4] < q0[4]
+    with pytest.raises(ValueError, match="^dt:"):
+        arm.step(0.0, 0.0)

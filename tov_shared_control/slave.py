@@ -145,6 +145,8 @@ class SlaveArm:
     def step(self, time: float, dt: float) -> SlaveStep:
         """Move for ``dt`` under the latest command (stale after ``command_timeout`` at ``time``)."""
         settings = self.settings
+        if not dt > 0.0:
+            raise ValueError(f"dt: must be positive, got {dt}")
         condition = float(np.linalg.cond(self.jacobian))
         if self._command_time is None or time - self._command_time > settings.command_timeout:
             self.joint_velocity = np.zeros(self.robot.nq)

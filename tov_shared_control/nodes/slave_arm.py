@@ -116,7 +116,8 @@ class SlaveArmNode(Node):
         self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
         self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
-        self.create_timer(1.0 / values["rate"], self._tick)
+        self._period = 1.0 / values["rate"]
+        self.create_timer(self._period, self._tick)
         self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
 
     def _on_change(self, changed: dict[str, Any]) -> None:
@@ -134,7 +135,7 @@ class SlaveArmNode(Node):
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
-        dt = 0.0 if self._last_time is None else min(MAX_STEP, (now - self._last_time) * 1e-9)
+        dt = self._period if self._last_time is None else min(MAX_STEP, max(1e-6, (now - self._last_time) * 1e-9))
         self._last_time = now
         step = self.arm.step(now * 1e-9, dt)
         stamp = nanoseconds_to_time(now)
