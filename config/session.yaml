@@ -12,7 +12,7 @@ slave_arm:
     urdf: viper_s850          # a URDF file or a packaged robot
     tip_frame: gripper
     initial_joint_positions: [-0.463648, -1.208687, 3.943448, 0.0, 0.406832, 2.677945]   # rad (scene.TOP_GRASP_Q)
-    rate: 500.0               # Hz, 500..2000
+    rate: 500.0               # Hz, 250..2000 (500 or more keeps the DLS steps small)
     linear_scale: 1.0         # Λ translation, 0.001..100
     angular_scale: 1.0        # Λ rotation, 0.001..100
     master_base_rotation: [0.0, 0.0, 0.0, 1.0]   # master_base in world, x y z w

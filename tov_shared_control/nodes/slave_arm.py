@@ -59,7 +59,7 @@ SPECS = [
     ParameterSpec("tip_frame", DEFAULT_TIP, "tool frame the master commands", read_only=True),
     ParameterSpec("initial_joint_positions", [float(v) for v in TOP_GRASP_Q],
                   "start configuration (rad, URDF joint order)", read_only=True),
-    ParameterSpec("rate", 500.0, "integration and publishing rate (Hz)", range=(500.0, 2000.0), read_only=True),
+    ParameterSpec("rate", 500.0, "integration and publishing rate (Hz)", range=(250.0, 2000.0), read_only=True),
     ParameterSpec("linear_scale", DEFAULTS.linear_scale, "Λ, translation: gripper m/s per master m/s",
                   range=(1e-3, 100.0)),
     ParameterSpec("angular_scale", DEFAULTS.angular_scale, "Λ, rotation: gripper rad/s per master rad/s",
