@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import threading
@@ -139,3 +140,49 @@ def test_replay_of_a_missing_bag_is_exit_2(tmp_path):
     result = _replay(str(tmp_path / "nothing"), timeout=30)
     assert result.returncode == 2
     assert "no such bag directory" in result.stderr and "Traceback" not in result.stderr
+
+
+@pytest.mark.ros
+def test_cue_node_rerun_against_the_shipped_session_recomputes_its_costs(ros_domain, tmp_path):
+    """Replaying the recorded inputs to a fresh tov_cue node gives back the recorded H."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64
+
+    from tov_shared_control.session.orchestrator import NODES, node_command
+    from tov_shared_control.session.replay import replay
+
+    spec = next(s for s in NODES if s.name == "tov_cue")
+    command, extra = node_command(spec, SAMPLE / "session.yaml")
+    cue_node = subprocess.Popen(command, env={**ros_domain.environment(), **extra}, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.PIPE)
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    costs = []
+    try:
+        listener = rclpy.create_node("listener", context=context)
+        listener.create_subscription(Float64, "/tov/cost", lambda m: costs.append(m.data), 100)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(listener)
+        spinner = threading.Thread(target=executor.spin, daemon=True)
+        spinner.start()
+        deadline = time.monotonic() + 30.0
+        while not listener.get_publishers_info_by_topic("/tov/cost") and time.monotonic() < deadline:
+            time.sleep(0.05)
+        replay(SAMPLE, topics=["/object/path", "/object/pose", "/slave/gripper_pose", "/slave/joint_states"],
+               context=context)
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=2.0)
+    finally:
+        rclpy.try_shutdown(context=context)
+        cue_node.send_signal(signal.SIGINT)
+        try:
+            cue_node.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            cue_node.kill()
+            cue_node.communicate()
+    recorded = read_summary(SAMPLE)
+    assert len(costs) > 50
+    assert costs[0] == pytest.approx(recorded["H_start"], rel=1e-3)
+    assert costs[-1] == pytest.approx(recorded["H_end"], rel=1e-3)
