@@ -251,10 +251,10 @@ class TOVProblem:
             np.einsum("kji,nj->nik", dr, lever), np.einsum("kji,nj->nik", dr, omega_o)], axis=1)
         projected = (w - unit * np.sum(unit * w, axis=-1, keepdims=True)) / norm
         rate = _quaternion_rate_matrix(quaternion)  # T(ρ), 4 × 3
-        linear_pinv = np.linalg.pinv(jacobian[:, :3, :])  # J_v†, (N, n, 3)
-        angular_pinv = np.linalg.pinv(jacobian[:, 3:, :])  # J_ω†
+        linear_pinv = _row_pseudo_inverse(jacobian[:, :3, :])  # J_v†, (N, n, 3)
+        angular_pinv = _row_pseudo_inverse(jacobian[:, 3:, :])  # J_ω†
         dq_dt = linear_pinv @ rotation.T  # eq. 20
-        dq_drho = angular_pinv @ rotation.T @ np.linalg.pinv(rate)
+        dq_drho = angular_pinv @ rotation.T @ (4.0 * rate.T)  # T† = 4 Tᵀ for a unit quaternion
         dh_dt = 2 * np.einsum("ni,nik->nk", projected, du_dt) - 2 * np.einsum("nl,nlk->nk", g_q, dq_dt)
         dh_drho = 2 * np.einsum("ni,nik->nk", projected, du_drho) - 2 * np.einsum("nl,nlk->nk", g_q, dq_drho)
         dH_dt, dH_drho = dh_dt.mean(axis=0), dh_drho.mean(axis=0)
@@ -298,6 +298,13 @@ def _checked_pose(pose: np.ndarray) -> np.ndarray:
 
 _IDENTITY3 = np.eye(3)
 _LAST_ROW = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def _row_pseudo_inverse(blocks: np.ndarray) -> np.ndarray:
+    """``B† = Bᵀ (B Bᵀ)⁻¹`` of full-row-rank (…, 3, n) blocks: a batched 3 × 3 solve, several
+    times cheaper than an SVD-based ``pinv`` (``B Bᵀ`` is invertible wherever ``J`` is)."""
+    gram = blocks @ np.swapaxes(blocks, -1, -2)
+    return np.swapaxes(np.linalg.solve(gram, blocks), -1, -2)
 
 
 def _rotation_quaternion_derivative(q: np.ndarray) -> np.ndarray:
