@@ -181,3 +181,20 @@ def test_operator_can_change_at_run_time_and_bad_values_are_refused(harness):
     harness.spin_until(lambda: node.master.time > start + 2.0, timeout=10.0)
     harness.spin_for(0.05)
     assert poses[-1][1].pose.position.y == pytest.approx(0.04, abs=1e-3)
+
+
+def test_a_script_set_at_run_time_starts_when_it_is_set(harness):
+    node = harness.add(HapticMasterNode(context=harness.context))
+    poses = harness.record(PoseStamped, "/master/pose")
+    assert harness.spin_until(lambda: node.master.time > 0.5, timeout=10.0)
+    set_at = node.master.time
+    script = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
+              1.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0]  # 5 cm up in the script's first second
+    assert all(r.successful for r in node.set_parameters([Parameter("script_waypoints", value=script),
+                                                          Parameter("operator", value="none")]))
+    harness.spin_until(lambda: node.master.time > set_at + 0.5, timeout=10.0)
+    reference, _ = node.operator.reference(node.master.time)
+    assert reference[2, 3] == pytest.approx(0.05 * (node.master.time - set_at), abs=2e-3)
+    harness.spin_until(lambda: node.master.time > set_at + 2.5, timeout=10.0)
+    harness.spin_for(0.05)
+    assert poses[-1][1].pose.position.z == pytest.approx(0.05, abs=1e-3)

@@ -13,8 +13,9 @@ kept in step with the node clock: every timer tick (at ``publish_rate``) runs as
 The operator's goal (``operator_goal``) and script (``script_waypoints``) are displacements
 of the master from its start pose, in ``master_base``: ``p = p₀ + Δp``, ``R = ΔR·R₀``. A
 goal known as a grasp relative to the object has to be mapped to master coordinates by the
-caller (the session does). Operator parameters and ``cue_timeout`` may change at run time;
-the device model is fixed at start-up.
+caller (the session does). Operator parameters and ``cue_timeout`` may change at run time
+(a new script starts when it is set; goals stay relative to the start pose, so a session can
+hold the operator with a zero goal and release it later); the device model is fixed at start-up.
 
 Replacing this simulator with a real device driver (same topics, nothing else changes):
 
@@ -147,7 +148,8 @@ def make_master(values: Mapping[str, Any]) -> HapticMaster:
     return HapticMaster(device_parameters(values), _displaced(np.eye(4), values["initial_pose"]))
 
 
-def make_operator(values: Mapping[str, Any], start: np.ndarray) -> Operator:
+def make_operator(values: Mapping[str, Any], start: np.ndarray, time_origin: float = 0.0) -> Operator:
+    """The operator of ``values``; a script's times count from ``time_origin`` (master time)."""
     impedance = Impedance(
         stiffness_linear=values["operator_stiffness_linear"], stiffness_angular=values["operator_stiffness_angular"],
         damping_linear=values["operator_damping_linear"], damping_angular=values["operator_damping_angular"],
@@ -159,7 +161,7 @@ def make_operator(values: Mapping[str, Any], start: np.ndarray) -> Operator:
     if values["operator"] == "none":
         rows = np.asarray(values["script_waypoints"], dtype=float).reshape(-1, SCRIPT_STRIDE)
         poses = [_displaced(start, list(row[1:])) for row in rows]
-        return ScriptedOperator(rows[:, 0], poses, impedance, seed=values["seed"])
+        return ScriptedOperator(time_origin + rows[:, 0], poses, impedance, seed=values["seed"])
     return PassiveOperator()
 
 
@@ -198,7 +200,7 @@ class HapticMasterNode(Node):
 
     def _on_change(self, changed: dict[str, Any]) -> None:
         if any(name.startswith("operator") or name == "script_waypoints" for name in changed):
-            self.operator = make_operator(self.params.values(), self.start_pose)
+            self.operator = make_operator(self.params.values(), self.start_pose, self.master.time)
             self.get_logger().info(f"operator now {self.params['operator']}")
 
     def _on_cue(self, message: WrenchStamped) -> None:
