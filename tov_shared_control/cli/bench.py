@@ -17,6 +17,9 @@ Reported: median and p99 of each (ms), the speed-up (c)/(b) of the medians, and 
 relative error of the exact gradient against (c) over the timed grasps. Timing uses
 ``time.perf_counter`` after a warm-up, with the garbage collector off in the timing loops.
 ``--json`` prints a list with one object per N; the machine is described on stderr.
+
+``--soak MINUTES [--bag DIR] [--interval S]`` runs the soak benchmark instead: a real
+``tov_session`` for that long, its memory, deadlines and bag checked (:mod:`.soak`).
 """
 from __future__ import annotations
 
@@ -25,6 +28,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
@@ -174,6 +178,13 @@ def build_parser() -> Parser:
     parser.add_argument("--slow-repeats", type=int, default=100,
                         help="timed runs of (a) cold H and (c) finite differences (default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON (machine on stderr)")
+    parser.add_argument("--soak", type=float, default=None, metavar="MINUTES",
+                        help="instead: run tov_session this long and check memory, deadlines and the bag "
+                             "(module docstring of tov_shared_control.cli.soak)")
+    parser.add_argument("--bag", type=Path, default=None,
+                        help="with --soak: the session's bag directory (default bags/soak_<UTC time>)")
+    parser.add_argument("--interval", type=float, default=5.0,
+                        help="with --soak: seconds between process samples (default: %(default)s)")
     return parser
 
 
@@ -183,6 +194,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(args) -> int:
+    if args.soak is not None:
+        return _soak(args)
+    if args.bag is not None:
+        raise InputError("--bag", "", "only with --soak")
     for option, values in (("--samples", args.samples), ("--repeats", [args.repeats]),
                            ("--slow-repeats", [args.slow_repeats])):
         if any(value < 1 for value in values):
@@ -196,6 +211,16 @@ def _main(args) -> int:
     else:
         print(table(records, machine))
     return 0
+
+
+def _soak(args) -> int:
+    from . import soak
+
+    if not (0 < args.soak < float("inf")):
+        raise InputError("--soak", "", f"expected a positive number of minutes, got {args.soak:g}")
+    if not (0 < args.interval <= 60):
+        raise InputError("--interval", "", f"expected seconds in (0, 60], got {args.interval:g}")
+    return soak.main(args.soak, args.bag, args.interval, args.json)
 
 
 if __name__ == "__main__":
