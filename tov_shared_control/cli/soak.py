@@ -244,7 +244,8 @@ def compute_trend(stamps_s: Sequence[float], compute_ms: Sequence[float], comput
 def _trend(edges: np.ndarray, series: dict[str, list[float]], nominal_hz: float | None) -> dict[str, Any]:
     centres = 0.5 * (edges[:-1] + edges[1:])
     span_min = float(edges[-1] - edges[0]) / 60.0 if len(edges) > 1 else 0.0
-    result: dict[str, Any] = {"windows": len(centres), "window_s": float(edges[1] - edges[0]) if len(edges) > 1 else 0.0}
+    result: dict[str, Any] = {"windows": len(centres), "window_s": float(edges[1] - edges[0]) if len(edges) > 1 else 0.0,
+                              "first_window_s": float(edges[0]) if len(edges) else None}
     passed = len(centres) >= 2
     for key, values in series.items():
         y = np.asarray(values, dtype=float)
@@ -272,7 +273,7 @@ class BagScan:
     counts: dict[str, int]
     metadata_counts: dict[str, int] | None
     finalised: bool
-    receive_s: dict[str, np.ndarray]       # GAP_TOPICS: receive times (s since the epoch)
+    receive_s: dict[str, np.ndarray]       # GAP_TOPICS: receive times (s since the first one)
     stamp_s: dict[str, np.ndarray]         # DEADLINE_TOPICS: header stamps (s)
     diagnostics: dict[str, np.ndarray]     # t (stamp), compute_ms, compute_ms_max
 
@@ -319,8 +320,9 @@ def scan_bag(bag: Path) -> BagScan:
                 diagnostics[COMPUTE].append(sample[0])
                 diagnostics[f"{COMPUTE}_max"].append(sample[1])
     finalised = not any(issubclass(w.category, IncompleteBagWarning) for w in caught)
+    origin = min((v[0] for v in receive.values() if v), default=0)  # ns since the epoch overflow float precision
     return BagScan(dict(counts), metadata_counts(bag), finalised,
-                   {k: 1e-9 * np.asarray(v, dtype=float) for k, v in receive.items()},
+                   {k: 1e-9 * (np.asarray(v, dtype=np.int64) - origin) for k, v in receive.items()},
                    {k: np.asarray(v, dtype=float) for k, v in stamps.items()},
                    {k: np.asarray(v, dtype=float) for k, v in diagnostics.items()})
 
@@ -434,8 +436,8 @@ def soak(minutes: float, bag: Path, interval_s: float) -> dict[str, Any]:
 
     load_before = os.getloadavg()
     code, stderr, samples, wall = run_session(60.0 * minutes, bag, interval_s)
-    if code == EXIT_BAD_INPUT:  # tov_session refused its input (the bag directory): its one line
-        raise InputError("--bag", "", (stderr.splitlines() or ["refused"])[-1].removeprefix("tov_session: "))
+    if code == EXIT_BAD_INPUT:  # tov_session refused its input (e.g. the bag directory): its one line
+        raise InputError("tov_session", "", (stderr.splitlines() or ["refused its input"])[-1].removeprefix("tov_session: "))
     phase = run_phase(samples)
     start, end = phase if phase is not None else (0.0, 0.0)
     processes = {}
