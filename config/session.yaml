@@ -70,7 +70,9 @@ tov_cue:
 
 tov_session:                  # the orchestrator (not a node); `--set tov_session.KEY=VALUE` works too
   ros__parameters:
-    startup_timeout_s: 30.0     # every node up and every topic flowing within this
+    startup_timeout_s: 30.0     # every node up and every topic flowing within this, ...
+    hold_s: 2.0                 # ... then the master is held still this long before the operator
+                                # and the cue start (DDS matching between the nodes may lag)
     settle_speed: 0.002         # m/s: master at rest below this linear speed ...
     settle_angular_speed: 0.02  # rad/s: ... and this angular speed
     settle_time_s: 2.0          # at rest this long ends the session, ...

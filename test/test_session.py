@@ -10,6 +10,7 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -71,7 +72,7 @@ def _processes_mentioning(text: str) -> list[int]:
 
 
 def _node_pid(bag: Path, node: str) -> int:
-    for pid in _processes_mentioning(str(bag / "session.yaml")):
+    for pid in _processes_mentioning(str(bag / "logs" / "startup.yaml")):
         command = Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
         if f"__node:={node}" in command:
             return pid
@@ -95,12 +96,12 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
     session = _start(tmp_path, "--duration", "60", "--bag", str(bag), "--trajectory", "t1",
                      "--operator", "goal", "--no-plot")
     _wait_for_status(session)
-    time.sleep(2.0)
+    time.sleep(1.0)
     session.send_signal(stop_signal)
     code, out, err = _finish(session)
     assert code == 0, err
     assert "session ended: stopped" in out
-    assert not _wait_gone(str(bag / "session.yaml"))
+    assert not _wait_gone(str(bag / "logs" / "startup.yaml"))
 
     with Reader(bag) as reader:  # finalised: metadata.yaml + MCAP summary
         counts = {c.topic: c.msgcount for c in reader.connections}
@@ -116,7 +117,7 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
     assert list(summary) == list(SUMMARY_KEYS)
     assert (summary["trajectory"], summary["operator"], summary["exit_code"], summary["failed_node"]) == \
         ("t1", "goal", 0, None)
-    assert summary["duration_s"] > 2.0
+    assert summary["duration_s"] > 1.0
     grasp = summary["final_grasp"]
     assert len(grasp["position"]) == 3 and abs(sum(v * v for v in grasp["orientation"]) - 1.0) < 1e-6
 
@@ -130,7 +131,7 @@ def test_node_with_a_bad_parameter_is_named_and_the_bag_finalised(tmp_path):
     assert "parameter samples" in err
     assert read_summary(bag)["failed_node"] == "tov_cue"
     assert (bag / "metadata.yaml").is_file()
-    assert not _wait_gone(str(bag / "session.yaml"))
+    assert not _wait_gone(str(bag / "logs" / "startup.yaml"))
 
 
 def test_node_killed_mid_session_stops_the_others(tmp_path):
@@ -141,7 +142,7 @@ def test_node_killed_mid_session_stops_the_others(tmp_path):
     code, out, err = _finish(session)
     assert code == 1
     assert "node slave_arm was killed by signal 9" in err
-    assert not _wait_gone(str(bag / "session.yaml"))
+    assert not _wait_gone(str(bag / "logs" / "startup.yaml"))
     summary = read_summary(bag)
     assert (summary["failed_node"], summary["exit_code"]) == ("slave_arm", 1)
     topics = {topic for topic, _, _ in read_messages(bag)}
@@ -152,11 +153,11 @@ def test_sigkill_of_the_orchestrator_leaves_a_readable_bag_and_no_nodes(tmp_path
     bag = tmp_path / "killed"
     session = _start(tmp_path, "--duration", "60", "--bag", str(bag))
     _wait_for_status(session)
-    time.sleep(2.0)
+    time.sleep(1.0)
     killed_at = time.time_ns()
     session.kill()
     session.communicate(timeout=10)
-    assert not _wait_gone(str(bag / "session.yaml")), "node processes outlived the orchestrator"
+    assert not _wait_gone(str(bag / "logs" / "startup.yaml")), "node processes outlived the orchestrator"
     assert not (bag / "metadata.yaml").exists()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -167,7 +168,8 @@ def test_sigkill_of_the_orchestrator_leaves_a_readable_bag_and_no_nodes(tmp_path
 
 def test_two_concurrent_sessions_never_hear_each_other(tmp_path):
     runs = {"t1": tmp_path / "a", "t3": tmp_path / "b"}
-    sessions = {name: _start(tmp_path, "--duration", "3", "--trajectory", name, "--bag", str(bag), "--no-plot")
+    sessions = {name: _start(tmp_path, "--duration", "3", "--trajectory", name, "--bag", str(bag), "--no-plot",
+                             "--operator", "goal", "--guidance", "off")
                 for name, bag in runs.items()}
     domains = set()
     for name, session in sessions.items():
@@ -182,6 +184,51 @@ def test_two_concurrent_sessions_never_hear_each_other(tmp_path):
         recorded = [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in paths[0].poses]
         assert len(recorded) == len(expected)
         assert max(abs(a - b) for r, e in zip(recorded, expected) for a, b in zip(r, e)) < 1e-9
+        # unguided, the goal operator (released after the hold) moves the gripper from the top
+        # grasp most of the way to the intended grasp, 30° away (on a loaded machine the
+        # velocity-coupled slave loses some of the motion to stale commands)
+        goal = yaml.safe_load((bag / "session.yaml").read_text())["tov_session"]["ros__parameters"]["goal_grasp"]
+        final = read_summary(bag)["final_grasp"]
+        start = [1.0, 0.0, 0.0, 0.0]
+        assert _angle_between(final["orientation"], goal[3:]) < 0.5 * _angle_between(start, goal[3:])
+
+
+def _angle_between(q1, q2) -> float:
+    """Rotation angle between two unit quaternions (x, y, z, w), computed independently of the package."""
+    return 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(q1, q2))))))
+
+
+def test_operator_goal_brings_the_simulated_slave_to_the_goal_grasp():
+    """The master displacement of the goal operator, played as a constant master twist into the
+    slave model (eq. 23) with Λ ≠ I and a rotated master base, ends at the intended grasp."""
+    from tov_shared_control.kinematics import RobotModel
+    from tov_shared_control.lie import log3, make_transform, quaternion_to_matrix
+    from tov_shared_control.resources import robot_file
+    from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
+    from tov_shared_control.session.orchestrator import operator_goal
+    from tov_shared_control.slave import SlaveArm, SlaveSettings
+
+    half = np.sqrt(0.5)
+    slave = {"urdf": "viper_s850", "tip_frame": "gripper", "initial_joint_positions": list(TOP_GRASP_Q),
+             "linear_scale": 2.0, "angular_scale": 0.5, "master_base_rotation": [0.0, 0.0, half, half]}
+    parameters = {"slave_arm": {"ros__parameters": slave}, "path_provider": {"ros__parameters": {"path": "t2"}}}
+    goal = [0.01, -0.015, 0.026, -0.96593, 0.0, 0.0, 0.25882]
+    displacement = operator_goal(parameters, goal)
+
+    robot = RobotModel.from_urdf(robot_file("viper_s850"), "gripper")
+    arm = SlaveArm(robot, np.array(TOP_GRASP_Q), SlaveSettings(
+        linear_scale=2.0, angular_scale=0.5, master_base_rotation=quaternion_to_matrix(np.array([0.0, 0.0, half, half]))))
+    duration, dt = 2.0, 0.002
+    twist = np.concatenate([np.array(displacement[:3]) / duration,
+                            log3(quaternion_to_matrix(np.array(displacement[3:]))) / duration])
+    for k in range(int(round(duration / dt))):
+        arm.command(twist, k * dt)
+        arm.step(k * dt, dt)
+    target = OBJECT_START @ make_transform(quaternion_to_matrix(np.array(goal[3:])), np.array(goal[:3]))
+    assert np.linalg.norm(arm.tip_pose[:3, 3] - target[:3, 3]) < 2e-3
+    assert np.linalg.norm(log3(arm.tip_pose[:3, :3] @ target[:3, :3].T)) < np.radians(1.0)
+    start = robot.tip_pose(np.array(TOP_GRASP_Q)[None])[0]
+    assert np.linalg.norm(log3(start[:3, :3] @ target[:3, :3].T)) > np.radians(25.0)  # far from the start
 
 
 def test_malformed_config_and_path_file_exit_2_naming_file_and_key(tmp_path):

@@ -65,6 +65,16 @@ def prepare_bag_directory(bag: Path) -> None:
     shutil.rmtree(bag)
 
 
+def _robot(name: str, source: str):
+    """The robot model of ``tov_session.robot`` (for the summary), or InputError."""
+    from .analysis import load_robot
+
+    try:
+        return load_robot(name)
+    except (ValueError, OSError) as error:
+        raise InputError(source, "tov_session.ros__parameters.robot", str(error).splitlines()[0]) from None
+
+
 def _print_status(status: Status) -> None:
     end = "\r" if sys.stdout.isatty() else "\n"
     print(status.line(), end=end, flush=True)
@@ -81,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.duration > 0:
             raise InputError("--duration", "", f"expected a positive number of seconds, got {args.duration}")
         parameters, settings, effective = session_parameters(load_config(config), options, str(config))
+        robot = _robot(settings.robot, str(config))
         prepare_bag_directory(bag)
     except InputError as error:
         print(f"{PROGRAM}: {error}", file=sys.stderr)
@@ -100,10 +111,10 @@ def main(argv: list[str] | None = None) -> int:
     if outcome.message:
         print(f"{PROGRAM}: {outcome.message}", file=sys.stderr)
 
-    from .analysis import format_summary, load_robot, load_session, session_summary
+    from .analysis import format_summary, load_session, session_summary, topic_rates
 
     data = load_session(bag)
-    summary = session_summary(data, load_robot(settings.robot), **effective, exit_code=outcome.exit_code,
+    summary = session_summary(data, robot, **effective, exit_code=outcome.exit_code,
                               failed_node=outcome.failed_node, bag=str(bag))
     write_summary(bag, summary)
     if outcome.cpu:
@@ -115,6 +126,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"cpu (% of one core): total {sum(outcome.cpu.values()):.0f}; "
                   + ", ".join(f"{name} {value:.0f}" for name, value in outcome.cpu.items()))
     print(format_summary(summary))
+    if not args.quiet:
+        print("rates (Hz): " + ", ".join(f"{topic} {rate:.0f}" for topic, rate in topic_rates(data).items()))
     if not args.no_plot and len(data.cost_t):
         from .plots import plot_cost_and_cue
 

@@ -5,15 +5,19 @@
 1. configuration: the YAML params file (one ``ros__parameters`` section per node, plus the
    ``tov_session`` section of :class:`SessionSettings`), the session options mapped onto node
    parameters (:data:`OPTION_PARAMETERS`) and ``--set node.param=value`` overrides, merged
-   into ``<bag>/session.yaml`` (the exact parameters of the run, kept with the bag);
+   into ``<bag>/session.yaml`` (the exact parameters of the run, kept with the bag; the nodes
+   start from ``<bag>/logs/startup.yaml``, the same with the hold of step 5);
 2. an unused ``ROS_DOMAIN_ID`` heard only on this machine (:func:`.domain.claim_domain`), so
    concurrent sessions never hear each other;
 3. the recorder (:mod:`.recorder`) in this process, on its own executor thread, before the
    nodes (their discovery announcements then find it at once);
 4. the nodes, each its own process in its own process group, killed by the kernel if this
    process dies (``PR_SET_PDEATHSIG``), stdout/stderr to ``<bag>/logs/<node>.{stdout,stderr}``;
-5. start-up: bounded wait until every node is in the graph and every topic has delivered a
-   message; the error names the nodes that did not come up and their silent topics;
+5. start-up, in stages (the haptic master last), with the operator holding the master still
+   and the cue off (:data:`HOLD_PARAMETERS`): bounded wait until every node is in the graph and
+   every topic has delivered a message (the error names the nodes that did not come up and
+   their silent topics); then the session's operator and guidance are set through the nodes'
+   parameter services, which starts the session;
 6. the run, until ``duration`` (from the end of start-up) or until the master has settled
    (speed below ``settle_speed`` for ``settle_time_s`` after ``min_time_s``), a stop request
    (SIGINT/SIGTERM: :meth:`Session.request_stop`), or a node dying; a status line per second;
@@ -99,6 +103,8 @@ class SessionSettings:
     """The ``tov_session`` section of the config (orchestrator timing and thresholds)."""
 
     startup_timeout_s: float = 30.0   # every node up and every topic flowing within this
+    hold_s: float = 2.0               # then the master holds this long before the operator starts:
+                                      # the nodes' own DDS matching may lag behind the recorder's
     settle_speed: float = 0.002       # m/s: master linear speed below which it is at rest
     settle_angular_speed: float = 0.02  # rad/s: master angular speed below which it is at rest
     settle_time_s: float = 2.0        # at rest this long ends the session ...
@@ -259,13 +265,19 @@ def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[f
 
     urdf = Path(value("urdf"))
     robot = RobotModel.from_urdf(urdf if urdf.suffix == ".urdf" else robot_file(str(urdf)), value("tip_frame"))
-    gripper_start = robot.tip_pose(np.asarray(value("initial_joint_positions"), dtype=float)[None])[0]
+    q0 = robot.check_configuration(np.asarray(value("initial_joint_positions"), dtype=float),
+                                   "initial_joint_positions")
+    gripper_start = robot.tip_pose(q0[None])[0]
+    scales = {name: float(value(name)) for name in ("linear_scale", "angular_scale")}
+    for name, scale in scales.items():
+        if not scale > 0:
+            raise ValueError(f"{name} must be > 0, got {scale}")
     object_start = load_path(parameters["path_provider"]["ros__parameters"]["path"]).pose(0.0)
     goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
                                          np.asarray(goal_grasp[:3], dtype=float))
     r_rm = quaternion_to_matrix(np.asarray(value("master_base_rotation"), dtype=float))
-    translation = r_rm.T @ (goal[:3, 3] - gripper_start[:3, 3]) / float(value("linear_scale"))
-    rotation = exp3(r_rm.T @ log3(goal[:3, :3] @ gripper_start[:3, :3].T) / float(value("angular_scale")))
+    translation = r_rm.T @ (goal[:3, 3] - gripper_start[:3, 3]) / scales["linear_scale"]
+    rotation = exp3(r_rm.T @ log3(goal[:3, :3] @ gripper_start[:3, :3].T) / scales["angular_scale"])
     return [float(v) for v in translation] + [float(v) for v in matrix_to_quaternion(rotation)]
 
 
@@ -305,12 +317,43 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
     provider["path"] = resolve_trajectory(provider["path"])
     master = merged["haptic_master"]["ros__parameters"]
     if master["operator"] == "goal" and "operator_goal" not in master:
-        master["operator_goal"] = operator_goal(merged, settings.goal_grasp)
+        try:
+            master["operator_goal"] = operator_goal(merged, settings.goal_grasp)
+        except ValueError as error:  # bad slave_arm parameters (robot, joint positions, scales)
+            raise InputError(source, "haptic_master.ros__parameters.operator_goal",
+                             f"cannot derive it from tov_session.goal_grasp and slave_arm: {error}") from None
     guidance = merged["tov_cue"]["ros__parameters"]["guidance"]
     effective = {"trajectory": provider["path"],
                  "operator": str(master["operator"]),
                  "guidance": "on" if guidance is True else "off" if guidance is False else str(guidance)}
     return merged, settings, effective
+
+
+# Until every node is up, the operator holds the master at its start pose and the cue is off,
+# so that nothing moves before the session starts, whatever the start-up order and the DDS
+# discovery delays (a velocity-coupled slave that misses master twists would lose the motion).
+# The session starts by setting these parameters to the session's values.
+HOLD_PARAMETERS: dict[str, dict[str, Any]] = {
+    "haptic_master": {"operator": "goal", "operator_goal": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]},
+    "tov_cue": {"guidance": False},
+}
+RELEASE_TIMEOUT_S = 5.0
+
+
+def held_parameters(parameters: dict[str, Any]) -> dict[str, Any]:
+    """The node parameters to start with: the session's, with :data:`HOLD_PARAMETERS`."""
+    held = {name: {"ros__parameters": dict(section["ros__parameters"])} for name, section in parameters.items()}
+    for name, values in HOLD_PARAMETERS.items():
+        held[name]["ros__parameters"].update(values)
+    return held
+
+
+def released_parameters(parameters: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """The session's values of the held parameters (the node defaults where it has none)."""
+    module = {spec.name: spec.module for spec in NODES}
+    return {name: {key: parameters[name]["ros__parameters"].get(key, _node_default(module[name], key))
+                   for key in values}
+            for name, values in HOLD_PARAMETERS.items()}
 
 
 # -- node processes ------------------------------------------------------------------------------
@@ -463,9 +506,11 @@ class Session:
 
         bag = self.options.bag
         writer = BagWriter(bag)
-        params_file = bag / "session.yaml"
         kept = {**self.parameters, SETTINGS_SECTION: {"ros__parameters": asdict(self.settings)}}
-        params_file.write_text(yaml.safe_dump(kept, sort_keys=False))
+        (bag / "session.yaml").write_text(yaml.safe_dump(kept, sort_keys=False))
+        params_file = bag / "logs" / "startup.yaml"  # the session's parameters, held (HOLD_PARAMETERS)
+        params_file.parent.mkdir(parents=True, exist_ok=True)
+        params_file.write_text(yaml.safe_dump(held_parameters(self.parameters), sort_keys=False))
         lease = claim_domain()
         env = lease.environment()
         env["ROS_LOG_DIR"] = str((bag / "logs" / "ros").resolve())
@@ -500,7 +545,12 @@ class Session:
                 if failed is not None or self._stop.is_set():
                     break
             if failed is None and not self._stop.is_set():
-                self._log("all nodes up, every topic flowing: session started")
+                self._stop.wait(self.settings.hold_s)
+                failed, message = self._died(processes, "during start-up")
+            if failed is None and not self._stop.is_set():
+                failed, message = self._release(node)
+            if failed is None and not self._stop.is_set():
+                self._log("all nodes up, every topic flowing, operator and cue released: session started")
                 failed, message = self._supervise(recorder, processes)
             elif failed is not None:
                 self._reason = "startup_failed"
@@ -534,6 +584,31 @@ class Session:
                 if tail:
                     text += "; last stderr lines:\n  " + "\n  ".join(tail)
                 return process.name, text
+        return None, ""
+
+    def _release(self, node) -> tuple[str | None, str]:
+        """Set the held parameters to the session's own values (parameter services)."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        for target, values in released_parameters(self.parameters).items():
+            client = node.create_client(SetParameters, f"/{target}/set_parameters")
+            try:
+                if not client.wait_for_service(timeout_sec=RELEASE_TIMEOUT_S):
+                    return target, f"node {target} offers no parameter service: cannot start the session"
+                request = SetParameters.Request(
+                    parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+                future = client.call_async(request)
+                deadline = time.monotonic() + RELEASE_TIMEOUT_S
+                while not future.done() and time.monotonic() < deadline:
+                    time.sleep(0.01)
+                if not future.done():
+                    return target, f"node {target} did not answer the parameter change that starts the session"
+                refused = [r.reason for r in future.result().results if not r.successful]
+                if refused:
+                    return target, f"node {target} refused the session's parameters: {refused[0]}"
+            finally:
+                node.destroy_client(client)
         return None, ""
 
     def _wait_until_up(self, node, recorder, processes: list[NodeProcess], specs: list[NodeSpec],
