@@ -1,0 +1,21 @@
+# Object model of the default scene: the box the arm grasps, and the grasps that hold it.
+#   tov_eval --best --object box.yaml --path t2
+# Grasps are gripper poses in the object (CoM) frame, gripper z = approach axis, the tool
+# point between the fingertips; see tov_shared_control/grasp_set.py for the exact set.
+box:
+  size: [0.06, 0.05, 0.10]        # edge lengths along the box axes x, y, z [m]
+  com_pose:                       # the CoM (object) frame in the box frame (centre, edge axes)
+    position: [0.0, 0.0, 0.0]
+    orientation: [0.0, 0.0, 0.0, 1.0]   # x, y, z, w
+gripper:
+  max_opening: 0.08               # widest span of the fingers [m]
+rotation_length: 0.1              # metres per radian in grasp distances (metric W)
+faces:                            # graspable faces by outward normal; the bottom (-z) rests on the table
+  +z:                             # from the top: the scene's top grasp (3 cm above the CoM) is on it
+    standoff: [-0.03, -0.01]      # tool point below the face plane [m] (the fingertips reach beside the box)
+    margin: 0.01                  # keep the tool point this far inside the face's edges [m]
+    roll: free                    # any roll whose opening spans the face (0.06 x 0.05: all of them)
+  +x: {standoff: [-0.03, -0.01], margin: 0.01, roll: free}
+  -x: {standoff: [-0.03, -0.01], margin: 0.01, roll: free}
+  +y: {standoff: [-0.03, -0.01], margin: 0.01, roll: free}
+  -y: {standoff: [-0.03, -0.01], margin: 0.01, roll: free}

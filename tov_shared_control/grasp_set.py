@@ -1,0 +1,418 @@
+"""Admissible grasps of a box-shaped object, and the TOV gradient projected onto them.
+
+The paper's cue follows ∇H wherever it leads, also away from the object (its Conclusion:
+"no real grasping constraint was included"). This module describes which grasps
+``X = oTg`` (gripper in the object frame, gripper z = approach axis, tool point between the
+fingertips) actually hold the object, as a set with a closed-form nearest point and tangent
+space, so that a cue can slide along it.
+
+Object model (``config/objects/*.yaml``, :meth:`ObjectModel.from_yaml`). A box of edge
+lengths ``size`` (along its axes); ``com_pose`` is the pose of the CoM frame ``F_o`` in the
+box frame ``F_b`` (centre, axes along the edges), so ``B = oTb = com_pose⁻¹``. A face is
+named by its outward normal ``n = ±e_i`` of ``F_b`` (``+x`` … ``-z``). Its in-plane axes are
+``e1 = e_{i+1}``, ``e2 = ±e_{i+2}`` (indices mod 3, sign of ``n``), so ``e1 × e2 = n``; the
+face is ``a = size_{i+1}`` by ``b = size_{i+2}`` and its centre is ``c = (size_i / 2) n``.
+
+Face grasps. With parameters ``p = (u, v, φ, d)``
+
+    R(φ) = R₀ R_z(φ),   R₀ = [e2  e1  −n]            (columns: gripper x, y, z in F_b)
+    t(p) = c + u e1 + v e2 + d n,                     X(p) = B [R(φ) | t(p)]
+
+the approach axis ``z_g = −n`` points into the face, the opening (finger) direction is
+``y_g = cos φ e1 − sin φ e2`` and ``d`` is the standoff: the signed distance of the tool point
+from the face plane along ``n`` (negative: the fingertips reach ``|d|`` deep beside the box).
+Bounds: ``|u| ≤ a/2 − margin``, ``|v| ≤ b/2 − margin``, ``d ∈ standoff``, and the opening
+must span the box across the face, ``w(φ) = a |cos φ| + b |sin φ| ≤ max_opening`` (the extent
+of the face along ``y_g``). ``roll: free`` allows every such φ: on ``[0, π/2]``, ``w = ρ cos(φ − α)``
+with ``ρ = √(a² + b²)``, ``α = atan2(b, a)``, so (by the symmetry ``w(φ) = w(−φ) = w(π − φ)``) the
+allowed rolls are intervals centred on ``0, π`` of half-width ``α − acos(W/ρ)`` (if ``a ≤ W``)
+and on ``±π/2`` of half-width ``π/2 − α − acos(W/ρ)`` (if ``b ≤ W``), or the whole circle if
+``ρ ≤ W``. ``roll: {step_deg: s}`` allows the rolls ``k s`` with ``w ≤ W``. Each roll interval
+(or step) of a face is a *chart*: a box ``lower ≤ p ≤ upper`` in ``p`` (``φ`` bounds equal
+for a step, infinite for the whole circle). The admissible set is the union of the charts'
+images, a 4-manifold with boundary (3 for stepped roll).
+
+Tangent space (ξ convention of DESIGN §2, ``X ← X exp(ξ)``, ``ξ = (δv, δω)`` in ``F_g``).
+``X(p)⁻¹ X(p + δp) = [R_z(δφ) | R(φ)ᵀ (δu e1 + δv e2 + δd n)]``, so to first order
+``ξ = T δp`` with the constant-rank
+
+    T = [[Rᵀe1, Rᵀe2, 0, Rᵀn], [0, 0, Rᵀ(−n), 0]]      (6 × 4, columns u, v, φ, d)
+
+(``Rᵀn = −e_z``, ``Rᵀ(−n) = e_z`` on the set): every translation and the roll about the
+approach axis. Hence ``dH/dp = Tᵀ ∇H`` (chain rule, tested against finite differences).
+
+Metric and projection. Distances use ``|ξ|²_W = |δv|² + ℓ² |δω|²``, ``W = diag(I, ℓ² I)``,
+``ℓ = rotation_length`` [m/rad]. The W-orthogonal projection of the steepest-descent vector
+``−W⁻¹ ∇H`` onto span T is ``−T G⁻¹ Tᵀ ∇H`` with ``G = TᵀWT = diag(1, 1, ℓ², 1)``; as a
+gradient (covector) for the cue, ``∇_T H = W T G⁻¹ Tᵀ ∇H``. Because T's translation and
+rotation columns are orthonormal and W-orthogonal, this is simply
+
+    ∇_T H = (∇_v H,  a (a · ∇_ω H)),         a = Rᵀ(−n) (the face normal, into the face, in F_g),
+
+independent of ℓ. On the boundary of a chart the tangent *cone* is used: a parameter at an
+active bound whose descent component ``−(G⁻¹ Tᵀ ∇H)_k`` points out of its range is dropped
+(G is diagonal, so this is the exact projection onto the cone). Following ``−∇_T H`` from a
+point of the set therefore stays on it to first order and stops only where the cone
+gradient vanishes: a KKT point (local minimum) of H over the set.
+
+Nearest admissible grasp (closed form per chart, then the minimum over charts), for the
+product distance ``|t − t*|² + ℓ² θ(R, R*)²`` with ``θ`` the rotation angle of ``RᵀR*``: write
+the grasp in the box frame, ``Y = B⁻¹ X = [R | t]``. The translation part is independent of
+φ: ``u, v, d`` are the coordinates of ``t − c`` along ``e1, e2, n``, clipped to their bounds.
+For the rotation, ``tr(R_z(φ)ᵀ M) = A cos(φ − φ̂) + M₂₂`` with ``M = R₀ᵀR``,
+``φ̂ = atan2(M₁₀ − M₀₁, M₀₀ + M₁₁)``, ``A ≥ 0``: θ grows with the circular distance of φ from
+φ̂, so the nearest roll of a chart is φ̂ clipped to its interval (the nearer end on the circle).
+
+Cue off the set (:meth:`AdmissibleSet.cue_gradient`): at the current grasp X, with X* its
+nearest admissible grasp, the cue is ``∇_T H`` with T taken at X (the face directions and the
+face normal expressed in the current gripper frame, which are T(X*) carried to F_g) and the
+active bounds of X*, plus a bounded pull towards X*:
+
+    η = (Rᵀ(t* − t), log(RᵀR*)),   ∇_pull = −k W η · min(1, r / |η|_W)
+
+(rendered as ``−K ∇``, it points from X to X*). ``k = pull_gain`` [units of ∇H per m], ``r =
+pull_limit`` [m]: the pull grows with the distance up to ``k r``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from .errors import InputError
+from .lie import inverse, log3, make_transform, quaternion_to_matrix
+
+FACE_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
+PARAMETERS = ("u", "v", "roll", "standoff")
+ACTIVE_TOLERANCE = 1e-9
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(angle: float) -> float:
+    """Angle in ``(−π, π]``."""
+    return math.pi - (math.pi - float(angle)) % TWO_PI
+
+
+def _face_axes(name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """``(n, e1, e2, i)`` of a face name (module docstring)."""
+    sign = 1.0 if name[0] == "+" else -1.0
+    i = "xyz".index(name[1])
+    eye = np.eye(3)
+    return sign * eye[i], eye[(i + 1) % 3], sign * eye[(i + 2) % 3], i
+
+
+def opening_width(a: float, b: float, roll: float | np.ndarray) -> float | np.ndarray:
+    """Extent ``a |cos φ| + b |sin φ|`` of an ``a × b`` face along the opening direction."""
+    return a * np.abs(np.cos(roll)) + b * np.abs(np.sin(roll))
+
+
+def roll_intervals(a: float, b: float, max_opening: float) -> list[tuple[float, float]]:
+    """Closed roll intervals ``[lo, hi]`` with ``w(φ) ≤ max_opening`` (module docstring);
+    ``[(-inf, inf)]`` for the whole circle, ``[]`` if no roll fits."""
+    rho, alpha = math.hypot(a, b), math.atan2(b, a)
+    if rho <= max_opening:
+        return [(-math.inf, math.inf)]
+    beta = math.acos(max_opening / rho)
+    intervals = []
+    if a <= max_opening:  # opening along e1: around 0 and π
+        half = alpha - beta
+        intervals += [(-half, half), (math.pi - half, math.pi + half)]
+    if b <= max_opening:  # opening along e2: around ±π/2
+        half = math.pi / 2 - alpha - beta
+        intervals += [(math.pi / 2 - half, math.pi / 2 + half), (-math.pi / 2 - half, -math.pi / 2 + half)]
+    return intervals
+
+
+@dataclass(frozen=True)
+class Chart:
+    """One roll interval (or roll step) of a face: ``lower ≤ p ≤ upper``, ``p = (u, v, φ, d)``."""
+
+    face: "Face"
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def circular(self) -> bool:
+        """The roll runs round the whole circle (no roll bounds)."""
+        return not np.isfinite(self.lower[2])
+
+    def clip(self, p: np.ndarray) -> np.ndarray:
+        """Nearest parameters of the chart: the roll wrapped about the interval's centre (so that
+        clipping picks the nearer end on the circle), then every parameter clipped to its bounds."""
+        p = np.array(p, dtype=float)
+        centre = 0.0 if self.circular else 0.5 * (self.lower[2] + self.upper[2])
+        p[2] = centre + wrap_angle(p[2] - centre)
+        return np.clip(p, self.lower, self.upper)
+
+    def active(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Masks of the parameters at their lower and upper bounds."""
+        return p <= self.lower + ACTIVE_TOLERANCE, p >= self.upper - ACTIVE_TOLERANCE
+
+
+@dataclass(frozen=True)
+class Face:
+    """A graspable face: its frame in the box frame and its parameter bounds."""
+
+    name: str
+    normal: np.ndarray
+    e1: np.ndarray
+    e2: np.ndarray
+    centre: np.ndarray
+    width: tuple[float, float]  # a (along e1), b (along e2)
+    margin: float
+    standoff: tuple[float, float]
+    rolls: tuple[tuple[float, float], ...]  # intervals; (φ, φ) for a step
+
+    @property
+    def rotation0(self) -> np.ndarray:
+        """``R₀ = [e2 e1 −n]``."""
+        return np.column_stack([self.e2, self.e1, -self.normal])
+
+    def charts(self) -> list[Chart]:
+        half_a, half_b = 0.5 * self.width[0] - self.margin, 0.5 * self.width[1] - self.margin
+        return [Chart(self, np.array([-half_a, -half_b, lo, self.standoff[0]]),
+                      np.array([half_a, half_b, hi, self.standoff[1]])) for lo, hi in self.rolls]
+
+    def box_pose(self, p: np.ndarray) -> np.ndarray:
+        """``[R(φ) | t(p)]`` in the box frame."""
+        u, v, roll, d = p
+        c, s = math.cos(roll), math.sin(roll)
+        rotation = self.rotation0 @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        return make_transform(rotation, self.centre + u * self.e1 + v * self.e2 + d * self.normal)
+
+    def coordinates(self, box_pose: np.ndarray) -> tuple[np.ndarray, float]:
+        """``(u, v, d)`` of the tool point and the unconstrained nearest roll ``φ̂``."""
+        offset = box_pose[:3, 3] - self.centre
+        m = self.rotation0.T @ box_pose[:3, :3]
+        roll_hat = math.atan2(m[1, 0] - m[0, 1], m[0, 0] + m[1, 1])
+        return np.array([offset @ self.e1, offset @ self.e2, offset @ self.normal]), roll_hat
+
+
+@dataclass(frozen=True)
+class AdmissibleGrasp:
+    """A point of the set: its chart, parameters ``p``, pose ``oTg``, distance from the query."""
+
+    chart: Chart
+    p: np.ndarray
+    pose: np.ndarray
+    distance: float
+
+    @property
+    def face(self) -> str:
+        return self.chart.face.name
+
+
+@dataclass(frozen=True)
+class ConstrainedGradient:
+    """The cue gradient of :meth:`AdmissibleSet.cue_gradient` and its parts (gripper frame)."""
+
+    gradient: np.ndarray  # tangent + pull, what the cue renders
+    tangent: np.ndarray
+    pull: np.ndarray
+    nearest: AdmissibleGrasp
+
+
+class ObjectModel:
+    """The box, its graspable faces and the metric (module docstring)."""
+
+    def __init__(self, size: np.ndarray, com_pose: np.ndarray, faces: list[Face], max_opening: float,
+                 rotation_length: float, source: str = "object"):
+        self.size = np.asarray(size, dtype=float)
+        self.com_pose = np.asarray(com_pose, dtype=float)
+        self.box_in_object = inverse(self.com_pose)  # B = oTb
+        self.faces = faces
+        self.max_opening = float(max_opening)
+        self.rotation_length = float(rotation_length)
+        self.source = source
+        self.charts = [chart for face in faces for chart in face.charts()]
+        if not self.charts:
+            raise InputError(source, "faces", "no admissible grasp: no face has a roll the gripper can span")
+
+    # -- files --------------------------------------------------------------------------------
+    @classmethod
+    def from_yaml(cls, file: str | Path) -> "ObjectModel":
+        try:
+            text = Path(file).read_text()
+        except OSError as error:
+            raise InputError(str(file), "", f"cannot read ({error.strerror})") from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError:
+            raise InputError(str(file), "", "malformed YAML") from None
+        return cls.from_dict(data, str(file))
+
+    @classmethod
+    def from_dict(cls, data: Any, source: str = "object") -> "ObjectModel":
+        """Validate the object file's mapping (see ``config/objects/box.yaml``)."""
+        def fail(key: str, message: str):
+            raise InputError(source, key, message)
+
+        def numbers(value: Any, key: str, length: int) -> np.ndarray:
+            if (not isinstance(value, list) or len(value) != length
+                    or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)):
+                fail(key, f"expected a list of {length} numbers")
+            array = np.array(value, dtype=float)
+            if not np.isfinite(array).all():
+                fail(key, "numbers must be finite")
+            return array
+
+        def number(value: Any, key: str, positive: bool = True) -> float:
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                fail(key, "expected a finite number")
+            if positive and not value > 0:
+                fail(key, f"must be > 0, got {value}")
+            return float(value)
+
+        def mapping(value: Any, key: str, allowed: set[str]) -> dict:
+            if not isinstance(value, dict):
+                fail(key, f"expected a mapping with keys {', '.join(sorted(allowed))}")
+            unknown = sorted(set(map(str, value)) - allowed)
+            if unknown:
+                fail(f"{key}.{unknown[0]}" if key else unknown[0],
+                     f"unknown key (expected {', '.join(sorted(allowed))})")
+            return value
+
+        data = mapping(data, "", {"box", "gripper", "faces", "rotation_length"})
+        for key in ("box", "gripper", "faces"):
+            if key not in data:
+                fail(key, "missing")
+        box = mapping(data["box"], "box", {"size", "com_pose"})
+        if "size" not in box:
+            fail("box.size", "missing")
+        size = numbers(box["size"], "box.size", 3)
+        if not (size > 0).all():
+            fail("box.size", "edge lengths must be > 0")
+        com_pose = np.eye(4)
+        if "com_pose" in box:
+            pose = mapping(box["com_pose"], "box.com_pose", {"position", "orientation"})
+            position = numbers(pose.get("position", [0.0, 0.0, 0.0]), "box.com_pose.position", 3)
+            quaternion = numbers(pose.get("orientation", [0.0, 0.0, 0.0, 1.0]), "box.com_pose.orientation", 4)
+            if abs(np.linalg.norm(quaternion) - 1.0) > 1e-6:
+                fail("box.com_pose.orientation", "not a unit quaternion (x, y, z, w)")
+            com_pose = make_transform(quaternion_to_matrix(quaternion), position)
+        gripper = mapping(data["gripper"], "gripper", {"max_opening"})
+        if "max_opening" not in gripper:
+            fail("gripper.max_opening", "missing")
+        max_opening = number(gripper["max_opening"], "gripper.max_opening")
+        rotation_length = number(data.get("rotation_length", 0.1), "rotation_length")
+        faces_data = data["faces"]
+        if not isinstance(faces_data, dict) or not faces_data:
+            fail("faces", f"expected a non-empty mapping from face names ({', '.join(FACE_NAMES)})")
+        faces = []
+        for name, spec in faces_data.items():
+            key = f"faces.{name}"
+            if name not in FACE_NAMES:
+                fail(key, f"unknown face (expected one of {', '.join(FACE_NAMES)})")
+            spec = mapping(spec, key, {"standoff", "margin", "roll"})
+            normal, e1, e2, i = _face_axes(name)
+            a, b = float(size[(i + 1) % 3]), float(size[(i + 2) % 3])
+            margin = number(spec.get("margin", 0.0), f"{key}.margin", positive=False)
+            if not 0.0 <= margin < 0.5 * min(a, b):
+                fail(f"{key}.margin", f"must be in [0, {0.5 * min(a, b):g}) (half the face's smaller side)")
+            if "standoff" not in spec:
+                fail(f"{key}.standoff", "missing")
+            standoff = numbers(spec["standoff"], f"{key}.standoff", 2)
+            if not standoff[0] <= standoff[1]:
+                fail(f"{key}.standoff", "expected [min, max] with min ≤ max")
+            if not standoff[0] > -float(size[i]):
+                fail(f"{key}.standoff", f"min must be > −{size[i]:g} (the box depth below the face)")
+            roll = spec.get("roll", "free")
+            if roll == "free":
+                rolls = roll_intervals(a, b, max_opening)
+            else:
+                roll = mapping(roll, f"{key}.roll", {"step_deg"})
+                if "step_deg" not in roll:
+                    fail(f"{key}.roll", "expected 'free' or {step_deg: number}")
+                step = number(roll["step_deg"], f"{key}.roll.step_deg")
+                if not 0 < step <= 360 or abs(360.0 / step - round(360.0 / step)) > 1e-9:
+                    fail(f"{key}.roll.step_deg", "must divide 360")
+                angles = [wrap_angle(math.radians(k * step)) for k in range(round(360.0 / step))]
+                rolls = [(φ, φ) for φ in angles if opening_width(a, b, φ) <= max_opening + 1e-12]
+            centre = 0.5 * float(size[i]) * normal
+            faces.append(Face(name, normal, e1, e2, centre, (a, b), margin,
+                              (float(standoff[0]), float(standoff[1])), tuple(rolls)))
+        return cls(size, com_pose, faces, max_opening, rotation_length, source)
+
+    # -- the set ------------------------------------------------------------------------------
+    def pose(self, chart: Chart, p: np.ndarray) -> np.ndarray:
+        """``X(p) = B [R(φ) | t(p)]`` (oTg)."""
+        return self.box_in_object @ chart.face.box_pose(np.asarray(p, dtype=float))
+
+    def distance(self, a: np.ndarray, b: np.ndarray) -> float:
+        """Product distance ``√(|t_a − t_b|² + ℓ² θ²)`` of two grasps."""
+        angle = float(np.linalg.norm(log3(a[:3, :3].T @ b[:3, :3])))
+        return math.hypot(float(np.linalg.norm(a[:3, 3] - b[:3, 3])), self.rotation_length * angle)
+
+    def nearest(self, grasp: np.ndarray) -> AdmissibleGrasp:
+        """Closest admissible grasp (module docstring: clip per chart, then minimum)."""
+        grasp = np.asarray(grasp, dtype=float)
+        box_pose = inverse(self.box_in_object) @ grasp
+        best: AdmissibleGrasp | None = None
+        for face in self.faces:
+            uvd, roll_hat = face.coordinates(box_pose)
+            for chart in face.charts():
+                p = chart.clip(np.array([uvd[0], uvd[1], roll_hat, uvd[2]]))
+                pose = self.pose(chart, p)
+                distance = self.distance(grasp, pose)
+                if best is None or distance < best.distance:
+                    best = AdmissibleGrasp(chart, p, pose, distance)
+        return best
+
+    def tangent(self, chart: Chart, grasp: np.ndarray) -> np.ndarray:
+        """``T`` (6 × 4, columns u, v, φ, d) at ``grasp`` for ``chart``'s face (module docstring)."""
+        face = chart.face
+        rotation = (inverse(self.box_in_object) @ grasp)[:3, :3]  # gripper in the box frame
+        basis = np.zeros((6, 4))
+        basis[:3, 0], basis[:3, 1], basis[:3, 3] = rotation.T @ face.e1, rotation.T @ face.e2, rotation.T @ face.normal
+        basis[3:, 2] = rotation.T @ -face.normal
+        return basis
+
+    def metric(self) -> np.ndarray:
+        """``W = diag(1, 1, 1, ℓ², ℓ², ℓ²)``."""
+        return np.diag([1.0, 1.0, 1.0] + [self.rotation_length ** 2] * 3)
+
+    def parameter_metric(self) -> np.ndarray:
+        """``G = TᵀWT = diag(1, 1, ℓ², 1)``."""
+        return np.diag([1.0, 1.0, self.rotation_length ** 2, 1.0])
+
+    def descent_step(self, chart: Chart, p: np.ndarray, parameter_gradient: np.ndarray) -> np.ndarray:
+        """Tangent-cone descent direction in ``p``: ``−G⁻¹ dH/dp`` without the components that
+        leave the chart at an active bound (all of φ for a roll step)."""
+        step = -parameter_gradient / np.diag(self.parameter_metric())
+        at_lower, at_upper = chart.active(p)
+        step[(at_lower & (step < 0)) | (at_upper & (step > 0))] = 0.0
+        return step
+
+    def tangent_gradient(self, point: AdmissibleGrasp, grasp: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        """``∇_T H = W T G⁻¹ Tᵀ ∇H`` on the tangent cone at ``point`` (T taken at ``grasp``)."""
+        basis = self.tangent(point.chart, grasp)
+        step = self.descent_step(point.chart, point.p, basis.T @ np.asarray(gradient, dtype=float))
+        return -(self.metric() @ basis @ step)
+
+    def cue_gradient(self, grasp: np.ndarray, gradient: np.ndarray, pull_gain: float,
+                     pull_limit: float) -> ConstrainedGradient:
+        """The constrained cue at ``grasp`` (module docstring): ``∇_T H`` plus the bounded pull."""
+        if not (pull_gain >= 0 and pull_limit > 0):
+            raise ValueError(f"pull_gain must be ≥ 0 and pull_limit > 0, got {pull_gain}, {pull_limit}")
+        grasp = np.asarray(grasp, dtype=float)
+        point = self.nearest(grasp)
+        tangent = self.tangent_gradient(point, grasp, gradient)
+        pull = -pull_gain * (self.metric() @ self.error(grasp, point.pose))
+        norm = self.distance(grasp, point.pose)
+        if norm > pull_limit:
+            pull *= pull_limit / norm
+        return ConstrainedGradient(tangent + pull, tangent, pull, point)
+
+    @staticmethod
+    def error(grasp: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """``η = (Rᵀ(t* − t), log(RᵀR*))``: from ``grasp`` to ``target`` in the gripper frame."""
+        rotation_t = grasp[:3, :3].T
+        return np.concatenate([rotation_t @ (target[:3, 3] - grasp[:3, 3]), log3(rotation_t @ target[:3, :3])])
+
+    def to_summary(self, point: AdmissibleGrasp) -> dict:
+        """JSON-ready description of an admissible grasp."""
+        return {"face": point.face, **{name: float(x) for name, x in zip(PARAMETERS, point.p)}}
