@@ -18,7 +18,7 @@ LINKS = (0.50, 0.40)  # planar_2link.urdf
 @pytest.fixture(scope="module")
 def reduced_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("experiments")
-    code = cli.main(["all", "--out", str(out), "--points", "9", "--grasps", "3", "--trials", "1",
+    code = cli.main(["all", "--out", str(out), "--backend", "simulation", "--points", "9", "--grasps", "3", "--trials", "1",
                      "--duration", "4", "--exp1-duration", "3", "--trajectories", "t1"])
     assert code == 0
     return out
@@ -213,3 +213,19 @@ def test_session_command_sets_the_trial_through_the_session_parameters(tmp_path)
     expected = simulation.master_goal(robot.tip_pose(q0[None])[0], object_start @ approach.goal_grasp, np.eye(4))
     moved = make_transform(quaternion_to_matrix(np.array(goal[3:])), np.array(goal[:3]))
     assert np.allclose(moved, expected, atol=1e-9)
+
+
+@pytest.mark.ros
+def test_session_backend_runs_one_trial_through_the_nodes(tmp_path):
+    """One short goal-operator approach through tov_session: the trace comes back from the bag."""
+    from tov_shared_control.experiments import runner
+
+    trial = trials.trial(trials.variation(0, 0), 6.0, False)
+    trace = runner.Runner("session", tmp_path)(trial, "t1", "one")
+    assert (tmp_path / "one" / "summary.json").exists()
+    assert len(trace.t) > 10 and np.all(np.diff(trace.t) > 0)
+    assert np.isfinite(trace.final_H) and np.isfinite(trace.final_joint_velocity_integral)
+    assert max(trace.force_norm) == 0.0  # guidance off: no cue
+    # the operator brought the gripper towards the intended grasp from 8 cm away
+    goal, start = trial.goal_grasp[:3, 3], trial.start_grasp[:3, 3]
+    assert np.linalg.norm(trace.final_grasp[:3, 3] - goal) < 0.5 * np.linalg.norm(start - goal)

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, figures, two_link
+from . import accuracy, exp1, exp2, figures, trials, two_link
 from .tables import column, read_csv
 
 SETUP_FILE = "setup.json"
@@ -84,7 +84,9 @@ def _header(setup: dict, sections: list[str]) -> str:
         lines.append("")
     times = {name: setup.get(name, {}).get("wall_time_s") for name in sections}
     if any(v is not None for v in times.values()):
-        lines.append("Run time: " + ", ".join(f"{k} {v:.0f} s" for k, v in times.items() if v is not None) + ".")
+        total = sum(v for v in times.values() if v is not None)
+        lines.append("Run time: " + ", ".join(f"{k} {v:.0f} s" for k, v in times.items() if v is not None)
+                     + f" (total {total / 60:.1f} min).")
     return "\n".join(lines)
 
 
@@ -207,6 +209,10 @@ def _exp2(out: Path, rows: list[dict], setup: dict) -> str:
     return "\n".join(lines)
 
 
+STATIC_SHIFT_BOUND = trials.CUE.max_force / (trials.OPERATOR.stiffness_linear * min(trials.STIFFNESS_RANGE))
+"""Largest translation of the operator's equilibrium by the cue: f_max / (K_h at the softest trial)."""
+
+
 def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
     by = {(c["trajectory"], c["measure"]): c for c in comparison}
     out = []
@@ -230,11 +236,17 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                "0.3 N·m / 1 N·m/rad = 0.3 rad at nominal stiffness). The paper's users could move to a different "
                "grasp face when guided (its Fig. 8); ours never trade the intended grasp for a far-away one. Mean "
                "displacement of the final grasp with guidance: "
-               + ", ".join(f"{t.upper()} {1000 * v:.0f} mm" for t, v in shift.items()) + ".")
+               + ", ".join(f"{t.upper()} {1000 * v:.0f} mm" for t, v in shift.items()) + "."
+               + (" Where this exceeds the static bound, the gripper did not stay with the master: the slave "
+                  "integrates the sampled master twist (eq. 23), so under load the grasp drifts while the cue pushes."
+                  if shift and max(shift.values()) > STATIC_SHIFT_BOUND else ""))
+    significant = [t.upper() for t in h_off if by[(t, "H")]["welch_p"] < 0.05]
     out.append("- **Start poses and variation.** Every trial starts 8 cm from its goal in a seeded random direction and "
                "the same seed is used with and without guidance, so a pair differs only by the cue; the "
-               "trial-to-trial spread (±1 cm, ±0.1 rad yaw, stiffness ×0.7–1.3) is smaller than a human's, which "
-               "makes small differences significant (low p-values) where the paper saw no effect.")
+               "trial-to-trial spread (±1 cm, ±0.1 rad yaw, stiffness ×0.7–1.3) is smaller than a human's. "
+               "H differs significantly (Welch p < 0.05) for: " + (", ".join(significant) or "none") + "."
+               + (" For T3 even a small shift is significant here, where the paper saw no effect: our spread is small."
+                  if "T3" in significant else ""))
     for t in h_off:
         c = by[(t, "H")]
         if np.isfinite(c["reduction"]) and abs(c["reduction"] - c["paper_reduction"]) <= 0.15:

@@ -31,7 +31,7 @@ from ..scene import TOP_GRASP_Q
 from ..tov import TOVProblem
 from . import simulation
 
-BACKENDS = ("simulation", "session")
+BACKENDS = ("session", "simulation")
 TRACE_POINTS = 400
 STARTUP_ALLOWANCE_S = 120.0
 
@@ -50,6 +50,7 @@ class Runner:
     """``runner(trial, trajectory, name) -> Trace``; ``work`` keeps the session bags."""
 
     def __init__(self, backend: str = "simulation", work: Path | None = None):
+        """``backend``: ``session`` (the node system, the CLI's default) or ``simulation``."""
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
         if backend == "session" and work is None:
@@ -105,10 +106,10 @@ def trace_from_bag(bag: Path, problem: TOVProblem) -> simulation.Trace:
     data = load_session(bag)
     recomputed = recompute_cost(data, viper(), simulation.SAMPLES, max_points=TRACE_POINTS)
     trace = simulation.Trace()
-    cue_index = np.searchsorted(data.cue_t, recomputed.at, side="right") - 1
+    cue_index = np.searchsorted(data.cue_t, recomputed.t, side="right") - 1
     force = np.where(cue_index >= 0, np.linalg.norm(data.cue[np.maximum(cue_index, 0), :3], axis=-1)
                      if len(data.cue) else 0.0, 0.0)
-    trace.t = [float(t) for t in recomputed.at]
+    trace.t = [float(t) for t in recomputed.t]
     trace.H = [float(h) for h in recomputed.H_recorded]
     trace.joint_velocity_integral = [float(j) if np.isfinite(j) else float("inf")
                                      for j in recomputed.joint_velocity_integral]
