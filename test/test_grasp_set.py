@@ -184,12 +184,10 @@ def weighted_projection(basis: np.ndarray, metric: np.ndarray, gradient: np.ndar
 
 def test_cue_is_tangent_on_the_set_and_has_no_pull_there(rng):
     for _ in range(30):
-        chart = MODEL.charts[int(rng.integers(len(MODEL.charts)))]
-        _, p = sample_chart_point(MODEL, rng, MODEL.charts.index(chart))
-        if not chart.circular:  # strictly inside the chart: no bound is active
-            p = chart.lower + rng.uniform(0.1, 0.9, 4) * (chart.upper - chart.lower)
-        else:
-            p[[0, 1, 3]] = (chart.lower + rng.uniform(0.1, 0.9, 4) * (chart.upper - chart.lower))[[0, 1, 3]]
+        chart, p = sample_chart_point(MODEL, rng)
+        bounded = np.isfinite(chart.lower)  # strictly inside: no bound is active
+        span = (chart.upper - chart.lower)[bounded]
+        p[bounded] = chart.lower[bounded] + rng.uniform(0.1, 0.9, len(span)) * span
         pose = MODEL.pose(chart, p)
         gradient = rng.normal(size=6)
         cue = MODEL.cue_gradient(pose, gradient, pull_gain=50.0, pull_limit=0.05)
