@@ -84,8 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     bag = args.bag if args.bag is not None else Path("bags") / time.strftime("session_%Y%m%d_%H%M%S", time.gmtime())
     options = SessionOptions(trajectory=args.trajectory, operator=args.operator, guidance=args.guidance,
-                             duration=args.duration, bag=bag, config=args.config,
-                             overrides=args.overrides, seed=args.seed, quiet=args.quiet)
+                             duration=args.duration, bag=bag, overrides=args.overrides, seed=args.seed)
     config = args.config if args.config is not None else config_file("session.yaml")
     try:
         if not args.duration > 0:

@@ -159,10 +159,8 @@ class SessionOptions:
     guidance: str | None = None
     duration: float = 30.0
     bag: Path = Path("bags/session")
-    config: Path | None = None
     overrides: list[str] = field(default_factory=list)
     seed: int | None = None
-    quiet: bool = False
 
 
 # -- configuration -------------------------------------------------------------------------------
