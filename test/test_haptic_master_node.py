@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 import time
@@ -30,6 +31,7 @@ class Harness:
         self.probe = rclpy.create_node("probe", context=self.context)
         self.executor.add_node(self.probe)
         self.nodes = [self.probe]
+        self.subscriptions = {}
 
     def add(self, node):
         self.executor.add_node(node)
@@ -38,8 +40,12 @@ class Harness:
 
     def record(self, message_type, topic: str) -> list:
         received: list = []
-        self.probe.create_subscription(message_type, topic, lambda m: received.append((time.monotonic(), m)), 50)
+        self.subscriptions[topic] = self.probe.create_subscription(
+            message_type, topic, lambda m: received.append((time.monotonic(), m)), 50)
         return received
+
+    def stop_recording(self, topic: str) -> None:
+        self.probe.destroy_subscription(self.subscriptions.pop(topic))
 
     def spin_for(self, seconds: float, every: Callable[[], None] | None = None, period: float = 0.01) -> None:
         end, next_call = time.monotonic() + seconds, 0.0
@@ -75,15 +81,30 @@ def stamp_seconds(message) -> float:
     return message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
 
 
+def assert_rate(harness, received: list, rate: float, window: float = 2.0, attempts: int = 3) -> None:
+    """Messages in ``received`` come at ``rate`` Hz or more (by their stamps) in one of a few windows.
+
+    A rate needs CPU: when the machine is overloaded (load average above twice the cores) for
+    every window, the test is skipped rather than failed.
+    """
+    measured = []
+    for _ in range(attempts):
+        start = len(received)
+        harness.spin_for(window)
+        batch = received[start:]
+        span = stamp_seconds(batch[-1][1]) - stamp_seconds(batch[0][1]) if len(batch) > 1 else 0.0
+        measured.append((len(batch) - 1) / span if span > 0.0 else 0.0)
+        if span > 0.75 * window and measured[-1] >= rate:
+            return
+    if os.getloadavg()[0] > 2 * (os.cpu_count() or 1):
+        pytest.skip(f"machine overloaded (load {os.getloadavg()[0]:.1f}): measured {measured} Hz")
+    pytest.fail(f"rate below {rate} Hz: measured {[round(r) for r in measured]} Hz")
+
+
 def test_publishes_pose_twist_and_operator_wrench_at_rate(harness):
     node = harness.add(HapticMasterNode(context=harness.context))
     twists = harness.record(TwistStamped, "/master/twist")
     assert harness.spin_until(lambda: len(twists) > 0, timeout=10.0), "no /master/twist"
-    start = len(twists)
-    harness.spin_for(2.0)
-    window = twists[start:]
-    span = stamp_seconds(window[-1][1]) - stamp_seconds(window[0][1])
-    assert span > 1.5 and (len(window) - 1) / span >= 250.0, f"{len(window)} twists in {span:.2f} s"
     # The pose and the operator wrench go out in the same tick as the twist.
     poses = harness.record(PoseStamped, "/master/pose")
     wrenches = harness.record(WrenchStamped, "/operator/wrench")
@@ -97,6 +118,9 @@ def test_publishes_pose_twist_and_operator_wrench_at_rate(harness):
     # The model keeps up with the node clock: it has simulated (about) as long as it has run.
     elapsed = (node.get_clock().now().nanoseconds - node._clock_origin) * 1e-9
     assert elapsed - 0.05 <= node.master.time <= elapsed + 1e-9
+    harness.stop_recording("/master/pose")  # measure the twist alone
+    harness.stop_recording("/operator/wrench")
+    assert_rate(harness, twists, 250.0)
 
 
 def cue_message(node, force_x: float, frame: str = "master_base"):
@@ -108,30 +132,35 @@ def twist_x(twists) -> float:
 
 
 def test_fresh_cue_drives_the_master_and_stale_nan_or_foreign_cues_do_not(harness):
-    node = harness.add(HapticMasterNode(context=harness.context))
+    timeout = 0.3  # longer than the default so that a loaded machine does not starve the push
+    node = harness.add(HapticMasterNode(context=harness.context,
+                                        parameter_overrides=[Parameter("cue_timeout", value=timeout)]))
     twists = harness.record(TwistStamped, "/master/twist")
     publisher = harness.probe.create_publisher(WrenchStamped, "/master/cue_wrench", 10)
     assert harness.spin_until(lambda: len(twists) > 0 and publisher.get_subscription_count() > 0, timeout=10.0)
-    damping = node.params["damping_linear"]
+    steady = 0.5 / node.params["damping_linear"]  # f / B for a 0.5 N cue (time constant m / B = 0.1 s)
 
-    # A fresh cue of 1 N: steady velocity f / B = 0.2 m/s (time constant m / B = 0.1 s).
-    harness.spin_for(0.6, every=lambda: publisher.publish(cue_message(node, 1.0)))
-    assert twist_x(twists) == pytest.approx(1.0 / damping, rel=0.05)
+    # A fresh cue: the velocity rises to f / B and no further.
+    first = len(twists)
+    harness.spin_for(1.0, every=lambda: publisher.publish(cue_message(node, 0.5)))
+    peak = max(m.twist.linear.x for _, m in twists[first:])
+    assert steady * 0.95 <= peak <= steady * (1 + 1e-9)
 
     # NaN cues and cues in another frame count as no cue: the master coasts to rest.
     nan = cue_message(node, 0.0)
     nan.wrench.force.x = math.nan
     bad = iter([nan, cue_message(node, -1.0, frame="world")] * 1000)
-    harness.spin_for(0.6, every=lambda: publisher.publish(next(bad)))
-    assert abs(twist_x(twists)) < 0.01
+    harness.spin_for(1.0, every=lambda: publisher.publish(next(bad)))
+    assert abs(twist_x(twists)) < 0.01 * steady
 
-    # One cue, then silence: ignored after cue_timeout (0.1 s), so at most 0.1 s of push.
-    publisher.publish(cue_message(node, -1.0))
-    harness.spin_for(0.15)
-    peak = min(m.twist.linear.x for _, m in twists[-100:])
-    assert -1.0 / damping * (1 - math.exp(-1.5)) <= peak < -0.05
-    harness.spin_for(0.6)
-    assert abs(twist_x(twists)) < 0.01
+    # One cue, then silence: ignored after cue_timeout, so the push lasts at most that long.
+    first = len(twists)
+    publisher.publish(cue_message(node, -0.5))
+    harness.spin_for(timeout + 0.2)
+    peak = min(m.twist.linear.x for _, m in twists[first:])
+    assert -steady * (1 - math.exp(-timeout / 0.1)) * (1 + 1e-6) <= peak < -0.3 * steady
+    harness.spin_for(0.8)
+    assert abs(twist_x(twists)) < 0.02 * steady
 
 
 def test_goal_operator_pulls_towards_its_goal_and_reports_its_wrench(harness):

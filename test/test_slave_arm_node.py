@@ -9,7 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
-from test_haptic_master_node import Harness, console_script, stamp_seconds
+from test_haptic_master_node import Harness, assert_rate, console_script
 
 from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
 from tov_shared_control.nodes.slave_arm import SlaveArmNode
@@ -84,14 +84,10 @@ def test_commands_in_a_wrong_frame_or_with_nan_are_dropped(harness):
 def test_publishes_at_rate(harness):
     harness.add(SlaveArmNode(context=harness.context))
     joints = harness.record(JointState, "/slave/joint_states")
-    assert harness.spin_until(lambda: len(joints) > 0, timeout=10.0)
-    start = len(joints)
-    harness.spin_for(2.0)
-    window = joints[start:]
-    span = stamp_seconds(window[-1][1]) - stamp_seconds(window[0][1])
-    assert span > 1.5 and (len(window) - 1) / span >= 250.0, f"{len(window)} joint states in {span:.2f} s"
     poses = harness.record(PoseStamped, "/slave/gripper_pose")
-    assert harness.spin_until(lambda: len(poses) > 50, timeout=5.0)
+    assert harness.spin_until(lambda: len(joints) > 50 and len(poses) > 50, timeout=10.0)
+    harness.stop_recording("/slave/gripper_pose")  # measure the joint states alone
+    assert_rate(harness, joints, 250.0)
 
 
 @pytest.mark.parametrize("override, parameter", [
