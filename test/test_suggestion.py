@@ -1,0 +1,111 @@
+"""Global grasp suggestion: the gradient over the set, the descent, the ranking and the workers.
+
+H is checked against itself: dH/dp against central differences of H along each parameter
+(each grasp with its own IK solution), descent end points against their admissible
+neighbours, the suggestion against every start and against the scene's top grasp (which is
+in the set), the parallel search against the sequential one.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from tov_shared_control.grasp_set import PARAMETERS, ObjectModel
+from tov_shared_control.path import load_path
+from tov_shared_control.resources import config_file, robot_file
+from tov_shared_control.scene import TOP_GRASP
+from tov_shared_control.suggestion import GraspSearch, SearchSettings, SearchSetup, Start, suggest
+from tov_shared_control.tov import TOVProblem
+
+MODEL = ObjectModel.from_yaml(config_file("objects", "box.yaml"))
+SAMPLES = 20
+
+
+@pytest.fixture(scope="module")
+def search(viper) -> GraspSearch:
+    return GraspSearch(TOVProblem(viper, load_path("t2"), samples=SAMPLES), MODEL)
+
+
+def chart_of(face: str, roll: float):
+    return next(i for i, c in enumerate(MODEL.charts)
+                if c.face.name == face and (c.circular or c.lower[2] <= roll <= c.upper[2]))
+
+
+def setup(path="t2", **settings) -> SearchSetup:
+    return SearchSetup(str(robot_file("viper_s850")), "gripper", load_path(path) if isinstance(path, str) else path,
+                       SAMPLES, MODEL, settings=SearchSettings(**settings))
+
+
+@pytest.mark.parametrize("face, p", [
+    ("+z", [0.005, -0.004, 1.3, -0.02]),
+    ("-y", [0.01, -0.01, -1.5, -0.02]),
+])
+def test_gradient_over_the_set_matches_finite_differences_of_H(search, face, p):
+    chart = MODEL.charts[chart_of(face, p[2])]
+    p = np.array(p)
+    result, gradient, q = search.evaluate(chart, p)
+    assert result.status == "ok"
+    h = 1e-5
+    for k in range(4):
+        step = np.zeros(4)
+        step[k] = h
+        plus, _, _ = search.evaluate(chart, p + step, q)
+        minus, _, _ = search.evaluate(chart, p - step, q)
+        reference = (plus.H - minus.H) / (2 * h)
+        assert gradient[k] == pytest.approx(reference, rel=1e-5, abs=1e-6), PARAMETERS[k]
+
+
+def test_descent_ends_at_a_local_minimum_over_its_chart(search):
+    index = chart_of("+z", 0.0)
+    chart = MODEL.charts[index]
+    start = Start(index, np.array([-0.01, 0.01, 0.4, -0.015]))
+    start_H = search.evaluate(chart, start.p)[0].H
+    end = search.descend(start)
+    assert end.status == "ok" and end.H < start_H
+    np.testing.assert_array_equal(chart.clip(end.p), end.p)
+    for k in range(4):
+        for sign in (1.0, -1.0):
+            delta = np.zeros(4)
+            delta[k] = sign * (0.001 if k != 2 else 0.01)
+            neighbour = chart.clip(end.p + delta)
+            if np.array_equal(neighbour, end.p):
+                continue
+            other, _, _ = search.evaluate(chart, neighbour, end.q_start)
+            assert other.H >= end.H - 1e-9
+
+
+def test_unreachable_starts_are_rejected_not_descended(viper):
+    far = load_path("t2").moved_to(np.array([[1, 0, 0, 3.0], [0, 1, 0, 0], [0, 0, 1, 0.1], [0, 0, 0, 1]]))
+    result = suggest(setup(far), workers=1)
+    assert result.best is None and result.runners_up == []
+    assert result.rejected == len(result.descents) > 0
+    assert {d.status for d in result.descents} == {"unreachable"}
+
+
+def test_suggestion_is_the_best_of_all_starts_and_beats_the_top_grasp(search):
+    result = suggest(setup(), workers=1)
+    feasible = [d for d in result.descents if math.isfinite(d.H)]
+    assert result.best is not None and result.best.H == min(d.H for d in feasible)
+    ranked = [result.best, *result.runners_up]
+    assert [d.H for d in ranked] == sorted(d.H for d in ranked)
+    for i, a in enumerate(ranked):
+        for b in ranked[i + 1:]:
+            assert MODEL.distance(a.grasp, b.grasp) > SearchSettings().distinct
+    # the top grasp is admissible, so the global suggestion can only be better
+    top = search.problem.evaluate(TOP_GRASP, search.configuration(TOP_GRASP))
+    assert result.best.H <= top.H
+    # and it is what it says: its grasp, configuration and H agree with a fresh evaluation
+    again = search.problem.evaluate(result.best.grasp, result.best.q_start)
+    assert again.status == "ok" and again.H == pytest.approx(result.best.H, rel=1e-9)
+    assert MODEL.nearest(result.best.grasp).distance < 1e-9
+
+
+def test_parallel_search_gives_the_sequential_result():
+    config = setup(max_iterations=3)
+    starts = GraspSearch.from_setup(config).starts()[-3:]
+    sequential = suggest(config, workers=1, starts=starts)
+    parallel = suggest(config, workers=2, starts=starts)
+    assert [d.H for d in parallel.descents] == [d.H for d in sequential.descents]
+    np.testing.assert_array_equal(parallel.best.p, sequential.best.p)

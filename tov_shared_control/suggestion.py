@@ -1,0 +1,277 @@
+"""The globally best admissible grasp: multi-start descent of H over the admissible set.
+
+Parsa et al. (CASE 2020) found that showing the operator the globally best grasp shortens
+reach-to-grasp time compared with the local gradient alone. This module finds it over the
+set of :mod:`.grasp_set`.
+
+A start is a chart of the set and parameters ``p = (u, v, φ, d)`` in it. Its grasp is
+``X(p)``; the arm configuration holding it at ``s = 0`` is the Newton IK solution
+(:meth:`.PathIK.newton`) from a seed configuration (the scene's top-grasp configuration by
+default; joints whose range spans a full turn are then moved by whole turns to the middle
+of their range), and starts whose IK fails or whose joint path is not feasible (``status != ok``)
+are rejected. From each start, projected gradient descent in ``p``:
+
+    g = dH/dp = Tᵀ ∇H            (∇H exact, :meth:`.TOVProblem.evaluate`; T of :mod:`.grasp_set`)
+    d = −G⁻¹ g on the tangent cone (:meth:`.ObjectModel.descent_step`)
+    p⁺ = clip(p + α d)           with Armijo backtracking  H(p⁺) ≤ H(p) + σ gᵀ(p⁺ − p)
+
+where α is chosen so that the trial step has W-length ``step`` (doubled after an accepted
+step, halved after a rejected one; an infeasible trial counts as rejected). Each new grasp's
+configuration is the Newton solution from the previous one (the same IK branch), and the
+previous TOV result warm-starts the next. It stops when the cone gradient ``|d|_G`` or the
+step length falls below its tolerance, or after ``max_iterations``. Distinct end points
+(W-distance ``> distinct``) are ranked by H: the best is the suggestion, the others its
+runners-up. Starts run in parallel over the cores (one worker process per core, each
+building its own robot and problem once).
+"""
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .grasp_set import PARAMETERS, Chart, ObjectModel
+from .kinematics import RobotModel
+from .path import ObjectPath
+from .scene import TOP_GRASP_Q
+from .tov import TOVProblem, TOVResult
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """Tolerances and sizes of the descent."""
+
+    step: float = 0.02
+    """W-length of the first trial step [m]."""
+    min_step: float = 1e-5
+    """Stop when the accepted step is shorter than this [m]."""
+    gradient_tolerance: float = 1e-4
+    """Stop when the cone gradient ``|d|_G`` is below this [units of H per m]."""
+    max_iterations: int = 60
+    armijo: float = 1e-4
+    distinct: float = 0.005
+    """End points closer than this (W-distance, m) are the same local minimum."""
+    random_starts: int = 0
+    """Random starts per chart in addition to the deterministic ones."""
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("step", "min_step", "gradient_tolerance", "distinct"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.max_iterations < 0 or self.random_starts < 0:
+            raise ValueError("max_iterations and random_starts must be ≥ 0")
+        if not 0 < self.armijo < 1:
+            raise ValueError(f"armijo must be in (0, 1), got {self.armijo}")
+
+
+@dataclass(frozen=True)
+class Start:
+    chart: int  # index into ObjectModel.charts
+    p: np.ndarray
+
+
+@dataclass
+class Descent:
+    """Where one start ended. ``H`` is inf and ``status`` says why when it was rejected."""
+
+    start: Start
+    p: np.ndarray
+    H: float
+    status: str
+    iterations: int
+    evaluations: int
+    gradient_norm: float = math.inf
+    grasp: np.ndarray | None = None
+    q_start: np.ndarray | None = None
+    face: str = ""
+
+    def summary(self) -> dict:
+        return {
+            "face": self.face,
+            **{name: float(x) for name, x in zip(PARAMETERS, self.p)},
+            "H": float(self.H) if math.isfinite(self.H) else None,
+            "status": self.status,
+            "iterations": self.iterations,
+            "evaluations": self.evaluations,
+            "cone_gradient_norm": float(self.gradient_norm) if math.isfinite(self.gradient_norm) else None,
+            "q0": None if self.q_start is None else [float(x) for x in self.q_start],
+            "grasp": None if self.grasp is None else [[float(x) for x in row] for row in self.grasp],
+        }
+
+
+@dataclass
+class Suggestion:
+    """The best grasp, the other distinct local minima by H, and every start's outcome."""
+
+    best: Descent | None
+    runners_up: list[Descent]
+    descents: list[Descent] = field(repr=False)
+
+    @property
+    def rejected(self) -> int:
+        return sum(1 for d in self.descents if not math.isfinite(d.H))
+
+
+@dataclass(frozen=True)
+class SearchSetup:
+    """Everything a worker needs to rebuild the search (picklable)."""
+
+    urdf: str
+    tip: str
+    path: ObjectPath
+    samples: int
+    model: ObjectModel
+    seed_q: tuple[float, ...] = tuple(TOP_GRASP_Q)
+    settings: SearchSettings = SearchSettings()
+
+
+class GraspSearch:
+    """Descent of H over the admissible set of ``model`` for one problem (module docstring)."""
+
+    def __init__(self, problem: TOVProblem, model: ObjectModel, seed_q: np.ndarray = TOP_GRASP_Q,
+                 settings: SearchSettings = SearchSettings()):
+        self.problem = problem
+        self.model = model
+        self.seed_q = problem.robot.check_configuration(seed_q, "seed_q")
+        self.settings = settings
+        self._start_pose = problem.path.pose(np.zeros(1))[0]  # rTo(0)
+
+    @classmethod
+    def from_setup(cls, setup: SearchSetup) -> "GraspSearch":
+        robot = RobotModel.from_urdf(setup.urdf, setup.tip)
+        return cls(TOVProblem(robot, setup.path, setup.samples), setup.model, np.array(setup.seed_q), setup.settings)
+
+    # -- configurations ------------------------------------------------------------------------
+    def configuration(self, grasp: np.ndarray, seed: np.ndarray | None = None) -> np.ndarray | None:
+        """Newton IK of the gripper at ``rTo(0)·grasp`` from ``seed`` (default: ``seed_q``);
+        ``None`` if it does not converge or ends outside the joint limits."""
+        seed = self.seed_q if seed is None else seed
+        target = (self._start_pose @ grasp)[None]
+        q, *_, converged, _ = self.problem.ik.newton(seed[None], target)
+        if not converged[0]:
+            return None
+        q = _wrapped(q[0], self.problem.robot)
+        return None if self.problem.robot.limit_violations(q).any() else q
+
+    def evaluate(self, chart: Chart, p: np.ndarray, seed: np.ndarray | None = None,
+                 warm_start: TOVResult | None = None) -> tuple[TOVResult | None, np.ndarray | None, np.ndarray | None]:
+        """``(result, dH/dp, q_start)`` of ``X(p)``; ``(None, None, None)`` without an IK solution."""
+        grasp = self.model.pose(chart, p)
+        q = self.configuration(grasp, seed)
+        if q is None:
+            return None, None, None
+        result = self.problem.evaluate(grasp, q, gradient="exact", warm_start=warm_start)
+        if result.status != "ok" or result.gradient is None:
+            return result, None, q
+        return result, self.model.tangent(chart, grasp).T @ result.gradient, q
+
+    # -- descent ---------------------------------------------------------------------------------
+    def starts(self) -> list[Start]:
+        """Per chart: its centre (for a whole-circle roll, at rolls 0, ±π/2, π), plus
+        ``random_starts`` uniform samples (rolls uniform on the circle or the interval)."""
+        rng = np.random.default_rng(self.settings.seed)
+        starts = []
+        for index, chart in enumerate(self.model.charts):
+            finite = np.isfinite(chart.lower)  # a whole-circle roll: centre 0
+            centre = 0.5 * (np.where(finite, chart.lower, 0.0) + np.where(finite, chart.upper, 0.0))
+            rolls = [0.0, 0.5 * math.pi, math.pi, -0.5 * math.pi] if chart.circular else [centre[2]]
+            for roll in rolls:
+                p = centre.copy()
+                p[2] = roll
+                starts.append(Start(index, p))
+            lower, upper = chart.lower.copy(), chart.upper.copy()
+            if chart.circular:
+                lower[2], upper[2] = -math.pi, math.pi
+            for _ in range(self.settings.random_starts):
+                starts.append(Start(index, rng.uniform(lower, upper)))
+        return starts
+
+    def descend(self, start: Start) -> Descent:
+        """Projected gradient descent from ``start`` (module docstring)."""
+        settings, model = self.settings, self.model
+        chart = model.charts[start.chart]
+        p = chart.clip(start.p)
+        result, gradient, q = self.evaluate(chart, p)
+        evaluations = 1
+        if q is None:
+            return Descent(start, p, math.inf, "unreachable", 0, evaluations, face=chart.face.name)
+        if gradient is None:
+            return Descent(start, p, math.inf, result.status, 0, evaluations, face=chart.face.name)
+        metric = np.diag(model.parameter_metric())
+        step_length = settings.step
+        iterations, norm = 0, math.inf
+        while iterations < settings.max_iterations:
+            direction = model.descent_step(chart, p, gradient)
+            norm = float(np.sqrt(direction @ (metric * direction)))
+            if norm <= settings.gradient_tolerance:
+                break
+            iterations += 1
+            accepted = False
+            while step_length >= settings.min_step:
+                trial = chart.clip(p + (step_length / norm) * direction)
+                moved = trial - p
+                trial_result, trial_gradient, trial_q = self.evaluate(chart, trial, q, result)
+                evaluations += 1
+                if (trial_gradient is not None
+                        and trial_result.H <= result.H + settings.armijo * float(gradient @ moved)):
+                    p, result, gradient, q = trial, trial_result, trial_gradient, trial_q
+                    accepted = True
+                    step_length *= 2.0
+                    break
+                step_length *= 0.5
+            if not accepted:
+                break
+        return Descent(start, p, result.H, "ok", iterations, evaluations, norm, model.pose(chart, p), q,
+                       chart.face.name)
+
+
+def _wrapped(q: np.ndarray, robot: RobotModel) -> np.ndarray:
+    """Joints whose range spans a full turn, moved by whole turns into ``mid ± π`` (the same
+    gripper pose, with the most room on both sides for the path to turn the joint)."""
+    q = q.copy()
+    full = robot.upper - robot.lower >= 2 * math.pi
+    middle = 0.5 * (robot.upper + robot.lower)
+    q[full] = middle[full] + np.mod(q[full] - middle[full] + math.pi, 2 * math.pi) - math.pi
+    return q
+
+
+# Worker processes: one GraspSearch each, built once.
+_worker: GraspSearch | None = None
+
+
+def _start_worker(setup: SearchSetup) -> None:
+    global _worker
+    _worker = GraspSearch.from_setup(setup)
+
+
+def _descend_in_worker(start: Start) -> Descent:
+    assert _worker is not None
+    return _worker.descend(start)
+
+
+def rank(descents: list[Descent], model: ObjectModel, distinct: float) -> Suggestion:
+    """Feasible end points by increasing H, one per local minimum (``distinct``)."""
+    feasible = sorted((d for d in descents if math.isfinite(d.H)), key=lambda d: d.H)
+    minima: list[Descent] = []
+    for descent in feasible:
+        if all(model.distance(descent.grasp, kept.grasp) > distinct for kept in minima):
+            minima.append(descent)
+    return Suggestion(minima[0] if minima else None, minima[1:], descents)
+
+
+def suggest(setup: SearchSetup, workers: int | None = None, starts: list[Start] | None = None) -> Suggestion:
+    """The best admissible grasp from every start, over ``workers`` processes (default: the
+    cores; ``1``: in this process)."""
+    search = GraspSearch.from_setup(setup)
+    starts = search.starts() if starts is None else starts
+    workers = min(workers or os.cpu_count() or 1, len(starts))
+    if workers <= 1:
+        descents = [search.descend(start) for start in starts]
+    else:
+        with ProcessPoolExecutor(max_workers=workers, initializer=_start_worker, initargs=(setup,)) as pool:
+            descents = list(pool.map(_descend_in_worker, starts))
+    return rank(descents, setup.model, setup.settings.distinct)
