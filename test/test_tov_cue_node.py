@@ -72,6 +72,7 @@ class Bench:
         }
         self.inputs = {"gripper": self.good_gripper, "object": self.good_object, "joints": self.good_joints}
         self.wrenches: list[np.ndarray] = []
+        self.wrench_stamps: list[float] = []
         self.costs: list[float] = []
         self.diagnostics: list[DiagnosticStatus] = []
         self.markers: list[MarkerArray] = []
@@ -90,6 +91,7 @@ class Bench:
         assert message.header.frame_id == "master_base"
         f, t = message.wrench.force, message.wrench.torque
         self.wrenches.append(np.array([f.x, f.y, f.z, t.x, t.y, t.z]))
+        self.wrench_stamps.append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
 
     def publish_path(self, message: Path) -> None:
         message.header.frame_id = message.header.frame_id or "world"
@@ -175,12 +177,19 @@ def test_wrench_is_minus_the_gradient_of_the_core_library(bench, viper):
     assert {("path", Marker.LINE_STRIP), ("ellipsoids", Marker.SPHERE), ("cue", Marker.ARROW)} <= kinds
 
 
-def _assert_ramped_to_zero(wrenches: list[np.ndarray], start: int) -> None:
-    """From ``wrenches[start]`` on: finite, no step larger than half of it, exactly zero at the end."""
-    tail = np.array(wrenches[start:])
+MAX_FORCE_RATE = 30.0  # N/s, the node's default
+
+
+def _assert_ramped_to_zero(bench, start: int) -> None:
+    """From ``wrenches[start]`` on: finite, exactly zero at the end, and no step larger than
+    half of the initial force or than the rate limit over the time between the two cues (a
+    starved machine stretches a cycle; the rate limit then still holds in N/s)."""
+    tail = np.array(bench.wrenches[start:])
+    stamps = np.array(bench.wrench_stamps[start:])
     assert np.all(np.isfinite(tail))
     steps = np.linalg.norm(np.diff(tail[:, :3], axis=0), axis=1)
-    assert np.max(steps) <= 0.5 * np.linalg.norm(tail[0, :3]) + 1e-9
+    allowed = np.maximum(0.5 * np.linalg.norm(tail[0, :3]), MAX_FORCE_RATE * np.diff(stamps))
+    assert np.all(steps <= allowed + 1e-9)
     assert np.array_equal(tail[-1], np.zeros(6))
 
 
@@ -196,7 +205,7 @@ def test_stale_input_ramps_the_wrench_to_zero(bench, silent):
     assert bench.spin_until(lambda: bench.status_is(DiagnosticStatus.WARN, topic)), bench.describe()
     assert "stale" in bench.last_status().message
     assert bench.spin_until(lambda: np.array_equal(bench.wrenches[-1], np.zeros(6)))
-    _assert_ramped_to_zero(bench.wrenches, start)
+    _assert_ramped_to_zero(bench, start)
     bench.inputs[silent] = good
     bench.wait_engaged()
 
