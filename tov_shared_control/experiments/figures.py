@@ -99,7 +99,7 @@ def exp1_figure(tables: dict[str, list[dict]], file: Path) -> Path:
     upper.legend(lines[0] + more[0], lines[1] + more[1], fontsize=8)
     upper.grid(alpha=0.3)
     lower.set_ylabel("|f| [N]")
-    lower.set_xlabel("t [s]")
+    lower.set_xlabel("t [s] (session backend: since the recording started, node start-up included)")
     lower.legend(fontsize=8)
     lower.grid(alpha=0.3)
     upper.set_title("Experiment 1: passive operator following the cues (T2)")

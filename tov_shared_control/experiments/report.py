@@ -60,7 +60,8 @@ def write(out: Path, required: tuple[str, ...] = ()) -> Path:
     if "two_link" in tables:
         parts.append(_two_link(out, tables["two_link"], tables["two_link_path"], setup.get("two_link", {})))
     if "exp1" in tables:
-        parts.append(_exp1(out, {"exact": tables["exp1"], "paper": tables["exp1_paper"]}, setup.get("exp1", {})))
+        parts.append(_exp1(out, {"exact": tables["exp1"], "paper": tables["exp1_paper"]}, setup.get("exp1", {}),
+                           setup.get("backend", {}).get("name") == "session"))
     if "exp2" in tables:
         parts.append(_exp2(out, tables["exp2"], setup.get("exp2", {})))
     if "accuracy" in tables:
@@ -158,7 +159,7 @@ def _two_link(out: Path, rows: list[dict], path_rows: list[dict], setup: dict) -
     ])
 
 
-def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict) -> str:
+def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict, session: bool) -> str:
     figure = figures.exp1_figure(tables, out / "exp1.png")
     lines = ["## Experiment 1: passive operator following the cues (paper Fig. 5)", "",
              f"Start grasp poor for T2, passive operator (τ_h = 0), guidance on, "
@@ -185,6 +186,8 @@ def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict) -> str:
               "not necessarily a minimum of H. The grasp moved from its start by "
               + "; ".join(f"{g}: {m['translation_m'] * 1000:.0f} mm, {m['rotation_rad']:.2f} rad"
                           for g, m in setup.get("grasp_moved", {}).items()) + ".",
+              ("Time is counted from the start of the recording: the first seconds, while H is flat, are the "
+               "nodes' start-up. Gaps in the curves are times without a joint path (no /tov/cost)." if session else ""),
               "", f"![experiment 1]({figure.name})"]
     return "\n".join(lines)
 
