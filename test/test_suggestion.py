@@ -7,12 +7,16 @@ in the set), the parallel search against the sequential one.
 """
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
 import pytest
+import yaml
 
+from tov_shared_control.cli.eval import main as eval_main
 from tov_shared_control.grasp_set import PARAMETERS, ObjectModel
+from tov_shared_control.lie import make_transform, quaternion_to_matrix
 from tov_shared_control.path import load_path
 from tov_shared_control.resources import config_file, robot_file
 from tov_shared_control.scene import TOP_GRASP
@@ -109,3 +113,58 @@ def test_parallel_search_gives_the_sequential_result():
     parallel = suggest(config, workers=2, starts=starts)
     assert [d.H for d in parallel.descents] == [d.H for d in sequential.descents]
     np.testing.assert_array_equal(parallel.best.p, sequential.best.p)
+
+
+# -- tov_eval --best ------------------------------------------------------------------------------
+def run_eval(capsys, *args: str) -> tuple[int, str, str]:
+    try:
+        code = eval_main(list(args))
+    except SystemExit as stop:  # argparse usage errors
+        code = stop.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_tov_eval_best_reports_an_admissible_grasp_better_than_the_top_grasp(capsys):
+    code, out, err = run_eval(capsys, "--best", "--object", "box", "--samples", str(SAMPLES), "--workers", "1", "--json")
+    assert code == 0, err
+    report = json.loads(out)
+    best, runners_up = report["best"], report["runners_up"]
+    assert best["rank"] == 1 and [r["rank"] for r in runners_up] == list(range(2, len(runners_up) + 2))
+    assert [best["H"]] + [r["H"] for r in runners_up] == sorted([best["H"]] + [r["H"] for r in runners_up])
+    assert 0 <= report["rejected"] < report["starts"]
+    # the plain evaluation of the scene's top grasp (in the set) is not better
+    code, out, _ = run_eval(capsys, "--samples", str(SAMPLES), "--json")
+    assert code == 0 and best["H"] <= json.loads(out)["H"]
+    # the reported grasp is on the reported face, at the reported parameters
+    grasp = make_transform(quaternion_to_matrix(np.array(best["grasp"]["quaternion_xyzw"])),
+                           np.array(best["grasp"]["position"]))
+    point = MODEL.nearest(grasp)
+    assert point.distance < 1e-6 and point.face == best["face"]
+    np.testing.assert_allclose(point.p[[0, 1, 3]], [best["u"], best["v"], best["standoff"]], atol=1e-6)
+    code, text, _ = run_eval(capsys, "--best", "--object", "box", "--samples", str(SAMPLES), "--workers", "1")
+    assert code == 0 and f"{best['H']:.6g}" in text and best["face"] in text
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--best"], "tov_eval: --best: needs --object FILE"),
+    (["--object", "box"], "tov_eval: --object: only used with --best"),
+    (["--best", "--object", "no_such_object.yaml"], "tov_eval: no_such_object.yaml: cannot read"),
+    (["--best", "--object", "box", "--task-axes", "0 1"], "tov_eval: --best: needs the full 6-dof task"),
+    (["--best", "--object", "box", "--workers", "0"], "tov_eval: --workers: must be ≥ 1"),
+    (["--best", "--object", "box", "--random-starts", "-1"], "tov_eval: --random-starts: must be ≥ 0"),
+    (["--best", "--object", "box", "--q0", "1 2"], "tov_eval: --q0: expected 6 joint values"),
+])
+def test_tov_eval_best_bad_input_is_one_line_and_exit_code_2(capsys, args, message):
+    code, out, err = run_eval(capsys, *args)
+    assert code == 2 and out == ""
+    assert err.startswith(message) and err.count("\n") == 1
+
+
+def test_tov_eval_best_names_the_bad_key_of_an_object_file(capsys, tmp_path):
+    data = yaml.safe_load(config_file("objects", "box.yaml").read_text())
+    data["faces"]["+z"]["standoff"] = [0.0]
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump(data))
+    code, _, err = run_eval(capsys, "--best", "--object", str(bad))
+    assert code == 2 and err.startswith(f"tov_eval: {bad}: faces.+z.standoff: expected a list of 2 numbers")

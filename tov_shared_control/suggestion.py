@@ -90,6 +90,7 @@ class Descent:
     face: str = ""
 
     def summary(self) -> dict:
+        """JSON-ready: face, parameters, H and how the descent went."""
         return {
             "face": self.face,
             **{name: float(x) for name, x in zip(PARAMETERS, self.p)},
@@ -98,8 +99,6 @@ class Descent:
             "iterations": self.iterations,
             "evaluations": self.evaluations,
             "cone_gradient_norm": float(self.gradient_norm) if math.isfinite(self.gradient_norm) else None,
-            "q0": None if self.q_start is None else [float(x) for x in self.q_start],
-            "grasp": None if self.grasp is None else [[float(x) for x in row] for row in self.grasp],
         }
 
 

@@ -6,9 +6,18 @@ object at the start of the path: the grasp is ``oTg = rTo(0)⁻¹ FK(q0)``
 
     tov_eval --urdf arm.urdf --tip tool0 --path my_path.yaml --q0 "0 -1.2 2.1 0 0.6 0" --json
     tov_eval --path t2 --grasps candidates.yaml          # ranked by H, best first
+    tov_eval --path t2 --best --object box               # the best admissible grasp of an object
 
 Output: a readable block (or, with ``--json``, one JSON object: :meth:`.TOVResult.summary`
 plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by H, infeasible last).
+
+With ``--best --object FILE`` (an object model YAML, or the name of a packaged one such as
+``box``), the grasps are not given but searched: multi-start gradient descent of H over the
+object's admissible grasps (:mod:`..suggestion`, one worker process per core or
+``--workers``); ``--q0`` is then the seed configuration of the IK of each grasp. The output
+is the best grasp and the runners-up (distinct local minima), each with the TOV figures as
+above plus ``face`` and its parameters ``u, v, roll, standoff``, and how many starts were
+rejected (unreachable or infeasible).
 
 Exit codes: 0 when the evaluation ran, *also when the grasp is infeasible*: an IK failure,
 a branch jump or a joint-limit violation is a result (``status`` and ``message`` say which),
@@ -37,11 +46,13 @@ import numpy as np
 import yaml
 
 from ..errors import InputError
+from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import matrix_to_quaternion
 from ..path import PAPER_TRAJECTORIES, load_path
-from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
+from ..resources import DEFAULT_TIP, DEFAULT_URDF, config_file, robot_file
 from ..scene import TOP_GRASP_Q
+from ..suggestion import SearchSettings, SearchSetup, suggest
 from ..tov import TOVProblem
 from .common import Parser, format_vector, native_stderr_silenced, parse_axes, parse_numbers, run
 
@@ -190,6 +201,13 @@ def build_parser() -> Parser:
                              "the default with --task-axes)")
     parser.add_argument("--task-axes", metavar="AXES",
                         help="position task on these world axes, e.g. \"0 1\" for a planar arm")
+    parser.add_argument("--best", action="store_true",
+                        help="search the best admissible grasp of --object (multi-start descent of H)")
+    parser.add_argument("--object", metavar="FILE",
+                        help="object model YAML (or a packaged one: box) for --best")
+    parser.add_argument("--random-starts", type=int, default=0,
+                        help="--best: random starts per face chart besides the fixed ones (default: %(default)s)")
+    parser.add_argument("--workers", type=int, help="--best: worker processes (default: one per core)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     return parser
 
@@ -208,25 +226,81 @@ def _main(args) -> int:
     gradient = args.gradient or ("exact" if task_axes is None else "fd")
     if task_axes is not None and gradient != "fd":
         raise InputError("--gradient", "", f"{gradient} needs the full 6-dof task; use fd with --task-axes")
+    if args.best:
+        if args.object is None:
+            raise InputError("--best", "", "needs --object FILE (the object model)")
+        if args.grasps is not None:
+            raise InputError("--best", "", "give either --best or --grasps, not both")
+        if task_axes is not None:
+            raise InputError("--best", "", "needs the full 6-dof task (no --task-axes)")
+        if args.random_starts < 0:
+            raise InputError("--random-starts", "", f"must be ≥ 0, got {args.random_starts}")
+        if args.workers is not None and args.workers < 1:
+            raise InputError("--workers", "", f"must be ≥ 1, got {args.workers}")
+    elif args.object is not None:
+        raise InputError("--object", "", "only used with --best")
     default_robot = str(robot_file(DEFAULT_URDF))
     urdf = args.urdf or default_robot
     evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes))
+
+    if args.best:
+        model = load_object(args.object)
+        seed = _default_q0(args, urdf, default_robot, evaluator)
+        report = best_grasps(evaluator, model, seed, args.random_starts, args.workers)
+        report["object"] = args.object
+        print(json.dumps(report, indent=2) if args.json else _best_text(report, evaluator.setup))
+        return 0
 
     if args.grasps is not None:
         records = rank(evaluate_all(evaluator, load_candidates(args.grasps, evaluator)))
         print(json.dumps(records, indent=2) if args.json else _ranking_text(records, evaluator.setup))
         return 0
 
-    if args.q0 is not None:
-        q0 = evaluator.check(parse_numbers(args.q0, "--q0"), "--q0", "")
-    elif Path(urdf).resolve() == Path(default_robot).resolve() and args.tip == DEFAULT_TIP:
-        q0 = TOP_GRASP_Q
-    else:
-        raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robot)")
-    record = evaluator.evaluate(Candidate("q0", q0))
+    record = evaluator.evaluate(Candidate("q0", _default_q0(args, urdf, default_robot, evaluator)))
     del record["name"]
     print(json.dumps(record, indent=2) if args.json else _result_text(record, evaluator.setup))
     return 0
+
+
+def _default_q0(args, urdf: str, default_robot: str, evaluator: Evaluator) -> np.ndarray:
+    """``--q0``, or the scene's top grasp for the packaged robot."""
+    if args.q0 is not None:
+        return evaluator.check(parse_numbers(args.q0, "--q0"), "--q0", "")
+    if Path(urdf).resolve() == Path(default_robot).resolve() and args.tip == DEFAULT_TIP:
+        return TOP_GRASP_Q
+    raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robot)")
+
+
+def load_object(name: str) -> ObjectModel:
+    """An object model file, or a packaged one by name (``config/objects/<name>.yaml``)."""
+    packaged = config_file("objects", f"{name}.yaml")
+    if not Path(name).is_file() and packaged.is_file():
+        return ObjectModel.from_yaml(packaged)
+    return ObjectModel.from_yaml(name)
+
+
+def best_grasps(evaluator: Evaluator, model: ObjectModel, seed: np.ndarray, random_starts: int = 0,
+                workers: int | None = None) -> dict[str, Any]:
+    """The suggestion (best grasp and runners-up) with the TOV figures of each, as JSON."""
+    setup = evaluator.setup
+    search_setup = SearchSetup(setup.urdf, setup.tip, evaluator.problem.path, setup.samples, model,
+                               tuple(float(x) for x in seed), SearchSettings(random_starts=random_starts))
+    with native_stderr_silenced():  # workers parse the URDF again
+        suggestion = suggest(search_setup, workers)
+    ranked = [] if suggestion.best is None else [suggestion.best, *suggestion.runners_up]
+    records = []
+    for descent in ranked:
+        record = evaluator.evaluate(Candidate(descent.face, descent.q_start))
+        del record["name"]
+        records.append({**descent.summary(), **record})
+    # The figures are those of a fresh evaluation (continuation IK from q0): it may differ from
+    # the descent's warm-started H in the last digits, so the order is that of the figures shown.
+    records = [{"rank": i, **record} for i, record in enumerate(sorted(records, key=lambda r: r["H"]), start=1)]
+    return {
+        "path": setup.path, "samples": setup.samples, "gradient_method": setup.gradient,
+        "starts": len(suggestion.descents), "rejected": suggestion.rejected,
+        "best": records[0] if records else None, "runners_up": records[1:],
+    }
 
 
 def _result_text(record: dict[str, Any], setup: Setup) -> str:
@@ -266,6 +340,27 @@ def _ranking_text(records: list[dict[str, Any]], setup: Setup) -> str:
             f"{'inf' if record['H'] is None else format(record['H'], '.6g'):>10}  {record['a_min']:>8.4f}  "
             f"{'-' if gradient is None else format(float(np.linalg.norm(gradient)), '.4g'):>9}  "
             f"{record['status']}" + (f" ({record['message']})" if record["message"] else ""))
+    return "\n".join(lines)
+
+
+def _best_text(report: dict[str, Any], setup: Setup) -> str:
+    lines = [f"robot {Path(setup.urdf).name} (tip {setup.tip}), path {setup.path}, {setup.samples} samples, "
+             f"object {report['object']}: {report['starts']} starts, {report['rejected']} rejected"]
+    if report["best"] is None:
+        lines.append("no admissible grasp has a feasible joint path along the path")
+        return "\n".join(lines)
+    lines.append(f"{'rank':>4}  {'face':<4}  {'u':>8}  {'v':>8}  {'roll':>8}  {'standoff':>8}  "
+                 f"{'H':>10}  {'a_min':>8}  status")
+    for record in [report["best"], *report["runners_up"]]:
+        lines.append(f"{record['rank']:>4}  {record['face']:<4}  {record['u']:>+8.4f}  {record['v']:>+8.4f}  "
+                     f"{record['roll']:>+8.4f}  {record['standoff']:>+8.4f}  {record['H']:>10.6g}  "
+                     f"{record['a_min']:>8.4f}  {record['status']}")
+    best = report["best"]
+    lines.append(f"best q0 {format_vector(best['q0'])}")
+    lines.append(f"best grasp position (m) {format_vector(best['grasp']['position'])}, "
+                 f"quaternion xyzw {format_vector(best['grasp']['quaternion_xyzw'])}")
+    lines.append("  (u, v: tool point on the face [m]; roll about the approach axis [rad]; "
+                 "standoff from the face plane [m])")
     return "\n".join(lines)
 
 
