@@ -17,6 +17,7 @@ from rclpy.parameter import Parameter
 
 from tov_shared_control.conversions import numpy_to_wrench_stamped
 from tov_shared_control.nodes.haptic_master import HapticMasterNode
+from tov_shared_control.nodes.params import ParameterError
 
 pytestmark = pytest.mark.ros
 
@@ -184,15 +185,27 @@ def console_script(name: str) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("override, parameter", [("mass:=-1.0", "mass"), ("mass:=-1", "mass"),
-                                                 ("operator:=lazy", "operator"),
-                                                 ("workspace_upper:=[0.1,0.1]", "workspace_upper")])
+@pytest.mark.parametrize("override, parameter", [("mass:=-1", "mass"), ("operator:=lazy", "operator")])
 def test_bad_parameter_exits_2_with_one_line(ros_domain, override, parameter):
     result = subprocess.run([console_script("haptic_master_sim"), "--ros-args", "-p", override],
                             capture_output=True, text=True, timeout=60, env=ros_domain.environment())
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f"parameter {parameter}:" in lines[0], result.stderr
+
+
+@pytest.mark.parametrize("name, value", [
+    ("mass", -1.0), ("damping_angular", 0.0), ("workspace_upper", [0.1, 0.1]),
+    ("workspace_upper", [0.1, 0.1, -0.2]), ("initial_pose", [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
+    ("operator_goal", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0]), ("publish_rate", 2000.0),
+    ("script_waypoints", [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0] * 2),
+    ("operator_stiffness_linear", 9000.0)])  # with mass 0.01 below: too stiff for the 1 ms step
+def test_bad_parameters_are_refused_naming_the_parameter(harness, name, value):
+    overrides = [Parameter(name, value=value), Parameter("operator", value="none")]
+    if name == "operator_stiffness_linear":
+        overrides.append(Parameter("mass", value=0.01))
+    with pytest.raises(ParameterError, match=f"^parameter {name}: "):
+        HapticMasterNode(context=harness.context, parameter_overrides=overrides)
 
 
 def test_operator_can_change_at_run_time_and_bad_values_are_refused(harness):

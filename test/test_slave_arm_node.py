@@ -12,6 +12,7 @@ from sensor_msgs.msg import JointState
 from test_haptic_master_node import Harness, assert_rate, console_script
 
 from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
+from tov_shared_control.nodes.params import ParameterError
 from tov_shared_control.nodes.slave_arm import SlaveArmNode
 from tov_shared_control.scene import TOP_GRASP_Q
 
@@ -90,14 +91,26 @@ def test_publishes_at_rate(harness):
     assert_rate(harness, joints, 250.0)
 
 
-@pytest.mark.parametrize("override, parameter", [
-    ("rate:=-1.0", "rate"), ("urdf:=missing.urdf", "urdf"), ("tip_frame:=nowhere", "tip_frame"),
-    ("initial_joint_positions:=[0.0,0.0]", "initial_joint_positions"),
-    ("singularity_hard_stop:=5.0", "singularity_hard_stop"),
-    ("master_base_rotation:=[0.0,0.0,0.0,3.0]", "master_base_rotation")])
-def test_bad_parameter_exits_2_with_one_line(ros_domain, override, parameter):
-    result = subprocess.run([console_script("slave_arm_sim"), "--ros-args", "-p", override],
+def test_bad_parameter_exits_2_with_one_line(ros_domain):
+    result = subprocess.run([console_script("slave_arm_sim"), "--ros-args", "-p", "tip_frame:=nowhere"],
                             capture_output=True, text=True, timeout=60, env=ros_domain.environment())
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and f"parameter {parameter}:" in lines[0], result.stderr
+    assert len(lines) == 1 and "parameter tip_frame:" in lines[0], result.stderr
+
+
+@pytest.mark.parametrize("name, value", [
+    ("rate", -1.0), ("urdf", "missing.urdf"), ("initial_joint_positions", [0.0, 0.0]),
+    ("initial_joint_positions", [0.0, 0.0, 0.0, 0.0, 3.0, 0.0]), ("singularity_hard_stop", 5.0),
+    ("master_base_rotation", [0.0, 0.0, 0.0, 3.0]), ("velocity_scale", 0.0)])
+def test_bad_parameters_are_refused_naming_the_parameter(harness, name, value):
+    with pytest.raises(ParameterError, match=f"^parameter {name}: "):
+        SlaveArmNode(context=harness.context, parameter_overrides=[Parameter(name, value=value)])
+
+
+def test_run_time_changes_are_validated_and_applied(harness):
+    node = harness.add(SlaveArmNode(context=harness.context))
+    refused = node.set_parameters([Parameter("singularity_decelerate", value=50.0)])[0]  # above hard_stop
+    assert not refused.successful and "singularity" in refused.reason
+    assert node.set_parameters([Parameter("linear_scale", value=3.0)])[0].successful
+    assert node.arm.settings.linear_scale == 3.0
