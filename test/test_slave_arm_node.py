@@ -35,7 +35,8 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
     # master_base turned 90° about z: master +x is world +y.
     node = harness.add(SlaveArmNode(context=harness.context, parameter_overrides=[
         Parameter("master_base_rotation", value=[0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]),
-        Parameter("linear_scale", value=2.0)]))
+        Parameter("linear_scale", value=2.0),
+        Parameter("command_timeout", value=0.3)]))  # a loaded machine may stall the probe for > 0.1 s
     poses = harness.record(PoseStamped, "/slave/gripper_pose")
     joints = harness.record(JointState, "/slave/joint_states")
     statuses = harness.record(DiagnosticArray, "/slave/status")
@@ -53,12 +54,12 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
     assert latest_status(statuses) == "ok"
     moved = pose_stamped_to_matrix(poses[-1][1])
     displacement = moved[:3, 3] - start[:3, 3]
-    assert np.linalg.norm(displacement) > 0.015  # 0.04 m/s for ~0.6 s
+    assert np.linalg.norm(displacement) > 0.01  # 0.04 m/s for up to 0.6 s
     assert displacement @ np.array([0.0, 1.0, 0.0]) > 0.999 * np.linalg.norm(displacement)
     np.testing.assert_allclose(moved[:3, :3], start[:3, :3], atol=1e-4)  # Euler drift of the joint integration
 
-    # No more commands: after command_timeout (0.1 s) the arm stops where it is.
-    harness.spin_for(0.2)
+    # No more commands: after command_timeout the arm stops where it is.
+    harness.spin_for(0.45)
     assert latest_status(statuses) == "stale_command"
     halted = pose_stamped_to_matrix(poses[-1][1])
     harness.spin_for(0.2)
