@@ -35,6 +35,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
+from ..conversions import checked_quaternion
 from ..errors import InputError
 from ..kinematics import RobotModel
 from ..resources import robot_file
@@ -241,6 +242,15 @@ def check_urdf(spec: str) -> str | None:
     """The ``check`` of a ``urdf`` parameter spec."""
     if not urdf_file(spec).is_file():
         return f"URDF file {spec!r} not found (expected a file or a packaged robot: {', '.join(PACKAGED_ROBOTS)})"
+    return None
+
+
+def check_quaternion(value: Sequence[float]) -> str | None:
+    """The ``check`` of a quaternion (x, y, z, w) parameter spec: finite and of unit norm."""
+    try:
+        checked_quaternion(value)
+    except ValueError as error:
+        return str(error).split(": ", 1)[-1]
     return None
 
 

@@ -31,7 +31,7 @@ from ..lie import quaternion_to_matrix
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
-from .params import ParameterError, ParameterSpec, Parameters, check_urdf, load_robot, run_node
+from .params import ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot, run_node
 
 NODE_NAME = "slave_arm"
 WORLD = "world"
@@ -42,14 +42,6 @@ DEFAULTS = SlaveSettings()
 LEVELS = {SlaveStatus.OK: DiagnosticStatus.OK, SlaveStatus.STALE_COMMAND: DiagnosticStatus.WARN,
           SlaveStatus.NEAR_SINGULARITY: DiagnosticStatus.WARN, SlaveStatus.VELOCITY_LIMITED: DiagnosticStatus.OK,
           SlaveStatus.JOINT_LIMIT: DiagnosticStatus.WARN, SlaveStatus.SINGULAR_STOP: DiagnosticStatus.ERROR}
-
-
-def _quaternion_problem(values: list[float]) -> str | None:
-    try:
-        checked_quaternion(values, "quaternion")
-    except ValueError as error:
-        return str(error)
-    return None
 
 
 SPECS = [
@@ -64,7 +56,7 @@ SPECS = [
     ParameterSpec("angular_scale", DEFAULTS.angular_scale, "Λ, rotation: gripper rad/s per master rad/s",
                   range=(1e-3, 100.0)),
     ParameterSpec("master_base_rotation", [0.0, 0.0, 0.0, 1.0],
-                  "rRm: orientation of master_base in world (qx, qy, qz, qw)", length=4, check=_quaternion_problem),
+                  "rRm: orientation of master_base in world (qx, qy, qz, qw)", length=4, check=check_quaternion),
     ParameterSpec("command_timeout", DEFAULTS.command_timeout, "halt when the last twist is older (s)",
                   range=(0.001, 10.0)),
     ParameterSpec("dls_damping", DEFAULTS.dls_damping, "damped least squares λ", range=(0.0, 1.0)),

@@ -29,6 +29,17 @@ has a finite H and gradient: they are published and rendered, with a WARN saying
 joint leaves its limits where (on the way downhill such grasps are often passed through).
 Near a singularity the gradient is large but finite: the cue is saturated and rate-limited.
 
+Beyond the paper (both off by default). ``constraint: admissible`` renders, instead of ∇H,
+its projection onto the object's admissible grasps (``object``: an object model file or a
+packaged name, :mod:`..grasp_set`) plus a bounded pull back to the set (``pull_gain``,
+``pull_limit``), so following the cue never leads away from the object. ``suggest: global``
+searches the globally best admissible grasp in the background (:mod:`..suggestion`, spawned
+worker processes, ``suggestion_workers``), again whenever the path changes, and once it is
+known renders a bounded spring towards it (``suggestion_gain``, ``suggestion_limit``)
+instead of the local cue; it is published on ``/tov/suggestion`` (PoseStamped, frame
+``world``: the current object pose times the suggested grasp) and as the ``suggestion``
+marker. Until then the local cue is rendered; diagnostics say which (``cue``).
+
 Compute stays in the timer and is timed (``compute_ms``); a cycle that overruns its period
 does not queue: the rcl timer skips the missed periods and the rate limit uses the real dt.
 """
@@ -50,13 +61,18 @@ from std_msgs.msg import ColorRGBA, Float64, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import cue
-from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, numpy_to_wrench_stamped,
-                           path_to_object_path, pose_stamped_to_matrix)
+from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
+                           numpy_to_wrench_stamped, path_to_object_path, pose_stamped_to_matrix)
+from ..errors import InputError
+from ..grasp_set import ObjectModel
 from ..lie import inverse, quaternion_to_matrix
 from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
+from ..scene import TOP_GRASP_Q
+from ..suggestion import BackgroundSuggestion, SearchSetup
 from ..tov import TOVProblem, TOVResult
-from .params import ParameterSpec, Parameters, check_urdf, load_robot, run_node
+from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
+                     run_node, urdf_file)
 
 NODE_NAME = "tov_cue"
 WORLD = "world"
@@ -69,6 +85,8 @@ PATH_MARKER_POINTS = 50
 ELLIPSOID_COUNT = 5
 ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axis
 ARROW_SCALE = 0.05  # marker metres per newton
+SUGGESTION_MARKER_LENGTH = 0.08  # m, the approach arrow of the suggested grasp
+SHUTDOWN_WAIT = 5.0  # s, longest wait for a running suggestion search at shutdown
 
 ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
 
@@ -76,14 +94,6 @@ LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 OUTPUT = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def _quaternion_problem(value: Any) -> str | None:
-    try:
-        checked_quaternion(value)
-    except ValueError as error:
-        return str(error).split(": ", 1)[-1]
-    return None
 
 
 DEFAULT_CUE = cue.CueSettings()
@@ -103,8 +113,22 @@ SPECS = (
     ParameterSpec("stale_timeout", 0.1, "inputs older than this are stale [s]", range=(0.005, 10.0)),
     ParameterSpec("master_base_rotation", [0.0, 0.0, 0.0, 1.0],
                   "orientation of master_base in world, quaternion x y z w", length=4,
-                  check=_quaternion_problem),
+                  check=check_quaternion),
     ParameterSpec("guidance", True, "render the cue (false: zero wrench, H still published)"),
+    ParameterSpec("constraint", "none", "none: the paper's cue; admissible: projected onto the object's "
+                  "admissible grasps, with a pull back to them", choices=("none", "admissible")),
+    ParameterSpec("suggest", "off", "off; global: a spring towards the best admissible grasp, searched "
+                  "in the background", choices=("off", "global"), read_only=True),
+    ParameterSpec("object", "box", "object model for constraint and suggest: a file or a packaged name",
+                  read_only=True),
+    ParameterSpec("pull_gain", 100.0, "pull back to the admissible set [units of grad H per m]", range=(0.0, 10000.0)),
+    ParameterSpec("pull_limit", 0.05, "distance beyond which the pull stops growing [m]", range=(0.001, 1.0)),
+    ParameterSpec("suggestion_gain", 100.0, "spring towards the suggestion [units of grad H per m]",
+                  range=(0.0, 10000.0)),
+    ParameterSpec("suggestion_limit", 0.05, "distance beyond which the spring stops growing [m]",
+                  range=(0.001, 1.0)),
+    ParameterSpec("suggestion_workers", 1, "worker processes of the suggestion search", range=(1, 64),
+                  read_only=True),
     ParameterSpec("rate", 250.0, "cue cycle rate [Hz]", range=(10.0, 1000.0), read_only=True),
     ParameterSpec("marker_rate", 5.0, "/tov/markers rate [Hz]", range=(0.1, 30.0), read_only=True),
 )
@@ -139,6 +163,13 @@ class TOVCueNode(Node):
         super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
         self.params = Parameters(self, SPECS, on_change=self._parameters_changed)
         self.robot = load_robot(self.params["urdf"], self.params["tip_frame"])
+        try:
+            self.object_model = ObjectModel.load(self.params["object"])
+        except InputError as error:
+            raise ParameterError("object", str(error)) from None
+        self.suggestion = (BackgroundSuggestion(self.params["suggestion_workers"])
+                           if self.params["suggest"] == "global" else None)
+        self._cue_source = "gradient"
         self.shaper = cue.CueShaper(self._cue_settings())
         self._inputs = {topic: _Input() for topic in (GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES)}
         self._path: ObjectPath | None = None
@@ -162,6 +193,8 @@ class TOVCueNode(Node):
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, LATEST)
         self.create_timer(1.0 / self.params["rate"], self._on_timer)
         self.create_timer(1.0 / self.params["marker_rate"], self._publish_markers)
+        self.suggestion_publisher = (self.create_publisher(PoseStamped, "/tov/suggestion", OUTPUT)
+                                     if self.suggestion is not None else None)
 
     # -- parameters -------------------------------------------------------------------------
     def _cue_settings(self) -> cue.CueSettings:
@@ -220,6 +253,17 @@ class TOVCueNode(Node):
         self._path = path
         self._problem = TOVProblem(self.robot, path, self.params["samples"])
         self._previous = None
+        if self.suggestion is not None:
+            q = self._inputs[JOINT_STATES].value
+            seed = tuple(float(x) for x in (q if q is not None else TOP_GRASP_Q))
+            self.suggestion.request(SearchSetup(str(urdf_file(self.params["urdf"])), self.params["tip_frame"],
+                                                path, self.params["samples"], self.object_model, seed))
+
+    def destroy_node(self):
+        if self.suggestion is not None:
+            self.suggestion.cancel()
+            self.suggestion.join(SHUTDOWN_WAIT)
+        return super().destroy_node()
 
     # -- the cycle ----------------------------------------------------------------------------
     def _evaluate(self, now: float) -> tuple[np.ndarray | None, np.ndarray | None, str, str, TOVResult | None]:
@@ -247,7 +291,26 @@ class TOVCueNode(Node):
         # A joint path that leaves the joint limits still has H and ∇H: it guides (WARN).
         self._previous = result if math.isfinite(result.H) else None
         message = result.message or ("H = %.4g" % result.H)
-        return result.gradient, gripper[:3, :3], result.status, message, result
+        return self._shaped_gradient(grasp, result.gradient), gripper[:3, :3], result.status, message, result
+
+    def _shaped_gradient(self, grasp: np.ndarray, gradient: np.ndarray | None) -> np.ndarray | None:
+        """What the cue renders: the spring to the suggestion once it is known (it needs no
+        local gradient, so it also guides out of grasps without a joint path), else ∇H,
+        projected onto the admissible set with ``constraint: admissible``."""
+        p, model = self.params, self.object_model
+        best = self._suggested_grasp()
+        if best is not None:
+            self._cue_source = "suggestion"
+            return model.spring(grasp, best, p["suggestion_gain"], p["suggestion_limit"])
+        self._cue_source = "gradient"
+        if gradient is None or p["constraint"] == "none":
+            return gradient
+        self._cue_source = "admissible"
+        return model.cue_gradient(grasp, gradient, p["pull_gain"], p["pull_limit"]).gradient
+
+    def _suggested_grasp(self) -> np.ndarray | None:
+        latest = None if self.suggestion is None else self.suggestion.latest()
+        return None if latest is None or latest.best is None else latest.best.grasp
 
     def _on_timer(self) -> None:
         start = time.perf_counter()
@@ -296,6 +359,10 @@ class TOVCueNode(Node):
             "saturated": str(cycle.output.saturated).lower(),
             "rate_limited": str(cycle.output.rate_limited).lower(),
         }
+        if self.params["constraint"] != "none" or self.suggestion is not None:
+            values["cue"] = self._cue_source
+        if self.suggestion is not None:
+            values.update(self._suggestion_values())
         status = DiagnosticStatus(level=level, name=f"{NODE_NAME}: force cue", hardware_id=NODE_NAME,
                                   message=f"{cycle.state}: {cycle.message}",
                                   values=[KeyValue(key=k, value=v) for k, v in values.items()])
@@ -303,6 +370,18 @@ class TOVCueNode(Node):
         self._reported_state = cycle.state
         self._last_diagnostics = now
         self._window_start, self._window_cycles, self._window_compute_max = now, 0, 0.0
+
+    def _suggestion_values(self) -> dict[str, str]:
+        latest = self.suggestion.latest()
+        if self.suggestion.error is not None:
+            return {"suggestion": f"failed: {self.suggestion.error}"}
+        if latest is None:
+            return {"suggestion": "searching" if self._path is not None else "waiting for the path"}
+        if latest.best is None:
+            return {"suggestion": "none: no admissible grasp has a feasible joint path"}
+        best = latest.best
+        return {"suggestion": "ready", "suggestion_H": f"{best.H:.9g}", "suggestion_face": best.face,
+                "suggestion_runners_up": str(len(latest.runners_up))}
 
     def _publish_markers(self) -> None:
         stamp = self.get_clock().now().to_msg()
@@ -323,6 +402,15 @@ class TOVCueNode(Node):
             markers.append(_marker(stamp, "cue", 0, Marker.ARROW, (1.0, 0.3, 0.1, 1.0),
                                    scale=Vector3(x=0.008, y=0.016, z=0.02),
                                    points=[_point(start), _point(start + ARROW_SCALE * force)]))
+        best = self._suggested_grasp()
+        object_pose = self._inputs[OBJECT_POSE].value
+        if best is not None and object_pose is not None:
+            pose = object_pose @ best
+            self.suggestion_publisher.publish(matrix_to_pose_stamped(pose, WORLD, stamp))
+            tool = pose[:3, 3]
+            markers.append(_marker(stamp, "suggestion", 0, Marker.ARROW, (0.9, 0.2, 0.9, 1.0),
+                                   scale=Vector3(x=0.006, y=0.012, z=0.015),
+                                   points=[_point(tool - SUGGESTION_MARKER_LENGTH * pose[:3, 2]), _point(tool)]))
         self.marker_publisher.publish(MarkerArray(markers=markers))
 
 
