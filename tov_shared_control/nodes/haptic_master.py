@@ -46,7 +46,7 @@ from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanosecon
 from ..lie import make_transform, quaternion_to_matrix
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
                       PassiveOperator, ScriptedOperator, advance)
-from .params import ParameterSpec, Parameters, run_node
+from .params import ParameterSpec, Parameters, check_quaternion, run_node
 
 FRAME = "master_base"
 NODE_NAME = "haptic_master"
@@ -57,11 +57,8 @@ HAND = Impedance()
 
 
 def _pose_problem(values: list[float]) -> str | None:
-    try:
-        checked_quaternion(values[3:7], "quaternion")
-    except ValueError as error:
-        return str(error)
-    return None
+    problem = check_quaternion(values[3:7])
+    return None if problem is None else f"quaternion: {problem}"
 
 
 def _script_problem(values: list[float]) -> str | None:
