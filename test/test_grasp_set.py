@@ -260,3 +260,39 @@ def test_following_the_cue_passively_ends_on_the_set_at_a_local_minimum_of_H(vip
             neighbour = MODEL.pose(end.chart, end.chart.clip(end.p + delta))
             other = problem.evaluate(neighbour, search.configuration(neighbour, q))
             assert other.status == "ok" and other.H >= H - 1e-9
+
+
+# -- the tov_cue node with constraint: admissible ---------------------------------------------------
+TILTED_Q = np.array([-0.674741, -1.009885, 3.744135, 0.554888, 0.834672, 2.001427])  # top grasp tilted 30° about x
+
+
+@pytest.mark.ros
+def test_cue_node_renders_the_constrained_cue_of_the_core(ros_domain, viper):
+    from rclpy.parameter import Parameter
+
+    from test_tov_cue_node import Bench, spin_for
+
+    bench = Bench(ros_domain.domain_id, viper, [Parameter("constraint", value="admissible"),
+                                                Parameter("samples", value=SAMPLES_NODE)])
+    try:
+        bench.q = TILTED_Q.copy()
+        bench.wait_engaged()
+        spin_for(bench.executor, 0.5)  # past the rate limit ramp
+        problem = TOVProblem(viper, load_path("t2"), SAMPLES_NODE)
+        gripper = viper.tip_pose(TILTED_Q[None])[0]
+        grasp = inverse(bench.object_pose) @ gripper
+        result = problem.evaluate(grasp, TILTED_Q, gradient="exact")
+        expected = MODEL.cue_gradient(grasp, result.gradient, pull_gain=100.0, pull_limit=0.05)
+        assert np.linalg.norm(expected.pull) > 0  # off the set: the pull acts
+        descent = -np.concatenate([gripper[:3, :3] @ expected.gradient[:3], gripper[:3, :3] @ expected.gradient[3:]])
+        wrench = bench.wrenches[-1]
+        for part in (slice(0, 3), slice(3, 6)):
+            cosine = wrench[part] @ descent[part] / (np.linalg.norm(wrench[part]) * np.linalg.norm(descent[part]))
+            assert cosine >= 0.99
+        values = {kv.key: kv.value for kv in bench.last_status().values}
+        assert values["cue"] == "admissible"
+    finally:
+        bench.close()
+
+
+SAMPLES_NODE = 30

@@ -16,7 +16,7 @@ import yaml
 
 from tov_shared_control.cli.eval import main as eval_main
 from tov_shared_control.grasp_set import PARAMETERS, ObjectModel
-from tov_shared_control.lie import make_transform, quaternion_to_matrix
+from tov_shared_control.lie import inverse as inverse_pose, make_transform, quaternion_to_matrix
 from tov_shared_control.path import load_path
 from tov_shared_control.resources import config_file, robot_file
 from tov_shared_control.scene import TOP_GRASP
@@ -91,9 +91,11 @@ def test_unreachable_starts_are_rejected_not_descended(viper):
 def test_suggestion_is_the_best_of_all_starts_and_beats_the_top_grasp(search):
     result = suggest(setup(), workers=1)
     feasible = [d for d in result.descents if math.isfinite(d.H)]
-    assert result.best is not None and result.best.H == min(d.H for d in feasible)
+    # the smallest H (ties to 1e-9 in start order, so the same search gives the same answer)
+    assert result.best is not None and result.best.H == pytest.approx(min(d.H for d in feasible), abs=1e-9)
+    assert result.best is next(d for d in feasible if d.H - min(e.H for e in feasible) < 1e-9)
     ranked = [result.best, *result.runners_up]
-    assert [d.H for d in ranked] == sorted(d.H for d in ranked)
+    assert all(b.H > a.H - 1e-9 for a, b in zip(ranked, ranked[1:]))
     for i, a in enumerate(ranked):
         for b in ranked[i + 1:]:
             assert MODEL.distance(a.grasp, b.grasp) > SearchSettings().distinct
@@ -168,3 +170,40 @@ def test_tov_eval_best_names_the_bad_key_of_an_object_file(capsys, tmp_path):
     bad.write_text(yaml.safe_dump(data))
     code, _, err = run_eval(capsys, "--best", "--object", str(bad))
     assert code == 2 and err.startswith(f"tov_eval: {bad}: faces.+z.standoff: expected a list of 2 numbers")
+
+
+# -- the tov_cue node with suggest: global -----------------------------------------------------------
+@pytest.mark.ros
+def test_cue_node_suggests_the_core_suggestion_and_springs_towards_it(ros_domain, viper):
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.parameter import Parameter
+
+    from test_tov_cue_node import Bench, spin_for
+    from tov_shared_control.conversions import pose_stamped_to_matrix
+
+    bench = Bench(ros_domain.domain_id, viper, [Parameter("suggest", value="global"),
+                                                Parameter("samples", value=SAMPLES)])
+    suggestions = []
+    bench.node.create_subscription(PoseStamped, "/tov/suggestion", suggestions.append, 10)
+    try:
+        expected = suggest(setup(), workers=1).best  # the node's search: same path, samples, seed
+        assert bench.spin_until(lambda: bool(suggestions), timeout=60.0), bench.describe()
+        spin_for(bench.executor, 0.5)  # past the rate limit ramp
+        message = suggestions[-1]
+        assert message.header.frame_id == "world"
+        np.testing.assert_allclose(pose_stamped_to_matrix(message, "suggestion"), bench.object_pose @ expected.grasp,
+                                   atol=1e-6)
+        values = {kv.key: kv.value for kv in bench.last_status().values}
+        assert values["suggestion"] == "ready" and values["cue"] == "suggestion"
+        assert float(values["suggestion_H"]) == pytest.approx(expected.H, rel=1e-8)  # printed to 9 digits
+        gripper = viper.tip_pose(bench.q[None])[0]
+        spring = MODEL.spring(inverse_pose(bench.object_pose) @ gripper, expected.grasp, 100.0, 0.05)
+        descent = -np.concatenate([gripper[:3, :3] @ spring[:3], gripper[:3, :3] @ spring[3:]])
+        wrench = bench.wrenches[-1]
+        for part in (slice(0, 3), slice(3, 6)):
+            cosine = wrench[part] @ descent[part] / (np.linalg.norm(wrench[part]) * np.linalg.norm(descent[part]))
+            assert cosine >= 0.99
+        assert bench.spin_until(lambda: bool(bench.markers) and any(
+            m.ns == "suggestion" for m in bench.markers[-1].markers))
+    finally:
+        bench.close()

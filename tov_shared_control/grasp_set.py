@@ -85,6 +85,7 @@ import yaml
 
 from .errors import InputError
 from .lie import inverse, log3, make_transform, quaternion_to_matrix
+from .resources import config_file
 
 FACE_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 PARAMETERS = ("u", "v", "roll", "standoff")
@@ -233,6 +234,14 @@ class ObjectModel:
             raise InputError(source, "faces", "no admissible grasp: no face has a roll the gripper can span")
 
     # -- files --------------------------------------------------------------------------------
+    @classmethod
+    def load(cls, name: str | Path) -> "ObjectModel":
+        """An object model file, or a packaged one by name (``config/objects/<name>.yaml``)."""
+        packaged = config_file("objects", f"{name}.yaml")
+        if not Path(name).is_file() and packaged.is_file():
+            return cls.from_yaml(packaged)
+        return cls.from_yaml(name)
+
     @classmethod
     def from_yaml(cls, file: str | Path) -> "ObjectModel":
         try:
@@ -396,16 +405,20 @@ class ObjectModel:
     def cue_gradient(self, grasp: np.ndarray, gradient: np.ndarray, pull_gain: float,
                      pull_limit: float) -> ConstrainedGradient:
         """The constrained cue at ``grasp`` (module docstring): ``∇_T H`` plus the bounded pull."""
-        if not (pull_gain >= 0 and pull_limit > 0):
-            raise ValueError(f"pull_gain must be ≥ 0 and pull_limit > 0, got {pull_gain}, {pull_limit}")
         grasp = np.asarray(grasp, dtype=float)
         point = self.nearest(grasp)
         tangent = self.tangent_gradient(point, grasp, gradient)
-        pull = -pull_gain * (self.metric() @ self.error(grasp, point.pose))
-        norm = self.distance(grasp, point.pose)
-        if norm > pull_limit:
-            pull *= pull_limit / norm
+        pull = self.spring(grasp, point.pose, pull_gain, pull_limit)
         return ConstrainedGradient(tangent + pull, tangent, pull, point)
+
+    def spring(self, grasp: np.ndarray, target: np.ndarray, gain: float, limit: float) -> np.ndarray:
+        """Bounded spring ``−k W η · min(1, r / d)`` from ``grasp`` towards ``target`` as a
+        gradient (gripper frame; ``d`` the product distance, ``k = gain``, ``r = limit``)."""
+        if not (gain >= 0 and limit > 0):
+            raise ValueError(f"spring gain must be ≥ 0 and limit > 0, got {gain}, {limit}")
+        pull = -gain * (self.metric() @ self.error(grasp, target))
+        distance = self.distance(grasp, target)
+        return pull * (limit / distance) if distance > limit else pull
 
     @staticmethod
     def error(grasp: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -27,8 +27,12 @@ building its own robot and problem once).
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
+import threading
+import time
 from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.context import BaseContext
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -38,6 +42,9 @@ from .kinematics import RobotModel
 from .path import ObjectPath
 from .scene import TOP_GRASP_Q
 from .tov import TOVProblem, TOVResult
+
+
+TIE_DECIMALS = 9
 
 
 @dataclass(frozen=True)
@@ -253,8 +260,13 @@ def _descend_in_worker(start: Start) -> Descent:
 
 
 def rank(descents: list[Descent], model: ObjectModel, distinct: float) -> Suggestion:
-    """Feasible end points by increasing H, one per local minimum (``distinct``)."""
-    feasible = sorted((d for d in descents if math.isfinite(d.H)), key=lambda d: d.H)
+    """Feasible end points by increasing H, one per local minimum (``distinct``). Values of H
+    that agree to ``TIE_DECIMALS`` decimals are ties (e.g. rolls about the approach axis, to
+    which H is blind when the tool point is on the last joint's axis), kept in start order,
+    so the same search gives the same suggestion in any process."""
+    order = {id(d): i for i, d in enumerate(descents)}
+    feasible = sorted((d for d in descents if math.isfinite(d.H)),
+                      key=lambda d: (round(d.H, TIE_DECIMALS), order[id(d)]))
     minima: list[Descent] = []
     for descent in feasible:
         if all(model.distance(descent.grasp, kept.grasp) > distinct for kept in minima):
@@ -262,15 +274,81 @@ def rank(descents: list[Descent], model: ObjectModel, distinct: float) -> Sugges
     return Suggestion(minima[0] if minima else None, minima[1:], descents)
 
 
-def suggest(setup: SearchSetup, workers: int | None = None, starts: list[Start] | None = None) -> Suggestion:
+def suggest(setup: SearchSetup, workers: int | None = None, starts: list[Start] | None = None,
+            mp_context: BaseContext | None = None) -> Suggestion:
     """The best admissible grasp from every start, over ``workers`` processes (default: the
-    cores; ``1``: in this process)."""
+    cores; ``1``: in this process, unless ``mp_context`` is given: then always in worker
+    processes started by it)."""
     search = GraspSearch.from_setup(setup)
     starts = search.starts() if starts is None else starts
-    workers = min(workers or os.cpu_count() or 1, len(starts))
-    if workers <= 1:
+    workers = max(1, min(workers or os.cpu_count() or 1, len(starts)))
+    if workers == 1 and mp_context is None:
         descents = [search.descend(start) for start in starts]
     else:
-        with ProcessPoolExecutor(max_workers=workers, initializer=_start_worker, initargs=(setup,)) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp_context, initializer=_start_worker,
+                                 initargs=(setup,)) as pool:
             descents = list(pool.map(_descend_in_worker, starts))
     return rank(descents, setup.model, setup.settings.distinct)
+
+
+class BackgroundSuggestion:
+    """:func:`suggest` off the caller's thread and process, for a node's control loop.
+
+    :meth:`request` starts a search (the worker processes are *spawned*, never forked from a
+    process whose middleware threads are running) and returns at once; the thread that waits
+    for it holds no GIL while the processes compute. :meth:`latest` is the result of the
+    newest request once it is done (``None`` before); a result of an older request that
+    finishes later is dropped. ``error`` is the message of a search that raised.
+    """
+
+    def __init__(self, workers: int = 1):
+        self.workers = workers
+        self._lock = threading.Lock()
+        self._generation = 0
+        self._result: Suggestion | None = None
+        self.error: str | None = None
+        self._threads: list[threading.Thread] = []
+
+    @property
+    def generation(self) -> int:
+        return self._generation
+
+    def request(self, setup: SearchSetup) -> int:
+        """Start a search; its generation number (results of older ones are dropped)."""
+        with self._lock:
+            self._generation += 1
+            generation = self._generation
+            self._result, self.error = None, None
+        thread = threading.Thread(target=self._run, args=(setup, generation), daemon=True,
+                                  name=f"suggestion-{generation}")
+        self._threads = [t for t in self._threads if t.is_alive()] + [thread]
+        thread.start()
+        return generation
+
+    def cancel(self) -> None:
+        """Forget the running search (its result will be dropped)."""
+        with self._lock:
+            self._generation += 1
+            self._result, self.error = None, None
+
+    def latest(self) -> Suggestion | None:
+        with self._lock:
+            return self._result
+
+    def busy(self) -> bool:
+        return any(t.is_alive() for t in self._threads)
+
+    def join(self, timeout: float) -> None:
+        """Wait up to ``timeout`` s in total for the running searches."""
+        end = time.monotonic() + timeout
+        for thread in self._threads:
+            thread.join(max(0.0, end - time.monotonic()))
+
+    def _run(self, setup: SearchSetup, generation: int) -> None:
+        try:
+            result, error = suggest(setup, self.workers, mp_context=multiprocessing.get_context("spawn")), None
+        except Exception as failure:  # reported, never raised into the caller's loop
+            result, error = None, f"{type(failure).__name__}: {failure}"
+        with self._lock:
+            if generation == self._generation:
+                self._result, self.error = result, error

@@ -50,7 +50,7 @@ from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import matrix_to_quaternion
 from ..path import PAPER_TRAJECTORIES, load_path
-from ..resources import DEFAULT_TIP, DEFAULT_URDF, config_file, robot_file
+from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
 from ..scene import TOP_GRASP_Q
 from ..suggestion import SearchSettings, SearchSetup, suggest
 from ..tov import TOVProblem
@@ -244,7 +244,7 @@ def _main(args) -> int:
     evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes))
 
     if args.best:
-        model = load_object(args.object)
+        model = ObjectModel.load(args.object)
         seed = _default_q0(args, urdf, default_robot, evaluator)
         report = best_grasps(evaluator, model, seed, args.random_starts, args.workers)
         report["object"] = args.object
@@ -269,14 +269,6 @@ def _default_q0(args, urdf: str, default_robot: str, evaluator: Evaluator) -> np
     if Path(urdf).resolve() == Path(default_robot).resolve() and args.tip == DEFAULT_TIP:
         return TOP_GRASP_Q
     raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robot)")
-
-
-def load_object(name: str) -> ObjectModel:
-    """An object model file, or a packaged one by name (``config/objects/<name>.yaml``)."""
-    packaged = config_file("objects", f"{name}.yaml")
-    if not Path(name).is_file() and packaged.is_file():
-        return ObjectModel.from_yaml(packaged)
-    return ObjectModel.from_yaml(name)
 
 
 def best_grasps(evaluator: Evaluator, model: ObjectModel, seed: np.ndarray, random_starts: int = 0,
