@@ -77,6 +77,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -136,7 +137,7 @@ class Chart:
     lower: np.ndarray
     upper: np.ndarray
 
-    @property
+    @cached_property
     def circular(self) -> bool:
         """The roll runs round the whole circle (no roll bounds)."""
         return not np.isfinite(self.lower[2])
@@ -168,7 +169,7 @@ class Face:
     standoff: tuple[float, float]
     rolls: tuple[tuple[float, float], ...]  # intervals; (φ, φ) for a step
 
-    @property
+    @cached_property
     def rotation0(self) -> np.ndarray:
         """``R₀ = [e2 e1 −n]``."""
         return np.column_stack([self.e2, self.e1, -self.normal])
@@ -185,12 +186,14 @@ class Face:
         rotation = self.rotation0 @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         return make_transform(rotation, self.centre + u * self.e1 + v * self.e2 + d * self.normal)
 
-    def coordinates(self, box_pose: np.ndarray) -> tuple[np.ndarray, float]:
-        """``(u, v, d)`` of the tool point and the unconstrained nearest roll ``φ̂``."""
+    def coordinates(self, box_pose: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+        """``(u, v, d)`` of the tool point, the unconstrained nearest roll ``φ̂`` and ``A, M₂₂``
+        of ``tr(R_z(φ)ᵀ M) = A cos(φ − φ̂) + M₂₂`` (module docstring)."""
         offset = box_pose[:3, 3] - self.centre
         m = self.rotation0.T @ box_pose[:3, :3]
-        roll_hat = math.atan2(m[1, 0] - m[0, 1], m[0, 0] + m[1, 1])
-        return np.array([offset @ self.e1, offset @ self.e2, offset @ self.normal]), roll_hat
+        sine, cosine = m[1, 0] - m[0, 1], m[0, 0] + m[1, 1]
+        return (np.array([offset @ self.e1, offset @ self.e2, offset @ self.normal]),
+                math.atan2(sine, cosine), math.hypot(sine, cosine), float(m[2, 2]))
 
 
 @dataclass(frozen=True)
@@ -229,7 +232,8 @@ class ObjectModel:
         self.max_opening = float(max_opening)
         self.rotation_length = float(rotation_length)
         self.source = source
-        self.charts = [chart for face in faces for chart in face.charts()]
+        self._face_charts = [(face, face.charts()) for face in faces]
+        self.charts = [chart for _, charts in self._face_charts for chart in charts]
         if not self.charts:
             raise InputError(source, "faces", "no admissible grasp: no face has a roll the gripper can span")
 
@@ -357,24 +361,30 @@ class ObjectModel:
         return math.hypot(float(np.linalg.norm(a[:3, 3] - b[:3, 3])), self.rotation_length * angle)
 
     def nearest(self, grasp: np.ndarray) -> AdmissibleGrasp:
-        """Closest admissible grasp (module docstring: clip per chart, then minimum)."""
+        """Closest admissible grasp (module docstring: clip per chart, then minimum). Charts are
+        compared by ``|Δ(u, v, d)|² + ℓ² θ²`` with ``cos θ = (A cos(φ − φ̂) + M₂₂ − 1)/2``; the
+        winner's distance is then computed from its pose."""
         grasp = np.asarray(grasp, dtype=float)
-        box_pose = inverse(self.box_in_object) @ grasp
-        best: AdmissibleGrasp | None = None
-        for face in self.faces:
-            uvd, roll_hat = face.coordinates(box_pose)
-            for chart in face.charts():
+        box_pose = self.com_pose @ grasp  # B⁻¹ X
+        best_key, best = math.inf, None
+        for face, charts in self._face_charts:
+            uvd, roll_hat, amplitude, m22 = face.coordinates(box_pose)
+            for chart in charts:
                 p = chart.clip(np.array([uvd[0], uvd[1], roll_hat, uvd[2]]))
-                pose = self.pose(chart, p)
-                distance = self.distance(grasp, pose)
-                if best is None or distance < best.distance:
-                    best = AdmissibleGrasp(chart, p, pose, distance)
-        return best
+                cos_theta = 0.5 * (amplitude * math.cos(p[2] - roll_hat) + m22 - 1.0)
+                theta = math.acos(min(1.0, max(-1.0, cos_theta)))
+                key = float((uvd[0] - p[0]) ** 2 + (uvd[1] - p[1]) ** 2 + (uvd[2] - p[3]) ** 2) \
+                    + (self.rotation_length * theta) ** 2
+                if key < best_key:
+                    best_key, best = key, (chart, p)
+        chart, p = best
+        pose = self.pose(chart, p)
+        return AdmissibleGrasp(chart, p, pose, self.distance(grasp, pose))
 
     def tangent(self, chart: Chart, grasp: np.ndarray) -> np.ndarray:
         """``T`` (6 × 4, columns u, v, φ, d) at ``grasp`` for ``chart``'s face (module docstring)."""
         face = chart.face
-        rotation = (inverse(self.box_in_object) @ grasp)[:3, :3]  # gripper in the box frame
+        rotation = self.com_pose[:3, :3] @ np.asarray(grasp)[:3, :3]  # gripper in the box frame
         basis = np.zeros((6, 4))
         basis[:3, 0], basis[:3, 1], basis[:3, 3] = rotation.T @ face.e1, rotation.T @ face.e2, rotation.T @ face.normal
         basis[3:, 2] = rotation.T @ -face.normal
@@ -416,8 +426,11 @@ class ObjectModel:
         gradient (gripper frame; ``d`` the product distance, ``k = gain``, ``r = limit``)."""
         if not (gain >= 0 and limit > 0):
             raise ValueError(f"spring gain must be ≥ 0 and limit > 0, got {gain}, {limit}")
-        pull = -gain * (self.metric() @ self.error(grasp, target))
-        distance = self.distance(grasp, target)
+        error = self.error(grasp, target)
+        error[3:] *= self.rotation_length ** 2  # W η
+        # |η|_W is the product distance: |η_v| = |t* − t| and |η_ω| = θ
+        distance = math.sqrt(float(error[:3] @ error[:3]) + float(error[3:] @ error[3:]) / self.rotation_length ** 2)
+        pull = -gain * error
         return pull * (limit / distance) if distance > limit else pull
 
     @staticmethod
