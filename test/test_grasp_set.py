@@ -17,10 +17,10 @@ from hypothesis import given, settings, strategies as st
 
 from tov_shared_control.errors import InputError
 from tov_shared_control.grasp_set import ObjectModel, opening_width, roll_intervals
-from tov_shared_control.lie import exp3, exp6, inverse, log6, make_transform
+from tov_shared_control.lie import exp6, inverse, log6
 from tov_shared_control.path import load_path
 from tov_shared_control.resources import config_file
-from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q
+from tov_shared_control.scene import TOP_GRASP
 from tov_shared_control.suggestion import GraspSearch
 from tov_shared_control.tov import TOVProblem
 
