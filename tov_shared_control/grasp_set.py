@@ -438,7 +438,3 @@ class ObjectModel:
         """``η = (Rᵀ(t* − t), log(RᵀR*))``: from ``grasp`` to ``target`` in the gripper frame."""
         rotation_t = grasp[:3, :3].T
         return np.concatenate([rotation_t @ (target[:3, 3] - grasp[:3, 3]), log3(rotation_t @ target[:3, :3])])
-
-    def to_summary(self, point: AdmissibleGrasp) -> dict:
-        """JSON-ready description of an admissible grasp."""
-        return {"face": point.face, **{name: float(x) for name, x in zip(PARAMETERS, point.p)}}
