@@ -63,7 +63,7 @@ For the rotation, ``tr(R_z(φ)ᵀ M) = A cos(φ − φ̂) + M₂₂`` with ``M =
 ``φ̂ = atan2(M₁₀ − M₀₁, M₀₀ + M₁₁)``, ``A ≥ 0``: θ grows with the circular distance of φ from
 φ̂, so the nearest roll of a chart is φ̂ clipped to its interval (the nearer end on the circle).
 
-Cue off the set (:meth:`AdmissibleSet.cue_gradient`): at the current grasp X, with X* its
+Cue off the set (:meth:`ObjectModel.cue_gradient`): at the current grasp X, with X* its
 nearest admissible grasp, the cue is ``∇_T H`` with T taken at X (the face directions and the
 face normal expressed in the current gripper frame, which are T(X*) carried to F_g) and the
 active bounds of X*, plus a bounded pull towards X*:
@@ -212,7 +212,7 @@ class AdmissibleGrasp:
 
 @dataclass(frozen=True)
 class ConstrainedGradient:
-    """The cue gradient of :meth:`AdmissibleSet.cue_gradient` and its parts (gripper frame)."""
+    """The cue gradient of :meth:`ObjectModel.cue_gradient` and its parts (gripper frame)."""
 
     gradient: np.ndarray  # tangent + pull, what the cue renders
     tangent: np.ndarray
