@@ -168,7 +168,8 @@ def test_growth_is_the_ratio_of_the_levels(factor, level):
     rss = np.where(T >= 540.0, level * factor, level)
     result = soak.memory_growth(T, rss, 0.0, 600.0)
     assert result["growth"] == pytest.approx(factor - 1, abs=1e-12)
-    assert result["passed"] == (factor - 1 <= soak.MEMORY_GROWTH_LIMIT)
+    if abs(factor - 1 - soak.MEMORY_GROWTH_LIMIT) > 1e-9:  # off the boundary, where rounding may decide
+        assert result["passed"] == (factor - 1 <= soak.MEMORY_GROWTH_LIMIT)
 
 
 def test_no_samples_in_a_window_fails():
@@ -273,6 +274,8 @@ def test_a_gap_over_one_second_is_incomplete(tmp_path):
     result = soak.bag_completeness(soak.scan_bag(tmp_path / "bag"))
     assert not result["passed"] and set(result["long_gaps"]) == {"/slave/joint_states"}
     assert result["max_gap_s"]["/slave/joint_states"] == pytest.approx(1.2, abs=0.011)
+    assert result["max_stamp_gap_s"]["/slave/joint_states"] == pytest.approx(1.2, abs=0.011)
+    assert result["max_stamp_gap_s"]["/master/twist"] == pytest.approx(1 / HIGH_RATE_HZ, abs=1e-6)
 
 
 def test_a_missing_topic_is_incomplete(tmp_path):

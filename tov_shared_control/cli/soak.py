@@ -29,7 +29,9 @@ CPU time (user + system). After it, three criteria:
 3. **bag**: finalised (``metadata.yaml`` written, MCAP footer present: no
    :class:`~..session.bag.IncompleteBagWarning`), its per-topic message counts equal to those
    read back with :func:`~..session.bag.read_messages`, every contract topic present, and no
-   receive gap over :data:`GAP_LIMIT_S` in the high-rate topics.
+   receive gap over :data:`GAP_LIMIT_S` in the high-rate topics. Next to each receive gap the
+   publisher's largest header-stamp gap is reported: when the two are alike, the publisher
+   stalled (starved of CPU) rather than the recording losing messages.
 
 The table (or ``--json``: the figures) ends with a PASS/FAIL line per criterion; the exit
 code is 0 when all pass, 1 otherwise (also when the session itself failed), 2 on bad input.
@@ -274,13 +276,13 @@ class BagScan:
     metadata_counts: dict[str, int] | None
     finalised: bool
     receive_s: dict[str, np.ndarray]       # GAP_TOPICS: receive times (s since the first one)
-    stamp_s: dict[str, np.ndarray]         # DEADLINE_TOPICS: header stamps (s)
+    stamp_s: dict[str, np.ndarray]         # GAP_TOPICS (DEADLINE_TOPICS among them): header stamps (s)
     diagnostics: dict[str, np.ndarray]     # t (stamp), compute_ms, compute_ms_max
 
     @property
     def span(self) -> tuple[float, float]:
         """From the latest first to the earliest last stamp of the deadline topics."""
-        stamps = [s for s in self.stamp_s.values() if len(s)]
+        stamps = [self.stamp_s[topic] for topic in DEADLINE_TOPICS if len(self.stamp_s[topic])]
         if len(stamps) < len(DEADLINE_TOPICS):
             return (0.0, 0.0)
         return max(float(s[0]) for s in stamps), min(float(s[-1]) for s in stamps)
@@ -300,7 +302,7 @@ def scan_bag(bag: Path) -> BagScan:
     """Counts, receive times, stamps and the cue's compute times, in one read of the bag."""
     counts: dict[str, int] = defaultdict(int)
     receive: dict[str, list[int]] = {topic: [] for topic in GAP_TOPICS}
-    stamps: dict[str, list[float]] = {topic: [] for topic in DEADLINE_TOPICS}
+    stamps: dict[str, list[float]] = {topic: [] for topic in GAP_TOPICS}
     diagnostics: dict[str, list[float]] = {"t": [], COMPUTE: [], f"{COMPUTE}_max": []}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteBagWarning)
@@ -342,12 +344,15 @@ def bag_completeness(scan: BagScan, topics: Iterable[str] = tuple(TOPIC_TYPES)) 
         for topic in set(scan.metadata_counts) | set(scan.counts)
         if scan.metadata_counts.get(topic, 0) != scan.counts.get(topic, 0)}
     gaps = {topic: max_gap(t) for topic, t in scan.receive_s.items()}
+    # The publisher's own largest stamp gap: a receive gap this large is the publisher stalling
+    # (no CPU), not messages lost between it and the bag.
+    stamp_gaps = {topic: max_gap(scan.stamp_s[topic]) for topic in scan.receive_s if topic in scan.stamp_s}
     long_gaps = {topic: gap for topic, gap in gaps.items() if gap is None or gap > GAP_LIMIT_S}
     passed = scan.finalised and scan.metadata_counts is not None and not missing and not mismatched and not long_gaps
     return {"finalised": scan.finalised, "metadata": scan.metadata_counts is not None,
             "messages": int(sum(scan.counts.values())), "counts": dict(sorted(scan.counts.items())),
             "count_mismatches": mismatched, "missing_topics": missing, "max_gap_s": gaps,
-            "long_gaps": long_gaps, "passed": bool(passed)}
+            "max_stamp_gap_s": stamp_gaps, "long_gaps": long_gaps, "passed": bool(passed)}
 
 
 # -- the session -----------------------------------------------------------------------------------
@@ -430,6 +435,19 @@ def nominal_rates(bag: Path) -> dict[str, float]:
     return rates
 
 
+def analyse_bag(bag: Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Criteria 2 and 3 of a session bag: (deadline trends per series, completeness)."""
+    if not (bag / METADATA_FILE).exists() and not any(bag.glob("*.mcap")):
+        return {}, {"passed": False, "finalised": False, "missing_topics": list(TOPIC_TYPES)}
+    scan = scan_bag(bag)
+    rates = nominal_rates(bag)
+    edges = windows(*scan.span)
+    deadlines = {topic: deadline_trend(scan.stamp_s[topic], rates[topic], edges) for topic in DEADLINE_TOPICS}
+    d = scan.diagnostics
+    deadlines[COMPUTE] = compute_trend(d["t"], d[COMPUTE], d[f"{COMPUTE}_max"], rates["/master/cue_wrench"], edges)
+    return deadlines, bag_completeness(scan)
+
+
 def soak(minutes: float, bag: Path, interval_s: float) -> dict[str, Any]:
     """Run the soak and return its figures (module docstring)."""
     from .common import machine_description
@@ -444,7 +462,10 @@ def soak(minutes: float, bag: Path, interval_s: float) -> dict[str, Any]:
     for name in [ORCHESTRATOR, *(spec.name for spec in NODES)]:
         entry = memory_growth(samples.t.get(name, []), samples.rss.get(name, []), start, end)
         entry["cpu_percent"] = cpu_percent(samples.t.get(name, []), samples.cpu.get(name, []), start, end)
-        entry["peak_mib"] = max(samples.rss[name]) / 1024 if samples.rss.get(name) else None
+        t, rss = np.asarray(samples.t.get(name, [])), np.asarray(samples.rss.get(name, []), dtype=float)
+        during = rss[(t >= start) & (t <= end)]
+        entry["peak_mib"] = float(during.max()) / 1024 if len(during) else None
+        entry["peak_total_mib"] = float(rss.max()) / 1024 if len(rss) else None  # with start-up and summary
         processes[name] = entry
     load = [value for t, value in samples.load if start <= t <= end]
     figures: dict[str, Any] = {
@@ -455,19 +476,7 @@ def soak(minutes: float, bag: Path, interval_s: float) -> dict[str, Any]:
                               "max": float(np.max(load)) if load else None},
         "memory": processes,
     }
-    if (bag / METADATA_FILE).exists() or any(bag.glob("*.mcap")):
-        scan = scan_bag(bag)
-        rates = nominal_rates(bag)
-        edges = windows(*scan.span)
-        deadlines = {topic: deadline_trend(scan.stamp_s[topic], rates[topic], edges) for topic in DEADLINE_TOPICS}
-        d = scan.diagnostics
-        deadlines[COMPUTE] = compute_trend(d["t"], d[COMPUTE], d[f"{COMPUTE}_max"],
-                                           rates["/master/cue_wrench"], edges)
-        figures["deadlines"] = deadlines
-        figures["bag_check"] = bag_completeness(scan)
-    else:
-        figures["deadlines"] = {}
-        figures["bag_check"] = {"passed": False, "finalised": False, "missing_topics": list(TOPIC_TYPES)}
+    figures["deadlines"], figures["bag_check"] = analyse_bag(bag)
     figures["criteria"] = {
         "session": code == 0,
         "memory": phase is not None and all(p["passed"] for p in processes.values()),
@@ -492,7 +501,8 @@ def table(figures: dict[str, Any]) -> str:
              f"load average (1 min) before {load['before']:.2f}, during {_number(load['mean'], '.2f')} mean / "
              f"{_number(load['max'], '.2f')} max",
              "",
-             "RSS: median of the second tenth of the run (after warm-up) and of the last tenth; CPU: % of one core",
+             "RSS: median of the second tenth of the run (after warm-up), of the last tenth, largest sample; "
+             "CPU: % of one core over the run",
              f"{'process':<15} {'RSS 2nd 10th':>12} {'RSS last':>10} {'growth':>8} {'peak':>9} {'CPU':>7}"]
     for name, p in figures["memory"].items():
         growth = "n/a" if p["growth"] is None else f"{100 * p['growth']:+.1f}%"
@@ -520,7 +530,9 @@ def table(figures: dict[str, Any]) -> str:
         gaps = {topic: gap for topic, gap in b["max_gap_s"].items()}
         lines.append(f"bag: {b['messages']} messages, finalised {b['finalised']}, metadata counts = read-back "
                      f"counts: {not b['count_mismatches']}, missing topics: {b['missing_topics'] or 'none'}")
-        lines.append("largest receive gap: " + ", ".join(f"{t} {_number(g, '.3f')} s" for t, g in gaps.items()))
+        stamp_gaps = b.get("max_stamp_gap_s", {})
+        lines.append("largest receive gap (publisher's stamp gap): " + ", ".join(
+            f"{t} {_number(g, '.3f')} ({_number(stamp_gaps.get(t), '.3f')}) s" for t, g in gaps.items()))
     else:
         lines.append("bag: none written")
     c = figures["criteria"]
