@@ -2,11 +2,9 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -18,13 +16,6 @@ from tov_shared_control.session.bag import BagWriter, read_messages, read_summar
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = SOURCE_ROOT / "bags" / "sample_session"
-REPLAY = "import sys; from tov_shared_control.session.replay import main; sys.exit(main())"
-
-
-def _replay(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(SOURCE_ROOT), "MPLBACKEND": "Agg"}
-    return subprocess.run([sys.executable, "-c", REPLAY, *args], env=env, capture_output=True, text=True,
-                          timeout=timeout)
 
 
 def _synthetic_bag(bag: Path, count: int, period_ns: int) -> int:
@@ -60,7 +51,7 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from std_msgs.msg import Float64
 
-    from tov_shared_control.session.replay import replay
+    from tov_shared_control.session.replay import DISCOVERY_WAIT_S, LATCHED_HOLD_S, replay
 
     count, period_ns, rate = 60, 20_000_000, 2.0
     _synthetic_bag(tmp_path / "bag", count, period_ns)
@@ -76,7 +67,9 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
         executor.add_node(listener)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
+        began = time.monotonic()
         sent = replay(tmp_path / "bag", rate=rate, context=context)
+        elapsed = time.monotonic() - began
         # a subscriber that joins after the path was sent still gets it (latched) while replay holds it
         late = threading.Thread(target=lambda: replay(tmp_path / "bag", rate=50.0, topics=["/object/path"],
                                                       context=context))
@@ -94,17 +87,23 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
         rclpy.try_shutdown(context=context)
     assert sent == 1 + 2 * count
     assert [value for _, value in costs] == [float(k) for k in range(count)]
-    span = costs[-1][0] - costs[0][0]
-    assert span >= 0.9 * (count - 1) * period_ns * 1e-9 / rate  # never ahead of the recorded timing
     assert len(paths) == 1 and paths[0].header.frame_id == "world"
-    for received_ns, stamp in stamps:  # stamps moved to the replay's time
-        assert abs(received_ns - (stamp.sec * 1_000_000_000 + stamp.nanosec)) < 1_000_000_000
+    # never ahead of the recorded timing: the last message is due (count-1)·period/rate after the
+    # first (lateness under load only adds to it)
+    assert elapsed >= DISCOVERY_WAIT_S + (count - 1) * period_ns * 1e-9 / rate + LATCHED_HOLD_S
+    # the header stamps are moved to the replay's publishing time
+    sent_ns = [stamp.sec * 1_000_000_000 + stamp.nanosec for _, stamp in stamps]
+    assert len(sent_ns) == count and sent_ns == sorted(sent_ns)
+    for received_ns, stamp_ns in zip((r for r, _ in stamps), sent_ns):
+        assert 0 <= received_ns - stamp_ns < 1_000_000_000
 
 
-def test_analyze_the_shipped_session(tmp_path):
+def test_analyze_the_shipped_session(tmp_path, capsys):
+    from tov_shared_control.session.replay import main
+
     assert SAMPLE.is_dir(), "bags/sample_session is missing"
-    result = _replay(str(SAMPLE), "--analyze", "--out", str(tmp_path))
-    assert result.returncode == 0, result.stderr
+    assert main([str(SAMPLE), "--analyze", "--out", str(tmp_path)]) == 0
+    assert "H recomputed at" in capsys.readouterr().out
     report = json.loads((tmp_path / "sample_session_analysis.json").read_text())
     for png in report["plots"]:
         assert Path(png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -120,7 +119,9 @@ def test_analyze_the_shipped_session(tmp_path):
     assert report["rates"]["/slave/gripper_pose"] >= 200.0
 
 
-def test_analyze_a_bag_whose_writer_was_killed(tmp_path):
+def test_analyze_a_bag_whose_writer_was_killed(tmp_path, capsys):
+    from tov_shared_control.session.replay import main
+
     bag = tmp_path / "cut"
     shutil.copytree(SAMPLE, bag)
     (bag / "metadata.yaml").unlink()
@@ -128,18 +129,21 @@ def test_analyze_a_bag_whose_writer_was_killed(tmp_path):
     with open(mcap, "r+b") as stream:
         stream.truncate(int(mcap.stat().st_size * 0.6))
     full = sum(1 for _ in read_messages(SAMPLE, ["/tov/cost"]))
-    result = _replay(str(bag), "--analyze", "--out", str(tmp_path))
-    assert result.returncode == 0, result.stderr
-    assert "writer did not finish the bag" in result.stderr
-    assert result.stderr.count("warning:") == 1
+    assert main([str(bag), "--analyze", "--out", str(tmp_path)]) == 0
+    stderr = capsys.readouterr().err
+    assert "writer did not finish the bag" in stderr
+    assert stderr.count("warning:") == 1
     report = json.loads((tmp_path / "cut_analysis.json").read_text())
     assert 0 < report["difference"]["compared"] < full
 
 
-def test_replay_of_a_missing_bag_is_exit_2(tmp_path):
-    result = _replay(str(tmp_path / "nothing"), timeout=30)
-    assert result.returncode == 2
-    assert "no such bag directory" in result.stderr and "Traceback" not in result.stderr
+def test_replay_of_a_missing_bag_is_exit_2(tmp_path, capsys):
+    from tov_shared_control.session.replay import main
+
+    assert main([str(tmp_path / "nothing")]) == 2
+    assert main([str(SAMPLE), "--topics", "/no/such/topic"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and "no such bag directory" in err[0] and "'/no/such/topic'" in err[1]
 
 
 @pytest.mark.ros
@@ -170,8 +174,8 @@ def test_cue_node_rerun_against_the_shipped_session_recomputes_its_costs(ros_dom
         deadline = time.monotonic() + 30.0
         while not listener.get_publishers_info_by_topic("/tov/cost") and time.monotonic() < deadline:
             time.sleep(0.05)
-        replay(SAMPLE, topics=["/object/path", "/object/pose", "/slave/gripper_pose", "/slave/joint_states"],
-               context=context)
+        replay(SAMPLE, rate=2.0, topics=["/object/path", "/object/pose", "/slave/gripper_pose",
+                                          "/slave/joint_states"], context=context)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
     finally:

@@ -24,6 +24,10 @@ START_TIMEOUT = 60.0
 pytestmark = pytest.mark.ros
 
 
+# Sessions that do not look at the motion need no long hold before the operator starts.
+SHORT_HOLD = ("--set", "tov_session.hold_s=0.5")
+
+
 def _start(tmp_path: Path, *args: str) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(SOURCE_ROOT), "MPLBACKEND": "Agg"}
     return subprocess.Popen([sys.executable, "-c", SESSION, *args], cwd=tmp_path, env=env,
@@ -94,7 +98,7 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
 
     bag = tmp_path / "bags" / "run"
     session = _start(tmp_path, "--duration", "60", "--bag", str(bag), "--trajectory", "t1",
-                     "--operator", "goal", "--no-plot")
+                     "--operator", "goal", "--no-plot", *SHORT_HOLD)
     _wait_for_status(session)
     time.sleep(1.0)
     session.send_signal(stop_signal)
@@ -125,7 +129,7 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
 def test_node_with_a_bad_parameter_is_named_and_the_bag_finalised(tmp_path):
     bag = tmp_path / "bad"
     code, out, err = _finish(_start(tmp_path, "--duration", "5", "--bag", str(bag), "--quiet",
-                                    "--set", "tov_cue.samples=5"))
+                                    "--set", "tov_cue.samples=5", *SHORT_HOLD))
     assert code == 1
     assert "node tov_cue exited with code 2 during start-up" in err
     assert "parameter samples" in err
@@ -136,7 +140,7 @@ def test_node_with_a_bad_parameter_is_named_and_the_bag_finalised(tmp_path):
 
 def test_node_killed_mid_session_stops_the_others(tmp_path):
     bag = tmp_path / "crash"
-    session = _start(tmp_path, "--duration", "60", "--bag", str(bag))
+    session = _start(tmp_path, "--duration", "60", "--bag", str(bag), "--no-plot", *SHORT_HOLD)
     _wait_for_status(session)
     os.kill(_node_pid(bag, "slave_arm"), signal.SIGKILL)
     code, out, err = _finish(session)
@@ -151,7 +155,7 @@ def test_node_killed_mid_session_stops_the_others(tmp_path):
 
 def test_sigkill_of_the_orchestrator_leaves_a_readable_bag_and_no_nodes(tmp_path):
     bag = tmp_path / "killed"
-    session = _start(tmp_path, "--duration", "60", "--bag", str(bag))
+    session = _start(tmp_path, "--duration", "60", "--bag", str(bag), *SHORT_HOLD)
     _wait_for_status(session)
     time.sleep(1.0)
     killed_at = time.time_ns()

@@ -108,13 +108,12 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
         publishers = {t: node.create_publisher(message_class(info.topics[t].type_name), t,
                                                _qos(t, info.topics[t].qos)) for t in wanted}
         stop.wait(DISCOVERY_WAIT_S)
-        first_ns = None
-        start_wall = time.time_ns()
+        first_ns = start_wall = None
         for topic, type_name, t_ns, data in read_raw(bag, wanted):
             if stop.is_set():
                 break
-            if first_ns is None:
-                first_ns = t_ns
+            if first_ns is None:  # the clock starts at the first message, once the bag is open
+                first_ns, start_wall = t_ns, time.time_ns()
             due = start_wall + int((t_ns - first_ns) / rate)
             delay = (due - time.time_ns()) / NANOSECONDS
             if delay > 0 and stop.wait(delay):
@@ -189,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     with warnings.catch_warnings():
         warnings.simplefilter("once", IncompleteBagWarning)
-        warnings.formatwarning = lambda message, *_: f"{PROGRAM}: warning: {message}\n"
+        warnings.showwarning = lambda message, *_, **__: print(f"{PROGRAM}: warning: {message}", file=sys.stderr)
         try:
             if args.analyze:
                 report = analyze(args.bag, args.out, args.robot, args.max_points)
