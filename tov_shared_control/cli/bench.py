@@ -177,11 +177,12 @@ def build_parser() -> Parser:
                         help="timed cycles of (b), H + exact gradient (default: %(default)s)")
     parser.add_argument("--slow-repeats", type=int, default=100,
                         help="timed runs of (a) cold H and (c) finite differences (default: %(default)s)")
-    parser.add_argument("--json", action="store_true", help="print the figures as JSON (machine on stderr)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the figures as JSON (machine on stderr; with --soak in the JSON)")
     parser.add_argument("--soak", type=float, default=None, metavar="MINUTES",
                         help="instead: run tov_session this long and check memory, deadlines and the bag "
                              "(module docstring of tov_shared_control.cli.soak)")
-    parser.add_argument("--bag", type=Path, default=None,
+    parser.add_argument("--bag", type=Path, default=None, metavar="DIR",
                         help="with --soak: the session's bag directory (default bags/soak_<UTC time>)")
     parser.add_argument("--interval", type=float, default=5.0,
                         help="with --soak: seconds between process samples (default: %(default)s)")
