@@ -50,7 +50,6 @@ tov_cue:
     marker_rate: 5.0
 haptic_master:
   ros__parameters:
-    operator: goal
     rate: 1000.0
     publish_rate: 500.0
     cue_timeout: 0.1
@@ -92,6 +91,7 @@ haptic_master:
     operator_max_torque: 0.3
     operator_noise: 0.0
     seed: 0
+    operator: goal
     operator_goal:
     - 1.2029669077540106e-07
     - -0.014999864648769096
@@ -103,6 +103,7 @@ haptic_master:
 tov_session:
   ros__parameters:
     startup_timeout_s: 30.0
+    hold_s: 2.0
     settle_speed: 0.002
     settle_angular_speed: 0.02
     settle_time_s: 2.0
