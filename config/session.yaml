@@ -5,7 +5,7 @@
 path_provider:
   ros__parameters:
     path: t2                  # a path YAML file or t1|t2|t3
-    pose_rate: 20.0           # /object/pose [Hz], 10..1000
+    pose_rate: 50.0           # /object/pose [Hz], 10..1000 (5 per 0.1 s stale_timeout of tov_cue)
 
 slave_arm:
   ros__parameters:

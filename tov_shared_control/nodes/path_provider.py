@@ -22,7 +22,8 @@ NODE_NAME = "path_provider"
 
 SPECS = (
     ParameterSpec("path", "t2", "object path: a YAML file or t1|t2|t3", read_only=True),
-    ParameterSpec("pose_rate", 20.0, "/object/pose rate [Hz]", range=(10.0, 1000.0), read_only=True),
+    ParameterSpec("pose_rate", 50.0, "/object/pose rate [Hz] (5 poses per default stale_timeout of the cue)",
+                  range=(10.0, 1000.0), read_only=True),
 )
 
 
