@@ -18,6 +18,8 @@ TRAJECTORY = "t2"
 COLUMNS = ("t", "H", "joint_velocity_integral", "force_norm")
 GRADIENTS = ("exact", "paper")
 NON_INCREASE_TOLERANCE = 1e-9
+NOTICEABLE_RISE = 0.01
+"""A step that raises H by more than this fraction of H is a real increase, not cycle jitter."""
 
 
 def run(duration: float = 20.0, runner: Runner | None = None) -> tuple[dict[str, list[dict]], dict]:
@@ -40,15 +42,18 @@ def run(duration: float = 20.0, runner: Runner | None = None) -> tuple[dict[str,
 
 
 def monotonicity(H: np.ndarray) -> dict:
-    """Fraction of steps with ``H_{k+1} ≤ H_k`` (relative tolerance), and the drop of H."""
+    """Fraction of steps with ``H_{k+1} ≤ H_k`` (relative tolerance), the drop of H, and the
+    number of steps that raise H by more than ``NOTICEABLE_RISE`` of its value."""
     H = np.asarray(H, dtype=float)
     finite = H[np.isfinite(H)]
     if len(finite) < 2:
         return {"non_increasing": float("nan"), "H_start": float("nan"), "H_end": float("nan"),
-                "drop": float("nan"), "relative_drop": float("nan"), "largest_increase": float("nan")}
+                "drop": float("nan"), "relative_drop": float("nan"), "largest_increase": float("nan"),
+                "noticeable_rises": 0}
     steps = np.diff(finite)
     tolerance = NON_INCREASE_TOLERANCE * np.maximum(1.0, np.abs(finite[:-1]))
     return {"non_increasing": float(np.mean(steps <= tolerance)), "H_start": float(finite[0]),
             "H_end": float(finite[-1]), "drop": float(finite[0] - finite[-1]),
             "relative_drop": float(1.0 - finite[-1] / finite[0]),
-            "largest_increase": float(max(0.0, np.max(steps)))}
+            "largest_increase": float(max(0.0, np.max(steps))),
+            "noticeable_rises": int(np.sum(steps > NOTICEABLE_RISE * np.abs(finite[:-1])))}

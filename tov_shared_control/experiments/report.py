@@ -165,22 +165,28 @@ def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict, session: bool) 
              f"Start grasp poor for T2, passive operator (τ_h = 0), guidance on, "
              f"{_fmt(setup.get('duration_s'))} s. The paper: *H decreases monotonically* as the user follows the cues, "
              "and the joint velocity integral reaches a minimum.", "",
-             "| gradient | non-increasing H steps | H start | H end | drop | largest single increase | ∫\\|dq/ds\\| start → end [rad] |",
-             "|---|---|---|---|---|---|---|"]
+             "| gradient | non-increasing H steps | steps raising H by > 1 % | H start | H end | drop | largest single increase | ∫\\|dq/ds\\| start → end [rad] |",
+             "|---|---|---|---|---|---|---|---|"]
     for gradient, rows in tables.items():
         m = exp1.monotonicity(column(rows, "H"))
         j = column(rows, "joint_velocity_integral")
         j = j[np.isfinite(j)]
-        lines.append(f"| {gradient} | {_percent(m['non_increasing'])} | {_fmt(m['H_start'])} | {_fmt(m['H_end'])} | "
+        lines.append(f"| {gradient} | {_percent(m['non_increasing'])} | {m['noticeable_rises']} of {len(rows) - 1} | "
+                     f"{_fmt(m['H_start'])} | {_fmt(m['H_end'])} | "
                      f"{_fmt(m['drop'])} ({_percent(m['relative_drop'])}) | {_fmt(m['largest_increase'])} | "
                      f"{_fmt(j[0]) if len(j) else '—'} → {_fmt(j[-1]) if len(j) else '—'} |")
     exact = exp1.monotonicity(column(tables["exact"], "H"))
     paper = exp1.monotonicity(column(tables["paper"], "H"))
+    def verdict(m: dict) -> str:
+        if m["noticeable_rises"] == 0:
+            return ("H decreases monotonically up to cycle-to-cycle jitter below 1 % "
+                    f"({_percent(m['non_increasing'])} of the steps strictly non-increasing)")
+        return (f"H is not monotonic: {m['noticeable_rises']} steps raise it by more than 1 % "
+                f"(largest +{_fmt(m['largest_increase'])}), although it falls by {_percent(m['relative_drop'])} overall")
+
     lines += ["",
-              f"With the exact gradient {_percent(exact['non_increasing'])} of the cue-cycle steps do not increase H "
-              f"(paper: monotonic). With the paper's gradient form {_percent(paper['non_increasing'])} do: "
-              + ("it is not a descent direction everywhere, so H creeps up in places even though it still falls overall."
-                 if paper["non_increasing"] < 0.95 else "it also decreases H (nearly) monotonically here."),
+              f"Paper: monotonic decrease. Ours, exact gradient: {verdict(exact)}. Paper's gradient form: "
+              f"{verdict(paper)}.",
               "The passive operator lets the master glide along the cue until the master's workspace walls "
               "(±0.15 m per axis, 1.2 rad) or a stationary point stop it; the final H is where that happens, "
               "not necessarily a minimum of H. The grasp moved from its start by "
