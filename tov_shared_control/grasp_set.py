@@ -82,9 +82,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
-from .errors import InputError
+from .errors import InputError, read_yaml
 from .lie import inverse, log3, make_transform, quaternion_to_matrix
 from .resources import config_file
 
@@ -248,15 +247,7 @@ class ObjectModel:
 
     @classmethod
     def from_yaml(cls, file: str | Path) -> "ObjectModel":
-        try:
-            text = Path(file).read_text()
-        except OSError as error:
-            raise InputError(str(file), "", f"cannot read ({error.strerror})") from None
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError:
-            raise InputError(str(file), "", "malformed YAML") from None
-        return cls.from_dict(data, str(file))
+        return cls.from_dict(read_yaml(file), str(file))
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "object") -> "ObjectModel":

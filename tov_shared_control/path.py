@@ -21,9 +21,8 @@ from pathlib import Path as FilePath
 from typing import Any, Sequence
 
 import numpy as np
-import yaml
 
-from .errors import InputError
+from .errors import InputError, read_yaml
 from .lie import log3, exp3, make_transform, matrix_to_quaternion, quaternion_to_matrix
 
 QUATERNION_NORM_TOLERANCE = 1e-3
@@ -122,18 +121,7 @@ class ObjectPath:
 
     @classmethod
     def from_yaml(cls, file: str | FilePath) -> "ObjectPath":
-        source = str(file)
-        try:
-            text = FilePath(file).read_text()
-        except OSError as error:
-            raise InputError(source, "", f"cannot read ({error.strerror})") from None
-        try:
-            data = yaml.safe_load(text)
-        except yaml.YAMLError as error:
-            mark = getattr(error, "problem_mark", None)
-            where = f"line {mark.line + 1}" if mark is not None else ""
-            raise InputError(source, where, "malformed YAML") from None
-        return cls.from_dict(data, source)
+        return cls.from_dict(read_yaml(file), str(file))
 
     def to_dict(self) -> dict:
         return {

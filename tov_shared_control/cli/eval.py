@@ -43,9 +43,8 @@ from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
-import yaml
 
-from ..errors import InputError
+from ..errors import InputError, read_yaml
 from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import matrix_to_quaternion
@@ -125,15 +124,7 @@ def rank(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def load_candidates(file: str, evaluator: Evaluator) -> list[Candidate]:
     """The grasps file (module docstring), validated against the robot's joint count."""
-    try:
-        text = Path(file).read_text()
-    except OSError as error:
-        raise InputError(file, "", f"cannot read ({error.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        raise InputError(file, f"line {mark.line + 1}" if mark is not None else "", "malformed YAML") from None
+    data = read_yaml(file)
     if not isinstance(data, list) or not data:
         raise InputError(file, "", "expected a non-empty list of grasps, each {name: str, q: [numbers]}")
     candidates: list[Candidate] = []

@@ -44,7 +44,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import yaml
 
-from ..errors import InputError
+from ..errors import InputError, read_yaml
 from ..path import PAPER_TRAJECTORIES, load_path
 from .bag import TOPIC_TYPES, BagWriter
 from .domain import claim_domain
@@ -167,17 +167,7 @@ class SessionOptions:
 def load_config(path: Path) -> dict[str, Any]:
     """The params file as ``{section: {...}}``; a malformed file raises InputError(file, key)."""
     source = str(path)
-    try:
-        text = path.read_text()
-    except OSError as error:
-        raise InputError(source, "", f"cannot read: {error.strerror or error}") from None
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError as error:
-        mark = getattr(error, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark is not None else ""
-        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise InputError(source, where, f"malformed YAML: {problem}") from None
+    document = read_yaml(path)
     if document is None:
         document = {}
     if not isinstance(document, dict):
