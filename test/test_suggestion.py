@@ -13,8 +13,8 @@ import math
 import numpy as np
 import pytest
 import yaml
+from test_cli_eval import call as run_eval
 
-from tov_shared_control.cli.eval import main as eval_main
 from tov_shared_control.grasp_set import PARAMETERS, ObjectModel
 from tov_shared_control.lie import inverse as inverse_pose, make_transform, quaternion_to_matrix
 from tov_shared_control.path import load_path
@@ -118,13 +118,6 @@ def test_parallel_search_gives_the_sequential_result():
 
 
 # -- tov_eval --best ------------------------------------------------------------------------------
-def run_eval(capsys, *args: str) -> tuple[int, str, str]:
-    try:
-        code = eval_main(list(args))
-    except SystemExit as stop:  # argparse usage errors
-        code = stop.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_tov_eval_best_reports_an_admissible_grasp_better_than_the_top_grasp(capsys):
