@@ -1,16 +1,22 @@
 """tov_experiment: a reduced run of every experiment (few points, one trial), the CSV
-columns, the direction of the paper's claims, and the helpers checked by hand computations."""
+columns, the direction of the paper's claims (and of experiment 3's), and the helpers checked
+by hand computations."""
 from __future__ import annotations
 
 import io
 
 import numpy as np
 import pytest
+import yaml
+from scipy.stats import t as student_t
 
-from tov_shared_control.experiments import accuracy, cli, exp1, exp2, report, trials, two_link
+from tov_shared_control.experiments import accuracy, cli, exp1, exp2, exp3, report, runner, trials, two_link
 from tov_shared_control.experiments.progress import ProgressBar
 from tov_shared_control.experiments.tables import column, read_csv
-from tov_shared_control.lie import log3
+from tov_shared_control.grasp_set import ObjectModel
+from tov_shared_control.lie import log3, make_transform, quaternion_to_matrix
+from tov_shared_control.resources import config_file
+from tov_shared_control.scene import TOP_GRASP
 
 LINKS = (0.50, 0.40)  # planar_2link.urdf
 
@@ -229,3 +235,129 @@ def test_session_backend_runs_one_trial_through_the_nodes(tmp_path):
     # the operator brought the gripper towards the intended grasp from 8 cm away
     goal, start = trial.goal_grasp[:3, 3], trial.start_grasp[:3, 3]
     assert np.linalg.norm(trace.final_grasp[:3, 3] - goal) < 0.5 * np.linalg.norm(start - goal)
+
+
+# -- experiment 3 (beyond the paper) -------------------------------------------------------------
+def test_all_leaves_out_experiment_3(reduced_run):
+    assert not (reduced_run / "exp3.csv").exists()
+    assert "Experiment 3" not in (reduced_run / "report.md").read_text()
+
+
+@pytest.fixture(scope="module")
+def exp3_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("exp3")
+    code = cli.main(["exp3", "--out", str(out), "--backend", "simulation", "--trials", "1", "--duration", "4",
+                     "--trajectories", "t1"])
+    assert code == 0
+    return out
+
+
+def test_exp3_csv_figure_report_and_regeneration(exp3_run):
+    out = exp3_run
+    assert (out / "exp3.csv").read_text().splitlines()[0].split(",") == [
+        "trajectory", "cue", "trial", "H", "joint_velocity_integral", "distance_to_set", "settle_time",
+        "grasp_x", "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw"]
+    rows = read_csv(out / "exp3.csv", exp3.COLUMNS)
+    assert [r["cue"] for r in rows] == ["paper_cue", "admissible", "global"]
+    assert (out / "exp3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    text = (out / "report.md").read_text()
+    assert "](exp3.png)" in text and "simulation" in text and "Experiment 1" not in text
+    (out / "report.md").unlink()
+    assert cli.main(["exp3", "--out", str(out), "--from-csv"]) == 0
+    assert (out / "report.md").read_text() == text
+
+
+def test_exp3_admissible_cue_stays_on_the_object_and_global_goes_to_the_suggestion(exp3_run):
+    rows = {r["cue"]: r for r in read_csv(exp3_run / "exp3.csv", exp3.COLUMNS)}
+    model = ObjectModel.load("box")
+
+    def grasp(row):
+        q = np.array([row[k] for k in ("grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")])
+        return make_transform(quaternion_to_matrix(q), np.array([row["grasp_x"], row["grasp_y"], row["grasp_z"]]))
+
+    for row in rows.values():
+        # bounded by the distance to a known admissible grasp: the top grasp is on the +z face
+        assert 0.0 <= row["distance_to_set"] <= model.distance(grasp(row), TOP_GRASP) + 1e-12
+        assert row["settle_time"] > 0
+    # the paper's cue pushes the grasp off the box; the admissible cue keeps it (nearly) on it
+    assert rows["admissible"]["distance_to_set"] < 0.5 * rows["paper_cue"]["distance_to_set"]
+    best = runner.suggestion("t1").grasp
+    for cue in ("paper_cue", "admissible"):
+        assert model.distance(grasp(rows["global"]), best) < model.distance(grasp(rows[cue]), best)
+
+
+def test_settle_time_by_hand():
+    t = np.arange(8) * 0.5
+    linear = np.array([0.0, 0.1, 0.0005, 0.1, 0.001, 0.0, 0.0, 0.0])
+    angular = np.array([0.0, 0.0, 0.0, 0.0, 0.05, 0.01, 0.0, 0.0])
+    # moves at t = 0.5 (linear), rests briefly at 1.0, moves on (angular at 2.0), at rest from 2.5
+    assert exp3.settle_time(t, linear, angular, 0.002, 0.02) == pytest.approx(2.0)
+    assert exp3.settle_time(t, linear, angular, 0.2, 0.1) == 0.0  # never above the thresholds
+    moving = linear.copy()
+    moving[-1] = 0.01
+    assert exp3.settle_time(t, moving, angular, 0.002, 0.02) == np.inf
+    with pytest.raises(ValueError):
+        exp3.settle_time(t, linear[:-1], angular, 0.002, 0.02)
+
+
+def test_settle_thresholds_are_the_session_configs():
+    config = yaml.safe_load(config_file("session.yaml").read_text())["tov_session"]["ros__parameters"]
+    assert exp3.settle_thresholds() == (config["settle_speed"], config["settle_angular_speed"])
+
+
+def test_exp3_compare_by_hand():
+    rows = [{"trajectory": "t2", "cue": cue, "H": h, "joint_velocity_integral": 1.0, "distance_to_set": d,
+             "settle_time": s}
+            for cue, h, d, s in (("paper_cue", 3.0, 0.02, 2.0), ("paper_cue", 4.0, 0.03, np.inf),
+                                 ("paper_cue", 5.0, 0.025, 4.0),
+                                 ("admissible", 1.0, 0.0, 3.0), ("admissible", 1.5, 0.0, 3.0),
+                                 ("admissible", 2.0, 0.0, 3.0))]
+    result = {(c["cue"], c["measure"]): c for c in exp3.compare(rows)}
+    assert result[("paper_cue", "H")]["mean"] == pytest.approx(4.0) and result[("paper_cue", "H")]["sd"] == pytest.approx(1.0)
+    # Welch by hand: t = (1.5 − 4) / √(0.25/3 + 1/3), ν = (5/12)² / ((1/12)²/2 + (1/3)²/2)
+    t = -2.5 / np.sqrt(0.25 / 3 + 1 / 3)
+    dof = (5 / 12) ** 2 / ((1 / 12) ** 2 / 2 + (1 / 3) ** 2 / 2)
+    assert result[("admissible", "H")]["welch_p"] == pytest.approx(2 * student_t.sf(abs(t), dof), rel=1e-9)
+    assert np.isnan(result[("paper_cue", "H")]["welch_p"])  # the reference is not tested against itself
+    assert np.isnan(result[("admissible", "settle_time")]["welch_p"])  # not a tested measure
+    assert result[("admissible", "distance_to_set")]["welch_p"] < 0.05  # zero spread on one side only
+    settle = result[("paper_cue", "settle_time")]
+    assert (settle["n"], settle["finite"], settle["mean"]) == (3, 2, pytest.approx(3.0))
+
+
+def test_exp3_session_command_sets_the_cue_of_each_condition(tmp_path):
+    orchestrator = pytest.importorskip("tov_shared_control.session.orchestrator")
+    from tov_shared_control.experiments import simulation
+    from tov_shared_control.session.cli import parser as session_parser
+
+    approach = trials.variation(1, 0)
+    q0 = simulation.start_configuration(runner.viper(), runner._problem("t2").path.pose(0.0), approach.start_grasp,
+                                        trials.TOP_GRASP_Q)
+    cue_parameters = {}
+    for name, shaping in exp3.CUES.items():
+        command = runner.session_command(trials.trial(approach, 10.0, True, "exact", shaping), "t2", q0,
+                                         tmp_path / name, suggestion_workers=2)
+        args = session_parser().parse_args(command[3:])
+        options = orchestrator.SessionOptions(trajectory=args.trajectory, operator=args.operator,
+                                              guidance=args.guidance, duration=args.duration, bag=args.bag,
+                                              overrides=args.overrides, seed=args.seed)
+        parameters, _, effective = orchestrator.session_parameters(
+            orchestrator.load_config(config_file("session.yaml")), options, "session.yaml")
+        assert effective["guidance"] == "on"
+        cue_parameters[name] = parameters["tov_cue"]["ros__parameters"]
+    assert "constraint" not in cue_parameters["paper_cue"] and "suggest" not in cue_parameters["paper_cue"]
+    assert cue_parameters["admissible"]["constraint"] == "admissible"
+    assert cue_parameters["admissible"].get("suggest") == "off"
+    assert cue_parameters["global"]["suggest"] == "global" and cue_parameters["global"]["suggestion_workers"] == 2
+    for name in ("admissible", "global"):
+        p = cue_parameters[name]
+        assert p["object"] == "box"
+        assert (p["pull_gain"], p["pull_limit"], p["suggestion_gain"], p["suggestion_limit"]) == (
+            exp3.CUES[name].pull_gain, exp3.CUES[name].pull_limit, exp3.CUES[name].suggestion_gain,
+            exp3.CUES[name].suggestion_limit)
+
+
+def test_exp3_bad_options_exit_2(tmp_path, capsys):
+    for argument in (["--trials", "0"], ["--suggestion-workers", "0"]):
+        assert cli.main(["exp3", "--out", str(tmp_path)] + argument) == 2
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -1,4 +1,8 @@
-"""``tov_experiment {two_link,exp1,exp2,accuracy,all} --out DIR``: the paper's experiments.
+"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3} --out DIR``: the paper's experiments.
+
+``all`` runs the paper's experiments; ``exp3`` (beyond the paper: the admissible cue and the
+global suggestion against the paper's cue) runs only when asked for, as it takes as long as
+experiment 2 once more.
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
@@ -13,10 +17,12 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, report, runner, trials, two_link
+from . import accuracy, exp1, exp2, exp3, report, runner, trials, two_link
 from .tables import write_csv
 
 EXPERIMENTS = ("two_link", "exp1", "exp2", "accuracy")
+BEYOND_THE_PAPER = ("exp3",)
+NODE_SYSTEM = ("exp1", "exp2", "exp3")
 BACKEND_NOTES = {
     "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
                   "operator models, slave controller, TOV cue shaper, at the node rates); it does NOT go "
@@ -29,26 +35,28 @@ BACKEND_NOTES = {
 
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="tov_experiment", description=__doc__.splitlines()[0])
-    p.add_argument("experiment", choices=EXPERIMENTS + ("all",))
+    p.add_argument("experiment", choices=EXPERIMENTS + ("all",) + BEYOND_THE_PAPER)
     p.add_argument("--out", required=True, type=Path, help="output directory")
     p.add_argument("--from-csv", action="store_true", help="only regenerate the figures and report.md from the CSVs")
     p.add_argument("--points", type=int, default=81, help="two_link: grasp points along the edge (≥ 2)")
     p.add_argument("--grasps", type=int, default=100, help="accuracy: random grasps per trajectory (≥ 1)")
-    p.add_argument("--trials", type=int, default=6, help="exp2: trials per trajectory and condition (≥ 1)")
-    p.add_argument("--duration", type=float, default=15.0, help="exp2: seconds per trial (> 0)")
+    p.add_argument("--trials", type=int, default=6, help="exp2, exp3: trials per trajectory and condition (≥ 1)")
+    p.add_argument("--duration", type=float, default=15.0, help="exp2, exp3: seconds per trial (> 0)")
     p.add_argument("--exp1-duration", type=float, default=20.0, help="exp1: seconds per run (> 0)")
-    p.add_argument("--trajectories", default="t1,t2,t3", help="exp2: comma-separated subset of t1,t2,t3")
+    p.add_argument("--trajectories", default="t1,t2,t3", help="exp2, exp3: comma-separated subset of t1,t2,t3")
     p.add_argument("--backend", choices=runner.BACKENDS, default=runner.BACKENDS[0],
-                   help="how exp1/exp2 run the node system")
+                   help="how exp1/exp2/exp3 run the node system")
+    p.add_argument("--suggestion-workers", type=int, default=1,
+                   help="exp3: processes of the global suggestion search (≥ 1)")
     return p
 
 
 def _check(args: argparse.Namespace) -> None:
     if args.points < 2:
         raise InputError("--points", "", f"need at least 2 grasp points, got {args.points}")
-    for name in ("grasps", "trials"):
+    for name in ("grasps", "trials", "suggestion_workers"):
         if getattr(args, name) < 1:
-            raise InputError(f"--{name}", "", f"must be ≥ 1, got {getattr(args, name)}")
+            raise InputError("--" + name.replace("_", "-"), "", f"must be ≥ 1, got {getattr(args, name)}")
     for name in ("duration", "exp1_duration"):
         if not getattr(args, name) > 0:
             raise InputError("--" + name.replace("_", "-"), "", f"must be > 0, got {getattr(args, name)}")
@@ -64,8 +72,8 @@ def run(args: argparse.Namespace) -> Path:
     if args.from_csv:
         return report.write(out, chosen)
     out.mkdir(parents=True, exist_ok=True)
-    trials_runner = runner.Runner(args.backend, out / "bags")
-    if "exp1" in chosen or "exp2" in chosen:
+    trials_runner = runner.Runner(args.backend, out / "bags", args.suggestion_workers)
+    if any(name in chosen for name in NODE_SYSTEM):
         report.update_setup(out, "backend", {"name": args.backend, "note": BACKEND_NOTES[args.backend]})
         report.update_setup(out, "node_system", trials.setup())
     for name in chosen:
@@ -86,6 +94,9 @@ def run(args: argparse.Namespace) -> Path:
             write_csv(out / report.CSV["exp2"], exp2.COLUMNS, rows)
             info = {"trials": args.trials, "duration_s": args.duration, "operator": "goal",
                     "trajectories": list(args.trajectories)}
+        elif name == "exp3":
+            rows, info = exp3.run(args.trials, args.duration, args.trajectories, trials_runner)
+            write_csv(out / report.CSV["exp3"], exp3.COLUMNS, rows)
         else:
             rows, info = accuracy.run(args.grasps)
             write_csv(out / report.CSV["accuracy"], accuracy.COLUMNS, rows)

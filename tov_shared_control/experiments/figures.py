@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse, Polygon  # noqa: E402
 
-from . import two_link  # noqa: E402
+from . import exp3, two_link  # noqa: E402
 from .tables import column  # noqa: E402
 
 ELLIPSE_SCALE = 0.15
@@ -107,24 +107,49 @@ def exp1_figure(tables: dict[str, list[dict]], file: Path) -> Path:
     return _save(figure, file)
 
 
+def _grouped_bars(axis, rows: list[dict], measure: str, key: str, groups, label: str, scale: float = 1.0) -> None:
+    """Bars of mean ± sd (finite values, times ``scale``) of ``measure`` per trajectory, one bar
+    per ``(value of key, legend label, colour)`` of ``groups``."""
+    names = list(dict.fromkeys(r["trajectory"] for r in rows))
+    width = 0.8 / len(groups)
+    for k, (value, legend, colour) in enumerate(groups):
+        picked = [[scale * r[measure] for r in rows if r["trajectory"] == n and r[key] == value] for n in names]
+        finite = [[x for x in v if np.isfinite(x)] for v in picked]
+        means = [np.mean(v) if v else np.nan for v in finite]
+        sds = [np.std(v, ddof=1) if len(v) > 1 else 0.0 for v in finite]
+        axis.bar(np.arange(len(names)) + (k - (len(groups) - 1) / 2) * width, means, width, yerr=sds, capsize=4,
+                 color=colour, label=legend)
+    axis.set_xticks(np.arange(len(names)), [n.upper() for n in names])
+    axis.set_ylabel(label)
+    axis.grid(axis="y", alpha=0.3)
+    axis.legend(fontsize=8)
+
+
 def exp2_figure(rows: list[dict], file: Path) -> Path:
     """Fig. 7: mean ± sd of the joint velocity integral (left) and of H (right)."""
-    names = list(dict.fromkeys(r["trajectory"] for r in rows))
     figure, axes = plt.subplots(1, 2, figsize=(10, 4))
-    width = 0.38
-    for axis, measure, label in ((axes[0], "joint_velocity_integral", "joint velocity integral [rad]"),
-                                 (axes[1], "H", "H")):
-        for shift, guidance, colour in ((-width / 2, "off", "0.6"), (width / 2, "on", "tab:blue")):
-            values = [[r[measure] for r in rows if r["trajectory"] == n and r["guidance"] == guidance] for n in names]
-            means = [np.mean(v) for v in values]
-            sds = [np.std(v, ddof=1) if len(v) > 1 else 0.0 for v in values]
-            axis.bar(np.arange(len(names)) + shift, means, width, yerr=sds, capsize=4, color=colour,
-                     label=f"guidance {guidance}")
-        axis.set_xticks(np.arange(len(names)), [n.upper() for n in names])
-        axis.set_ylabel(label)
-        axis.grid(axis="y", alpha=0.3)
-        axis.legend(fontsize=8)
+    groups = (("off", "guidance off", "0.6"), ("on", "guidance on", "tab:blue"))
+    _grouped_bars(axes[0], rows, "joint_velocity_integral", "guidance", groups, "joint velocity integral [rad]")
+    _grouped_bars(axes[1], rows, "H", "guidance", groups, "H")
     figure.suptitle("Experiment 2: mean ± sd over the trials")
+    figure.tight_layout()
+    return _save(figure, file)
+
+
+EXP3_STYLE = {"paper_cue": ("paper's cue", "0.6"), "admissible": ("admissible cue", "tab:blue"),
+              "global": ("global suggestion", "tab:purple")}
+
+
+def exp3_figure(rows: list[dict], file: Path) -> Path:
+    """Experiment 3: mean ± sd of H, the joint velocity integral, the distance of the final
+    grasp from the admissible set and the settle time, per trajectory and cue."""
+    figure, axes = plt.subplots(2, 2, figsize=(11, 7))
+    for axis, measure, label, scale in ((axes[0, 0], "H", "final H", 1.0),
+                                        (axes[0, 1], "joint_velocity_integral", "joint velocity integral [rad]", 1.0),
+                                        (axes[1, 0], "distance_to_set", "distance from the admissible set [mm]", 1e3),
+                                        (axes[1, 1], "settle_time", "settle time [s] (settled trials)", 1.0)):
+        _grouped_bars(axis, rows, measure, "cue", [(c, *EXP3_STYLE[c]) for c in exp3.CUES], label, scale)
+    figure.suptitle("Experiment 3: mean ± sd over the trials")
     figure.tight_layout()
     return _save(figure, file)
 

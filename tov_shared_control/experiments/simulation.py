@@ -11,6 +11,12 @@ The loop is the node system's data flow, at the node rates, without DDS:
   :meth:`~..tov.TOVProblem.evaluate` with the arm's configuration as the start of the joint
   path (warm-started from the previous cycle) and :class:`~..cue.CueShaper` (eq. 21);
   with guidance off the shaper gets no gradient (``guidance_off``) and renders zero.
+  Beyond the paper, as the node's ``constraint`` / ``suggest`` parameters (:class:`Shaping`):
+  with ``constraint = admissible`` the rendered gradient is
+  :meth:`~..grasp_set.ObjectModel.cue_gradient` (∇H projected onto the object's admissible
+  grasps plus the pull back to them); with a ``suggestion`` (the grasp the node's global search
+  found, computed before the trial: the node's search runs in the background and its spring
+  starts once the search is done) it is :meth:`~..grasp_set.ObjectModel.spring` towards it.
 
 The object stays at the path start ``rTo(0)`` during the approach. A goal operator aims at a
 grasp ``oTg*``; it is mapped to the master pose that puts the gripper there under the
@@ -24,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..cue import GUIDANCE_OFF, OK, CueSettings, CueShaper
+from ..grasp_set import ObjectModel
 from ..ik import PathIK
 from ..kinematics import RobotModel
 from ..lie import inverse, make_transform
@@ -36,6 +43,43 @@ MASTER_RATE = 1000.0
 SLAVE_RATE = 500.0  # the slave_arm node's default rate
 CUE_RATE = 250.0  # the tov_cue node's default rate
 SAMPLES = 100
+
+
+CONSTRAINTS = ("none", "admissible")
+SUGGEST = ("off", "global")
+
+
+@dataclass(frozen=True)
+class Shaping:
+    """The ``tov_cue`` parameters beyond the paper (same names, the node's defaults)."""
+
+    constraint: str = "none"
+    suggest: str = "off"
+    object: str = "box"
+    pull_gain: float = 100.0
+    pull_limit: float = 0.05
+    suggestion_gain: float = 100.0
+    suggestion_limit: float = 0.05
+
+    def __post_init__(self) -> None:
+        if self.constraint not in CONSTRAINTS or self.suggest not in SUGGEST:
+            raise ValueError(f"constraint must be one of {CONSTRAINTS} and suggest one of {SUGGEST}, "
+                             f"got {self.constraint!r}, {self.suggest!r}")
+
+    @property
+    def paper(self) -> bool:
+        """The paper's cue: ∇H as it is."""
+        return self.constraint == "none" and self.suggest == "off"
+
+    def gradient(self, model: ObjectModel, grasp: np.ndarray, gradient: np.ndarray | None,
+                 suggestion: np.ndarray | None) -> np.ndarray | None:
+        """What the cue renders (as the node): the spring to ``suggestion`` once it is known, else
+        ∇H, projected onto ``model``'s admissible grasps with ``constraint = admissible``."""
+        if suggestion is not None:
+            return model.spring(grasp, suggestion, self.suggestion_gain, self.suggestion_limit)
+        if gradient is None or self.constraint == "none":
+            return gradient
+        return model.cue_gradient(grasp, gradient, self.pull_gain, self.pull_limit).gradient
 
 
 @dataclass(frozen=True)
@@ -53,6 +97,7 @@ class Trial:
     master: MasterParameters = MasterParameters()
     slave: SlaveSettings = SlaveSettings()
     seed: int = 0
+    shaping: Shaping = Shaping()
 
 
 @dataclass
@@ -63,6 +108,12 @@ class Trace:
     H: list[float] = field(default_factory=list)
     joint_velocity_integral: list[float] = field(default_factory=list)
     force_norm: list[float] = field(default_factory=list)
+    speed_t: list[float] = field(default_factory=list)
+    """Times of the master speeds (its own time base: the session records them apart)."""
+    linear_speed: list[float] = field(default_factory=list)
+    angular_speed: list[float] = field(default_factory=list)
+    suggestion_t: float | None = None
+    """When the spring to the global suggestion took over the cue (speed_t's time base)."""
     final_grasp: np.ndarray | None = None
     final_H: float = float("inf")
     final_joint_velocity_integral: float = float("inf")
@@ -84,9 +135,13 @@ def master_goal(gripper_start: np.ndarray, gripper_goal: np.ndarray, master_star
 
 
 def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarray,
-             problem: TOVProblem | None = None) -> Trace:
-    """Run ``trial`` for ``trial.duration`` seconds of simulated time."""
+             problem: TOVProblem | None = None, suggestion: np.ndarray | None = None) -> Trace:
+    """Run ``trial`` for ``trial.duration`` seconds of simulated time; ``suggestion``: the
+    globally best admissible grasp ``oTg`` for ``trial.shaping.suggest = global``."""
     problem = problem or TOVProblem(robot, path, samples=SAMPLES)
+    if trial.shaping.suggest == "global" and suggestion is None:
+        raise ValueError("suggest = global needs the suggested grasp")
+    model = None if trial.shaping.paper else ObjectModel.load(trial.shaping.object)
     object_start = path.pose(0.0)
     slave = SlaveArm(robot, start_configuration(robot, object_start, trial.start_grasp, q_seed), trial.slave)
     master = HapticMaster(trial.master)
@@ -102,6 +157,8 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
     dt_slave, dt_cue = slave_every / MASTER_RATE, cue_every / MASTER_RATE
     object_inverse = inverse(object_start)
     trace, previous, wrench = Trace(), None, np.zeros(6)
+    if suggestion is not None:
+        trace.suggestion_t = 0.0
     for k in range(steps + 1):
         time = k / MASTER_RATE
         if k % cue_every == 0:
@@ -110,7 +167,9 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
                                       warm_start=previous)
             previous = result if result.ik_ok else None
             if trial.guidance:
-                output = shaper.update(result.gradient, slave.tip_pose[:3, :3], dt_cue,
+                gradient = result.gradient if model is None else trial.shaping.gradient(
+                    model, grasp, result.gradient, suggestion)
+                output = shaper.update(gradient, slave.tip_pose[:3, :3], dt_cue,
                                        OK if result.ik_ok else result.status)
             else:
                 output = shaper.update(None, None, dt_cue, GUIDANCE_OFF)
@@ -119,6 +178,9 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
             trace.H.append(result.H)
             trace.joint_velocity_integral.append(result.joint_velocity_integral)
             trace.force_norm.append(float(np.linalg.norm(wrench[:3])))
+            trace.speed_t.append(time)
+            trace.linear_speed.append(float(np.linalg.norm(master.twist[:3])))
+            trace.angular_speed.append(float(np.linalg.norm(master.twist[3:])))
             trace.final_grasp = grasp
             trace.final_H, trace.final_joint_velocity_integral = result.H, result.joint_velocity_integral
         if k == steps:

@@ -1,4 +1,4 @@
-"""The approach trials of experiments 1 and 2: scene, operator variation and node parameters.
+"""The approach trials of experiments 1, 2 and 3: scene, operator variation and node parameters.
 
 Everything a trial needs is fixed here so that the report can print it (``setup()``):
 the object starts at ``scene.OBJECT_START`` (CoM at (0.40, −0.20, 0.10) m, axes parallel to
@@ -14,6 +14,9 @@ identical with and without guidance so that the pairs differ only by the cue):
 * start: the gripper ``START_DISTANCE`` m from the intended grasp in a random direction of
   the upper half space, same orientation;
 * stiffness: ``Impedance`` defaults scaled by a factor uniform in ``STIFFNESS_RANGE``.
+
+Experiment 3 uses experiment 2's operator variations, with the cue shaped beyond the paper
+(:class:`.simulation.Shaping`).
 
 Experiment 1 starts from ``EXP1_START`` (``TOP_GRASP · exp(ξ)``), a grasp tilted about the
 gripper's y axis that is poor for T2 (H ≈ 54 against 1.8 at the top grasp), with the passive
@@ -77,12 +80,13 @@ def variation(trajectory_index: int, trial: int, seed: int = 2017) -> OperatorVa
 
 
 def trial(variation_: OperatorVariation | None, duration: float, guidance: bool,
-          gradient: str = "exact") -> simulation.Trial:
+          gradient: str = "exact", shaping: simulation.Shaping = simulation.Shaping()) -> simulation.Trial:
     """A goal-operator trial (``variation_``) or, for ``None``, experiment 1's passive one."""
     if variation_ is None:
-        return simulation.Trial(EXP1_START, duration, guidance, None, OPERATOR, gradient, CUE, MASTER, SLAVE)
+        return simulation.Trial(EXP1_START, duration, guidance, None, OPERATOR, gradient, CUE, MASTER, SLAVE,
+                                shaping=shaping)
     return simulation.Trial(variation_.start_grasp, duration, guidance, variation_.goal_grasp,
-                            variation_.impedance, gradient, CUE, MASTER, SLAVE, variation_.seed)
+                            variation_.impedance, gradient, CUE, MASTER, SLAVE, variation_.seed, shaping)
 
 
 def setup() -> dict:
