@@ -361,3 +361,17 @@ def test_exp3_bad_options_exit_2(tmp_path, capsys):
     for argument in (["--trials", "0"], ["--suggestion-workers", "0"]):
         assert cli.main(["exp3", "--out", str(tmp_path)] + argument) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+@pytest.mark.ros
+def test_exp3_session_backend_runs_the_global_suggestion_through_the_cue_node(tmp_path):
+    """One short global-suggestion approach through tov_session: the node's own search finishes,
+    its spring takes over the cue and pulls the grasp towards the suggested one."""
+    trial = trials.trial(trials.variation(0, 0), 6.0, True, "exact", exp3.CUES["global"])
+    trace = runner.Runner("session", tmp_path)(trial, "t1", "global")
+    assert trace.suggestion_t is not None
+    assert len(trace.speed_t) == len(trace.linear_speed) == len(trace.angular_speed) > 100
+    row = exp3.measures(trace, ObjectModel.load("box"), exp3.settle_thresholds())
+    assert 0 < row["settle_time"] < 6.0 and np.isfinite(row["H"])
+    model, best = ObjectModel.load("box"), runner.suggestion("t1").grasp
+    assert model.distance(trace.final_grasp, best) < model.distance(trial.goal_grasp, best)
