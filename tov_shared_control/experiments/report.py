@@ -347,7 +347,8 @@ def _exp3(out: Path, rows: list[dict], setup: dict) -> str:
                   "global-suggestion trials" + (f", {_fmt(min(times), 2)} s to {_fmt(max(times), 2)} s after the "
                                                  "operator started (negative: before; the search starts when the "
                                                  "node receives the path, during start-up)" if times else "")
-                  + "; before that, and in the others throughout, the admissible cue guided."]
+                  + ("; before that, and in the others throughout, the admissible cue guided."
+                     if len(times) < len(started) else "; before that the admissible cue guided.")]
     suggestions = setup.get("suggestions")
     if suggestions:
         lines += ["", "Suggested grasps (simulation: searched once per trajectory from the top-grasp configuration): "
