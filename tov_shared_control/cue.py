@@ -31,33 +31,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .checks import is_rotation, non_negative, positive
 from .master import saturate
 
 FAULT_RAMP_CYCLES = 2
-ROTATION_TOLERANCE = 1e-6
 
 OK = "ok"
 STALE = "stale"
 INVALID_INPUT = "invalid_input"
 GUIDANCE_OFF = "guidance_off"
 NO_GRADIENT = "no_gradient"
-
-
-def _finite_positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (np.isfinite(value) and value > 0.0):
-        raise ValueError(f"{name}: must be positive and finite, got {value}")
-    return value
-
-
-def is_rotation(matrix: np.ndarray, tolerance: float = ROTATION_TOLERANCE) -> bool:
-    """``matrix`` is a finite 3x3 proper rotation (``RᵀR = I``, ``det R = 1``) within ``tolerance``."""
-    matrix = np.asarray(matrix, dtype=float)
-    if matrix.shape != (3, 3) or not np.all(np.isfinite(matrix)):
-        return False
-    with np.errstate(over="ignore", invalid="ignore"):  # huge entries: the test below fails
-        return (float(np.max(np.abs(matrix.T @ matrix - np.eye(3)))) <= tolerance
-                and float(np.linalg.det(matrix)) > 0.0)
 
 
 @dataclass(frozen=True)
@@ -76,11 +59,9 @@ class CueSettings:
 
     def __post_init__(self):
         for name in ("gain_force", "gain_torque"):
-            value = float(getattr(self, name))
-            if not (np.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name}: must be non-negative and finite, got {value}")
+            non_negative(name, getattr(self, name))
         for name in ("max_force", "max_torque", "max_force_rate", "max_torque_rate"):
-            _finite_positive(name, getattr(self, name))
+            positive(name, getattr(self, name))
         if not is_rotation(self.master_rotation):
             raise ValueError("master_rotation: must be a 3x3 rotation matrix")
         object.__setattr__(self, "master_rotation", np.array(self.master_rotation, dtype=float))

@@ -44,28 +44,11 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
+from .checks import non_negative, positive
 from .lie import exp3, log3, make_transform
 
 CoriolisModel = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``C(x, ẋ)``: (pose 4x4, twist 6) -> (6, 6) matrix."""
-
-
-def _positive(name: str, value: float | Sequence[float], size: int = 1) -> np.ndarray:
-    array = np.asarray(value, dtype=float).reshape(-1)
-    if array.size == 1 and size > 1:
-        array = np.full(size, array[0])
-    if array.size != size:
-        raise ValueError(f"{name}: expected {size} value(s), got {array.size}")
-    if not np.all(np.isfinite(array)) or np.any(array <= 0.0):
-        raise ValueError(f"{name}: must be positive and finite, got {array.tolist()}")
-    return array
-
-
-def _non_negative(name: str, value: float) -> float:
-    value = float(value)
-    if not np.isfinite(value) or value < 0.0:
-        raise ValueError(f"{name}: must be non-negative and finite, got {value}")
-    return value
 
 
 STABILITY_MARGIN = 0.5
@@ -118,11 +101,11 @@ class MasterParameters:
     dt: float = 0.001
 
     def __post_init__(self):
-        _positive("mass", self.mass)
-        _positive("inertia", self.inertia, 3)
+        positive("mass", self.mass)
+        positive("inertia", self.inertia, 3)
         for name in ("damping_linear", "damping_angular", "wall_width", "wall_width_angular", "wall_stiffness",
                      "wall_damping", "wall_angular_stiffness", "wall_angular_damping", "dt"):
-            _positive(name, getattr(self, name))
+            positive(name, getattr(self, name))
         lower = np.asarray(self.workspace_lower, dtype=float).reshape(-1)
         upper = np.asarray(self.workspace_upper, dtype=float).reshape(-1)
         if lower.size != 3 or upper.size != 3:
@@ -133,14 +116,14 @@ class MasterParameters:
             raise ValueError("workspace_upper: must exceed workspace_lower by more than 2·wall_width on every axis")
         if not (self.wall_width_angular < self.max_angle < np.pi):
             raise ValueError(f"max_angle: must be in (wall_width_angular, π), got {self.max_angle}")
-        smallest_inertia = float(np.min(_positive("inertia", self.inertia, 3)))
+        smallest_inertia = float(np.min(positive("inertia", self.inertia, 3)))
         check_explicit_stability("wall_stiffness", self.mass, self.dt, stiffness=self.wall_stiffness)
         check_explicit_stability("wall_angular_stiffness", smallest_inertia, self.dt,
                                  stiffness=self.wall_angular_stiffness)
 
     @property
     def inertia_matrix(self) -> np.ndarray:
-        return np.diag(np.concatenate([np.full(3, float(self.mass)), _positive("inertia", self.inertia, 3)]))
+        return np.diag(np.concatenate([np.full(3, float(self.mass)), positive("inertia", self.inertia, 3)]))
 
     @property
     def damping_matrix(self) -> np.ndarray:
@@ -255,13 +238,13 @@ class Impedance:
 
     def __post_init__(self):
         for name in ("stiffness_linear", "stiffness_angular", "max_force", "max_torque"):
-            _positive(f"operator_{name}", getattr(self, name))
+            positive(f"operator_{name}", getattr(self, name))
         for name in ("damping_linear", "damping_angular", "noise"):
-            _non_negative(f"operator_{name}", getattr(self, name))
+            non_negative(f"operator_{name}", getattr(self, name))
 
     def check_stable(self, device: MasterParameters) -> None:
         """The operator's impedance acts explicitly: ``ValueError`` if it is too stiff for the device."""
-        smallest_inertia = float(np.min(_positive("inertia", device.inertia, 3)))
+        smallest_inertia = float(np.min(positive("inertia", device.inertia, 3)))
         for kind, inertia in (("linear", device.mass), ("angular", smallest_inertia)):
             check_explicit_stability(f"operator_stiffness_{kind}", inertia, device.dt,
                                      stiffness=getattr(self, f"stiffness_{kind}"))

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .checks import is_rotation, non_negative, positive
 from .kinematics import RobotModel
 
 _LOOK_AHEAD = 1e-3
@@ -60,16 +61,10 @@ class SlaveSettings:
 
     def __post_init__(self):
         for name in ("linear_scale", "angular_scale", "command_timeout", "velocity_scale"):
-            value = float(getattr(self, name))
-            if not np.isfinite(value) or value <= 0.0:
-                raise ValueError(f"{name}: must be positive and finite, got {value}")
+            positive(name, getattr(self, name))
         for name in ("dls_damping", "joint_limit_margin"):
-            value = float(getattr(self, name))
-            if not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"{name}: must be non-negative and finite, got {value}")
-        rotation = np.asarray(self.master_base_rotation, dtype=float)
-        if rotation.shape != (3, 3) or not np.allclose(rotation @ rotation.T, np.eye(3), atol=1e-6) \
-                or np.linalg.det(rotation) < 0.0:
+            non_negative(name, getattr(self, name))
+        if not is_rotation(self.master_base_rotation):
             raise ValueError("master_base_rotation: not a rotation")
         if not 1.0 <= self.singularity_decelerate < self.singularity_hard_stop:
             raise ValueError(f"singularity_hard_stop: must exceed singularity_decelerate "
