@@ -46,7 +46,7 @@ from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanosecon
 from ..lie import make_transform, quaternion_to_matrix
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
                       PassiveOperator, ScriptedOperator, advance)
-from .params import ParameterSpec, Parameters, check_quaternion, run_node
+from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 
 FRAME = "master_base"
 NODE_NAME = "haptic_master"
@@ -169,8 +169,7 @@ def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
     try:
         make_operator(values, make_master(values).pose)
     except ValueError as error:
-        name, _, problem = str(error).partition(": ")
-        return name, problem
+        return named_problem(error)
     return None
 
 

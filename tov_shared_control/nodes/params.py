@@ -245,6 +245,12 @@ def check_urdf(spec: str) -> str | None:
     return None
 
 
+def named_problem(error: ValueError) -> tuple[str, str]:
+    """``(name, problem)`` of a core settings error whose message is ``"name: problem"``."""
+    name, _, problem = str(error).partition(": ")
+    return name, problem
+
+
 def check_quaternion(value: Sequence[float]) -> str | None:
     """The ``check`` of a quaternion (x, y, z, w) parameter spec: finite and of unit norm."""
     try:

@@ -31,7 +31,8 @@ from ..lie import quaternion_to_matrix
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
-from .params import ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot, run_node
+from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
+                     named_problem, run_node)
 
 NODE_NAME = "slave_arm"
 WORLD = "world"
@@ -84,9 +85,8 @@ def slave_settings(values: Mapping[str, Any]) -> SlaveSettings:
 def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
     try:
         slave_settings(values)
-    except ValueError as error:  # "name: problem"
-        name, _, problem = str(error).partition(": ")
-        return name, problem
+    except ValueError as error:
+        return named_problem(error)
     return None
 
 
