@@ -365,13 +365,34 @@ def test_exp3_bad_options_exit_2(tmp_path, capsys):
 
 @pytest.mark.ros
 def test_exp3_session_backend_runs_the_global_suggestion_through_the_cue_node(tmp_path):
-    """One short global-suggestion approach through tov_session: the node's own search finishes,
-    its spring takes over the cue and pulls the grasp towards the suggested one."""
-    trial = trials.trial(trials.variation(0, 0), 6.0, True, "exact", exp3.CUES["global"])
+    """One short global-suggestion approach through tov_session: the node's own search finishes
+    and its spring takes over the cue, pushing the master towards the suggested grasp.
+
+    The push is checked on the recorded wrench: its force must point from the recorded gripper
+    to the suggested grasp on the recorded object (master_base = world here). How far the grasp
+    then moves depends on when the search ends and on the operator's stronger pull to its own
+    goal, so it is not asserted."""
+    from tov_shared_control.session.analysis import load_session
+
+    trial = trials.trial(trials.variation(0, 0), 8.0, True, "exact", exp3.CUES["global"])
     trace = runner.Runner("session", tmp_path)(trial, "t1", "global")
     assert trace.suggestion_t is not None
     assert len(trace.speed_t) == len(trace.linear_speed) == len(trace.angular_speed) > 100
     row = exp3.measures(trace, ObjectModel.load("box"), exp3.settle_thresholds())
-    assert 0 < row["settle_time"] < 6.0 and np.isfinite(row["H"])
-    model, best = ObjectModel.load("box"), runner.suggestion("t1").grasp
-    assert model.distance(trace.final_grasp, best) < model.distance(trial.goal_grasp, best)
+    assert 0 < row["settle_time"] < trial.duration and np.isfinite(row["H"])
+
+    data = load_session(tmp_path / "global")
+    best = runner.suggestion("t1").grasp
+    pushing = np.linalg.norm(data.cue[:, :3], axis=-1) > 0
+    assert pushing.any()
+    guidance_on = data.cue_t[np.argmax(pushing)]  # the session holds guidance off until it starts
+    # past the cue's rate limit, and not where a stale input (a starved node) ramped it out
+    after = (data.cue_t > max(trace.suggestion_t, guidance_on) + 0.5) & pushing
+    assert after.sum() > 50
+    cosines = []
+    for t, wrench in zip(data.cue_t[after], data.cue[after]):
+        gripper = data.gripper_poses[np.searchsorted(data.gripper_t, t, side="right") - 1]
+        obj = data.object_poses[np.searchsorted(data.object_t, t, side="right") - 1]
+        towards = (obj @ best)[:3, 3] - gripper[:3, 3]
+        cosines.append(wrench[:3] @ towards / (np.linalg.norm(wrench[:3]) * np.linalg.norm(towards)))
+    assert np.median(cosines) > 0.95, np.percentile(cosines, [5, 50, 95])
