@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 
@@ -229,6 +229,48 @@ def test_cue_overruns_growing_over_time_fail():
     assert not result["passed"] and result["late_fraction_slope_per_min"] > 0
     assert result["median_ms_mean"] == pytest.approx(1.5)
     assert soak.compute_trend(t, compute, np.full(t.size, 2.0), 250.0, soak.windows(0.0, 600.0))["passed"]
+
+
+@settings(max_examples=50, deadline=None)
+@given(st.lists(st.floats(-1e3, 1e3), min_size=3, max_size=60), st.floats(-10.0, 10.0))
+def test_slope_and_its_standard_error_match_scipy(noise, slope):
+    from scipy.stats import linregress
+
+    t = 10.0 * np.arange(len(noise))
+    y = slope * t / 60.0 + np.asarray(noise)
+    assume(np.ptp(y) > 1e-9)  # scipy's error is nan for a constant series (ours: 0)
+    fitted, standard_error = soak.slope_per_minute(t, y)
+    reference = linregress(t / 60.0, y)
+    assert fitted == pytest.approx(reference.slope, rel=1e-6, abs=1e-6)
+    assert standard_error == pytest.approx(reference.stderr, rel=1e-6, abs=1e-6)
+
+
+def late_windows(late_fraction: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Times, ``compute_ms`` and ``compute_ms_max`` of 10 Hz diagnostics whose fraction of
+    overrunning cycles in each 10 s window is ``late_fraction`` (windows from t = 60 s, as
+    :func:`soak.windows` puts them for a 10-minute run)."""
+    t = 60.0 + np.arange(100 * len(late_fraction)) / 10.0 + 0.05
+    overrun = np.concatenate([np.where(np.arange(100) < round(100 * f), 9.0, 2.0) for f in late_fraction])
+    return t, np.full(t.size, 1.5), overrun
+
+
+def test_a_drift_fails_only_when_it_is_large_and_real():
+    edges = soak.windows(0.0, 600.0)
+    minutes = (0.5 * (edges[:-1] + edges[1:]) - edges[0]) / 60.0
+    trend = 0.08 * minutes / minutes[-1]  # the late fraction grows by 0.08 over the run
+    # window-to-window scatter of ±0.12, as in a busy 2-core soak; alternating, so it leaves the
+    # fitted slope (almost) alone and only widens its error
+    scatter = 0.12 * (-1.0) ** np.arange(minutes.size)
+    for noise, real in ((scatter, False), (0.1 * scatter, True)):
+        late = np.clip(0.3 + trend + noise, 0.0, 1.0)
+        result = soak.compute_trend(*late_windows(late), 250.0, edges)
+        change = result["late_fraction_slope_per_min"] * (edges[-1] - edges[0]) / 60.0
+        assert change > soak.LATE_DRIFT_LIMIT  # large in both cases
+        assert (result["late_fraction_slope_p"] < soak.DRIFT_SIGNIFICANCE) == real
+        assert result["passed"] == (not real)
+    # A real but small drift passes too.
+    small = soak.compute_trend(*late_windows(0.3 + 0.25 * trend), 250.0, edges)
+    assert small["late_fraction_slope_p"] < soak.DRIFT_SIGNIFICANCE and small["passed"]
 
 
 def test_too_short_a_series_has_no_trend():

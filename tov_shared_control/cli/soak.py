@@ -23,9 +23,14 @@ CPU time (user + system). After it, three criteria:
    periods (a stamp interval over :data:`LATE_FACTOR` nominal periods); for the cue's compute
    time (``compute_ms`` of ``/tov/diagnostics``, 10 Hz), the median per window and the fraction
    of diagnostics windows whose slowest cycle (``compute_ms_max``) overran the cue period.
-   A least-squares line through the windows gives each slope (per minute); the fitted change
-   over the run must not lose more than :data:`RATE_DRIFT_LIMIT` of the nominal rate nor add
-   more than :data:`LATE_DRIFT_LIMIT` to a late fraction.
+   A least-squares line through the windows gives each slope (per minute) and its one-sided
+   p-value (t-test of the slope against zero, towards "worse", ``n − 2`` degrees of freedom).
+   A drift fails when it is both large and real: the fitted change over the run loses more
+   than :data:`RATE_DRIFT_LIMIT` of the nominal rate or adds more than
+   :data:`LATE_DRIFT_LIMIT` to a late fraction, *and* its p-value is below
+   :data:`DRIFT_SIGNIFICANCE`. (Window-to-window scatter on a busy 2-core machine is ±20 % of
+   a late fraction, so a trendless run can fit a 0.07 change by chance: the change alone
+   would fail it.)
 3. **bag**: finalised (``metadata.yaml`` written, MCAP footer present: no
    :class:`~..session.bag.IncompleteBagWarning`), its per-topic message counts equal to those
    read back with :func:`~..session.bag.read_messages`, every contract topic present, and no
@@ -39,6 +44,7 @@ code is 0 when all pass, 1 otherwise (also when the session itself failed), 2 on
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -53,6 +59,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import yaml
+from scipy.stats import t as student_t
 
 from ..errors import InputError
 from ..session.bag import METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, read_messages
@@ -61,6 +68,7 @@ from ..session.orchestrator import EXIT_BAD_INPUT, NODES, SessionOptions, cpu_se
 MEMORY_GROWTH_LIMIT = 0.10   # relative RSS growth, last tenth against the second tenth
 RATE_DRIFT_LIMIT = 0.05      # fitted rate change over the run, fraction of the nominal rate
 LATE_DRIFT_LIMIT = 0.05      # fitted change of a late fraction over the run
+DRIFT_SIGNIFICANCE = 0.01    # one-sided p-value below which a fitted drift is taken as real
 LATE_FACTOR = 1.5            # a period is late when its stamp interval exceeds this many periods
 GAP_LIMIT_S = 1.0            # largest receive gap of a high-rate topic in a complete bag
 WINDOW_S = 10.0
@@ -207,12 +215,27 @@ def windows(start: float, end: float) -> np.ndarray:
     return begin + width * np.arange(count + 1)
 
 
-def slope_per_minute(t: np.ndarray, y: np.ndarray) -> float | None:
-    """Least-squares slope of ``y`` against ``t`` (s), per minute; None under 2 finite points."""
+def slope_per_minute(t: np.ndarray, y: np.ndarray) -> tuple[float, float] | None:
+    """Least-squares slope of ``y`` against ``t`` (s), per minute, and its standard error
+    (``inf`` with 2 points, 0 for an exact line); None under 2 finite points."""
     ok = np.isfinite(y)
     if ok.sum() < 2 or np.ptp(t[ok]) == 0:
         return None
-    return float(np.polyfit(t[ok] / 60.0, y[ok], 1)[0])
+    minutes, values = t[ok] / 60.0, y[ok]
+    slope, intercept = np.polyfit(minutes, values, 1)
+    if ok.sum() == 2:
+        return float(slope), math.inf
+    residual = values - (slope * minutes + intercept)
+    spread = float(np.sum((minutes - minutes.mean()) ** 2))
+    return float(slope), math.sqrt(float(residual @ residual) / (ok.sum() - 2) / spread)
+
+
+def drift_p_value(slope: float, standard_error: float, degrees_of_freedom: int, worse: float) -> float:
+    """One-sided p-value of a slope against zero in the ``worse`` direction (+1: rising is worse,
+    −1: falling is worse), from Student's t with ``degrees_of_freedom``."""
+    if standard_error == 0.0:
+        return 0.0 if worse * slope > 0 else 1.0
+    return float(student_t.sf(worse * slope / standard_error, degrees_of_freedom))
 
 
 def deadline_trend(stamps_s: Sequence[float], nominal_hz: float, edges: np.ndarray) -> dict[str, Any]:
@@ -249,18 +272,20 @@ def _trend(edges: np.ndarray, series: dict[str, list[float]], nominal_hz: float 
     result: dict[str, Any] = {"windows": len(centres), "window_s": float(edges[1] - edges[0]) if len(edges) > 1 else 0.0,
                               "first_window_s": float(edges[0]) if len(edges) else None}
     passed = len(centres) >= 2
+    limits = {"rate_hz": (-1.0, RATE_DRIFT_LIMIT * (nominal_hz or 0.0)), "late_fraction": (1.0, LATE_DRIFT_LIMIT)}
     for key, values in series.items():
         y = np.asarray(values, dtype=float)
-        slope = slope_per_minute(centres, y)
+        fit = slope_per_minute(centres, y)
         result[key] = [round(v, 6) if np.isfinite(v) else None for v in values]
         result[f"{key}_mean"] = float(np.nanmean(y)) if np.isfinite(y).any() else None
-        result[f"{key}_slope_per_min"] = slope
-        if slope is None:
+        result[f"{key}_slope_per_min"] = None if fit is None else fit[0]
+        if fit is None:
             passed = False
-        elif key == "rate_hz":
-            passed &= slope * span_min >= -RATE_DRIFT_LIMIT * nominal_hz
-        elif key == "late_fraction":
-            passed &= slope * span_min <= LATE_DRIFT_LIMIT
+        elif key in limits:
+            worse, limit = limits[key]
+            p_value = drift_p_value(*fit, int(np.isfinite(y).sum()) - 2, worse)
+            result[f"{key}_slope_p"] = p_value
+            passed &= not (worse * fit[0] * span_min > limit and p_value < DRIFT_SIGNIFICANCE)
     if nominal_hz is not None:
         result["nominal_hz"] = nominal_hz
     result["passed"] = bool(passed)
@@ -508,17 +533,18 @@ def table(figures: dict[str, Any]) -> str:
         growth = "n/a" if p["growth"] is None else f"{100 * p['growth']:+.1f}%"
         lines.append(f"{name:<15} {_number(p['baseline_mib'], '9.1f')} MiB {_number(p['final_mib'], '6.1f')} MiB "
                      f"{growth:>8} {_number(p['peak_mib'], '5.1f')} MiB {_number(p['cpu_percent'], '6.1f')}%")
-    lines += ["", f"{'deadlines':<20} {'nominal':>8} {'rate mean':>10} {'slope':>12} {'late mean':>10} "
-                  f"{'late slope':>12}"]
+    lines += ["", f"{'deadlines':<20} {'nominal':>8} {'rate mean':>10} {'slope':>12} {'p':>6} {'late mean':>10} "
+                  f"{'late slope':>12} {'p':>6}"]
     for topic, d in figures["deadlines"].items():
+        late = (f"{_number(d['late_fraction_mean'], '.4f'):>10} {_number(d['late_fraction_slope_per_min'], '+.5f'):>8} /min "
+                f"{_number(d.get('late_fraction_slope_p'), '.3f'):>6}")
         if topic == COMPUTE:
             lines.append(f"{'cue compute_ms':<20} {'':>8} {_number(d['median_ms_mean'], '7.3f'):>7} ms "
-                         f"{_number(d['median_ms_slope_per_min'], '+.4f'):>7} ms/min "
-                         f"{_number(d['late_fraction_mean'], '.4f'):>10} {_number(d['late_fraction_slope_per_min'], '+.5f'):>8} /min")
+                         f"{_number(d['median_ms_slope_per_min'], '+.4f'):>7} ms/min {'':>6} {late}")
         else:
             lines.append(f"{topic:<20} {d['nominal_hz']:>5.0f} Hz {_number(d['rate_hz_mean'], '7.1f'):>7} Hz "
                          f"{_number(d['rate_hz_slope_per_min'], '+.3f'):>7} Hz/min "
-                         f"{_number(d['late_fraction_mean'], '.4f'):>10} {_number(d['late_fraction_slope_per_min'], '+.5f'):>8} /min")
+                         f"{_number(d.get('rate_hz_slope_p'), '.3f'):>6} {late}")
     any_trend = next(iter(figures["deadlines"].values()), None)
     if any_trend is not None:
         lines.append(f"({any_trend['windows']} windows of {any_trend['window_s']:.0f} s after the first tenth; "
@@ -542,7 +568,7 @@ def table(figures: dict[str, Any]) -> str:
               f"{verdict[c['memory']]}  memory: every process grew ≤ {100 * MEMORY_GROWTH_LIMIT:.0f} % "
               "(median of the last tenth against the second tenth)",
               f"{verdict[c['deadlines']]}  deadlines: no trend (fitted rate loss ≤ {100 * RATE_DRIFT_LIMIT:.0f} % of "
-              f"nominal, late fraction rise ≤ {LATE_DRIFT_LIMIT:g} over the run)",
+              f"nominal, late fraction rise ≤ {LATE_DRIFT_LIMIT:g} over the run, unless p ≥ {DRIFT_SIGNIFICANCE:g})",
               f"{verdict[c['bag']]}  bag complete (finalised, counts match, every topic, no gap > {GAP_LIMIT_S:g} s)"]
     return "\n".join(lines)
 
