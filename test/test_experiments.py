@@ -352,9 +352,10 @@ def test_exp3_session_command_sets_the_cue_of_each_condition(tmp_path):
     for name in ("admissible", "global"):
         p = cue_parameters[name]
         assert p["object"] == "box"
-        assert (p["pull_gain"], p["pull_limit"], p["suggestion_gain"], p["suggestion_limit"]) == (
-            exp3.CUES[name].pull_gain, exp3.CUES[name].pull_limit, exp3.CUES[name].suggestion_gain,
-            exp3.CUES[name].suggestion_limit)
+        assert (p["pull_gain"], p["pull_limit"], p["boundary_gain"], p["suggestion_gain"],
+                p["suggestion_limit"]) == (
+            exp3.CUES[name].pull_gain, exp3.CUES[name].pull_limit, exp3.CUES[name].boundary_gain,
+            exp3.CUES[name].suggestion_gain, exp3.CUES[name].suggestion_limit)
 
 
 def test_exp3_bad_options_exit_2(tmp_path, capsys):

@@ -218,6 +218,60 @@ def test_cue_drops_only_components_that_leave_the_set_at_a_bound():
     np.testing.assert_allclose(cue.gradient, [1.0, 0.0, 0.0, 0.0, 0.0, 0.0], atol=1e-12)
 
 
+def test_boundary_gain_caps_only_the_push_towards_a_near_bound():
+    chart = next(c for c in MODEL.charts if c.face.name == "+z")
+    gain, clearance = 1000.0, 0.001
+    p = np.array([chart.upper[0] - clearance, 0.0, math.pi / 2, chart.lower[3] + 0.003])
+    # ∂H/∂u < 0 pushes u up, towards its bound 1 mm away: capped at gain × 1 mm; ∂H/∂d > 0 pushes
+    # d down, towards its bound 3 mm away, but slower than gain × 3 mm: kept; v heads for a far bound
+    parameter_gradient = np.array([-5.0, 0.5, 0.0, 2.0])
+    exact = MODEL.descent_step(chart, p, parameter_gradient)
+    capped = MODEL.descent_step(chart, p, parameter_gradient, boundary_gain=gain)
+    np.testing.assert_allclose(exact, [5.0, -0.5, 0.0, -2.0])
+    np.testing.assert_allclose(capped, [gain * clearance, -0.5, 0.0, -2.0])
+    # pushing away from the near bounds is not capped
+    np.testing.assert_allclose(MODEL.descent_step(chart, p, -parameter_gradient, gain), -exact)
+    with pytest.raises(ValueError, match="boundary_gain"):
+        MODEL.descent_step(chart, p, parameter_gradient, boundary_gain=-1.0)
+
+
+@pytest.mark.parametrize("boundary_gain", [0.0, 1000.0])
+def test_cue_across_a_bound_jumps_only_with_the_exact_cone(boundary_gain):
+    """Along a line through u's upper bound the capped cue is continuous (Lipschitz with
+    constant ~ the gain); the exact cone drops its push along u at the bound."""
+    chart = next(c for c in MODEL.charts if c.face.name == "+z")
+    gradient = np.array([-50.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # at roll π/2, x_g = +x: pushes u up
+    steps = []
+    for u in chart.upper[0] + np.linspace(-0.01, 0.01, 2001):
+        pose = MODEL.pose(chart, np.array([u, 0.0, math.pi / 2, chart.lower[3]]))  # off the set for u > max
+        steps.append(MODEL.cue_gradient(pose, gradient, 100.0, 0.05, boundary_gain).gradient)
+    jumps = np.linalg.norm(np.diff(steps, axis=0), axis=1)
+    spacing = 0.02 / 2000
+    if boundary_gain == 0.0:
+        assert jumps.max() > 40.0  # the full push, gone in one 10 µm step
+    else:
+        assert jumps.max() <= 1.01 * boundary_gain * spacing
+
+
+def test_admissible_cue_settles_at_a_bound_where_the_exact_cone_chatters():
+    """Experiment 3's first T1 approach, simulated: ∇H pushes the grasp over the edge of the
+    top face; the exact cone keeps the master oscillating there, the capped one settles."""
+    from dataclasses import replace
+
+    from tov_shared_control.experiments import exp3, runner, trials
+
+    tail_speeds = {}
+    for gain in (0.0, 1000.0):
+        shaping = replace(exp3.CUES["admissible"], boundary_gain=gain)
+        trace = runner.Runner("simulation")(trials.trial(trials.variation(0, 0), 12.0, True, "exact", shaping),
+                                            "t1", "settle")
+        t, speed = np.asarray(trace.speed_t), np.asarray(trace.linear_speed)
+        tail_speeds[gain] = speed[t > t[-1] - 3.0].max()
+        assert MODEL.nearest(trace.final_grasp).distance < 2e-3  # on the object either way
+    threshold = exp3.settle_thresholds()[0]
+    assert tail_speeds[0.0] > 10 * threshold and tail_speeds[1000.0] < threshold, tail_speeds
+
+
 def test_pull_points_to_the_set_and_is_bounded(rng):
     for _ in range(20):
         grasp = TOP_GRASP @ exp6(np.concatenate([rng.normal(0, 0.05, 3), rng.normal(0, 0.3, 3)]))
@@ -282,7 +336,8 @@ def test_cue_node_renders_the_constrained_cue_of_the_core(ros_domain, viper):
         gripper = viper.tip_pose(TILTED_Q[None])[0]
         grasp = inverse(bench.object_pose) @ gripper
         result = problem.evaluate(grasp, TILTED_Q, gradient="exact")
-        expected = MODEL.cue_gradient(grasp, result.gradient, pull_gain=100.0, pull_limit=0.05)
+        expected = MODEL.cue_gradient(grasp, result.gradient, pull_gain=100.0, pull_limit=0.05,
+                                      boundary_gain=1000.0)  # the node's defaults
         assert np.linalg.norm(expected.pull) > 0  # off the set: the pull acts
         descent = -np.concatenate([gripper[:3, :3] @ expected.gradient[:3], gripper[:3, :3] @ expected.gradient[3:]])
         wrench = bench.wrenches[-1]

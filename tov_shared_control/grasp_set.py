@@ -72,6 +72,25 @@ active bounds of X*, plus a bounded pull towards X*:
 
 (rendered as ``−K ∇``, it points from X to X*). ``k = pull_gain`` [units of ∇H per m], ``r =
 pull_limit`` [m]: the pull grows with the distance up to ``k r``.
+
+Approach to a bound. With the exact cone the cue is discontinuous at a bound that ∇H pushes
+against: just inside, the full tangential push (often the saturated force); just outside,
+only the pull ``k·distance``, which is nearly zero there. The master overshoots, the pull
+brings it back slowly, the push throws it out again: a limit cycle (measured in experiment 3:
+±4 mm at up to 0.1 m/s across a face's edge, for as long as the operator holds on). Fading the
+push over a fixed width does not cure it, because the cue saturates: with ``|∇H| = 50`` the
+force stays saturated until the last tenth of the width. So for the cue a descent component
+heading for a bound is capped at ``k_b c`` (``k_b = boundary_gain``, ``c`` the clearance of
+X* to that bound, both in parameter units, for which the pull outside is also ``k·distance``):
+
+    step_k ← sign(step_k) · min(|step_k|, k_b c_k)
+
+Near the bound the cue is then a spring towards it of stiffness ``k_b`` from inside and ``k``
+from outside: continuous, zero at the bound, never pushing out of the set, and still zero
+only at a KKT point, which the master now settles on. Rendered, the inner spring is
+``gain_force · k_b`` N/m: in experiment 3's simulation (6 trials per trajectory) ``k_b = 1000``
+(500 N/m) settled in all 18 trials, 3000 chattered again in 2 of 6 on T1, and 300 settled but
+left H 0.2 higher on T1.
 """
 from __future__ import annotations
 
@@ -389,26 +408,38 @@ class ObjectModel:
         """``G = TᵀWT = diag(1, 1, ℓ², 1)``."""
         return np.diag([1.0, 1.0, self.rotation_length ** 2, 1.0])
 
-    def descent_step(self, chart: Chart, p: np.ndarray, parameter_gradient: np.ndarray) -> np.ndarray:
+    def descent_step(self, chart: Chart, p: np.ndarray, parameter_gradient: np.ndarray,
+                     boundary_gain: float = 0.0) -> np.ndarray:
         """Tangent-cone descent direction in ``p``: ``−G⁻¹ dH/dp`` without the components that
-        leave the chart at an active bound (all of φ for a roll step)."""
+        leave the chart at an active bound (all of φ for a roll step); with ``boundary_gain``
+        ``k_b > 0``, a component heading for a bound is capped at ``k_b`` times the clearance
+        to it, so it fades to zero on reaching the bound (module docstring)."""
+        if not boundary_gain >= 0.0:
+            raise ValueError(f"boundary_gain must be ≥ 0, got {boundary_gain}")
         step = -parameter_gradient / np.diag(self.parameter_metric())
         at_lower, at_upper = chart.active(p)
         step[(at_lower & (step < 0)) | (at_upper & (step > 0))] = 0.0
+        if boundary_gain > 0.0:
+            clearance = np.where(step > 0, chart.upper - p, p - chart.lower)  # inf without bounds
+            step = np.sign(step) * np.minimum(np.abs(step), boundary_gain * np.maximum(clearance, 0.0))
         return step
 
-    def tangent_gradient(self, point: AdmissibleGrasp, grasp: np.ndarray, gradient: np.ndarray) -> np.ndarray:
-        """``∇_T H = W T G⁻¹ Tᵀ ∇H`` on the tangent cone at ``point`` (T taken at ``grasp``)."""
+    def tangent_gradient(self, point: AdmissibleGrasp, grasp: np.ndarray, gradient: np.ndarray,
+                         boundary_gain: float = 0.0) -> np.ndarray:
+        """``∇_T H = W T G⁻¹ Tᵀ ∇H`` on the tangent cone at ``point`` (T taken at ``grasp``;
+        ``boundary_gain`` as in :meth:`descent_step`)."""
         basis = self.tangent(point.chart, grasp)
-        step = self.descent_step(point.chart, point.p, basis.T @ np.asarray(gradient, dtype=float))
+        step = self.descent_step(point.chart, point.p, basis.T @ np.asarray(gradient, dtype=float), boundary_gain)
         return -(self.metric() @ basis @ step)
 
     def cue_gradient(self, grasp: np.ndarray, gradient: np.ndarray, pull_gain: float,
-                     pull_limit: float) -> ConstrainedGradient:
-        """The constrained cue at ``grasp`` (module docstring): ``∇_T H`` plus the bounded pull."""
+                     pull_limit: float, boundary_gain: float = 0.0) -> ConstrainedGradient:
+        """The constrained cue at ``grasp`` (module docstring): ``∇_T H`` plus the bounded pull.
+        ``boundary_gain = 0`` gives the exact tangent cone, whose push jumps to zero at a
+        bound: a haptic loop chatters across it (the cue node's default: 1000)."""
         grasp = np.asarray(grasp, dtype=float)
         point = self.nearest(grasp)
-        tangent = self.tangent_gradient(point, grasp, gradient)
+        tangent = self.tangent_gradient(point, grasp, gradient, boundary_gain)
         pull = self.spring(grasp, point.pose, pull_gain, pull_limit)
         return ConstrainedGradient(tangent + pull, tangent, pull, point)
 

@@ -129,7 +129,7 @@ def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, ba
         # strings quoted: the session reads the values as YAML, where a bare off is false
         command += [item for name in ("constraint", "suggest", "object")
                     for item in ("--set", f"tov_cue.{name}={json.dumps(getattr(shaping, name))}")]
-        command += [item for name in ("pull_gain", "pull_limit", "suggestion_gain", "suggestion_limit")
+        command += [item for name in ("pull_gain", "pull_limit", "boundary_gain", "suggestion_gain", "suggestion_limit")
                     for item in ("--set", f"tov_cue.{name}={float(getattr(shaping, name))!r}")]
         if shaping.suggest == "global":
             command += ["--set", f"tov_cue.suggestion_workers={int(suggestion_workers)}"]

@@ -58,6 +58,7 @@ class Shaping:
     object: str = "box"
     pull_gain: float = 100.0
     pull_limit: float = 0.05
+    boundary_gain: float = 1000.0
     suggestion_gain: float = 100.0
     suggestion_limit: float = 0.05
 
@@ -79,7 +80,7 @@ class Shaping:
             return model.spring(grasp, suggestion, self.suggestion_gain, self.suggestion_limit)
         if gradient is None or self.constraint == "none":
             return gradient
-        return model.cue_gradient(grasp, gradient, self.pull_gain, self.pull_limit).gradient
+        return model.cue_gradient(grasp, gradient, self.pull_gain, self.pull_limit, self.boundary_gain).gradient
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,9 @@ Near a singularity the gradient is large but finite: the cue is saturated and ra
 Beyond the paper (both off by default). ``constraint: admissible`` renders, instead of ∇H,
 its projection onto the object's admissible grasps (``object``: an object model file or a
 packaged name, :mod:`..grasp_set`) plus a bounded pull back to the set (``pull_gain``,
-``pull_limit``), so following the cue never leads away from the object. ``suggest: global``
+``pull_limit``), so following the cue never leads away from the object; near a bound of the set
+its push towards the bound is capped at ``boundary_gain`` times the clearance, so that the
+master settles there instead of chattering across it. ``suggest: global``
 searches the globally best admissible grasp in the background (:mod:`..suggestion`, spawned
 worker processes, ``suggestion_workers``), again whenever the path changes, and once it is
 known renders a bounded spring towards it (``suggestion_gain``, ``suggestion_limit``)
@@ -123,6 +125,9 @@ SPECS = (
                   read_only=True),
     ParameterSpec("pull_gain", 100.0, "pull back to the admissible set [units of grad H per m]", range=(0.0, 10000.0)),
     ParameterSpec("pull_limit", 0.05, "distance beyond which the pull stops growing [m]", range=(0.001, 1.0)),
+    ParameterSpec("boundary_gain", 1000.0, "cap on the push towards a bound of the set, per unit of "
+                  "clearance [units of grad H per m]; 0: the exact cone, which chatters at the bound",
+                  range=(0.0, 10000.0)),
     ParameterSpec("suggestion_gain", 100.0, "spring towards the suggestion [units of grad H per m]",
                   range=(0.0, 10000.0)),
     ParameterSpec("suggestion_limit", 0.05, "distance beyond which the spring stops growing [m]",
@@ -306,7 +311,7 @@ class TOVCueNode(Node):
         if gradient is None or p["constraint"] == "none":
             return gradient
         self._cue_source = "admissible"
-        return model.cue_gradient(grasp, gradient, p["pull_gain"], p["pull_limit"]).gradient
+        return model.cue_gradient(grasp, gradient, p["pull_gain"], p["pull_limit"], p["boundary_gain"]).gradient
 
     def _suggested_grasp(self) -> np.ndarray | None:
         latest = None if self.suggestion is None else self.suggestion.latest()
