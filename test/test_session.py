@@ -253,3 +253,62 @@ def test_malformed_config_and_path_file_exit_2_naming_file_and_key(tmp_path):
     assert code == 2 and str(path) in err and "waypoints" in err and "Traceback" not in err
     assert err.count("\n") == 1  # one line
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
+    """The release waits for /slave/status to leave stale_command, and names the slave when
+    it never does (a velocity-coupled slave that misses the operator's first twists loses them)."""
+    import threading
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.executors import SingleThreadedExecutor
+
+    from tov_shared_control.session.orchestrator import SLAVE_STATUS, Session, SessionOptions, SessionSettings
+
+    session = Session(SessionOptions(), {}, SessionSettings(startup_timeout_s=0.3))
+    never = threading.Event()
+    started = time.monotonic()
+    failed, message = session._wait_until_commanded(never, [], started + 0.3)
+    assert failed == "slave_arm" and "/master/twist" in message and time.monotonic() - started < 2.0
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    try:
+        node = rclpy.create_node("watcher", context=context)
+        commanded = Session._watch_slave_commands(node)
+        publisher = node.create_publisher(DiagnosticArray, SLAVE_STATUS, 10)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+
+        def publish(status: str) -> None:
+            publisher.publish(DiagnosticArray(status=[DiagnosticStatus(
+                name="slave_arm", values=[KeyValue(key="status", value=status)])]))
+            deadline = time.monotonic() + 1.0
+            while time.monotonic() < deadline and not commanded.is_set():
+                executor.spin_once(timeout_sec=0.05)
+
+        publish("stale_command")
+        assert not commanded.is_set()
+        publish("joint_limit")  # commanded, whatever else limits it
+        assert commanded.is_set()
+        assert session._wait_until_commanded(commanded, [], time.monotonic() + 0.3) == (None, "")
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_the_slave_is_commanded_before_the_operator_starts(tmp_path):
+    """In a real session the slave's first command (its log says ok) comes before the master's
+    first motion (recorded /master/twist), so the approach is not lost."""
+    bag = tmp_path / "bag"
+    session = _start(tmp_path, "--duration", "3", "--bag", str(bag), "--trajectory", "t1", "--operator", "goal",
+                     "--guidance", "off", "--no-plot", *SHORT_HOLD)
+    code, out, err = _finish(session)
+    assert code == 0, err
+    log = (bag / "logs" / "slave_arm.stderr").read_text()
+    first_ok = next(float(m.group(1)) for m in re.finditer(r"\[INFO\] \[(\d+\.\d+)\] \[slave_arm\]: ok", log))
+    moving = next(t_ns for _, t_ns, m in read_messages(bag, ["/master/twist"])
+                  if np.linalg.norm([m.twist.linear.x, m.twist.linear.y, m.twist.linear.z]) > 1e-4)
+    assert first_ok < moving * 1e-9, (first_ok, moving * 1e-9)

@@ -16,8 +16,11 @@
 5. start-up, in stages (the haptic master last), with the operator holding the master still
    and the cue off (:data:`HOLD_PARAMETERS`): bounded wait until every node is in the graph and
    every topic has delivered a message (the error names the nodes that did not come up and
-   their silent topics); then the session's operator and guidance are set through the nodes'
-   parameter services, which starts the session;
+   their silent topics), then ``hold_s``, then until the slave reports on ``/slave/status``
+   that it receives ``/master/twist`` (its own DDS match with the master, which can lag the
+   recorder's by seconds: a velocity-coupled slave that misses the first twists of the
+   operator loses that motion for good); then the session's operator and guidance are set
+   through the nodes' parameter services, which starts the session;
 6. the run, until ``duration`` (from the end of start-up) or until the master has settled
    (speed below ``settle_speed`` for ``settle_time_s`` after ``min_time_s``), a stop request
    (SIGINT/SIGTERM: :meth:`Session.request_stop`), or a node dying; a status line per second;
@@ -83,6 +86,9 @@ PUBLISHER_OF: dict[str, str] = {
     "/operator/wrench": "haptic_master", "/master/cue_wrench": "tov_cue",
     "/tov/cost": "tov_cue", "/tov/diagnostics": "tov_cue", "/tov/markers": "tov_cue",
 }
+
+# The slave's own status (not recorded): before the release, it must say the slave is commanded.
+SLAVE_STATUS = "/slave/status"
 
 # Topics that must deliver before the session starts. /tov/cost is published only while a
 # joint path exists for the current grasp, so it may be legitimately silent.
@@ -518,6 +524,7 @@ class Session:
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
+            commanded = self._watch_slave_commands(node)
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             spinner = threading.Thread(target=executor.spin, name="recorder", daemon=True)
@@ -534,7 +541,7 @@ class Session:
                     break
             if failed is None and not self._stop.is_set():
                 self._stop.wait(self.settings.hold_s)
-                failed, message = self._died(processes, "during start-up")
+                failed, message = self._wait_until_commanded(commanded, processes, deadline)
             if failed is None and not self._stop.is_set():
                 failed, message = self._release(node)
             if failed is None and not self._stop.is_set():
@@ -597,6 +604,36 @@ class Session:
                     return target, f"node {target} refused the session's parameters: {refused[0]}"
             finally:
                 node.destroy_client(client)
+        return None, ""
+
+    @staticmethod
+    def _watch_slave_commands(node) -> threading.Event:
+        """An event set once ``/slave/status`` says the slave receives commands (any status but
+        ``stale_command``: while held, the master's zero twists count)."""
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        commanded = threading.Event()
+
+        def on_status(message) -> None:
+            for status in message.status:
+                if any(kv.key == "status" and kv.value != "stale_command" for kv in status.values):
+                    commanded.set()
+
+        node.create_subscription(DiagnosticArray, SLAVE_STATUS, on_status, 10)
+        return commanded
+
+    def _wait_until_commanded(self, commanded: threading.Event, processes: list[NodeProcess],
+                              deadline: float) -> tuple[str | None, str]:
+        """Until the slave receives the master's twists (or a node dies, or the start-up deadline)."""
+        while not self._stop.is_set():
+            failed, text = self._died(processes, "during start-up")
+            if failed is not None:
+                return failed, text
+            if commanded.wait(0.05):
+                return None, ""
+            if time.monotonic() > deadline:
+                return "slave_arm", (f"node slave_arm received no /master/twist within {self.settings.startup_timeout_s:g} s "
+                                     f"(its {SLAVE_STATUS} says stale_command): the master and the slave did not match")
         return None, ""
 
     def _wait_until_up(self, node, recorder, processes: list[NodeProcess], specs: list[NodeSpec],
