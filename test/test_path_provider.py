@@ -139,3 +139,31 @@ def _hear_object_pose(domain_id: int) -> bool:
         executor.shutdown()
         listener.destroy_node()
         rclpy.shutdown(context=context)
+
+
+@pytest.mark.parametrize("context_shut_down", [True, False])
+def test_run_node_treats_the_shutdown_race_as_a_clean_stop(ros_domain, monkeypatch, context_shut_down):
+    """A signal can shut the context down between the executor's check and its wait set; rclpy
+    then raises RCLError instead of ExternalShutdownException. That is the requested stop (exit
+    0); the same error with the context still up is a real failure and propagates."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation
+    from rclpy.signals import uninstall_signal_handlers
+
+    from tov_shared_control.nodes import params
+    from tov_shared_control.nodes.path_provider import PathProviderNode
+
+    class RacingExecutor(params.SingleThreadedExecutor):
+        def spin(self) -> None:
+            if context_shut_down:
+                rclpy.shutdown(context=self._context)
+            raise rclpy_implementation.RCLError("failed to initialize wait set: the given context is not valid")
+
+    monkeypatch.setattr(params, "SingleThreadedExecutor", RacingExecutor)
+    try:
+        if context_shut_down:
+            assert params.run_node(PathProviderNode, [], "path_provider") == 0
+        else:
+            with pytest.raises(rclpy_implementation.RCLError):
+                params.run_node(PathProviderNode, [], "path_provider")
+    finally:
+        uninstall_signal_handlers()  # run_node installs rclpy's; the test process keeps its own

@@ -31,6 +31,7 @@ from rclpy.context import Context
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -297,6 +298,11 @@ def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = Non
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # The signal handler shut the context down between the executor's check and its
+        # wait set (an rclpy race): that is the requested stop, not an error.
+        if context.ok():
+            raise
     finally:
         executor.shutdown()
         if node is not None:
