@@ -29,7 +29,7 @@ from tov_shared_control.tov import TOVProblem
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "tov_shared_control"
 PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", PACKAGE, "config")
-# DESIGN.md §4: nodes and tools.
+# docs/design.md §4: nodes and tools.
 DESIGN_EXECUTABLES = {"haptic_master_sim", "slave_arm_sim", "path_provider", "tov_cue_node", "tov_session",
                       "tov_replay", "tov_eval", "tov_bench", "tov_experiment"}
 BUILD_TIMEOUT = 90.0

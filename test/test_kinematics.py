@@ -17,7 +17,7 @@ FLANGE_AT_ZERO = np.array([0.35, 0.0, 0.82])
 VIPER_LIMITS_DEG = [(-170, 170), (-190, 45), (-29, 256), (-190, 190), (-120, 120), (-360, 360)]
 
 # Standard DH (T_i = Rz(θ_i + offset) Tz(d) Tx(a) Rx(α)) of the Viper s850 for the zero
-# convention of DESIGN.md §5, derived by hand: z0 = base z; z1 = z2 = world y at q = 0
+# convention of docs/design.md §5, derived by hand: z0 = base z; z1 = z2 = world y at q = 0
 # (positive q2 lowers the upper arm, which lies along +x); the common normal of z2 and the
 # forearm axis z3 points back by a3 (hence a = −0.090 with x3 = +x); z4 = y, z5 = z6 = z.
 # Columns: offset, d, a, alpha.

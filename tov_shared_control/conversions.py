@@ -1,6 +1,6 @@
 """ROS messages <-> numpy (no logic beyond validation).
 
-Conventions (DESIGN.md §2): poses are 4x4 homogeneous transforms, quaternions are
+Conventions (docs/design.md §2): poses are 4x4 homogeneous transforms, quaternions are
 ``(x, y, z, w)``, twists are ``(linear, angular)`` and wrenches ``(force, torque)``
 6-vectors. Every conversion from a message validates its numbers: a non-finite value, or a
 quaternion that is zero or whose norm is off 1 by more than ``QUATERNION_NORM_TOLERANCE``,

@@ -1,4 +1,4 @@
-"""Force cue: the TOV gradient rendered as a wrench on the haptic master (DESIGN.md §2).
+"""Force cue: the TOV gradient rendered as a wrench on the haptic master (docs/design.md §2).
 
 With ``∇H = (∇_v H, ∇_ω H)`` the gradient of the TOV cost in the gripper frame (right
 perturbation ``oTg ← oTg exp(ξ)``, :mod:`.tov`), ``rRg`` the gripper orientation in

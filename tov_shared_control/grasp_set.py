@@ -32,7 +32,7 @@ and on ``±π/2`` of half-width ``π/2 − α − acos(W/ρ)`` (if ``b ≤ W``),
 for a step, infinite for the whole circle). The admissible set is the union of the charts'
 images, a 4-manifold with boundary (3 for stepped roll).
 
-Tangent space (ξ convention of DESIGN §2, ``X ← X exp(ξ)``, ``ξ = (δv, δω)`` in ``F_g``).
+Tangent space (ξ convention of docs/design.md §2, ``X ← X exp(ξ)``, ``ξ = (δv, δω)`` in ``F_g``).
 ``X(p)⁻¹ X(p + δp) = [R_z(δφ) | R(φ)ᵀ (δu e1 + δv e2 + δd n)]``, so to first order
 ``ξ = T δp`` with the constant-rank
 

@@ -1,4 +1,4 @@
-"""Joint path along a gripper path by continuation (DESIGN.md §2).
+"""Joint path along a gripper path by continuation (docs/design.md §2).
 
 The joint path starts at the robot's *current* configuration ``q_start`` — the IK solution
 of the gripper path at ``s = 0`` when the gripper is at the candidate grasp — and is

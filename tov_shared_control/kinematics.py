@@ -5,7 +5,7 @@ the chain from the base to the tool frame as constant arrays so that forward kin
 the tool-frame (LOCAL) Jacobian and its derivatives are evaluated for *all* path samples
 at once with numpy, instead of one Pinocchio call per sample.
 
-Conventions (DESIGN.md §2). Joint ``j`` has world pose ``T_j = T_base Π_{i≤j} M_i exp(q_i S_i)``
+Conventions (docs/design.md §2). Joint ``j`` has world pose ``T_j = T_base Π_{i≤j} M_i exp(q_i S_i)``
 (``M_i`` its placement in the parent joint, ``S_i`` its unit screw in its own frame); the
 tool pose is ``T_g = T_n M_tip``. The LOCAL (tool-frame) geometric Jacobian has columns
 
@@ -271,7 +271,7 @@ def _joint_screws(model: pin.Model, chain: list[int], source: str) -> np.ndarray
 
 
 def viper_dh_wrist_and_approach(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form wrist centre and approach axis of the Viper s850 (DESIGN.md §5).
+    """Closed-form wrist centre and approach axis of the Viper s850 (docs/design.md §5).
 
     Independent of the URDF: used by the tests to check it.
     """

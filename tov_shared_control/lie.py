@@ -146,7 +146,7 @@ _COADJOINT_LAYOUT = _skew_block_layout(((0, 3, 0), (3, 0, 0), (3, 3, 3)))
 def ad(twist: np.ndarray) -> np.ndarray:
     """Lie-bracket matrix ``ad_V = [[ω]×, [v]×; 0, [ω]×]`` of twists ``V = (v, ω)``, batched.
 
-    ``ad_V W`` is the bracket ``[V, W]``. DESIGN.md §2 calls it ``M(u)``.
+    ``ad_V W`` is the bracket ``[V, W]``. docs/design.md §2 calls it ``M(u)``.
     """
     return _skew_blocks(twist, _AD_LAYOUT)
 

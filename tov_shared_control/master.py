@@ -1,4 +1,4 @@
-"""Haptic master device dynamics and simulated operators (DESIGN.md §2, paper eq. 22).
+"""Haptic master device dynamics and simulated operators (docs/design.md §2, paper eq. 22).
 
 The master is a 6-dof Cartesian device with pose ``x = (p, R) ∈ SE(3)`` relative to its base
 ``F_m`` (``master_base``) and velocity ``ẋ = (v, ω)`` in ``F_m`` (``v = ṗ``, ``Ṙ = [ω]× R``):

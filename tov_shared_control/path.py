@@ -1,4 +1,4 @@
-"""Object paths ``rTo(s)``, ``s ∈ [0, 1]`` (DESIGN.md §2, §5).
+"""Object paths ``rTo(s)``, ``s ∈ [0, 1]`` (docs/design.md §2, §5).
 
 A path is a list of waypoints (position + unit quaternion) in the robot base frame, joined
 by piecewise geodesics: on segment ``i`` (``s ∈ [i/K, (i+1)/K]``, ``K`` segments, ``σ = Ks − i``)
@@ -93,7 +93,7 @@ class ObjectPath:
 
     @classmethod
     def from_dict(cls, data: Any, source: str = "path") -> "ObjectPath":
-        """Build from the YAML mapping of DESIGN.md §5, validating every field."""
+        """Build from the YAML mapping of docs/design.md §5, validating every field."""
         if not isinstance(data, dict):
             raise InputError(source, "", "expected a mapping with 'frame_id' and 'waypoints'")
         frame_id = data.get("frame_id", "world")

@@ -1,4 +1,4 @@
-"""Velocity-controlled slave arm: master twist -> joint motion (DESIGN.md §2, paper eq. 23).
+"""Velocity-controlled slave arm: master twist -> joint motion (docs/design.md §2, paper eq. 23).
 
 The master twist ``(v_M, ω_M)`` (in ``master_base``) commands the gripper twist in ``world``
 

@@ -1,7 +1,7 @@
 """Task-oriented velocity manipulability (TOV) of a grasp and its gradient.
 
 For a grasp ``X = oTg`` the gripper follows ``rTg(s) = rTo(s) X`` with tool twist
-(eq. 12 of the paper, DESIGN.md §2)
+(eq. 12 of the paper, docs/design.md §2)
 
     ω_g = gRo ω_o ,     v_g = gRo (v_o + ω_o × t),     u = (v_g, ω_g),  ū = u / |u|
 
@@ -13,7 +13,7 @@ Integrals use the midpoint rule of :mod:`.path` (``H ≈ (1/N) Σ h(s_k)``), and
 is that of this discretised ``H``, so it is exact for every ``N``. The joint velocity
 integral is ``∫ |dq/ds| ds`` with ``dq/ds = J⁻¹ u``; for a square ``J``, ``h |u|² = |dq/ds|²``.
 
-Exact gradient (DESIGN.md §2). Perturb ``X ← X exp(ξ)``, ``ξ = (δv, δω)`` in ``F_g``. Then
+Exact gradient (docs/design.md §2). Perturb ``X ← X exp(ξ)``, ``ξ = (δv, δω)`` in ``F_g``. Then
 ``δu = ad_u ξ`` and ``δq = J⁻¹ ξ`` at every ``s``. With ``z = J⁻¹ ū``, ``w = J⁻ᵀ z = (J Jᵀ)⁻¹ ū``,
 ``g_q[l] = wᵀ (∂J/∂q_l) z`` and ``P = (I − ūūᵀ)/|u|``:
 

@@ -6,7 +6,7 @@ axis), each with the arm at the IK solution of the grasp reached by Newton's met
 ``TOP_GRASP_Q`` (the elbow-up branch of the experiments). Grasps without a joint path along
 the trajectory are drawn again. For each grasp and trajectory: the relative error
 ``|g − g_fd| / |g_fd|`` of the exact and of the paper gradient (both in the ξ convention,
-DESIGN.md §2) and the cosine between the paper gradient and ``g_fd`` (whether the paper's
+docs/design.md §2) and the cosine between the paper gradient and ``g_fd`` (whether the paper's
 cue still points downhill).
 """
 from __future__ import annotations

@@ -9,7 +9,7 @@ Scene (all in the arm's base frame, metres; the arm moves in the x–y plane):
 * path: the CoM moves counter-clockwise along the half circle of radius 0.20 m about
   ``(0.30, 0.00)`` (through ``(0.50, 0.00)`` to ``(0.30, 0.20)``) while the object turns
   −90° about z, both proportional to the arc angle; built as ``WAYPOINTS`` piecewise-geodesic
-  segments (DESIGN.md §2), so the chord error is below 0.2 mm;
+  segments (docs/design.md §2), so the chord error is below 0.2 mm;
 * grasp: the point ``(offset, +0.05)`` of the object frame, on the top edge, ``offset`` in
   ``[−0.20, 0.20]``.
 

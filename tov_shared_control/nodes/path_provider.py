@@ -1,7 +1,7 @@
-"""``path_provider`` node: the object path and the object pose (DESIGN.md §4).
+"""``path_provider`` node: the object path and the object pose (docs/design.md §4).
 
 Publishes ``/object/path`` (nav_msgs/Path, frame ``world``, reliable + transient-local depth
-1, so late subscribers get it) once from the ``path`` parameter (a YAML file of DESIGN.md §5
+1, so late subscribers get it) once from the ``path`` parameter (a YAML file of docs/design.md §5
 or one of the paper's trajectories ``t1|t2|t3``), and ``/object/pose`` at ``pose_rate``:
 the path start ``rTo(0)``, where the object sits before the grasp. A path that does not load
 stops the node at start-up with one line naming the file and the key (exit code 2).

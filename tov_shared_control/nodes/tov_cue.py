@@ -1,5 +1,5 @@
 """``tov_cue`` node (executable ``tov_cue_node``): TOV and its gradient at the current grasp,
-rendered as the force cue on the haptic master (DESIGN.md §2, §4).
+rendered as the force cue on the haptic master (docs/design.md §2, §4).
 
 Inputs: ``/slave/gripper_pose`` and ``/object/pose`` (PoseStamped, frame ``world``),
 ``/object/path`` (nav_msgs/Path, latched; its poses are the waypoints of an

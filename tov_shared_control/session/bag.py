@@ -39,7 +39,7 @@ SUMMARY_FILE = "summary.json"
 BAG_VERSION = 9
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
-# The topic contract (DESIGN.md §4): every topic a session records, and its type.
+# The topic contract (docs/design.md §4): every topic a session records, and its type.
 TOPIC_TYPES: dict[str, str] = {
     "/object/path": "nav_msgs/msg/Path",
     "/object/pose": "geometry_msgs/msg/PoseStamped",

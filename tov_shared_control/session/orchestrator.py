@@ -78,7 +78,7 @@ NODES: tuple[NodeSpec, ...] = (
 )
 NODE_NAMES = tuple(spec.name for spec in NODES)
 
-# Which node publishes each topic of the contract (DESIGN.md §4), for start-up errors.
+# Which node publishes each topic of the contract (docs/design.md §4), for start-up errors.
 PUBLISHER_OF: dict[str, str] = {
     "/object/path": "path_provider", "/object/pose": "path_provider",
     "/slave/joint_states": "slave_arm", "/slave/gripper_pose": "slave_arm",
