@@ -1,7 +1,7 @@
 """Batched SO(3)/SE(3) helpers on numpy arrays (leading axes are batch axes).
 
 Homogeneous transforms are ``(..., 4, 4)`` arrays; twists are ``(v, ω)`` 6-vectors, the
-ordering Pinocchio and DESIGN.md use.
+ordering Pinocchio and docs/design.md use.
 """
 from __future__ import annotations
 
