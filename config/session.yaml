@@ -64,7 +64,8 @@ tov_cue:
     max_torque_rate: 3.0      # N m/s, 0.01..1000
     stale_timeout: 0.1        # s, 0.005..10
     master_base_rotation: [0.0, 0.0, 0.0, 1.0]   # master_base in world, x y z w
-    guidance: true
+    guidance: true            # false: an exactly zero wrench in every state
+    limit_gain: 1000.0        # cue on grad V (joint-limit violation) of a path leaving the limits, 0..1e6
     rate: 250.0               # Hz, 10..1000
     marker_rate: 5.0          # Hz, 0.1..30
 

@@ -462,3 +462,40 @@ def test_warm_start_near_the_singularity(problems):
     assert warm.joint_path.warm and warm.status == cold.status == "ok"
     np.testing.assert_allclose(warm.joint_path.q, cold.joint_path.q, atol=1e-10)
     np.testing.assert_allclose(warm.gradient, cold.gradient, rtol=1e-8, atol=1e-8 * np.abs(cold.gradient).max())
+
+
+# Grasps (ξ from the top grasp) whose joint paths leave the joint limits of the Viper.
+LIMIT_CASES = [("t1", np.array([-0.025, 0.02, 0.017, -0.417, 0.602, -0.706]), "joint_3"),
+               ("t2", np.array([0.006, -0.01, -0.007, 0.624, -0.437, 0.197]), "joint_5"),
+               ("t3", np.array([0.008, -0.014, -0.028, -0.774, 0.501, 0.66]), "joint_4")]
+
+
+@pytest.mark.parametrize("name, xi, joint", LIMIT_CASES)
+def test_limit_violation_gradient_matches_central_differences(problems, name, xi, joint):
+    problem = problems[name]
+    grasp = TOP_GRASP @ exp6(xi)
+    q0 = start_configuration(problem, grasp, TOP_GRASP_Q)
+    result = problem.evaluate(grasp, q0, gradient="exact")
+    assert result.status == "joint_limits" and joint in result.message
+    # independent: V from the joint path and the URDF limits, by hand
+    q = result.joint_path.q[1:]
+    excess = np.maximum(q - problem.robot.upper, 0.0) + np.minimum(q - problem.robot.lower, 0.0)
+    assert result.limit_violation == pytest.approx(np.mean(np.sum(excess ** 2, axis=1)), rel=1e-12)
+    assert result.limit_violation > 0
+    step, reference = 1e-6, np.empty(6)
+    for i in range(6):
+        values = []
+        for sign in (1.0, -1.0):
+            e = np.zeros(6)
+            e[i] = sign * step
+            values.append(problem.evaluate(grasp @ exp6(e), q0, warm_start=result).limit_violation)
+        reference[i] = (values[0] - values[1]) / (2 * step)
+    assert relative_error(result.limit_gradient, reference) <= GRADIENT_TOLERANCE
+    # following −∇V lowers the violation (back towards feasibility)
+    back = grasp @ exp6(-1e-3 * result.limit_gradient / np.linalg.norm(result.limit_gradient))
+    assert problem.evaluate(back, q0, warm_start=result).limit_violation < result.limit_violation
+
+
+def test_feasible_grasp_has_no_limit_violation(problems):
+    result = problems["t2"].evaluate(TOP_GRASP, TOP_GRASP_Q, gradient="exact")
+    assert result.status == "ok" and result.limit_violation == 0.0 and result.limit_gradient is None

@@ -24,11 +24,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
+from tov_shared_control import cue
 from tov_shared_control.conversions import matrix_to_pose_stamped, object_path_to_path
-from tov_shared_control.lie import make_transform
-from tov_shared_control.nodes.tov_cue import LATCHED, TOVCueNode
+from tov_shared_control.experiments.simulation import start_configuration
+from tov_shared_control.lie import exp6, make_transform
+from tov_shared_control.nodes.tov_cue import ERROR_STATES, LATCHED, TOVCueNode
 from tov_shared_control.path import load_path
-from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
+from tov_shared_control.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
 from tov_shared_control.tov import TOVProblem
 
 pytestmark = pytest.mark.ros
@@ -304,6 +306,74 @@ def test_guidance_off_gives_zero_wrench_and_still_publishes_the_cost(bench):
     count = len(bench.costs)
     spin_for(bench.executor, 0.2)
     assert len(bench.costs) > count and math.isfinite(bench.costs[-1])
+
+
+LIMIT_XI = np.array([0.006, -0.01, -0.007, 0.624, -0.437, 0.197])  # a T2 grasp whose path leaves joint_5's limits
+
+
+def _limit_configuration(viper) -> np.ndarray:
+    grasp = TOP_GRASP @ exp6(LIMIT_XI)
+    return start_configuration(viper, OBJECT_START, grasp, TOP_GRASP_Q)
+
+
+@pytest.fixture
+def unguided(ros_domain, viper):
+    bench = Bench(ros_domain.domain_id, viper, [Parameter("guidance", value=False)])
+    yield bench
+    bench.close()
+
+
+def _state_is(bench: Bench, state: str) -> bool:
+    status = bench.last_status()
+    return status is not None and _values(status).get("state") == state
+
+
+def test_guidance_off_gives_exactly_zero_wrench_in_every_state(unguided, viper, monkeypatch):
+    """Every state the node can report, each given a large finite gradient to render (the
+    worst case), then the real inputs of three of them and a suggestion's spring: not one
+    non-zero wrench, ever."""
+    bench, node = unguided, unguided.cue
+    assert bench.spin_until(lambda: _state_is(bench, cue.GUIDANCE_OFF)), bench.describe()
+    states = sorted(ERROR_STATES | {cue.OK, cue.STALE, "joint_limits"})
+    real = node._evaluate
+    for state in states:
+        monkeypatch.setattr(node, "_evaluate", lambda now, state=state: (
+            np.full(6, 10.0), np.eye(3), state, "injected", None))
+        expected = cue.GUIDANCE_OFF if state == cue.OK else state
+        assert bench.spin_until(lambda: _state_is(bench, expected)), (state, bench.describe())
+        spin_for(bench.executor, 0.05)
+    monkeypatch.setattr(node, "_evaluate", real)
+    bench.q = _limit_configuration(viper)  # a real joint_limits grasp: ∇V would be rendered
+    assert bench.spin_until(lambda: _state_is(bench, "joint_limits")), bench.describe()
+    bench.q = TOP_GRASP_Q.copy()
+    far = make_transform(np.eye(3), np.array([0.0, 0.0, 0.2])) @ TOP_GRASP
+    monkeypatch.setattr(node, "_suggested_grasp", lambda: far)  # the spring needs no gradient
+    monkeypatch.setattr(node, "suggestion_publisher", node.create_publisher(PoseStamped, "/tov/suggestion", 10))
+    assert bench.spin_until(lambda: _state_is(bench, cue.GUIDANCE_OFF)), bench.describe()
+    spin_for(bench.executor, 0.1)
+    bench.inputs["joints"] = None
+    assert bench.spin_until(lambda: _state_is(bench, cue.STALE)), bench.describe()
+    spin_for(bench.executor, 0.05)
+    wrenches = np.array(bench.wrenches)
+    assert len(wrenches) > 50 and np.array_equal(wrenches, np.zeros_like(wrenches))
+    assert bench.costs and all(math.isfinite(c) for c in bench.costs)  # H is still published
+
+
+def test_path_beyond_the_joint_limits_is_cued_back_to_feasibility(bench, viper):
+    bench.wait_engaged()
+    bench.q = _limit_configuration(viper)
+    assert bench.spin_until(lambda: _state_is(bench, "joint_limits")), bench.describe()
+    spin_for(bench.executor, 0.3)  # past the rate limit ramp
+    gripper = viper.tip_pose(bench.q[None])[0]
+    problem = TOVProblem(viper, load_path("t2"), 100)
+    result = problem.evaluate(np.linalg.inv(OBJECT_START) @ gripper, bench.q, gradient="exact")
+    assert result.status == "joint_limits" and result.limit_gradient is not None
+    back = -np.concatenate([gripper[:3, :3] @ result.limit_gradient[:3], gripper[:3, :3] @ result.limit_gradient[3:]])
+    uphill = -np.concatenate([gripper[:3, :3] @ result.gradient[:3], gripper[:3, :3] @ result.gradient[3:]])
+    wrench = bench.wrenches[-1]
+    assert _cosine(wrench[:3], back[:3]) >= 0.99 and _cosine(wrench[3:], back[3:]) >= 0.99
+    assert _cosine(wrench[:3], uphill[:3]) < 0.9  # not the ∇H cue
+    assert bench.status_is(DiagnosticStatus.WARN, "joint_5")
 
 
 @pytest.mark.parametrize("name, value, reason", [

@@ -15,6 +15,14 @@ is the descent direction of H expressed in the master frame,
    (same for τ with τ̇_max); since ``f_{k−1}`` and ``f̂`` lie in the ball ``|f| ≤ f_max``,
    so does ``f_k`` (the ball is convex).
 
+What is rendered (:func:`descent_gradient`): ∇H at a feasible grasp; at a grasp whose joint
+path leaves the joint limits (``joint_limits``, not a feasible grasp) ``k_l ∇V`` instead, the
+exact gradient of the path's joint-limit violation (:mod:`.tov`), so that the cue points back
+to feasibility and never along ∇H deeper into the violation (``k_l = limit_gain``, units of
+∇H per rad²; the default 1000 saturates the cue for a path that leaves a limit by ~0.04 rad
+over a tenth of its length, and fades to zero as the path re-enters the limits, since ∇V ∝
+the excess).
+
 Fault path. When there is no usable gradient (stale or invalid input, IK failure, guidance
 off), the target is zero and the wrench ramps down instead of stepping: each cycle it moves
 towards zero by ``max(ḟ_max dt, |f_0| / 2)``, ``f_0`` being the wrench when the fault
@@ -28,13 +36,18 @@ combination or a scaling by a factor in [0, 1] of finite vectors.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .checks import is_rotation, non_negative, positive
 from .master import saturate
 
+if TYPE_CHECKING:
+    from .tov import TOVResult
+
 FAULT_RAMP_CYCLES = 2
+DEFAULT_LIMIT_GAIN = 1000.0
 
 OK = "ok"
 STALE = "stale"
@@ -81,6 +94,14 @@ class CueOutput:
     state: str
     saturated: bool
     rate_limited: bool
+
+
+def descent_gradient(result: "TOVResult", limit_gain: float = DEFAULT_LIMIT_GAIN) -> np.ndarray | None:
+    """The gradient the cue renders for ``result`` (module docstring): ∇H, or ``limit_gain · ∇V``
+    for a joint path that leaves the joint limits; ``None`` when there is none."""
+    if result.status == "joint_limits":
+        return None if result.limit_gradient is None else limit_gain * result.limit_gradient
+    return result.gradient
 
 
 def saturated_cue(gain: float, rotation: np.ndarray, gradient: np.ndarray, limit: float) -> tuple[np.ndarray, bool]:

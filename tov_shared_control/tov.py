@@ -19,6 +19,14 @@ Exact gradient (docs/design.md §2). Perturb ``X ← X exp(ξ)``, ``ξ = (δv, �
 
     ∇h = 2 (P ad_u)ᵀ w − 2 J⁻ᵀ g_q,           ∇H = ∫ ∇h ds.
 
+Joint-limit violation (docs/design.md §2). A joint path that leaves the limits ``[l, u]`` is
+not a feasible grasp; how far it leaves them is ``V = (1/N) Σ_k |e_k|²``, ``e_k = q_k −
+clip(q_k, l, u)`` over the samples. Since ``δq_k = J_k⁻¹ ξ``, its exact gradient is
+
+    ∇V = (2/N) Σ_k J_k⁻ᵀ e_k ,
+
+and ``−∇V`` points back towards feasibility (the cue renders it there instead of ∇H).
+
 Paper variant (eqs. 13–20): the quaternion parameterisation ``x = (t, ρ)``, with
 ``∂q/∂t = J_v† gRo`` and ``∂q/∂ρ = J_ω† gRo T†(ρ)`` (block pseudo-inverses instead of
 ``J⁻¹``). It is converted to the ``ξ`` convention by ``∇_v = gRo ∂H/∂t`` and
@@ -57,6 +65,11 @@ class TOVResult:
     message: str
     grasp: np.ndarray
     joint_path: JointPath = field(repr=False)
+    limit_violation: float = 0.0
+    """``V = (1/N) Σ_k |q_k − clip(q_k)|²`` [rad²]: how far the joint path leaves the joint
+    limits (0 inside them; inf without a joint path)."""
+    limit_gradient: np.ndarray | None = None
+    """``∇V`` (6,), gripper frame, for a joint path that leaves the limits (``joint_limits``)."""
 
     @property
     def ik_ok(self) -> bool:
@@ -178,6 +191,8 @@ class TOVProblem:
                                    None if previous is None else previous.jacobian_inverse,
                                    None if previous is None else previous.q)
         result = self._cost(grasp, joint_path)
+        if gradient != "none" and joint_path.status == "joint_limits":
+            result.limit_gradient = self.limit_gradient(joint_path)
         if gradient == "exact":
             result.gradient = self._exact_gradient(grasp, joint_path)
         elif gradient == "paper":
@@ -203,13 +218,26 @@ class TOVProblem:
         if joint_path.rates is None:
             inf = np.full(n, np.inf)
             return TOVResult(np.inf, None, self.s, inf, inf, np.inf, joint_path.status,
-                             joint_path.message, grasp, joint_path)
+                             joint_path.message, grasp, joint_path, np.inf)
         u, rates = joint_path.twists[1:], joint_path.rates[1:]
         squared_speed = np.einsum("ni,ni->n", rates, rates)  # |dq/ds|²
         h = squared_speed / np.einsum("ni,ni->n", u, u)
         speed = np.sqrt(squared_speed)
         return TOVResult(float(np.mean(h)), None, self.s, h, speed, float(np.mean(speed)),
-                         joint_path.status, joint_path.message, grasp, joint_path)
+                         joint_path.status, joint_path.message, grasp, joint_path,
+                         float(np.mean(np.sum(self._limit_excess(joint_path) ** 2, axis=-1))))
+
+    def _limit_excess(self, joint_path: JointPath) -> np.ndarray:
+        """``e_k = q_k − clip(q_k, l, u)`` at the samples (module docstring)."""
+        q = joint_path.q[1:]
+        return q - np.clip(q, self.robot.lower, self.robot.upper)
+
+    def limit_gradient(self, joint_path: JointPath) -> np.ndarray | None:
+        """``∇V = (2/N) Σ_k J_k⁻ᵀ e_k`` of the joint-limit violation (module docstring)."""
+        if joint_path.rates is None:
+            return None
+        inverse_transpose = np.swapaxes(joint_path.jacobian_inverse[1:], -1, -2)
+        return (2.0 / self.samples) * np.einsum("nij,nj->i", inverse_transpose, self._limit_excess(joint_path))
 
     def _sample_terms(self, grasp: np.ndarray, joint_path: JointPath):
         """Per-sample ``u, |u|, ū, J, J⁻ᵀ, z, w, g_q`` of the exact gradient (module docstring);

@@ -10,7 +10,8 @@ The loop is the node system's data flow, at the node rates, without DDS:
 * ``tov_cue``: at ``CUE_RATE``, the grasp ``oTg = rTo(0)⁻¹ rTg`` of the current gripper pose,
   :meth:`~..tov.TOVProblem.evaluate` with the arm's configuration as the start of the joint
   path (warm-started from the previous cycle) and :class:`~..cue.CueShaper` (eq. 21);
-  with guidance off the shaper gets no gradient (``guidance_off``) and renders zero.
+  what it renders is :func:`~..cue.descent_gradient` (∇H, or the way back into the joint
+  limits); with guidance off the shaper gets no gradient (``guidance_off``) and renders zero.
   Beyond the paper, as the node's ``constraint`` / ``suggest`` parameters (:class:`Shaping`):
   with ``constraint = admissible`` the rendered gradient is
   :meth:`~..grasp_set.ObjectModel.cue_gradient` (∇H projected onto the object's admissible
@@ -29,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..cue import GUIDANCE_OFF, OK, CueSettings, CueShaper
+from ..cue import GUIDANCE_OFF, OK, CueSettings, CueShaper, descent_gradient
 from ..grasp_set import ObjectModel
 from ..ik import PathIK
 from ..kinematics import RobotModel
@@ -168,8 +169,8 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
                                       warm_start=previous)
             previous = result if result.ik_ok else None
             if trial.guidance:
-                gradient = result.gradient if model is None else trial.shaping.gradient(
-                    model, grasp, result.gradient, suggestion)
+                descent = descent_gradient(result)
+                gradient = descent if model is None else trial.shaping.gradient(model, grasp, descent, suggestion)
                 output = shaper.update(gradient, slave.tip_pose[:3, :3], dt_cue,
                                        OK if result.ik_ok else result.status)
             else:

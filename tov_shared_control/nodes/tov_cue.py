@@ -25,9 +25,16 @@ when no joint path exists along the path (IK failure, singular Jacobian, branch 
 diagnostics ERROR with the reason), the cue ramps to zero within two cycles (:mod:`..cue`)
 and H is unavailable: ``/tov/cost`` is not published (no fake number enters the logs) and
 the diagnostics report ``H = inf``. A joint path that exists but leaves the joint limits
-has a finite H and gradient: they are published and rendered, with a WARN saying which
-joint leaves its limits where (on the way downhill such grasps are often passed through).
-Near a singularity the gradient is large but finite: the cue is saturated and rate-limited.
+(``joint_limits``, WARN saying which joint leaves its limits where) is not a feasible grasp:
+its H is published, but the cue renders ``limit_gain · ∇V``, the exact gradient of the path's
+joint-limit violation ``V`` (:mod:`..tov`), instead of ∇H, so that it points back to
+feasibility and never deeper into infeasibility (docs/design.md §2). Near a singularity the
+gradient is large but finite: the cue is saturated and rate-limited.
+
+``guidance: false`` renders nothing in every state: one decision, before the shaper, replaces
+whatever the cycle would render (∇H, ∇V, the suggestion's spring) by no gradient, so the
+wrench is exactly zero from the start (switched off at run time, it ramps to zero within two
+cycles, as every fault does); H and the diagnostics are still published.
 
 Beyond the paper (both off by default). ``constraint: admissible`` renders, instead of ∇H,
 its projection onto the object's admissible grasps (``object``: an object model file or a
@@ -116,7 +123,9 @@ SPECS = (
     ParameterSpec("master_base_rotation", [0.0, 0.0, 0.0, 1.0],
                   "orientation of master_base in world, quaternion x y z w", length=4,
                   check=check_quaternion),
-    ParameterSpec("guidance", True, "render the cue (false: zero wrench, H still published)"),
+    ParameterSpec("guidance", True, "render the cue (false: zero wrench in every state, H still published)"),
+    ParameterSpec("limit_gain", cue.DEFAULT_LIMIT_GAIN, "cue gain on the gradient of the joint-limit violation of a path that "
+                  "leaves the limits [units of grad H per rad^2]", range=(0.0, 1e6)),
     ParameterSpec("constraint", "none", "none: the paper's cue; admissible: projected onto the object's "
                   "admissible grasps, with a pull back to them", choices=("none", "admissible")),
     ParameterSpec("suggest", "off", "off; global: a spring towards the best admissible grasp, searched "
@@ -293,10 +302,10 @@ class TOVCueNode(Node):
         except ValueError as error:
             self._previous = None
             return None, None, cue.INVALID_INPUT, str(error), None
-        # A joint path that leaves the joint limits still has H and ∇H: it guides (WARN).
         self._previous = result if math.isfinite(result.H) else None
         message = result.message or ("H = %.4g" % result.H)
-        return self._shaped_gradient(grasp, result.gradient), gripper[:3, :3], result.status, message, result
+        gradient = cue.descent_gradient(result, self.params["limit_gain"])
+        return self._shaped_gradient(grasp, gradient), gripper[:3, :3], result.status, message, result
 
     def _shaped_gradient(self, grasp: np.ndarray, gradient: np.ndarray | None) -> np.ndarray | None:
         """What the cue renders: the spring to the suggestion once it is known (it needs no
@@ -328,8 +337,9 @@ class TOVCueNode(Node):
             gradient, rotation, state, message, result = (
                 None, None, "internal_error", f"{type(error).__name__}: {error}", None)
             self._previous = None
-        if not self.params["guidance"] and state == cue.OK:
-            gradient, state, message = None, cue.GUIDANCE_OFF, f"guidance off ({message})"
+        if not self.params["guidance"]:  # the one place that decides: nothing is rendered, whatever the state
+            gradient, message = None, f"guidance off ({message})"
+            state = cue.GUIDANCE_OFF if state == cue.OK else state
         output = self.shaper.update(gradient, rotation, dt, state)
         compute_ms = 1e3 * (time.perf_counter() - start)
         self._cycle = _Cycle(output.state, message, result, output, compute_ms)
