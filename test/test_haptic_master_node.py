@@ -9,11 +9,13 @@ import time
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 import pytest
 import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 
 from tov_shared_control.conversions import numpy_to_wrench_stamped
 from tov_shared_control.nodes.haptic_master import HapticMasterNode
@@ -159,7 +161,11 @@ def test_fresh_cue_drives_the_master_and_stale_nan_or_foreign_cues_do_not(harnes
     publisher.publish(cue_message(node, -0.5))
     harness.spin_for(timeout + 0.2)
     peak = min(m.twist.linear.x for _, m in twists[first:])
-    assert -steady * (1 - math.exp(-timeout / 0.1)) * (1 + 1e-6) <= peak < -0.3 * steady
+    # A late tick integrates the steps it missed under the cue it then holds, so the push can
+    # outlast the timeout by the longest gap between two ticks.
+    stamps = [Time.from_msg(m.header.stamp).nanoseconds * 1e-9 for _, m in twists[first:]]
+    longest = timeout + max(np.diff(stamps), default=0.0)
+    assert -steady * (1 - math.exp(-longest / 0.1)) * (1 + 1e-6) <= peak < -0.3 * steady
     harness.spin_for(0.8)
     assert abs(twist_x(twists)) < 0.02 * steady
 
