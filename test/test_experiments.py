@@ -374,13 +374,20 @@ def test_exp3_session_backend_runs_the_global_suggestion_through_the_cue_node(tm
     then moves depends on when the search ends and on the operator's stronger pull to its own
     goal, so it is not asserted."""
     from tov_shared_control.session.analysis import load_session
+    from tov_shared_control.session.bag import read_summary
 
     trial = trials.trial(trials.variation(0, 0), 8.0, True, "exact", exp3.CUES["global"])
     trace = runner.Runner("session", tmp_path)(trial, "t1", "global")
     assert trace.suggestion_t is not None
     assert len(trace.speed_t) == len(trace.linear_speed) == len(trace.angular_speed) > 100
     row = exp3.measures(trace, ObjectModel.load("box"), exp3.settle_thresholds())
-    assert 0 < row["settle_time"] < trial.duration and np.isfinite(row["H"])
+    # settled or not (that depends on when the search ends), it is measured inside the run phase
+    summary = read_summary(tmp_path / "global")
+    assert summary["end_reason"] in ("settled", "duration") and np.isfinite(row["H"])
+    assert trace.speed_t[0] >= summary["released_s"] and trace.speed_t[-1] <= summary["ended_s"]
+    assert row["settle_time"] > 0
+    if summary["end_reason"] == "settled":
+        assert row["settle_time"] <= summary["ended_s"] - summary["released_s"]
 
     data = load_session(tmp_path / "global")
     best = runner.suggestion("t1").grasp

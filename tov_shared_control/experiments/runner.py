@@ -12,7 +12,8 @@ the operator stiffness, the seed, the gradient form and, beyond the paper's cue,
 and the gains: the node then runs its own suggestion search). The trace is read back from
 the bag: ``H`` from ``/tov/cost`` as recorded, the joint velocity integral recomputed with the
 core library at up to ``TRACE_POINTS`` recorded grasps, ``|f|`` from ``/master/cue_wrench``,
-the master speeds from ``/master/twist``, when the cue switched to the suggestion from
+the master speeds from ``/master/twist`` within the run phase (``released_s`` to ``ended_s`` of
+``summary.json``: a trial that ends by its duration is not seen settling in the shutdown), when the cue switched to the suggestion from
 ``/tov/diagnostics`` (``cue: suggestion``); the final grasp and its cost from ``summary.json``.
 
 With ``suggest = global`` the simulation backend searches the suggestion once per trajectory
@@ -151,9 +152,17 @@ def trace_from_bag(bag: Path, problem: TOVProblem) -> simulation.Trace:
     trace.joint_velocity_integral = [float(j) if np.isfinite(j) else float("inf")
                                      for j in recomputed.joint_velocity_integral]
     trace.force_norm = [float(f) for f in force]
-    trace.speed_t = [float(t) for t in data.master_twist_t]
-    trace.linear_speed = [float(v) for v in np.linalg.norm(data.master_twist[:, :3], axis=-1)]
-    trace.angular_speed = [float(w) for w in np.linalg.norm(data.master_twist[:, 3:], axis=-1)]
+    # the trial is the run phase: the start-up hold and the shutdown are not part of it
+    released, ended = summary.get("released_s"), summary.get("ended_s")
+    in_trial = np.ones(len(data.master_twist_t), dtype=bool)
+    if released is not None:
+        in_trial &= data.master_twist_t >= released
+    if ended is not None:
+        in_trial &= data.master_twist_t <= ended
+    twist = data.master_twist[in_trial]
+    trace.speed_t = [float(t) for t in data.master_twist_t[in_trial]]
+    trace.linear_speed = [float(v) for v in np.linalg.norm(twist[:, :3], axis=-1)]
+    trace.angular_speed = [float(w) for w in np.linalg.norm(twist[:, 3:], axis=-1)]
     trace.suggestion_t = next((float(t) for t, values in zip(data.diagnostics_t, data.diagnostics)
                                if values.get("cue") == "suggestion"), None)
     final = summary.get("final_grasp")

@@ -259,15 +259,22 @@ def _finite_or_none(values: np.ndarray, index: int) -> float | None:
 
 
 def session_summary(data: SessionData, robot: RobotModel, *, trajectory: str, operator: str,
-                    guidance: str, exit_code: int, failed_node: str | None, bag: str) -> dict[str, Any]:
-    """The session summary (schema: :data:`.bag.SUMMARY_KEYS`)."""
+                    guidance: str, exit_code: int, failed_node: str | None, bag: str,
+                    end_reason: str | None = None, released_ns: int | None = None,
+                    ended_ns: int | None = None) -> dict[str, Any]:
+    """The session summary (schema: :data:`.bag.SUMMARY_KEYS`); ``released_ns`` and ``ended_ns``
+    are on the recorder's clock, reported in s since the bag's first message."""
+    def since_start(t_ns: int | None) -> float | None:
+        return None if t_ns is None or data.start_ns == 0 else round((t_ns - data.start_ns) / NANOSECONDS, 3)
+
     return {
         "trajectory": trajectory, "operator": operator, "guidance": guidance,
         "duration_s": round(data.duration_s, 3),
         "H_start": _finite_or_none(data.cost, 0), "H_end": _finite_or_none(data.cost, -1),
         "joint_velocity_integral": final_joint_velocity_integral(data, robot),
         "final_grasp": final_grasp(data),
-        "exit_code": int(exit_code), "failed_node": failed_node, "bag": bag,
+        "exit_code": int(exit_code), "failed_node": failed_node, "end_reason": end_reason,
+        "released_s": since_start(released_ns), "ended_s": since_start(ended_ns), "bag": bag,
     }
 
 

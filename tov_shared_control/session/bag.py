@@ -61,10 +61,15 @@ LATCHED_TOPICS = frozenset({"/object/path"})
 #   joint_velocity_integral: ∫|dq/ds| ds of the final grasp (null if unknown)
 #   final_grasp: {"position": [x, y, z], "orientation": [x, y, z, w]} = oTg at the end (or null)
 #   exit_code: the session's exit code; failed_node: name of the node that died, or null
+#   end_reason: duration | settled | stopped | node_died | startup_failed (null if unknown)
+#   released_s, ended_s: when the operator and cue were released and when the run phase ended,
+#     in s since the bag's first message (null if never reached); samples outside this window
+#     are start-up hold and shutdown, not the trial
 #   bag: the bag directory
 SUMMARY_KEYS: tuple[str, ...] = (
     "trajectory", "operator", "guidance", "duration_s", "H_start", "H_end",
-    "joint_velocity_integral", "final_grasp", "exit_code", "failed_node", "bag",
+    "joint_velocity_integral", "final_grasp", "exit_code", "failed_node",
+    "end_reason", "released_s", "ended_s", "bag",
 )
 
 

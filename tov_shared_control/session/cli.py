@@ -114,7 +114,8 @@ def main(argv: list[str] | None = None) -> int:
 
     data = load_session(bag)
     summary = session_summary(data, robot, **effective, exit_code=outcome.exit_code,
-                              failed_node=outcome.failed_node, bag=str(bag))
+                              failed_node=outcome.failed_node, bag=str(bag), end_reason=outcome.reason,
+                              released_ns=outcome.released_ns, ended_ns=outcome.ended_ns)
     write_summary(bag, summary)
     if outcome.cpu:
         (bag / "logs" / "cpu.json").write_text(json.dumps(

@@ -457,6 +457,10 @@ class SessionOutcome:
     node_pids: dict[str, int]
     cpu: dict[str, float] = field(default_factory=dict)
     """CPU use during the run phase, in % of one core, per process (the recorder is ``tov_session``)."""
+    released_ns: int | None = None
+    """Wall-clock time (ns, the recorder's clock) the operator and cue were released; None if never."""
+    ended_ns: int | None = None
+    """Wall-clock time (ns) the run phase ended (before the nodes are stopped); None if it never ran."""
 
 
 @dataclass
@@ -486,6 +490,8 @@ class Session:
         self._stop = threading.Event()
         self._reason = "stopped"
         self._cpu: dict[str, float] = {}
+        self._released_ns: int | None = None
+        self._ended_ns: int | None = None
 
     def request_stop(self) -> None:
         """Ask for a clean stop (safe from a signal handler)."""
@@ -545,8 +551,10 @@ class Session:
             if failed is None and not self._stop.is_set():
                 failed, message = self._release(node)
             if failed is None and not self._stop.is_set():
+                self._released_ns = time.time_ns()
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
                 failed, message = self._supervise(recorder, processes)
+                self._ended_ns = time.time_ns()
             elif failed is not None:
                 self._reason = "startup_failed"
         finally:
@@ -566,7 +574,8 @@ class Session:
             domain_id = lease.domain_id
             lease.release()
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
-                              self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu)
+                              self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu,
+                              self._released_ns, self._ended_ns)
 
     # -- phases ----------------------------------------------------------------------------------
     def _died(self, processes: list[NodeProcess], when: str) -> tuple[str | None, str]:

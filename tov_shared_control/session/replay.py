@@ -159,10 +159,14 @@ def analyze(bag: Path, out: Path | None = None, robot_name: str | None = None, m
     recomputed = recompute_cost(data, robot, max_points=max_points)
     try:
         recorded = read_summary(bag)
-        context = {k: recorded[k] for k in ("trajectory", "operator", "guidance", "exit_code", "failed_node")}
+        context = {k: recorded[k] for k in ("trajectory", "operator", "guidance", "exit_code", "failed_node",
+                                            "end_reason")}
     except (FileNotFoundError, ValueError):
+        recorded = {}
         context = {"trajectory": "?", "operator": "?", "guidance": "?", "exit_code": 0, "failed_node": None}
     summary = session_summary(data, robot, bag=str(bag), **context)
+    # the run phase is known only to the session that recorded the bag
+    summary.update({key: recorded[key] for key in ("released_s", "ended_s") if key in recorded})
     out = out or bag.parent
     cost_png = plot_cost_history(data, recomputed, out / f"{bag.name}_cost.png")
     path_png = plot_gripper_path(data, out / f"{bag.name}_gripper_path.png")
