@@ -44,129 +44,33 @@ code is 0 when all pass, 1 otherwise (also when the session itself failed), 2 on
 from __future__ import annotations
 
 import json
-import math
 import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
-import warnings
-from collections import defaultdict
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import yaml
-from scipy.stats import t as student_t
 
 from ..errors import InputError
-from ..session.bag import METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, read_messages
-from ..session.orchestrator import EXIT_BAD_INPUT, NODES, SessionOptions, cpu_seconds, load_config, session_parameters
+from ..session.bag import METADATA_FILE, TOPIC_TYPES
+from ..session.bag_check import COMPUTE, DEADLINE_TOPICS, GAP_LIMIT_S, bag_completeness, scan_bag
+from ..session.orchestrator import EXIT_BAD_INPUT, NODES, SessionOptions, load_config, session_parameters
+from ..session.processes import Samples
+from ..session.trends import (DRIFT_SIGNIFICANCE, LATE_DRIFT_LIMIT, LATE_FACTOR, MEMORY_GROWTH_LIMIT,
+                              RATE_DRIFT_LIMIT, compute_trend, cpu_percent, deadline_trend, memory_growth, windows)
 
-MEMORY_GROWTH_LIMIT = 0.10   # relative RSS growth, last tenth against the second tenth
-RATE_DRIFT_LIMIT = 0.05      # fitted rate change over the run, fraction of the nominal rate
-LATE_DRIFT_LIMIT = 0.05      # fitted change of a late fraction over the run
-DRIFT_SIGNIFICANCE = 0.01    # one-sided p-value below which a fitted drift is taken as real
-LATE_FACTOR = 1.5            # a period is late when its stamp interval exceeds this many periods
-GAP_LIMIT_S = 1.0            # largest receive gap of a high-rate topic in a complete bag
-WINDOW_S = 10.0
-MIN_WINDOWS = 6
-WARMUP_FRACTION = 0.1        # the first tenth of a run is warm-up
 SCRIPT_PERIOD_S = 20.0       # the operator's out-and-back period
 SESSION_MARGIN_S = 120.0     # start-up, stop and summary time allowed beyond the duration
 ORCHESTRATOR = "tov_session"
-
-# Topic -> (node, parameter) of its nominal rate.
-DEADLINE_TOPICS: dict[str, tuple[str, str]] = {
-    "/master/cue_wrench": ("tov_cue", "rate"),
-    "/master/twist": ("haptic_master", "publish_rate"),
-    "/slave/joint_states": ("slave_arm", "rate"),
-}
-COMPUTE = "compute_ms"
-GAP_TOPICS = ("/slave/joint_states", "/slave/gripper_pose", "/master/twist", "/master/pose",
-              "/operator/wrench", "/master/cue_wrench")
+NODE_EXECUTABLES = {spec.executable: spec.name for spec in NODES}
 
 
-# -- processes -------------------------------------------------------------------------------------
-def parent_pids() -> dict[int, int]:
-    """``{pid: parent pid}`` of every process, from ``/proc/<pid>/stat``."""
-    parents = {}
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            stat = (entry / "stat").read_text()
-        except OSError:
-            continue
-        parents[int(entry.name)] = int(stat.rsplit(")", 1)[1].split()[1])
-    return parents
-
-
-def descendants(root: int, parents: Mapping[int, int]) -> list[int]:
-    """The pids below ``root`` in the process tree (children, their children, ...)."""
-    children: dict[int, list[int]] = defaultdict(list)
-    for pid, parent in parents.items():
-        children[parent].append(pid)
-    found, todo = [], list(children[root])
-    while todo:
-        pid = todo.pop()
-        found.append(pid)
-        todo.extend(children[pid])
-    return sorted(found)
-
-
-def process_name(pid: int) -> str | None:
-    """The node a process runs (its executable among the session's nodes), else None."""
-    try:
-        argv = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
-    except OSError:
-        return None
-    executables = {spec.executable.encode(): spec.name for spec in NODES}
-    return next((executables[arg] for arg in argv if arg in executables), None)
-
-
-def rss_kib(pid: int) -> int | None:
-    """Resident set size (KiB) of a live process, ``VmRSS`` of ``/proc/<pid>/status``."""
-    try:
-        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1])
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
-@dataclass
-class Samples:
-    """Per process, the sample times (s, monotonic) with RSS (KiB) and CPU time (s)."""
-
-    t: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
-    rss: dict[str, list[int]] = field(default_factory=lambda: defaultdict(list))
-    cpu: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
-    load: list[tuple[float, float]] = field(default_factory=list)  # (t, 1-minute load average)
-
-    def take(self, root: int, now: float) -> set[str]:
-        """Sample ``root`` (as the orchestrator) and its node processes; the names sampled."""
-        named = {ORCHESTRATOR: root}
-        for pid in descendants(root, parent_pids()):
-            name = process_name(pid)
-            if name is not None:
-                named.setdefault(name, pid)
-        sampled = set()
-        for name, pid in named.items():
-            rss, cpu = rss_kib(pid), cpu_seconds(pid)
-            if rss is None or cpu is None:
-                continue
-            self.t[name].append(now)
-            self.rss[name].append(rss)
-            self.cpu[name].append(cpu)
-            sampled.add(name)
-        self.load.append((now, os.getloadavg()[0]))
-        return sampled
-
-
+# -- the run phase -------------------------------------------------------------------------------
 def run_phase(samples: Samples) -> tuple[float, float] | None:
     """The span during which every node process was sampled, or None."""
     names = [spec.name for spec in NODES]
@@ -175,209 +79,6 @@ def run_phase(samples: Samples) -> tuple[float, float] | None:
     start = max(samples.t[name][0] for name in names)
     end = min(samples.t[name][-1] for name in names)
     return (start, end) if end > start else None
-
-
-# -- criterion 1: memory ---------------------------------------------------------------------------
-def memory_growth(t: Sequence[float], rss_kib_values: Sequence[float], start: float, end: float) -> dict[str, Any]:
-    """Median RSS of the second tenth of ``[start, end]`` (after warm-up) and of the last tenth;
-    ``growth`` = final / baseline − 1, ``passed`` if within :data:`MEMORY_GROWTH_LIMIT`."""
-    t, rss = np.asarray(t, dtype=float), np.asarray(rss_kib_values, dtype=float)
-    tenth = (end - start) * WARMUP_FRACTION
-    baseline = rss[(t >= start + tenth) & (t <= start + 2 * tenth)]
-    final = rss[(t >= end - tenth) & (t <= end)]
-    if not len(baseline) or not len(final):
-        return {"baseline_mib": None, "final_mib": None, "growth": None, "samples": int(len(t)), "passed": False}
-    b, f = float(np.median(baseline)) / 1024, float(np.median(final)) / 1024
-    growth = f / b - 1.0
-    return {"baseline_mib": b, "final_mib": f, "growth": growth, "samples": int(len(t)),
-            "passed": bool(growth <= MEMORY_GROWTH_LIMIT)}
-
-
-def cpu_percent(t: Sequence[float], cpu: Sequence[float], start: float, end: float) -> float | None:
-    """CPU use (% of one core) between the first and last sample inside ``[start, end]``."""
-    t, cpu = np.asarray(t, dtype=float), np.asarray(cpu, dtype=float)
-    inside = (t >= start) & (t <= end)
-    if inside.sum() < 2:
-        return None
-    ti, ci = t[inside], cpu[inside]
-    return float(100.0 * (ci[-1] - ci[0]) / (ti[-1] - ti[0]))
-
-
-# -- criterion 2: deadlines ------------------------------------------------------------------------
-def windows(start: float, end: float) -> np.ndarray:
-    """Window edges over ``[start, end]`` after warm-up: :data:`WINDOW_S` wide, narrower if
-    fewer than :data:`MIN_WINDOWS` fit; a partial last window is dropped."""
-    begin = start + WARMUP_FRACTION * (end - start)
-    width = min(WINDOW_S, (end - begin) / MIN_WINDOWS)
-    if not width > 0:
-        return np.zeros(0)
-    count = int((end - begin) / width + 1e-9)
-    return begin + width * np.arange(count + 1)
-
-
-def slope_per_minute(t: np.ndarray, y: np.ndarray) -> tuple[float, float] | None:
-    """Least-squares slope of ``y`` against ``t`` (s), per minute, and its standard error
-    (``inf`` with 2 points, 0 for an exact line); None under 2 finite points."""
-    ok = np.isfinite(y)
-    if ok.sum() < 2 or np.ptp(t[ok]) == 0:
-        return None
-    minutes, values = t[ok] / 60.0, y[ok]
-    slope, intercept = np.polyfit(minutes, values, 1)
-    if ok.sum() == 2:
-        return float(slope), math.inf
-    residual = values - (slope * minutes + intercept)
-    spread = float(np.sum((minutes - minutes.mean()) ** 2))
-    return float(slope), math.sqrt(float(residual @ residual) / (ok.sum() - 2) / spread)
-
-
-def drift_p_value(slope: float, standard_error: float, degrees_of_freedom: int, worse: float) -> float:
-    """One-sided p-value of a slope against zero in the ``worse`` direction (+1: rising is worse,
-    −1: falling is worse), from Student's t with ``degrees_of_freedom``."""
-    if standard_error == 0.0:
-        return 0.0 if worse * slope > 0 else 1.0
-    return float(student_t.sf(worse * slope / standard_error, degrees_of_freedom))
-
-
-def deadline_trend(stamps_s: Sequence[float], nominal_hz: float, edges: np.ndarray) -> dict[str, Any]:
-    """Per window: achieved rate (messages / width) and late fraction (stamp intervals over
-    :data:`LATE_FACTOR` / ``nominal_hz``) of a periodic publisher; their slopes and the verdict."""
-    stamps = np.sort(np.asarray(stamps_s, dtype=float))
-    intervals, ends = np.diff(stamps), stamps[1:]
-    late_limit = LATE_FACTOR / nominal_hz
-    rate, late = [], []
-    for a, b in zip(edges[:-1], edges[1:]):
-        rate.append(float(np.count_nonzero((stamps >= a) & (stamps < b)) / (b - a)))
-        inside = (ends >= a) & (ends < b)
-        late.append(float(np.mean(intervals[inside] > late_limit)) if inside.any() else 1.0)
-    return _trend(edges, {"rate_hz": rate, "late_fraction": late}, nominal_hz)
-
-
-def compute_trend(stamps_s: Sequence[float], compute_ms: Sequence[float], compute_ms_max: Sequence[float],
-                  cue_hz: float, edges: np.ndarray) -> dict[str, Any]:
-    """Per window: median ``compute_ms`` and the fraction of diagnostics whose slowest cycle
-    overran the cue period; their slopes and the verdict."""
-    t = np.asarray(stamps_s, dtype=float)
-    median, late = [], []
-    period_ms = 1e3 / cue_hz
-    for a, b in zip(edges[:-1], edges[1:]):
-        inside = (t >= a) & (t < b)
-        median.append(float(np.median(np.asarray(compute_ms)[inside])) if inside.any() else float("nan"))
-        late.append(float(np.mean(np.asarray(compute_ms_max)[inside] > period_ms)) if inside.any() else 1.0)
-    return _trend(edges, {"median_ms": median, "late_fraction": late}, None)
-
-
-def _trend(edges: np.ndarray, series: dict[str, list[float]], nominal_hz: float | None) -> dict[str, Any]:
-    centres = 0.5 * (edges[:-1] + edges[1:])
-    span_min = float(edges[-1] - edges[0]) / 60.0 if len(edges) > 1 else 0.0
-    result: dict[str, Any] = {"windows": len(centres), "window_s": float(edges[1] - edges[0]) if len(edges) > 1 else 0.0,
-                              "first_window_s": float(edges[0]) if len(edges) else None}
-    passed = len(centres) >= 2
-    limits = {"rate_hz": (-1.0, RATE_DRIFT_LIMIT * (nominal_hz or 0.0)), "late_fraction": (1.0, LATE_DRIFT_LIMIT)}
-    for key, values in series.items():
-        y = np.asarray(values, dtype=float)
-        fit = slope_per_minute(centres, y)
-        result[key] = [round(v, 6) if np.isfinite(v) else None for v in values]
-        result[f"{key}_mean"] = float(np.nanmean(y)) if np.isfinite(y).any() else None
-        result[f"{key}_slope_per_min"] = None if fit is None else fit[0]
-        if fit is None:
-            passed = False
-        elif key in limits:
-            worse, limit = limits[key]
-            p_value = drift_p_value(*fit, int(np.isfinite(y).sum()) - 2, worse)
-            result[f"{key}_slope_p"] = p_value
-            passed &= not (worse * fit[0] * span_min > limit and p_value < DRIFT_SIGNIFICANCE)
-    if nominal_hz is not None:
-        result["nominal_hz"] = nominal_hz
-    result["passed"] = bool(passed)
-    return result
-
-
-# -- criterion 3: the bag --------------------------------------------------------------------------
-@dataclass
-class BagScan:
-    """One pass over a bag with :func:`read_messages`."""
-
-    counts: dict[str, int]
-    metadata_counts: dict[str, int] | None
-    finalised: bool
-    receive_s: dict[str, np.ndarray]       # GAP_TOPICS: receive times (s since the first one)
-    stamp_s: dict[str, np.ndarray]         # GAP_TOPICS (DEADLINE_TOPICS among them): header stamps (s)
-    diagnostics: dict[str, np.ndarray]     # t (stamp), compute_ms, compute_ms_max
-
-    @property
-    def span(self) -> tuple[float, float]:
-        """From the latest first to the earliest last stamp of the deadline topics."""
-        stamps = [self.stamp_s[topic] for topic in DEADLINE_TOPICS if len(self.stamp_s[topic])]
-        if len(stamps) < len(DEADLINE_TOPICS):
-            return (0.0, 0.0)
-        return max(float(s[0]) for s in stamps), min(float(s[-1]) for s in stamps)
-
-
-def metadata_counts(bag: Path) -> dict[str, int] | None:
-    """Per-topic message counts of ``metadata.yaml``, None if there is none (or unreadable)."""
-    try:
-        info = yaml.safe_load((bag / METADATA_FILE).read_text())["rosbag2_bagfile_information"]
-        return {entry["topic_metadata"]["name"]: int(entry["message_count"])
-                for entry in info["topics_with_message_count"]}
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
-        return None
-
-
-def scan_bag(bag: Path) -> BagScan:
-    """Counts, receive times, stamps and the cue's compute times, in one read of the bag."""
-    counts: dict[str, int] = defaultdict(int)
-    receive: dict[str, list[int]] = {topic: [] for topic in GAP_TOPICS}
-    stamps: dict[str, list[float]] = {topic: [] for topic in GAP_TOPICS}
-    diagnostics: dict[str, list[float]] = {"t": [], COMPUTE: [], f"{COMPUTE}_max": []}
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always", IncompleteBagWarning)
-        for topic, t_ns, message in read_messages(bag):
-            counts[topic] += 1
-            if topic in receive:
-                receive[topic].append(t_ns)
-            if topic in stamps:
-                stamps[topic].append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
-            elif topic == "/tov/diagnostics" and message.status:
-                values = {kv.key: kv.value for kv in message.status[0].values}
-                try:
-                    sample = [float(values[COMPUTE]), float(values.get(f"{COMPUTE}_max", values[COMPUTE]))]
-                except (KeyError, ValueError):
-                    continue
-                diagnostics["t"].append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
-                diagnostics[COMPUTE].append(sample[0])
-                diagnostics[f"{COMPUTE}_max"].append(sample[1])
-    finalised = not any(issubclass(w.category, IncompleteBagWarning) for w in caught)
-    origin = min((v[0] for v in receive.values() if v), default=0)  # ns since the epoch overflow float precision
-    return BagScan(dict(counts), metadata_counts(bag), finalised,
-                   {k: 1e-9 * (np.asarray(v, dtype=np.int64) - origin) for k, v in receive.items()},
-                   {k: np.asarray(v, dtype=float) for k, v in stamps.items()},
-                   {k: np.asarray(v, dtype=float) for k, v in diagnostics.items()})
-
-
-def max_gap(times_s: Sequence[float]) -> float | None:
-    """Largest interval between consecutive times (s), None under two times."""
-    t = np.sort(np.asarray(times_s, dtype=float))
-    return float(np.diff(t).max()) if len(t) >= 2 else None
-
-
-def bag_completeness(scan: BagScan, topics: Iterable[str] = tuple(TOPIC_TYPES)) -> dict[str, Any]:
-    """Criterion 3 on a scanned bag (module docstring)."""
-    topics = list(topics)
-    missing = [topic for topic in topics if scan.counts.get(topic, 0) == 0]
-    mismatched = {} if scan.metadata_counts is None else {
-        topic: {"metadata": scan.metadata_counts.get(topic, 0), "read": scan.counts.get(topic, 0)}
-        for topic in set(scan.metadata_counts) | set(scan.counts)
-        if scan.metadata_counts.get(topic, 0) != scan.counts.get(topic, 0)}
-    gaps = {topic: max_gap(t) for topic, t in scan.receive_s.items()}
-    # The publisher's own largest stamp gap: a receive gap this large is the publisher stalling
-    # (no CPU), not messages lost between it and the bag.
-    stamp_gaps = {topic: max_gap(scan.stamp_s[topic]) for topic in scan.receive_s if topic in scan.stamp_s}
-    long_gaps = {topic: gap for topic, gap in gaps.items() if gap is None or gap > GAP_LIMIT_S}
-    passed = scan.finalised and scan.metadata_counts is not None and not missing and not mismatched and not long_gaps
-    return {"finalised": scan.finalised, "metadata": scan.metadata_counts is not None,
-            "messages": int(sum(scan.counts.values())), "counts": dict(sorted(scan.counts.items())),
-            "count_mismatches": mismatched, "missing_topics": missing, "max_gap_s": gaps,
-            "max_stamp_gap_s": stamp_gaps, "long_gaps": long_gaps, "passed": bool(passed)}
 
 
 # -- the session -----------------------------------------------------------------------------------
@@ -427,7 +128,7 @@ def run_session(duration_s: float, bag: Path, interval_s: float) -> tuple[int, s
                 if now > deadline:
                     process.send_signal(signal.SIGINT)
                     deadline = float("inf")
-                samples.take(process.pid, now)
+                samples.take(process.pid, ORCHESTRATOR, NODE_EXECUTABLES, now)
                 try:
                     process.wait(timeout=max(0.0, interval_s - (time.monotonic() - now)))
                 except subprocess.TimeoutExpired:

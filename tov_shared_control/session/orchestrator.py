@@ -51,6 +51,7 @@ from ..errors import InputError, read_yaml
 from ..path import PAPER_TRAJECTORIES, load_path
 from .bag import TOPIC_TYPES, BagWriter
 from .domain import claim_domain
+from .processes import cpu_seconds
 
 EXIT_OK = 0
 EXIT_NODE_FAILED = 1
@@ -420,15 +421,6 @@ class NodeProcess:
     def close(self) -> None:
         self._stdout.close()
         self._stderr.close()
-
-
-def cpu_seconds(pid: int) -> float | None:
-    """User + system CPU time (s) of a live process, from ``/proc/<pid>/stat``."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except (OSError, IndexError):
-        return None
-    return (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def stop_processes(processes: Iterable[NodeProcess], stop_timeout: float, kill_timeout: float) -> None:
