@@ -48,7 +48,13 @@ def test_passive_operator_follows_the_cue_and_h_decreases(ros_domain):
     probe = Node("probe", context=context)
     costs: list[float] = []
     states: list[str] = []
-    probe.create_subscription(Float64, "/tov/cost", lambda m: costs.append(m.data), 1000)
+    cost_states: list[str] = []  # the cue's state last reported before each cost (one thread: in order)
+
+    def on_cost(message: Float64) -> None:
+        costs.append(message.data)
+        cost_states.append(states[-1].split(":")[0] if states else "")
+
+    probe.create_subscription(Float64, "/tov/cost", on_cost, 1000)
     probe.create_subscription(DiagnosticArray, "/tov/diagnostics",
                               lambda m: states.extend(s.message for s in m.status), 100)
     executor = SingleThreadedExecutor(context=context)
@@ -71,8 +77,12 @@ def test_passive_operator_follows_the_cue_and_h_decreases(ros_domain):
     h = np.array(costs)
     reasons = Counter(message.split(":")[0] for message in states)
     assert len(h) >= SAMPLES and np.all(np.isfinite(h)), f"{len(h)} cost samples; states {dict(reasons)}"
-    steps = np.diff(h)
-    non_increasing = np.mean(steps <= RELATIVE_TOLERANCE * h[:-1])
+    # Following ∇H never raises H; a grasp whose path leaves the joint limits is cued back to
+    # feasibility instead (the violation's gradient), which may raise H: those steps are not judged.
+    following = np.array([a == b == "ok" for a, b in zip(cost_states[:-1], cost_states[1:])])
+    assert following.sum() >= SAMPLES // 5, f"{following.sum()} steps in state ok; states {dict(Counter(cost_states))}"
+    steps = np.diff(h)[following]
+    non_increasing = np.mean(steps <= RELATIVE_TOLERANCE * h[:-1][following])
     drop = 1.0 - h[-1] / h[0]
     assert non_increasing >= 0.95, (f"{non_increasing:.3f} of the steps non-increasing; "
                                     f"H {h[0]:.4g} -> {h[-1]:.4g}; states {dict(reasons)}")

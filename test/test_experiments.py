@@ -216,7 +216,9 @@ def test_session_command_sets_the_trial_through_the_session_parameters(tmp_path)
     assert master["operator_stiffness_linear"] == pytest.approx(approach.impedance.stiffness_linear)
     assert parameters["tov_cue"]["ros__parameters"]["gradient"] == "paper"
     goal = master["operator_goal"]
-    expected = simulation.master_goal(robot.tip_pose(q0[None])[0], object_start @ approach.goal_grasp, np.eye(4))
+    # by hand, for the session's coupling (Λ = I, rRm = I): Δp = Δp_g, ΔR = R_goal R_startᵀ
+    start, target = robot.tip_pose(q0[None])[0], object_start @ approach.goal_grasp
+    expected = make_transform(target[:3, :3] @ start[:3, :3].T, target[:3, 3] - start[:3, 3])
     moved = make_transform(quaternion_to_matrix(np.array(goal[3:])), np.array(goal[:3]))
     assert np.allclose(moved, expected, atol=1e-9)
 

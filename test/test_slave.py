@@ -3,12 +3,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from tov_shared_control.lie import log3
+from tov_shared_control.lie import exp3, log3, make_transform
 from tov_shared_control.scene import TOP_GRASP_Q
-from tov_shared_control.slave import SlaveArm, SlaveSettings, SlaveStatus
+from tov_shared_control.slave import SlaveArm, SlaveSettings, SlaveStatus, master_displacement
 
 QUARTER_TURN_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 twists = st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array)
@@ -183,3 +183,26 @@ def test_a_start_inside_the_margin_may_leave_it_but_not_go_deeper(viper):
     assert step.joint_velocity[4] < 0.0 and arm.q[4] < q0[4]
     with pytest.raises(ValueError, match="^dt:"):
         arm.step(0.0, 0.0)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=12, max_size=12), st.floats(0.2, 3.0), st.floats(0.2, 3.0))
+def test_master_displacement_drives_the_coupling_to_the_goal(values, linear_scale, angular_scale):
+    """Integrating eq. 23 (ẋ_g = Λ rRm ẋ_M) along the straight master motion of
+    ``master_displacement`` brings the gripper from its start to the goal."""
+    rotation_vectors = 2.5 * np.asarray(values[:9]).reshape(3, 3) / np.sqrt(3)
+    r_rm, r_start, r_goal = (exp3(v) for v in rotation_vectors)
+    start = make_transform(r_start, np.asarray(values[9:12]))
+    goal = make_transform(r_goal, np.asarray(values[9:12])[::-1])
+    # a master rotation past π is reached the short way round (the documented limit)
+    assume(np.linalg.norm(log3(r_goal @ r_start.T)) / angular_scale < 3.0)
+    coupling = SlaveSettings(linear_scale=linear_scale, angular_scale=angular_scale, master_base_rotation=r_rm)
+    translation, rotation = master_displacement(start, goal, coupling)
+    steps = 2000
+    v_master, w_master = translation / steps, log3(rotation) / steps  # per step, in master_base
+    position, orientation = start[:3, 3].copy(), start[:3, :3].copy()
+    for _ in range(steps):
+        position += linear_scale * r_rm @ v_master
+        orientation = exp3(angular_scale * r_rm @ w_master) @ orientation
+    assert np.allclose(position, goal[:3, 3], atol=1e-9)
+    assert np.allclose(orientation, goal[:3, :3], atol=1e-6)

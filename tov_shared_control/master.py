@@ -75,6 +75,12 @@ def _angle(rotation: np.ndarray) -> float:
     return math.acos(min(1.0, max(-1.0, 0.5 * (rotation[0, 0] + rotation[1, 1] + rotation[2, 2] - 1.0))))
 
 
+def displaced(start: np.ndarray, translation: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """The pose ``(p₀ + Δp, ΔR·R₀)``: ``start`` moved by a displacement given in ``F_m``
+    (how goals and scripts are written relative to the master's start pose)."""
+    return make_transform(rotation @ start[:3, :3], start[:3, 3] + np.asarray(translation, dtype=float))
+
+
 def saturate(vector: np.ndarray, limit: float) -> np.ndarray:
     """``vector`` scaled down to norm ``limit`` if longer (keeps the direction)."""
     norm = float(np.linalg.norm(vector))

@@ -19,6 +19,10 @@ Then, as MoveIt Servo does, in this order:
    is shortened to land on the bound and the velocity into the limit is zeroed;
 4. a command older than ``command_timeout`` (or none yet) halts the arm.
 
+:func:`master_displacement` inverts the coupling for a straight motion: the master
+displacement that brings the gripper from one pose to another (how a goal grasp becomes a goal
+operator's target, in the session and in the simulation alike).
+
 :meth:`SlaveArm.step` integrates ``q ← q + dt·q̇`` and reports a :class:`SlaveStatus` that
 says why the arm is not doing exactly what it was told.
 """
@@ -31,9 +35,29 @@ import numpy as np
 
 from .checks import is_rotation, non_negative, positive
 from .kinematics import RobotModel
+from .lie import exp3, log3
 
 _LOOK_AHEAD = 1e-3
 """Joint-space step (rad) used to tell whether a motion approaches a singularity."""
+
+
+def master_displacement(gripper_start: np.ndarray, gripper_goal: np.ndarray,
+                        settings: "SlaveSettings") -> tuple[np.ndarray, np.ndarray]:
+    """``(Δp, ΔR)``, in ``master_base``, of the master motion that moves the gripper from
+    ``gripper_start`` to ``gripper_goal`` (world poses) through the coupling (eq. 23).
+
+    Integrated along a straight motion, ``ẋ_g = Λ rRm ẋ_M`` gives the gripper displacement
+    ``(Δp_g, ΔR_g) = (p_goal − p_start, R_goal R_startᵀ)`` from the master displacement
+
+        Δp = rRmᵀ Δp_g / λ_v ,      ΔR = exp(rRmᵀ log(ΔR_g) / λ_ω) .
+
+    A rotation is a displacement only up to a turn: when ``|log ΔR_g| / λ_ω`` exceeds π the
+    master reaches ``ΔR`` the short way round, and the gripper ends elsewhere.
+    """
+    r_rm = settings.master_base_rotation
+    translation = r_rm.T @ (gripper_goal[:3, 3] - gripper_start[:3, 3]) / settings.linear_scale
+    rotation = exp3(r_rm.T @ log3(gripper_goal[:3, :3] @ gripper_start[:3, :3].T) / settings.angular_scale)
+    return translation, rotation
 
 
 class SlaveStatus(str, enum.Enum):

@@ -32,15 +32,16 @@ from ..grasp_set import ObjectModel
 from ..lie import matrix_to_quaternion
 from ..path import PAPER_TRAJECTORIES
 from ..resources import config_file
+from ..shaping import CueShaping
 from .progress import ProgressBar
 from .runner import Runner, suggestion
-from .simulation import Shaping, Trace
+from .simulation import Trace
 from .trials import trial, variation
 
 CUES = {
-    "paper_cue": Shaping(),
-    "admissible": Shaping(constraint="admissible"),
-    "global": Shaping(constraint="admissible", suggest="global"),
+    "paper_cue": CueShaping(),
+    "admissible": CueShaping(constraint="admissible"),
+    "global": CueShaping(constraint="admissible", suggest="global"),
 }
 REFERENCE = "paper_cue"
 MEASURES = ("H", "joint_velocity_integral", "distance_to_set", "settle_time")

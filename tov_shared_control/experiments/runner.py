@@ -8,7 +8,7 @@ processes talking over DDS in their own domain, recorded to an MCAP bag). The tr
 to it as parameter overrides: the start grasp as ``slave_arm.initial_joint_positions`` (the
 IK solution on the experiments' branch), the intended grasp as ``tov_session.goal_grasp``,
 the operator stiffness, the seed, the gradient form and, beyond the paper's cue, the
-``tov_cue`` parameters of :class:`.simulation.Shaping` (``constraint``, ``suggest``, ``object``
+``tov_cue`` parameters of :class:`..shaping.CueShaping` (``constraint``, ``suggest``, ``object``
 and the gains: the node then runs its own suggestion search). The trace is read back from
 the bag: ``H`` from ``/tov/cost`` as recorded, the joint velocity integral recomputed with the
 core library at up to ``TRACE_POINTS`` recorded grasps, ``|f|`` from ``/master/cue_wrench``,

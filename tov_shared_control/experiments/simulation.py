@@ -12,17 +12,14 @@ The loop is the node system's data flow, at the node rates, without DDS:
   path (warm-started from the previous cycle) and :class:`~..cue.CueShaper` (eq. 21);
   what it renders is :func:`~..cue.descent_gradient` (∇H, or the way back into the joint
   limits); with guidance off the shaper gets no gradient (``guidance_off``) and renders zero.
-  Beyond the paper, as the node's ``constraint`` / ``suggest`` parameters (:class:`Shaping`):
-  with ``constraint = admissible`` the rendered gradient is
-  :meth:`~..grasp_set.ObjectModel.cue_gradient` (∇H projected onto the object's admissible
-  grasps plus the pull back to them); with a ``suggestion`` (the grasp the node's global search
-  found, computed before the trial: the node's search runs in the background and its spring
-  starts once the search is done) it is :meth:`~..grasp_set.ObjectModel.spring` towards it.
+  Beyond the paper, the node's own :class:`~..shaping.CueShaping` (``constraint`` /
+  ``suggest``): ∇H projected onto the object's admissible grasps, or the spring to a
+  ``suggestion`` (the grasp the node's global search finds, computed before the trial: the
+  node's search runs in the background and its spring starts once the search is done).
 
 The object stays at the path start ``rTo(0)`` during the approach. A goal operator aims at a
 grasp ``oTg*``; it is mapped to the master pose that puts the gripper there under the
-velocity coupling (``Λ = I``, ``rRm = I``): ``p*_M = p_M0 + (p*_g − p_g0)``,
-``R*_M = R*_g R_g0ᵀ R_M0``.
+velocity coupling, as the session maps it (:func:`~..slave.master_displacement`).
 """
 from __future__ import annotations
 
@@ -34,54 +31,17 @@ from ..cue import GUIDANCE_OFF, OK, CueSettings, CueShaper, descent_gradient
 from ..grasp_set import ObjectModel
 from ..ik import PathIK
 from ..kinematics import RobotModel
-from ..lie import inverse, make_transform
-from ..master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator
+from ..lie import inverse
+from ..master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator, displaced
 from ..path import ObjectPath
-from ..slave import SlaveArm, SlaveSettings
+from ..shaping import CueShaping
+from ..slave import SlaveArm, SlaveSettings, master_displacement
 from ..tov import TOVProblem
 
 MASTER_RATE = 1000.0
 SLAVE_RATE = 500.0  # the slave_arm node's default rate
 CUE_RATE = 250.0  # the tov_cue node's default rate
 SAMPLES = 100
-
-
-CONSTRAINTS = ("none", "admissible")
-SUGGEST = ("off", "global")
-
-
-@dataclass(frozen=True)
-class Shaping:
-    """The ``tov_cue`` parameters beyond the paper (same names, the node's defaults)."""
-
-    constraint: str = "none"
-    suggest: str = "off"
-    object: str = "box"
-    pull_gain: float = 100.0
-    pull_limit: float = 0.05
-    boundary_gain: float = 1000.0
-    suggestion_gain: float = 100.0
-    suggestion_limit: float = 0.05
-
-    def __post_init__(self) -> None:
-        if self.constraint not in CONSTRAINTS or self.suggest not in SUGGEST:
-            raise ValueError(f"constraint must be one of {CONSTRAINTS} and suggest one of {SUGGEST}, "
-                             f"got {self.constraint!r}, {self.suggest!r}")
-
-    @property
-    def paper(self) -> bool:
-        """The paper's cue: ∇H as it is."""
-        return self.constraint == "none" and self.suggest == "off"
-
-    def gradient(self, model: ObjectModel, grasp: np.ndarray, gradient: np.ndarray | None,
-                 suggestion: np.ndarray | None) -> np.ndarray | None:
-        """What the cue renders (as the node): the spring to ``suggestion`` once it is known, else
-        ∇H, projected onto ``model``'s admissible grasps with ``constraint = admissible``."""
-        if suggestion is not None:
-            return model.spring(grasp, suggestion, self.suggestion_gain, self.suggestion_limit)
-        if gradient is None or self.constraint == "none":
-            return gradient
-        return model.cue_gradient(grasp, gradient, self.pull_gain, self.pull_limit, self.boundary_gain).gradient
 
 
 @dataclass(frozen=True)
@@ -99,7 +59,7 @@ class Trial:
     master: MasterParameters = MasterParameters()
     slave: SlaveSettings = SlaveSettings()
     seed: int = 0
-    shaping: Shaping = Shaping()
+    shaping: CueShaping = CueShaping()
 
 
 @dataclass
@@ -130,10 +90,11 @@ def start_configuration(robot: RobotModel, object_start: np.ndarray, grasp: np.n
     return q[0]
 
 
-def master_goal(gripper_start: np.ndarray, gripper_goal: np.ndarray, master_start: np.ndarray) -> np.ndarray:
-    """The master pose that brings the gripper from ``gripper_start`` to ``gripper_goal`` (Λ = I)."""
-    rotation = gripper_goal[:3, :3] @ gripper_start[:3, :3].T @ master_start[:3, :3]
-    return make_transform(rotation, master_start[:3, 3] + gripper_goal[:3, 3] - gripper_start[:3, 3])
+def master_goal(gripper_start: np.ndarray, gripper_goal: np.ndarray, master_start: np.ndarray,
+                coupling: SlaveSettings) -> np.ndarray:
+    """The master pose that brings the gripper from ``gripper_start`` to ``gripper_goal``: the
+    session's own mapping (:func:`..slave.master_displacement`) applied to the master's start."""
+    return displaced(master_start, *master_displacement(gripper_start, gripper_goal, coupling))
 
 
 def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarray,
@@ -150,7 +111,7 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
     if trial.goal_grasp is None:
         operator = PassiveOperator()
     else:
-        goal = master_goal(slave.tip_pose, object_start @ trial.goal_grasp, master.pose)
+        goal = master_goal(slave.tip_pose, object_start @ trial.goal_grasp, master.pose, trial.slave)
         operator = GoalOperator(goal, trial.impedance, seed=trial.seed)
     shaper = CueShaper(trial.cue)
     slave_every = int(round(MASTER_RATE / SLAVE_RATE))
@@ -170,7 +131,7 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
             previous = result if result.ik_ok else None
             if trial.guidance:
                 descent = descent_gradient(result)
-                gradient = descent if model is None else trial.shaping.gradient(model, grasp, descent, suggestion)
+                gradient = descent if model is None else trial.shaping.shape(model, grasp, descent, suggestion)[0]
                 output = shaper.update(gradient, slave.tip_pose[:3, :3], dt_cue,
                                        OK if result.ik_ok else result.status)
             else:

@@ -16,7 +16,7 @@ identical with and without guidance so that the pairs differ only by the cue):
 * stiffness: ``Impedance`` defaults scaled by a factor uniform in ``STIFFNESS_RANGE``.
 
 Experiment 3 uses experiment 2's operator variations, with the cue shaped beyond the paper
-(:class:`.simulation.Shaping`).
+(:class:`..shaping.CueShaping`).
 
 Experiment 1 starts from ``EXP1_START`` (``TOP_GRASP · exp(ξ)``), a grasp tilted about the
 gripper's y axis that is poor for T2 (H ≈ 54 against 1.8 at the top grasp), with the passive
@@ -32,6 +32,7 @@ from ..cue import CueSettings
 from ..lie import exp6
 from ..master import Impedance, MasterParameters
 from ..scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
+from ..shaping import CueShaping
 from ..slave import SlaveSettings
 from . import simulation
 
@@ -80,7 +81,7 @@ def variation(trajectory_index: int, trial: int, seed: int = 2017) -> OperatorVa
 
 
 def trial(variation_: OperatorVariation | None, duration: float, guidance: bool,
-          gradient: str = "exact", shaping: simulation.Shaping = simulation.Shaping()) -> simulation.Trial:
+          gradient: str = "exact", shaping: CueShaping = CueShaping()) -> simulation.Trial:
     """A goal-operator trial (``variation_``) or, for ``None``, experiment 1's passive one."""
     if variation_ is None:
         return simulation.Trial(EXP1_START, duration, guidance, None, OPERATOR, gradient, CUE, MASTER, SLAVE,

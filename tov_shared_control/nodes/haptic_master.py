@@ -43,9 +43,9 @@ from rclpy.node import Node
 
 from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time,
                            numpy_to_twist_stamped, numpy_to_wrench_stamped, wrench_stamped_to_numpy)
-from ..lie import make_transform, quaternion_to_matrix
+from ..lie import quaternion_to_matrix
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
-                      PassiveOperator, ScriptedOperator, advance)
+                      PassiveOperator, ScriptedOperator, advance, displaced)
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 
 FRAME = "master_base"
@@ -128,8 +128,7 @@ SPECS = [
 
 def _displaced(start: np.ndarray, displacement: list[float]) -> np.ndarray:
     """``(p₀ + Δp, ΔR·R₀)`` for a displacement ``(Δp, Δq)`` (quaternion x, y, z, w)."""
-    rotation = quaternion_to_matrix(checked_quaternion(displacement[3:7]))
-    return make_transform(rotation @ start[:3, :3], start[:3, 3] + np.asarray(displacement[:3], dtype=float))
+    return displaced(start, displacement[:3], quaternion_to_matrix(checked_quaternion(displacement[3:7])))
 
 
 def device_parameters(values: Mapping[str, Any]) -> MasterParameters:

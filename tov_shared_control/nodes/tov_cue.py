@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Callable
 
 import numpy as np
@@ -78,6 +78,7 @@ from ..lie import inverse, quaternion_to_matrix
 from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
+from ..shaping import CONSTRAINTS, SOURCE_GRADIENT, SUGGEST, CueShaping
 from ..suggestion import BackgroundSuggestion, SearchSetup
 from ..tov import TOVProblem, TOVResult
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
@@ -106,6 +107,7 @@ OUTPUT = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 DEFAULT_CUE = cue.CueSettings()
+SHAPING = CueShaping()
 SPECS = (
     ParameterSpec("urdf", DEFAULT_URDF, "robot URDF: a file or a packaged robot name",
                   read_only=True, check=check_urdf),
@@ -126,26 +128,29 @@ SPECS = (
     ParameterSpec("guidance", True, "render the cue (false: zero wrench in every state, H still published)"),
     ParameterSpec("limit_gain", cue.DEFAULT_LIMIT_GAIN, "cue gain on the gradient of the joint-limit violation of a path that "
                   "leaves the limits [units of grad H per rad^2]", range=(0.0, 1e6)),
-    ParameterSpec("constraint", "none", "none: the paper's cue; admissible: projected onto the object's "
-                  "admissible grasps, with a pull back to them", choices=("none", "admissible")),
-    ParameterSpec("suggest", "off", "off; global: a spring towards the best admissible grasp, searched "
-                  "in the background", choices=("off", "global"), read_only=True),
-    ParameterSpec("object", "box", "object model for constraint and suggest: a file or a packaged name",
+    ParameterSpec("constraint", SHAPING.constraint, "none: the paper's cue; admissible: projected onto the "
+                  "object's admissible grasps, with a pull back to them", choices=CONSTRAINTS),
+    ParameterSpec("suggest", SHAPING.suggest, "off; global: a spring towards the best admissible grasp, searched "
+                  "in the background", choices=SUGGEST, read_only=True),
+    ParameterSpec("object", SHAPING.object, "object model for constraint and suggest: a file or a packaged name",
                   read_only=True),
-    ParameterSpec("pull_gain", 100.0, "pull back to the admissible set [units of grad H per m]", range=(0.0, 10000.0)),
-    ParameterSpec("pull_limit", 0.05, "distance beyond which the pull stops growing [m]", range=(0.001, 1.0)),
-    ParameterSpec("boundary_gain", 1000.0, "cap on the push towards a bound of the set, per unit of "
-                  "clearance [units of grad H per m]; 0: the exact cone, which chatters at the bound",
+    ParameterSpec("pull_gain", SHAPING.pull_gain, "pull back to the admissible set [units of grad H per m]",
                   range=(0.0, 10000.0)),
-    ParameterSpec("suggestion_gain", 100.0, "spring towards the suggestion [units of grad H per m]",
-                  range=(0.0, 10000.0)),
-    ParameterSpec("suggestion_limit", 0.05, "distance beyond which the spring stops growing [m]",
+    ParameterSpec("pull_limit", SHAPING.pull_limit, "distance beyond which the pull stops growing [m]",
                   range=(0.001, 1.0)),
+    ParameterSpec("boundary_gain", SHAPING.boundary_gain, "cap on the push towards a bound of the set, per unit "
+                  "of clearance [units of grad H per m]; 0: the exact cone, which chatters at the bound",
+                  range=(0.0, 10000.0)),
+    ParameterSpec("suggestion_gain", SHAPING.suggestion_gain, "spring towards the suggestion [units of grad H "
+                  "per m]", range=(0.0, 10000.0)),
+    ParameterSpec("suggestion_limit", SHAPING.suggestion_limit, "distance beyond which the spring stops growing "
+                  "[m]", range=(0.001, 1.0)),
     ParameterSpec("suggestion_workers", 1, "worker processes of the suggestion search", range=(1, 64),
                   read_only=True),
     ParameterSpec("rate", 250.0, "cue cycle rate [Hz]", range=(10.0, 1000.0), read_only=True),
     ParameterSpec("marker_rate", 5.0, "/tov/markers rate [Hz]", range=(0.1, 30.0), read_only=True),
 )
+SHAPING_PARAMETERS = tuple(field.name for field in fields(CueShaping))
 CUE_PARAMETERS = {"gain_force", "gain_torque", "max_force", "max_torque", "max_force_rate",
                   "max_torque_rate", "master_base_rotation"}
 
@@ -183,7 +188,8 @@ class TOVCueNode(Node):
             raise ParameterError("object", str(error)) from None
         self.suggestion = (BackgroundSuggestion(self.params["suggestion_workers"])
                            if self.params["suggest"] == "global" else None)
-        self._cue_source = "gradient"
+        self.shaping = self._cue_shaping()
+        self._cue_source = SOURCE_GRADIENT
         self.shaper = cue.CueShaper(self._cue_settings())
         self._inputs = {topic: _Input() for topic in (GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES)}
         self._path: ObjectPath | None = None
@@ -219,9 +225,14 @@ class TOVCueNode(Node):
                                max_force_rate=p["max_force_rate"], max_torque_rate=p["max_torque_rate"],
                                master_rotation=rotation)
 
+    def _cue_shaping(self) -> CueShaping:
+        return CueShaping(**{name: self.params[name] for name in SHAPING_PARAMETERS})
+
     def _parameters_changed(self, changed: dict[str, Any]) -> None:
         if CUE_PARAMETERS & changed.keys():
             self.shaper.configure(self._cue_settings())
+        if set(SHAPING_PARAMETERS) & changed.keys():
+            self.shaping = self._cue_shaping()
         if "samples" in changed and self._path is not None:
             self._use_path(self._path)
 
@@ -308,19 +319,9 @@ class TOVCueNode(Node):
         return self._shaped_gradient(grasp, gradient), gripper[:3, :3], result.status, message, result
 
     def _shaped_gradient(self, grasp: np.ndarray, gradient: np.ndarray | None) -> np.ndarray | None:
-        """What the cue renders: the spring to the suggestion once it is known (it needs no
-        local gradient, so it also guides out of grasps without a joint path), else ∇H,
-        projected onto the admissible set with ``constraint: admissible``."""
-        p, model = self.params, self.object_model
-        best = self._suggested_grasp()
-        if best is not None:
-            self._cue_source = "suggestion"
-            return model.spring(grasp, best, p["suggestion_gain"], p["suggestion_limit"])
-        self._cue_source = "gradient"
-        if gradient is None or p["constraint"] == "none":
-            return gradient
-        self._cue_source = "admissible"
-        return model.cue_gradient(grasp, gradient, p["pull_gain"], p["pull_limit"], p["boundary_gain"]).gradient
+        """What the cue renders (:meth:`..shaping.CueShaping.shape` with the current parameters)."""
+        shaped, self._cue_source = self.shaping.shape(self.object_model, grasp, gradient, self._suggested_grasp())
+        return shaped
 
     def _suggested_grasp(self) -> np.ndarray | None:
         latest = None if self.suggestion is None else self.suggestion.latest()

@@ -243,15 +243,14 @@ def _node_default(module: str, name: str) -> Any:
 
 def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[float]:
     """The goal operator's master displacement (``haptic_master.operator_goal``) that brings the
-    gripper to the grasp ``goal_grasp`` (oTg: x, y, z, qx, qy, qz, qw) on the object at the path start.
-
-    With the slave coupling (eq. 23) ``ẋ_g = Λ rRm ẋ_M`` integrated along a straight motion,
-    the gripper displacement ``(Δp_g, ΔR_g)`` from its start ``rTg0 = FK(q0)`` needs the master
-    displacement ``Δp = rRmᵀ Δp_g / λ_v``, ``ΔR = exp(rRmᵀ log(ΔR_g) / λ_ω)`` (master_base).
+    gripper to the grasp ``goal_grasp`` (oTg: x, y, z, qx, qy, qz, qw) on the object at the path
+    start, from the slave's start ``rTg0 = FK(q0)`` through the slave's coupling
+    (:func:`..slave.master_displacement`).
     """
     from ..kinematics import RobotModel
-    from ..lie import exp3, log3, make_transform, matrix_to_quaternion, quaternion_to_matrix
+    from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
     from ..resources import robot_file
+    from ..slave import SlaveSettings, master_displacement
 
     slave = parameters["slave_arm"]["ros__parameters"]
 
@@ -262,17 +261,13 @@ def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[f
     robot = RobotModel.from_urdf(urdf if urdf.suffix == ".urdf" else robot_file(str(urdf)), value("tip_frame"))
     q0 = robot.check_configuration(np.asarray(value("initial_joint_positions"), dtype=float),
                                    "initial_joint_positions")
-    gripper_start = robot.tip_pose(q0[None])[0]
-    scales = {name: float(value(name)) for name in ("linear_scale", "angular_scale")}
-    for name, scale in scales.items():
-        if not scale > 0:
-            raise ValueError(f"{name} must be > 0, got {scale}")
+    coupling = SlaveSettings(linear_scale=float(value("linear_scale")), angular_scale=float(value("angular_scale")),
+                             master_base_rotation=quaternion_to_matrix(
+                                 np.asarray(value("master_base_rotation"), dtype=float)))
     object_start = load_path(parameters["path_provider"]["ros__parameters"]["path"]).pose(0.0)
     goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
                                          np.asarray(goal_grasp[:3], dtype=float))
-    r_rm = quaternion_to_matrix(np.asarray(value("master_base_rotation"), dtype=float))
-    translation = r_rm.T @ (goal[:3, 3] - gripper_start[:3, 3]) / scales["linear_scale"]
-    rotation = exp3(r_rm.T @ log3(goal[:3, :3] @ gripper_start[:3, :3].T) / scales["angular_scale"])
+    translation, rotation = master_displacement(robot.tip_pose(q0[None])[0], goal, coupling)
     return [float(v) for v in translation] + [float(v) for v in matrix_to_quaternion(rotation)]
 
 
