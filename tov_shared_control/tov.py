@@ -70,6 +70,9 @@ class TOVResult:
     limits (0 inside them; inf without a joint path)."""
     limit_gradient: np.ndarray | None = None
     """``∇V`` (6,), gripper frame, for a joint path that leaves the limits (``joint_limits``)."""
+    gradient_nullspace: np.ndarray | None = None
+    """Redundant arms (docs/design.md §7): ``∇_N H`` (n,), the derivative of H with respect to a
+    self-motion of the start configuration, in the null space of ``J(q_start)``."""
 
     @property
     def ik_ok(self) -> bool:
@@ -100,6 +103,8 @@ class TOVResult:
         return {
             "H": number(self.H),
             "gradient_body": None if self.gradient is None else [float(x) for x in self.gradient],
+            **({} if self.gradient_nullspace is None else
+               {"gradient_nullspace": [float(x) for x in self.gradient_nullspace]}),
             "joint_velocity_integral": number(self.joint_velocity_integral),
             "a_min": self.a_min,
             "a_mean": self.a_mean,
@@ -121,7 +126,7 @@ class TOVProblem:
                  fd_step: float = DEFAULT_FD_STEP):
         self.robot = robot
         self.path = path
-        self.ik = PathIK(robot, ik, task_axes)
+        self.ik = self._path_ik(robot, ik, task_axes)
         self.task_axes = self.ik.task_axes
         if not fd_step > 0:
             raise ValueError(f"fd_step must be > 0, got {fd_step}")
@@ -132,6 +137,11 @@ class TOVProblem:
         self.rows = np.concatenate([[0.0], sampled.s])
         self._object_poses = np.concatenate([sampled.start[None], sampled.poses])
         self._object_twists = np.concatenate([path.body_twist(np.array([0.0])), sampled.twists])
+
+    @staticmethod
+    def _path_ik(robot: RobotModel, ik: IKSettings, task_axes: Sequence[int] | None) -> PathIK:
+        """The joint-path solver (:class:`.redundant.RedundantTOVProblem` has its own)."""
+        return PathIK(robot, ik, task_axes)
 
     @property
     def samples(self) -> int:
@@ -256,11 +266,15 @@ class TOVProblem:
         if joint_path.rates is None:
             return None
         u, norm, unit, _, inverse_transpose, _, w, g_q = self._sample_terms(grasp, joint_path)
+        joint_term = np.einsum("nij,nj->i", inverse_transpose, g_q)  # Σ J⁻ᵀ g_q in one product
+        return self._twist_term(u, norm, unit, w) - (2.0 / len(u)) * joint_term
+
+    @staticmethod
+    def _twist_term(u: np.ndarray, norm: np.ndarray, unit: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """``(2/N) Σ (P ad_u)ᵀ w``: the part of ∇H through the tool twist (module docstring)."""
         projected = (w - unit * np.einsum("ni,ni->n", unit, w)[:, None]) / norm  # P w
-        # (ad_u)ᵀ P w = Λ(P w) u, and J⁻ᵀ g_q; both summed over the samples in one product each
-        twist_term = np.einsum("nij,nj->i", coadjoint_matrix(projected), u)
-        joint_term = np.einsum("nij,nj->i", inverse_transpose, g_q)
-        return (2.0 / len(u)) * (twist_term - joint_term)
+        # (ad_u)ᵀ P w = Λ(P w) u, summed over the samples in one product
+        return (2.0 / len(u)) * np.einsum("nij,nj->i", coadjoint_matrix(projected), u)
 
     def _paper_gradient(self, grasp: np.ndarray, joint_path: JointPath) -> np.ndarray | None:
         if joint_path.rates is None:

@@ -1,0 +1,286 @@
+"""TOV of a grasp for a redundant arm (n > 6 joints): the minimum-norm joint path and the
+exact gradient of its discretisation (docs/design.md §7).
+
+For n > 6 the gripper path does not fix the joint path. Ours solves the minimum-norm ODE
+
+    dq/ds = J(q)⁺ u(s),     q(0) = q₀,      J⁺ = Jᵀ (J Jᵀ)⁻¹                     (7.1)
+
+(``J`` the tool-frame Jacobian, ``u`` the gripper twist of eq. 12), and then, as for six joints,
+
+    h(s) = ūᵀ (J Jᵀ)⁻¹ ū = |J⁺ ū|²,     H = ∫₀¹ h ds ≈ (1/N) Σ_k h(s_k).          (7.2)
+
+Discretisation. Rows ``s_0 = 0`` and the midpoints ``s_1 … s_N`` of :mod:`.path`. Each row
+``q_k`` lies exactly on the gripper pose ``T_k = rTo(s_k) X``, and the step from the previous
+row is orthogonal to the self-motions at the step's midpoint ``q̄_k = (q_k + q_{k−1})/2``:
+
+    T(q_k) = T_k,       N(q̄_k) (q_k − q_{k−1}) = 0,       N = I − J⁺J           (7.3)
+
+(``q_{−1} = q_start``, the arm's current configuration, so row 0 is the minimum-norm
+correction of ``q_start`` onto the start pose). The ODE's step lies in the row space of ``J``
+along the step, so (7.3) is its symmetric (midpoint) discretisation: the joint path converges
+to (7.1)'s with error O(1/N²) (tested against a fine-step integration). For n = 6, ``N = 0``
+and (7.3) is the six-joint IK of :mod:`.ik`.
+
+Each row is solved by the fixed-point iteration ``q ← q + J(q)⁺ e(q) − N(q̄)(q − q_{k−1})``
+(``e`` the tool-frame pose error of :mod:`.ik`); its contraction factor is O(Δs).
+
+Exact gradient (forward sensitivities of (7.3), then an adjoint pass). With ``q_k − q_{k−1} =
+J(q̄_k)ᵀ λ_k``, perturbing the grasp ``X ← X exp(ξ)`` and the start ``q_start ← q_start + δq_s``,
+(7.3) gives, to first order (``δJᵀ λ = M_k δq̄``, ``M_k[i, l] = λ_kᵀ ∂J_i/∂q_l`` at ``q̄_k``,
+``Z_k`` an orthonormal basis of the null space of ``J(q̄_k)``):
+
+    J(q_k) δq_k = ξ,      Z_kᵀ [(I − ½M_k) δq_k − (I + ½M_k) δq_{k−1}] = 0,          (7.4)
+
+i.e. ``δq_k = T_k δq_{k−1} + U_k ξ`` with the n × n system ``A_k = [J(q_k); Z_kᵀ(I − ½M_k)]``,
+``T_k = A_k⁻¹ [0; Z_kᵀ(I + ½M_k)]``, ``U_k = A_k⁻¹ [I₆; 0]``. At each sample, as for six joints
+(z = J⁺ū lies in the row space, so the null-space part of ``δ(J⁺)`` drops out),
+
+    δh_k = 2 w_kᵀ P_k ad_{u_k} ξ − 2 g_kᵀ δq_k,   w = (JJᵀ)⁻¹ū,  g[l] = wᵀ (∂J/∂q_l) z.   (7.5)
+
+The adjoint ``a_N = c_N``, ``a_k = c_k + T_{k+1}ᵀ a_{k+1}`` of the direct joint terms
+``c_k = −(2/N) g_k`` (``c_0 = 0``) gives
+
+    ∇H = (2/N) Σ_k (P_k ad_{u_k})ᵀ w_k + Σ_k U_kᵀ a_k,       ∂H/∂q_start = T_0ᵀ a_0.   (7.6)
+
+Null space. A self-motion of the start, ``δq_s = Z(q_start) α``, leaves the tool pose unchanged
+to first order; the derivative of H along it is the n-vector
+
+    ∇_N H = N(q_start) ∂H/∂q_start,                                            (7.7)
+
+which lies in the null space of ``J(q_start)``. A slave that moves by ``−k ∇_N H`` lowers H
+without moving its tool (:mod:`.slave`).
+
+The joint-limit violation ``V`` of :mod:`.tov` has its exact gradient by the same adjoint
+with ``c_k = (2/N) e_k``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .ik import MAX_NEWTON_STEP, IKSettings, JointPath, PathIK
+from .kinematics import RobotModel
+from .path import ObjectPath
+from .tov import DEFAULT_FD_STEP, GRADIENT_MODES, GradientMode, TOVProblem, TOVResult, _checked_pose
+
+FIXED_POINT_TOLERANCE = 1e-13
+"""|N(q̄)(q_k − q_{k−1})|∞ (rad) at which a row satisfies the step condition of (7.3)."""
+MAX_START_ITERATIONS = 100
+"""Row 0 may start far from the start pose (a configuration chosen by hand)."""
+
+
+def pseudo_inverse(jacobian: np.ndarray) -> np.ndarray:
+    """Batched ``J⁺ = Jᵀ (J Jᵀ)⁻¹`` of full-row-rank (…, 6, n) Jacobians (non-finite if singular)."""
+    gram = jacobian @ np.swapaxes(jacobian, -1, -2)
+    try:
+        return np.swapaxes(np.linalg.solve(gram, jacobian), -1, -2)
+    except np.linalg.LinAlgError:
+        out = np.full(np.swapaxes(jacobian, -1, -2).shape, np.nan)
+        for i in np.ndindex(jacobian.shape[:-2]):
+            try:
+                out[i] = np.linalg.solve(gram[i], jacobian[i]).T
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def null_space_projector(jacobian: np.ndarray) -> np.ndarray:
+    """``N = I − J⁺J`` (…, n, n): the projector onto the self-motions."""
+    return np.eye(jacobian.shape[-1]) - pseudo_inverse(jacobian) @ jacobian
+
+
+def null_space_basis(jacobian: np.ndarray) -> np.ndarray:
+    """An orthonormal basis (…, n, n − 6) of the null space of full-row-rank (…, 6, n) ``J``."""
+    _, _, vt = np.linalg.svd(jacobian)
+    return np.swapaxes(vt[..., jacobian.shape[-2]:, :], -1, -2)
+
+
+@dataclass
+class MinimumNormSolution:
+    """A joint path of (7.3) with what its sensitivities (7.4) need."""
+
+    path: JointPath
+    q_start: np.ndarray
+    midpoint_jacobian: np.ndarray | None = None
+    """``J(q̄_k)`` (N + 1, 6, n)."""
+
+
+class MinimumNormPathIK(PathIK):
+    """Joint paths of (7.3) for an arm with n ≥ 6 joints and the full 6-dof task; the pose
+    error and the path checks (singular, branch jump, joint limits) are :class:`PathIK`'s."""
+
+    def __init__(self, robot: RobotModel, settings: IKSettings = IKSettings()):
+        if robot.nq < 6:
+            raise ValueError(f"the minimum-norm path needs at least 6 joints; the arm has {robot.nq}")
+        self.robot = robot
+        self.settings = settings
+        self.task_axes = None
+
+    def newton(self, q: np.ndarray, targets: np.ndarray, inverse_guess: np.ndarray | None = None):
+        """Batched minimum-norm Gauss–Newton ``q ← q + J⁺ e`` from ``q`` (M, n) towards
+        ``targets`` (M, 4, 4), with :meth:`PathIK.newton`'s return values (``J⁺`` as the inverse)."""
+        q = np.array(q, dtype=float)
+        for iteration in range(self.settings.max_iterations + 1):
+            state = self.robot.forward(q)
+            inverse = pseudo_inverse(state.jacobian)
+            error = self.error(state.tip_pose, targets)
+            converged = np.max(np.abs(error), axis=-1) <= self.settings.tolerance
+            if converged.all() or iteration == self.settings.max_iterations:
+                return q, state, state.jacobian, inverse, converged, iteration
+            step = np.nan_to_num((inverse @ error[..., None])[..., 0])
+            largest = np.max(np.abs(step), axis=-1, keepdims=True)
+            q = q + step * np.minimum(1.0, MAX_NEWTON_STEP / np.maximum(largest, 1e-300))
+
+    def solve(self, s: np.ndarray, gripper_path, q_start: np.ndarray, warm_start=None,
+              warm_inverse=None, verified_path=None) -> JointPath:
+        """:meth:`solve_minimum_norm` (no warm start: every row depends on the previous one)."""
+        return self.solve_minimum_norm(s, *gripper_path(s), q_start).path
+
+    def project(self, q_previous: np.ndarray, target: np.ndarray, guess: np.ndarray,
+                max_iterations: int) -> tuple[np.ndarray, bool, int]:
+        """The row ``q`` of (7.3) after ``q_previous`` on the pose ``target``, from ``guess``."""
+        q = guess.copy()
+        for iteration in range(max_iterations + 1):
+            state = self.robot.forward(np.stack([q, 0.5 * (q + q_previous)]))
+            error = self.error(state.tip_pose[:1], target[None])[0]
+            drift = null_space_projector(state.jacobian[1]) @ (q - q_previous)
+            if (np.max(np.abs(error)) <= self.settings.tolerance
+                    and np.max(np.abs(drift)) <= FIXED_POINT_TOLERANCE):
+                return q, True, iteration
+            step = pseudo_inverse(state.jacobian[0]) @ error - drift
+            largest = np.max(np.abs(step))
+            if not largest <= MAX_NEWTON_STEP:  # a far start: keep Newton from diverging
+                if not np.isfinite(largest):
+                    break
+                step *= MAX_NEWTON_STEP / largest
+            q = q + step
+        return q, False, max_iterations
+
+    def solve_minimum_norm(self, s: np.ndarray, targets: np.ndarray, twists: np.ndarray,
+                           q_start: np.ndarray) -> MinimumNormSolution:
+        """Rows ``s`` (``s[0] = 0``) of (7.3) from ``q_start``, checked like :meth:`PathIK.solve`."""
+        settings = self.settings
+        q_path = np.empty((len(s), self.robot.nq))
+        q, converged, total = self.project(q_start, targets[0], q_start, MAX_START_ITERATIONS)
+        if not converged:
+            return MinimumNormSolution(JointPath(
+                s, np.tile(q_start, (len(s), 1)), None, None, False, "unreachable",
+                "the gripper pose at s = 0 is not reachable from the current configuration",
+                newton_iterations=total), q_start)
+        q_path[0] = q
+        rate = pseudo_inverse(self.robot.forward(q[None]).jacobian[0]) @ twists[0]
+        for k in range(1, len(s)):
+            guess = q_path[k - 1] + rate * (s[k] - s[k - 1])
+            q, converged, iterations = self.project(q_path[k - 1], targets[k], guess, settings.max_iterations)
+            total += iterations
+            if not converged or not np.all(np.isfinite(q)):
+                q_path[k:] = q_path[k - 1]
+                return MinimumNormSolution(JointPath(
+                    s, q_path, None, None, False, "ik_failed",
+                    f"the minimum-norm step did not converge at s = {s[k]:.3f}", newton_iterations=total), q_start)
+            q_path[k] = q
+            rate = pseudo_inverse(self.robot.forward(q[None]).jacobian[0]) @ twists[k]
+        state = self.robot.forward(q_path)
+        jacobian = state.jacobian
+        path = self._checked(s, q_path, state, jacobian, pseudo_inverse(jacobian), twists, total)
+        previous = np.concatenate([q_start[None], q_path[:-1]])
+        midpoint_jacobian = self.robot.forward(0.5 * (q_path + previous)).jacobian
+        return MinimumNormSolution(path, q_start, midpoint_jacobian)
+
+
+@dataclass(frozen=True)
+class Sensitivities:
+    """``δq_k = T_k δq_{k−1} + U_k ξ`` (7.4) along a joint path."""
+
+    transition: np.ndarray  # T_k (N + 1, n, n)
+    grasp: np.ndarray  # U_k (N + 1, n, 6)
+
+    @classmethod
+    def of(cls, solution: MinimumNormSolution) -> "Sensitivities":
+        path = solution.path
+        q = path.q
+        previous = np.concatenate([solution.q_start[None], q[:-1]])
+        midpoint_jacobian = solution.midpoint_jacobian
+        count, n = q.shape
+        # λ_k of q_k − q_{k−1} = J(q̄_k)ᵀ λ_k (the step lies in that row space by (7.3))
+        multiplier = (np.swapaxes(pseudo_inverse(midpoint_jacobian), -1, -2) @ (q - previous)[..., None])[..., 0]
+        derivative = RobotModel.jacobian_derivative(midpoint_jacobian)  # [:, l, :, i] = ∂J_i/∂q_l
+        coupling = np.einsum("nlai,na->nil", derivative, multiplier)  # M_k[i, l] = λᵀ ∂J_i/∂q_l
+        basis_t = np.swapaxes(null_space_basis(midpoint_jacobian), -1, -2)  # Z_kᵀ
+        half = 0.5 * coupling
+        identity = np.eye(n)
+        system = np.concatenate([path.state.jacobian, basis_t @ (identity - half)], axis=1)  # A_k
+        right = np.zeros((count, n, n + 6))
+        right[:, 6:, :n] = basis_t @ (identity + half)
+        right[:, :6, n:] = np.eye(6)
+        solved = np.linalg.solve(system, right)
+        return cls(solved[..., :n], solved[..., n:])
+
+    def adjoint(self, direct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(Σ_k U_kᵀ a_k, T_0ᵀ a_0)`` for the direct terms ``c_k = ∂F/∂q_k`` (N + 1, n) of
+        a sum ``F`` over the rows (7.6): its gradients in ``ξ`` and in ``q_start``."""
+        adjoint = np.empty_like(direct)
+        carried = direct[-1]
+        adjoint[-1] = carried
+        for k in range(len(direct) - 2, -1, -1):
+            carried = direct[k] + self.transition[k + 1].T @ carried
+            adjoint[k] = carried
+        return np.einsum("nil,ni->l", self.grasp, adjoint), self.transition[0].T @ adjoint[0]
+
+
+class RedundantTOVProblem(TOVProblem):
+    """:class:`.tov.TOVProblem` for an arm with n ≥ 6 joints on the joint path (7.3); for
+    n = 6 it gives the six-joint results. Gradients: ``exact`` (7.6, with ∇_N H of 7.7) and
+    ``fd``; the paper's quaternion form is for six joints only."""
+
+    ik: MinimumNormPathIK
+
+    @staticmethod
+    def _path_ik(robot: RobotModel, ik: IKSettings, task_axes: Sequence[int] | None) -> PathIK:
+        if task_axes is not None:
+            raise ValueError("a redundant arm takes the full 6-dof task (task_axes must be None)")
+        return MinimumNormPathIK(robot, ik)
+
+    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, gradient: GradientMode = "none",
+                 warm_start: TOVResult | None = None) -> TOVResult:
+        """TOV of ``grasp`` on the joint path (7.3) from ``q_start`` (``warm_start`` is not
+        used: every row depends on the previous one)."""
+        if gradient not in GRADIENT_MODES:
+            raise ValueError(f"gradient must be one of {GRADIENT_MODES}, got {gradient!r}")
+        if gradient == "paper":
+            raise ValueError("the paper's gradient is for six joints; use gradient='exact'")
+        grasp = _checked_pose(grasp)
+        q_start = self.robot.check_configuration(q_start, "q_start")
+        targets, twists = self._gripper_path(grasp)(self.rows)
+        solution = self.ik.solve_minimum_norm(self.rows, targets, twists, q_start)
+        path = solution.path
+        result = self._cost(grasp, path)
+        if gradient == "none" or path.rates is None:
+            return result
+        sensitivities = Sensitivities.of(solution)
+        weight = 2.0 / self.samples
+        if path.status == "joint_limits":
+            direct = np.zeros_like(path.q)
+            direct[1:] = weight * self._limit_excess(path)
+            result.limit_gradient = sensitivities.adjoint(direct)[0]
+        if gradient == "exact":
+            u, norm, unit, _, _, _, w, g_q = self._sample_terms(grasp, path)
+            direct = np.zeros_like(path.q)
+            direct[1:] = -weight * g_q
+            through_joints, start = sensitivities.adjoint(direct)
+            result.gradient = self._twist_term(u, norm, unit, w) + through_joints
+            result.gradient_nullspace = null_space_projector(self.robot.forward(q_start[None]).jacobian[0]) @ start
+        elif gradient == "fd":
+            result.gradient = self.finite_difference_gradient(grasp, q_start, result)
+        return result
+
+
+def tov_problem(robot: RobotModel, path: ObjectPath, samples: int = 100, ik: IKSettings = IKSettings(),
+                task_axes: Sequence[int] | None = None, fd_step: float = DEFAULT_FD_STEP) -> TOVProblem:
+    """The TOV problem of ``robot``: :class:`RedundantTOVProblem` for more than 6 joints on the
+    full task, :class:`.tov.TOVProblem` otherwise (six joints, or a position task)."""
+    if robot.nq > 6 and task_axes is None:
+        return RedundantTOVProblem(robot, path, samples, ik, fd_step=fd_step)
+    return TOVProblem(robot, path, samples, ik, task_axes, fd_step)
