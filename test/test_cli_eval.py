@@ -17,6 +17,7 @@ import pytest
 import yaml
 
 from tov_shared_control.cli.eval import main
+from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.resources import config_file, robot_file
 from tov_shared_control.scene import TOP_GRASP_Q
 
@@ -207,6 +208,12 @@ BAD_INPUT = {
                                      ["planar_2link.urdf", "--task-axes", "2 joints"]),
     "bad task axis": (lambda t: ["--task-axes", "0 5"], ["--task-axes", "'5'"]),
     "samples": (lambda t: ["--samples", "0"], ["--samples", "positive"]),
+    "redundant arm joint count": (lambda t: ["--urdf", "panda", "--q0", SIX], ["--q0", "expected 7", "got 6"]),
+    "tip not moved by a joint": (lambda t: ["--urdf", "panda", "--tip", "panda_link0", "--q0", SIX + " 0"],
+                                 ["panda.urdf", "tip", "not moved by any joint"]),
+    "paper gradient on a redundant arm": (lambda t: ["--urdf", "panda", "--gradient", "paper"],
+                                          ["--gradient", "six joints"]),
+    "best on a redundant arm": (lambda t: ["--urdf", "panda", "--best", "--object", "box"], ["--best", "six joints"]),
     "unknown gradient": (lambda t: ["--gradient", "newton"], ["--gradient", "newton"]),
 }
 
@@ -231,3 +238,17 @@ def test_bad_files_never_show_a_traceback(tmp_path):
         lines = done.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("tov_eval: ") and "Traceback" not in done.stderr, done.stderr
         assert Path(arguments[1]).name in lines[0]
+
+
+def test_redundant_arm_gives_the_exact_and_the_null_space_gradient(capsys):
+    """The Panda (7 joints): ∇H agrees with the CLI's own central differences, and the
+    null-space gradient is orthogonal to the rows of Pinocchio's Jacobian at q0."""
+    exact = figures(capsys, "--urdf", "panda", "--samples", "20")
+    fd = figures(capsys, "--urdf", "panda", "--samples", "20", "--gradient", "fd")
+    assert exact["status"] == "ok" and exact["H"] == pytest.approx(fd["H"], rel=1e-12)
+    gradient = np.array(exact["gradient_body"])
+    assert np.linalg.norm(gradient - fd["gradient_body"]) < 1e-6 * np.linalg.norm(gradient)
+    panda = RobotModel.from_urdf(robot_file("panda"), "gripper")
+    null = np.array(exact["gradient_nullspace"])
+    assert null.shape == (7,) and np.linalg.norm(null) > 0
+    assert np.linalg.norm(panda.pinocchio_jacobian(np.array(exact["q0"])) @ null) < 1e-9 * np.linalg.norm(null)

@@ -1,4 +1,4 @@
-"""Redundant arms (docs/design.md §7): the Panda model, the minimum-norm joint path, the exact
+"""Redundant arms (docs/design.md §8): the Panda model, the minimum-norm joint path, the exact
 gradient of its discrete H and the null-space gradient, each against an independent computation."""
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
 """TOV of a grasp for a redundant arm (n > 6 joints): the minimum-norm joint path and the
-exact gradient of its discretisation (docs/design.md §7).
+exact gradient of its discretisation (docs/design.md §8).
 
 For n > 6 the gripper path does not fix the joint path. Ours solves the minimum-norm ODE
 

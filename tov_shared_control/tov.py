@@ -71,7 +71,7 @@ class TOVResult:
     limit_gradient: np.ndarray | None = None
     """``∇V`` (6,), gripper frame, for a joint path that leaves the limits (``joint_limits``)."""
     gradient_nullspace: np.ndarray | None = None
-    """Redundant arms (docs/design.md §7): ``∇_N H`` (n,), the derivative of H with respect to a
+    """Redundant arms (docs/design.md §8): ``∇_N H`` (n,), the derivative of H with respect to a
     self-motion of the start configuration, in the null space of ``J(q_start)``."""
 
     @property

@@ -7,6 +7,13 @@ object at the start of the path: the grasp is ``oTg = rTo(0)⁻¹ FK(q0)``
     tov_eval --urdf arm.urdf --tip tool0 --path my_path.yaml --q0 "0 -1.2 2.1 0 0.6 0" --json
     tov_eval --path t2 --grasps candidates.yaml          # ranked by H, best first
     tov_eval --path t2 --best --object box               # the best admissible grasp of an object
+    tov_eval --urdf panda --path t2 --json               # a redundant arm (7 joints)
+
+``--urdf`` takes a URDF file or the name of a packaged robot (``viper_s850``, ``panda``).
+An arm with more than 6 joints follows the minimum-norm joint path from ``q0``
+(:mod:`..redundant`, docs/design.md §8); ``--json`` then adds ``gradient_nullspace``, the
+derivative of H with respect to a self-motion of ``q0`` (n values, in the null space of
+``J(q0)``). ``--gradient paper`` and ``--best`` are for six joints.
 
 Output: a readable block (or, with ``--json``, one JSON object: :meth:`.TOVResult.summary`
 plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by H, infeasible last).
@@ -49,10 +56,10 @@ from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import matrix_to_quaternion
 from ..path import PAPER_TRAJECTORIES, load_path
+from ..redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..scene import TOP_GRASP_Q
+from ..scene import PANDA, PANDA_TOP_GRASP_Q, TOP_GRASP_Q
 from ..suggestion import SearchSettings, SearchSetup, suggest
-from ..tov import TOVProblem
 from .common import Parser, format_vector, native_stderr_silenced, parse_axes, parse_numbers, run
 
 PROG = "tov_eval"
@@ -88,9 +95,11 @@ class Evaluator:
             raise InputError(setup.path, "", f"no such path file (nor one of {', '.join(PAPER_TRAJECTORIES)})")
         path = load_path(setup.path)
         try:
-            self.problem = TOVProblem(self.robot, path, setup.samples, task_axes=setup.task_axes)
+            self.problem = tov_problem(self.robot, path, setup.samples, task_axes=setup.task_axes)
         except ValueError as error:  # the task does not fit the arm (planar arm without axes, ...)
             raise InputError(setup.urdf, "--task-axes", str(error)) from None
+        if self.robot.nq > 6 and setup.gradient == "paper":
+            raise InputError("--gradient", "", f"paper is for six joints; the arm has {self.robot.nq} (use exact)")
 
     def check(self, q: Sequence[float], source: str, key: str) -> np.ndarray:
         try:
@@ -179,12 +188,13 @@ def build_parser() -> Parser:
         description="TOV of a grasp along an object path: H, manipulability along the path, "
                     "and the gradient dH/dξ in the gripper frame.",
         epilog="Exit code 0 also for an infeasible grasp (see 'status'); 2 for bad input.")
-    parser.add_argument("--urdf", help=f"robot URDF (default: the packaged {DEFAULT_URDF})")
+    parser.add_argument("--urdf", help=f"robot URDF file, or a packaged robot ({DEFAULT_URDF}, {PANDA}) "
+                                       f"(default: {DEFAULT_URDF})")
     parser.add_argument("--tip", default=DEFAULT_TIP, help="tool frame of the gripper (default: %(default)s)")
     parser.add_argument("--path", default="t2",
                         help=f"object path: {', '.join(PAPER_TRAJECTORIES)} or a path YAML file (default: %(default)s)")
-    parser.add_argument("--q0", help="arm configuration at the grasp, \"q1 ... qn\" (default for the "
-                                     "packaged robot: the top grasp of the default scene)")
+    parser.add_argument("--q0", help="arm configuration at the grasp, \"q1 ... qn\" (n joints; default for "
+                                     "a packaged robot: the top grasp of the default scene)")
     parser.add_argument("--grasps", metavar="FILE", help="YAML list of candidates {name, q}: evaluate and rank them")
     parser.add_argument("--samples", type=int, default=100, help="path samples N (default: %(default)s)")
     parser.add_argument("--gradient", choices=GRADIENTS,
@@ -231,10 +241,12 @@ def _main(args) -> int:
     elif args.object is not None:
         raise InputError("--object", "", "only used with --best")
     default_robot = str(robot_file(DEFAULT_URDF))
-    urdf = args.urdf or default_robot
+    urdf = packaged_urdf(args.urdf) if args.urdf else default_robot
     evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes))
 
     if args.best:
+        if evaluator.robot.nq > 6:
+            raise InputError("--best", "", f"is for six joints; the arm has {evaluator.robot.nq}")
         model = ObjectModel.load(args.object)
         seed = _default_q0(args, urdf, default_robot, evaluator)
         report = best_grasps(evaluator, model, seed, args.random_starts, args.workers)
@@ -253,12 +265,21 @@ def _main(args) -> int:
     return 0
 
 
+def packaged_urdf(urdf: str) -> str:
+    """``urdf``, or the packaged robot of that name (``panda``) when there is no such file."""
+    if not Path(urdf).exists() and robot_file(urdf).is_file():
+        return str(robot_file(urdf))
+    return urdf
+
+
 def _default_q0(args, urdf: str, default_robot: str, evaluator: Evaluator) -> np.ndarray:
-    """``--q0``, or the scene's top grasp for the packaged robot."""
+    """``--q0``, or the scene's top grasp for a packaged robot."""
     if args.q0 is not None:
         return evaluator.check(parse_numbers(args.q0, "--q0"), "--q0", "")
-    if Path(urdf).resolve() == Path(default_robot).resolve() and args.tip == DEFAULT_TIP:
-        return TOP_GRASP_Q
+    if args.tip == DEFAULT_TIP:
+        for robot, q in ((default_robot, TOP_GRASP_Q), (str(robot_file(PANDA)), PANDA_TOP_GRASP_Q)):
+            if Path(urdf).resolve() == Path(robot).resolve():
+                return q
     raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robot)")
 
 
@@ -308,6 +329,8 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         lines.append(f"gradient translation     {format_vector(translation)}  |{np.linalg.norm(translation):.4g}| per m")
         lines.append(f"gradient rotation        {format_vector(rotation)}  |{np.linalg.norm(rotation):.4g}| per rad")
         lines.append(f"  ({setup.gradient} gradient dH/dξ in the gripper frame, ξ = (δv, δω))")
+    if "gradient_nullspace" in record:
+        lines.append(f"null-space gradient      {format_vector(record['gradient_nullspace'])}  per rad of q0")
     return "\n".join(lines)
 
 
