@@ -209,3 +209,16 @@ def test_bad_input(panda, top_q):
         RobotModel.from_urdf(robot_file("panda"), "no_such_frame")
     with pytest.raises(ValueError, match="at least 6 joints"):
         MinimumNormPathIK(RobotModel.from_urdf(robot_file("planar_2link"), "gripper"), IKSettings())
+
+
+def test_warm_start_solves_the_same_rows_as_continuation(panda, top_q):
+    """Newton on all rows from a nearby grasp's path gives the rows of the sequential solve."""
+    problem = RedundantTOVProblem(panda, load_path("t2"), 30)
+    base = problem.evaluate(TOP_GRASP, top_q, "exact")
+    moved = TOP_GRASP @ exp6(np.array([1e-3, -2e-3, 5e-4, 1e-2, 1e-2, -1e-2]))
+    warm = problem.evaluate(moved, top_q, "exact", warm_start=base)
+    cold = problem.evaluate(moved, top_q, "exact")
+    assert warm.joint_path.warm and not cold.joint_path.warm
+    assert np.allclose(warm.joint_path.q, cold.joint_path.q, atol=1e-11)
+    assert warm.H == pytest.approx(cold.H, rel=1e-12)
+    assert relative_error(warm.gradient, cold.gradient) < 1e-10

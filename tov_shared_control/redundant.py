@@ -61,7 +61,8 @@ from typing import Sequence
 import numpy as np
 
 from .ik import MAX_NEWTON_STEP, IKSettings, JointPath, PathIK
-from .kinematics import RobotModel
+from .kinematics import ChainState, RobotModel, _strict_upper_ones
+from .lie import coadjoint_matrix
 from .path import ObjectPath
 from .tov import DEFAULT_FD_STEP, GRADIENT_MODES, GradientMode, TOVProblem, TOVResult, _checked_pose
 
@@ -93,18 +94,67 @@ def null_space_projector(jacobian: np.ndarray) -> np.ndarray:
 
 def null_space_basis(jacobian: np.ndarray) -> np.ndarray:
     """An orthonormal basis (…, n, n − 6) of the null space of full-row-rank (…, 6, n) ``J``."""
-    _, _, vt = np.linalg.svd(jacobian)
-    return np.swapaxes(vt[..., jacobian.shape[-2]:, :], -1, -2)
+    q, _ = np.linalg.qr(np.swapaxes(jacobian, -1, -2), mode="complete")  # Jᵀ = Q R
+    return q[..., jacobian.shape[-2]:]
+
+
+@dataclass(frozen=True)
+class Sensitivities:
+    """The linearisation (7.4) of the rows (7.3) at a joint path: ``A_k``, and
+    ``δq_k = T_k δq_{k−1} + U_k ξ``."""
+
+    system: np.ndarray  # A_k (N + 1, n, n)
+    null_basis_t: np.ndarray  # Z_kᵀ (N + 1, n − 6, n)
+    transition: np.ndarray  # T_k (N + 1, n, n)
+    grasp: np.ndarray  # U_k (N + 1, n, 6)
+
+    @classmethod
+    def at(cls, q: np.ndarray, previous: np.ndarray, jacobian: np.ndarray,
+           midpoint_jacobian: np.ndarray) -> "Sensitivities":
+        """At rows ``q`` (N + 1, n) after ``previous`` (``q_{k−1}``), with ``J(q_k)`` and ``J(q̄_k)``."""
+        count, n = q.shape
+        # λ_k of q_k − q_{k−1} = J(q̄_k)ᵀ λ_k (the step lies in that row space by (7.3))
+        multiplier = (np.swapaxes(pseudo_inverse(midpoint_jacobian), -1, -2) @ (q - previous)[..., None])[..., 0]
+        # M[i, l] = λᵀ ad_{J_i} J_l = (Λ(λ) J_i)ᵀ J_l for l > i (ad_Bᵀ λ = Λ(λ) B), else 0
+        brackets = np.swapaxes(coadjoint_matrix(multiplier) @ midpoint_jacobian, -1, -2) @ midpoint_jacobian
+        half = 0.5 * brackets * _strict_upper_ones(n)
+        basis_t = np.swapaxes(null_space_basis(midpoint_jacobian), -1, -2)
+        identity = np.eye(n)
+        system = np.concatenate([jacobian, basis_t @ (identity - half)], axis=1)
+        right = np.zeros((count, n, n + 6))
+        right[:, 6:, :n] = basis_t @ (identity + half)
+        right[:, :6, n:] = np.eye(6)
+        solved = np.linalg.solve(system, right)
+        return cls(system, basis_t, solved[..., :n], solved[..., n:])
+
+    def adjoint(self, direct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(Σ_k U_kᵀ a_k, T_0ᵀ a_0)`` for the direct terms ``c_k = ∂F/∂q_k`` (N + 1, n) of
+        a sum ``F`` over the rows (7.6): its gradients in ``ξ`` and in ``q_start``."""
+        adjoint = np.empty_like(direct)
+        carried = direct[-1]
+        adjoint[-1] = carried
+        for k in range(len(direct) - 2, -1, -1):
+            carried = direct[k] + self.transition[k + 1].T @ carried
+            adjoint[k] = carried
+        return np.einsum("nil,ni->l", self.grasp, adjoint), self.transition[0].T @ adjoint[0]
+
+    def propagate(self, local: np.ndarray) -> np.ndarray:
+        """``δ_k = local_k + T_k δ_{k−1}`` from ``δ_{−1} = 0``: the rows' joint changes."""
+        delta = np.empty_like(local)
+        carried = np.zeros(local.shape[-1])
+        for k in range(len(local)):
+            carried = local[k] + self.transition[k] @ carried
+            delta[k] = carried
+        return delta
 
 
 @dataclass
 class MinimumNormSolution:
-    """A joint path of (7.3) with what its sensitivities (7.4) need."""
+    """A joint path of (7.3) with its linearisation (7.4) (``None`` without a joint path)."""
 
     path: JointPath
     q_start: np.ndarray
-    midpoint_jacobian: np.ndarray | None = None
-    """``J(q̄_k)`` (N + 1, 6, n)."""
+    sensitivities: Sensitivities | None = None
 
 
 class MinimumNormPathIK(PathIK):
@@ -185,49 +235,41 @@ class MinimumNormPathIK(PathIK):
         state = self.robot.forward(q_path)
         jacobian = state.jacobian
         path = self._checked(s, q_path, state, jacobian, pseudo_inverse(jacobian), twists, total)
+        if path.rates is None:  # singular or a branch jump: no linearisation
+            return MinimumNormSolution(path, q_start)
         previous = np.concatenate([q_start[None], q_path[:-1]])
         midpoint_jacobian = self.robot.forward(0.5 * (q_path + previous)).jacobian
-        return MinimumNormSolution(path, q_start, midpoint_jacobian)
+        return MinimumNormSolution(path, q_start, Sensitivities.at(q_path, previous, jacobian, midpoint_jacobian))
 
-
-@dataclass(frozen=True)
-class Sensitivities:
-    """``δq_k = T_k δq_{k−1} + U_k ξ`` (7.4) along a joint path."""
-
-    transition: np.ndarray  # T_k (N + 1, n, n)
-    grasp: np.ndarray  # U_k (N + 1, n, 6)
-
-    @classmethod
-    def of(cls, solution: MinimumNormSolution) -> "Sensitivities":
-        path = solution.path
-        q = path.q
-        previous = np.concatenate([solution.q_start[None], q[:-1]])
-        midpoint_jacobian = solution.midpoint_jacobian
-        count, n = q.shape
-        # λ_k of q_k − q_{k−1} = J(q̄_k)ᵀ λ_k (the step lies in that row space by (7.3))
-        multiplier = (np.swapaxes(pseudo_inverse(midpoint_jacobian), -1, -2) @ (q - previous)[..., None])[..., 0]
-        derivative = RobotModel.jacobian_derivative(midpoint_jacobian)  # [:, l, :, i] = ∂J_i/∂q_l
-        coupling = np.einsum("nlai,na->nil", derivative, multiplier)  # M_k[i, l] = λᵀ ∂J_i/∂q_l
-        basis_t = np.swapaxes(null_space_basis(midpoint_jacobian), -1, -2)  # Z_kᵀ
-        half = 0.5 * coupling
-        identity = np.eye(n)
-        system = np.concatenate([path.state.jacobian, basis_t @ (identity - half)], axis=1)  # A_k
-        right = np.zeros((count, n, n + 6))
-        right[:, 6:, :n] = basis_t @ (identity + half)
-        right[:, :6, n:] = np.eye(6)
-        solved = np.linalg.solve(system, right)
-        return cls(solved[..., :n], solved[..., n:])
-
-    def adjoint(self, direct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(Σ_k U_kᵀ a_k, T_0ᵀ a_0)`` for the direct terms ``c_k = ∂F/∂q_k`` (N + 1, n) of
-        a sum ``F`` over the rows (7.6): its gradients in ``ξ`` and in ``q_start``."""
-        adjoint = np.empty_like(direct)
-        carried = direct[-1]
-        adjoint[-1] = carried
-        for k in range(len(direct) - 2, -1, -1):
-            carried = direct[k] + self.transition[k + 1].T @ carried
-            adjoint[k] = carried
-        return np.einsum("nil,ni->l", self.grasp, adjoint), self.transition[0].T @ adjoint[0]
+    def solve_from(self, s: np.ndarray, targets: np.ndarray, twists: np.ndarray, q_start: np.ndarray,
+                   guess: np.ndarray, verified_path: np.ndarray | None = None) -> MinimumNormSolution | None:
+        """Rows (7.3) from a ``guess`` of every row (a nearby grasp's joint path) by Newton's
+        method on all rows at once: the linearisation (7.4) at the iterate gives the step
+        ``δ_k = A_k⁻¹ [e_k; −Z_kᵀ(q_k − q_{k−1})] + T_k δ_{k−1}``. ``None`` when it does not
+        converge (the caller continues along s instead)."""
+        q = np.array(guess, dtype=float)
+        count = len(q)
+        for iteration in range(self.settings.max_iterations + 1):
+            previous = np.concatenate([q_start[None], q[:-1]])
+            state = self.robot.forward(np.concatenate([q, 0.5 * (q + previous)]))
+            jacobian = state.jacobian[:count]
+            error = self.error(state.tip_pose[:count], targets)
+            steps = Sensitivities.at(q, previous, jacobian, state.jacobian[count:])
+            drift = (steps.null_basis_t @ (q - previous)[..., None])[..., 0]
+            if np.max(np.abs(error)) <= self.settings.tolerance and np.max(np.abs(drift)) <= FIXED_POINT_TOLERANCE:
+                rows = ChainState(q, state.joint_poses[:count], state.tip_pose[:count], jacobian)
+                path = self._checked(s, q, rows, jacobian, pseudo_inverse(jacobian), twists, iteration,
+                                     verified_path=verified_path)
+                return MinimumNormSolution(path, q_start, steps)
+            if iteration == self.settings.max_iterations:
+                return None
+            local = np.linalg.solve(steps.system, np.concatenate([error, -drift], axis=-1)[..., None])[..., 0]
+            step = steps.propagate(local)
+            largest = np.max(np.abs(step))
+            if not np.isfinite(largest):
+                return None
+            q = q + step * min(1.0, MAX_NEWTON_STEP / max(largest, 1e-300))
+        return None
 
 
 class RedundantTOVProblem(TOVProblem):
@@ -245,8 +287,10 @@ class RedundantTOVProblem(TOVProblem):
 
     def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, gradient: GradientMode = "none",
                  warm_start: TOVResult | None = None) -> TOVResult:
-        """TOV of ``grasp`` on the joint path (7.3) from ``q_start`` (``warm_start`` is not
-        used: every row depends on the previous one)."""
+        """TOV of ``grasp`` on the joint path (7.3) from ``q_start``. ``warm_start``: the
+        result for a nearby grasp, whose joint path seeds Newton's method on all rows at once
+        (:meth:`MinimumNormPathIK.solve_from`); without it, or if that fails, the rows are
+        solved one after the other along s."""
         if gradient not in GRADIENT_MODES:
             raise ValueError(f"gradient must be one of {GRADIENT_MODES}, got {gradient!r}")
         if gradient == "paper":
@@ -254,12 +298,21 @@ class RedundantTOVProblem(TOVProblem):
         grasp = _checked_pose(grasp)
         q_start = self.robot.check_configuration(q_start, "q_start")
         targets, twists = self._gripper_path(grasp)(self.rows)
-        solution = self.ik.solve_minimum_norm(self.rows, targets, twists, q_start)
+        solution = None
+        previous = None if warm_start is None else warm_start.joint_path
+        if previous is not None and previous.rates is not None and len(previous.q) == len(self.rows):
+            solution = self.ik.solve_from(self.rows, targets, twists, q_start, previous.q, previous.q)
+            if solution is not None and not (solution.path.ok or solution.path.status == "joint_limits"):
+                solution = None
+        if solution is None:
+            solution = self.ik.solve_minimum_norm(self.rows, targets, twists, q_start)
+        else:
+            solution.path.warm = True
         path = solution.path
         result = self._cost(grasp, path)
         if gradient == "none" or path.rates is None:
             return result
-        sensitivities = Sensitivities.of(solution)
+        sensitivities = solution.sensitivities
         weight = 2.0 / self.samples
         if path.status == "joint_limits":
             direct = np.zeros_like(path.q)
