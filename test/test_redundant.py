@@ -13,9 +13,10 @@ from tov_shared_control.ik import IKSettings
 from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.lie import exp6, make_transform
 from tov_shared_control.path import load_path
-from tov_shared_control.redundant import (MinimumNormPathIK, RedundantTOVProblem, null_space_basis,
-                                          pseudo_inverse, tov_problem)
+from tov_shared_control.redundant import (MinimumNormPathIK, NullSpaceObjective, RedundantTOVProblem,
+                                          null_space_basis, pseudo_inverse, tov_problem)
 from tov_shared_control.resources import config_file, robot_file
+from tov_shared_control.slave import SlaveArm, SlaveSettings
 from tov_shared_control.tov import TOVProblem, relative_error
 
 TOP_GRASP = make_transform(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 0.03]))
@@ -222,3 +223,52 @@ def test_warm_start_solves_the_same_rows_as_continuation(panda, top_q):
     assert np.allclose(warm.joint_path.q, cold.joint_path.q, atol=1e-11)
     assert warm.H == pytest.approx(cold.H, rel=1e-12)
     assert relative_error(warm.gradient, cold.gradient) < 1e-10
+
+
+def _run_slave(robot, q0, gain, twist, steps=250, dt=0.002, update_every=10, objective=None):
+    """The slave under a constant master twist; ∇_N H refreshed every ``update_every`` steps."""
+    arm = SlaveArm(robot, q0, SlaveSettings(nullspace_gain=gain))
+    poses = []
+    for k in range(steps):
+        time = k * dt
+        if objective is not None and k % update_every == 0:
+            arm.set_null_space_gradient(objective.gradient(arm.q))
+        arm.command(twist, time)
+        arm.step(time, dt)
+        poses.append(arm.tip_pose.copy())
+    return arm, np.array(poses)
+
+
+def test_slave_null_space_term_lowers_H_without_moving_the_tool(panda, top_q):
+    problem = RedundantTOVProblem(panda, load_path("t2"), 20)
+    h_start = problem.evaluate(problem.grasp_at(top_q), top_q).H
+    twist = np.array([0.02, -0.01, 0.0, 0.0, 0.0, 0.05])
+    plain, plain_poses = _run_slave(panda, top_q, 0.0, twist)
+    moved, moved_poses = _run_slave(panda, top_q, 5.0, twist, objective=NullSpaceObjective(problem))
+    assert np.linalg.norm(moved.q - plain.q) > 0.05  # the elbow moved
+    # the tool follows the same poses: the null-space term changes them only at O(dt²) per step
+    assert np.max(np.abs(moved_poses[:, :3, 3] - plain_poses[:, :3, 3])) < 1e-4
+    assert np.max(np.abs(moved_poses[:, :3, :3] - plain_poses[:, :3, :3])) < 1e-4
+    # at rest, the self-motion alone lowers H of the grasp held
+    still, _ = _run_slave(panda, top_q, 5.0, np.zeros(6), objective=NullSpaceObjective(problem))
+    assert np.linalg.norm(still.tip_pose[:3, 3] - panda.tip_pose(top_q)[:3, 3]) < 1e-4
+    assert problem.evaluate(problem.grasp_at(still.q), still.q).H < h_start - 1e-3
+
+
+def test_slave_null_space_speed_is_bounded_and_off_by_default(panda, top_q):
+    problem = RedundantTOVProblem(panda, load_path("t2"), 10)
+    arm = SlaveArm(panda, top_q, SlaveSettings(nullspace_gain=1e4))
+    arm.set_null_space_gradient(NullSpaceObjective(problem).gradient(top_q))
+    arm.command(np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.0)
+    step = arm.step(0.0, 0.002)
+    assert np.all(np.abs(step.joint_velocity) <= arm._speed_limit * (1 + 1e-12))
+    off = SlaveArm(panda, top_q)
+    off.set_null_space_gradient(np.ones(7))
+    reference = SlaveArm(panda, top_q)
+    for arm_ in (off, reference):
+        arm_.command(np.array([0.05, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.0)
+    assert np.array_equal(off.step(0.0, 0.002).joint_velocity, reference.step(0.0, 0.002).joint_velocity)
+    with pytest.raises(ValueError, match="nullspace_gain"):
+        SlaveSettings(nullspace_gain=-1.0)
+    with pytest.raises(ValueError, match="null-space gradient"):
+        off.set_null_space_gradient(np.ones(6))

@@ -337,3 +337,20 @@ def tov_problem(robot: RobotModel, path: ObjectPath, samples: int = 100, ik: IKS
     if robot.nq > 6 and task_axes is None:
         return RedundantTOVProblem(robot, path, samples, ik, fd_step=fd_step)
     return TOVProblem(robot, path, samples, ik, task_axes, fd_step)
+
+
+class NullSpaceObjective:
+    """``∇_N H`` (7.7) of the grasp an arm holds at ``q`` (the start of the path), warm-started
+    from the previous call: what a redundant slave descends in its null space (:mod:`.slave`)."""
+
+    def __init__(self, problem: RedundantTOVProblem):
+        self.problem = problem
+        self._previous: TOVResult | None = None
+        self.last: TOVResult | None = None
+
+    def gradient(self, q: np.ndarray) -> np.ndarray | None:
+        """``∇_N H`` at ``q``, or ``None`` when the grasp has no feasible joint path."""
+        result = self.problem.evaluate(self.problem.grasp_at(q), q, "exact", warm_start=self._previous)
+        self._previous = result if result.joint_path.rates is not None else None
+        self.last = result
+        return result.gradient_nullspace if result.status == "ok" else None

@@ -19,6 +19,17 @@ Then, as MoveIt Servo does, in this order:
    is shortened to land on the bound and the velocity into the limit is zeroed;
 4. a command older than ``command_timeout`` (or none yet) halts the arm.
 
+Redundant arm (n > 6, docs/design.md §8): with ``nullspace_gain`` ``k > 0`` and a null-space
+gradient ``g = ∇_N H`` given by :meth:`SlaveArm.set_null_space_gradient`, the commanded
+motion after step 2 gains a self-motion
+
+    q̇_N = −α k N(q) g,      N = I − J⁺J,
+
+with the largest ``α ∈ [0, 1]`` that keeps every joint within its speed limit. ``J q̇_N = 0``,
+so the tool twist stays exactly the commanded one while the elbow lowers H (only step 3, a
+joint at its limit, may change it, as without the term). ``k = 0`` (the default) is the
+six-joint behaviour.
+
 :meth:`SlaveArm.step` integrates ``q ← q + dt·q̇`` and reports a :class:`SlaveStatus` that
 says why the arm is not doing exactly what it was told.
 """
@@ -58,11 +69,13 @@ class SlaveSettings:
     """Fraction of the URDF joint velocity limits the arm may use."""
     singularity_decelerate: float = 17.0
     singularity_hard_stop: float = 30.0
+    nullspace_gain: float = 0.0
+    """``k`` of the self-motion ``−k N ∇_N H`` (rad/s per unit of ∇_N H); 0 = off."""
 
     def __post_init__(self):
         for name in ("linear_scale", "angular_scale", "command_timeout", "velocity_scale"):
             positive(name, getattr(self, name))
-        for name in ("dls_damping", "joint_limit_margin"):
+        for name in ("dls_damping", "joint_limit_margin", "nullspace_gain"):
             non_negative(name, getattr(self, name))
         if not is_rotation(self.master_base_rotation):
             raise ValueError("master_base_rotation: not a rotation")
@@ -100,6 +113,7 @@ class SlaveArm:
         self._command_time: float | None = None
         self._set_state(q0)
         self.joint_velocity = np.zeros(robot.nq)
+        self._null_space_gradient: np.ndarray | None = None
 
     def configure(self, settings: SlaveSettings) -> None:
         """Use ``settings`` from the next step on (the arm keeps its configuration and command)."""
@@ -123,6 +137,29 @@ class SlaveArm:
             raise ValueError("master twist: expected 6 finite numbers")
         self._command = master_twist
         self._command_time = float(time)
+
+    def set_null_space_gradient(self, gradient: np.ndarray | None) -> None:
+        """``∇_N H`` (n,) at about the current configuration, or ``None`` (no self-motion)."""
+        if gradient is not None:
+            gradient = np.asarray(gradient, dtype=float)
+            if gradient.shape != (self.robot.nq,) or not np.all(np.isfinite(gradient)):
+                raise ValueError(f"null-space gradient: expected {self.robot.nq} finite numbers")
+        self._null_space_gradient = gradient
+
+    def null_space_velocity(self, qdot: np.ndarray) -> np.ndarray:
+        """``−α k N(q) ∇_N H`` for the task motion ``qdot`` (module docstring); zero when off."""
+        gain = self.settings.nullspace_gain
+        if gain == 0.0 or self._null_space_gradient is None or self.robot.nq <= 6:
+            return np.zeros(self.robot.nq)
+        jacobian = self.jacobian
+        # N g = g − J⁺ J g with J⁺ = Jᵀ (J Jᵀ)⁻¹: a 6 × 6 solve
+        g = self._null_space_gradient
+        motion = -gain * (g - jacobian.T @ np.linalg.solve(jacobian @ jacobian.T, jacobian @ g))
+        # largest α ≤ 1 with |qdot_j + α motion_j| ≤ limit_j for every joint (|qdot_j| ≤ limit_j)
+        room = self._speed_limit - np.sign(motion) * qdot
+        moving = np.abs(motion) > 0.0
+        alpha = min(1.0, float(np.min(room[moving] / np.abs(motion[moving])))) if moving.any() else 0.0
+        return max(alpha, 0.0) * motion
 
     def gripper_twist(self, master_twist: np.ndarray) -> np.ndarray:
         """World-frame gripper twist of eq. 23: ``Λ · (rRm v_M, rRm ω_M)``."""
@@ -165,6 +202,7 @@ class SlaveArm:
             if status is SlaveStatus.OK:
                 status, message = SlaveStatus.VELOCITY_LIMITED, f"joint speed scaled by {1.0 / ratio:.2f}"
 
+        qdot = qdot + self.null_space_velocity(qdot)
         q_next = self.q + dt * qdot
         blocked = (q_next < self._low) & (qdot < 0.0) | (q_next > self._high) & (qdot > 0.0)
         if blocked.any():
