@@ -41,7 +41,7 @@ from ..errors import InputError
 from ..kinematics import RobotModel
 from ..resources import robot_file
 
-PACKAGED_ROBOTS = ("viper_s850", "planar_2link")
+PACKAGED_ROBOTS = ("viper_s850", "panda", "planar_2link")
 
 EXIT_OK = 0
 EXIT_BAD_PARAMETER = 2

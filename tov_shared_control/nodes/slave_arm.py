@@ -10,6 +10,14 @@ Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under
   :class:`~tov_shared_control.slave.SlaveStatus` and why (stale command, singularity,
   joint limit, joint speed), the Jacobian condition number and the joint positions.
 
+Redundant arm (more than 6 joints, docs/design.md §8): with ``nullspace_gain`` > 0 the node
+also takes ``/object/path`` (latched) and, every ``NULLSPACE_PERIOD`` in a worker thread (so
+the integration timer never waits for it), the null-space gradient ``∇_N H`` of the grasp it
+holds (the gripper relative to the path's start pose, the path from the current
+configuration; :class:`~tov_shared_control.redundant.NullSpaceObjective`, ``NULLSPACE_SAMPLES``
+samples); the arm then moves its elbow down that gradient without moving the tool
+(:mod:`~tov_shared_control.slave`). ``nullspace_gain = 0`` (the default) changes nothing.
+
 A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
 command arrived for ``command_timeout``). The step uses the node-clock time since the last
 step (at most ``MAX_STEP``). Scaling, frames, limits and thresholds may change at run time;
@@ -17,17 +25,21 @@ the robot and its start configuration are fixed at start-up.
 """
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from nav_msgs.msg import Path
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state,
-                           twist_stamped_to_numpy)
+from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time, path_to_object_path,
+                           q_to_joint_state, twist_stamped_to_numpy)
 from ..lie import quaternion_to_matrix
+from ..redundant import NullSpaceObjective, RedundantTOVProblem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
@@ -39,6 +51,10 @@ WORLD = "world"
 MASTER_BASE = "master_base"
 STATUS_PERIOD = 0.1  # s
 MAX_STEP = 0.02  # s: a longer gap (a stall) is not integrated in one step
+NULLSPACE_PERIOD = 0.05  # s between two null-space gradients (each takes milliseconds)
+NULLSPACE_SAMPLES = 50
+OBJECT_PATH = "/object/path"
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DEFAULTS = SlaveSettings()
 LEVELS = {SlaveStatus.OK: DiagnosticStatus.OK, SlaveStatus.STALE_COMMAND: DiagnosticStatus.WARN,
           SlaveStatus.NEAR_SINGULARITY: DiagnosticStatus.WARN, SlaveStatus.VELOCITY_LIMITED: DiagnosticStatus.OK,
@@ -69,6 +85,9 @@ SPECS = [
                   "cond(J) above which motion towards a singularity slows down", range=(1.0, 1e4)),
     ParameterSpec("singularity_hard_stop", DEFAULTS.singularity_hard_stop,
                   "cond(J) at which motion towards a singularity stops", range=(1.0, 1e4)),
+    ParameterSpec("nullspace_gain", DEFAULTS.nullspace_gain,
+                  "redundant arm: gain k of the self-motion -k N grad_N H that lowers H of the grasp held "
+                  "along /object/path without moving the tool (rad/s per unit; 0 = off)", range=(0.0, 100.0)),
 ]
 
 
@@ -79,7 +98,7 @@ def slave_settings(values: Mapping[str, Any]) -> SlaveSettings:
         command_timeout=values["command_timeout"], dls_damping=values["dls_damping"],
         joint_limit_margin=values["joint_limit_margin"], velocity_scale=values["velocity_scale"],
         singularity_decelerate=values["singularity_decelerate"],
-        singularity_hard_stop=values["singularity_hard_stop"])
+        singularity_hard_stop=values["singularity_hard_stop"], nullspace_gain=values["nullspace_gain"])
 
 
 def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -107,12 +126,44 @@ class SlaveArmNode(Node):
         self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
         self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
+        self._objective: NullSpaceObjective | None = None
+        self._pending: Future | None = None
+        self._worker: ThreadPoolExecutor | None = None
+        if robot.nq > 6:
+            self._worker = ThreadPoolExecutor(max_workers=1)
+            self.create_subscription(Path, OBJECT_PATH, self._on_path, LATCHED)
+            self.create_timer(NULLSPACE_PERIOD, self._update_null_space)
         self._period = 1.0 / values["rate"]
         self.create_timer(self._period, self._tick)
         self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
 
     def _on_change(self, changed: dict[str, Any]) -> None:
         self.arm.configure(slave_settings(self.params.values()))
+
+    def _on_path(self, message: Path) -> None:
+        try:
+            path = path_to_object_path(message, OBJECT_PATH)
+        except ValueError as error:
+            self.get_logger().warn(f"{OBJECT_PATH} ignored: {error}", throttle_duration_sec=1.0)
+            return
+        self._objective = NullSpaceObjective(RedundantTOVProblem(self.arm.robot, path, NULLSPACE_SAMPLES))
+
+    def _update_null_space(self) -> None:
+        """Hand the finished ∇_N H to the arm, then start the next one (at the current q)."""
+        if self._pending is not None:
+            if not self._pending.done():
+                return
+            gradient, self._pending = self._pending.result(), None
+            self.arm.set_null_space_gradient(gradient if self.params["nullspace_gain"] > 0.0 else None)
+        if self._objective is not None and self.params["nullspace_gain"] > 0.0:
+            self._pending = self._worker.submit(self._objective.gradient, self.arm.q.copy())
+        else:
+            self.arm.set_null_space_gradient(None)
+
+    def destroy_node(self):
+        if self._worker is not None:
+            self._worker.shutdown(wait=True, cancel_futures=True)
+        return super().destroy_node()
 
     def _on_twist(self, message: TwistStamped) -> None:
         try:
