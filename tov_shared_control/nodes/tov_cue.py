@@ -79,6 +79,7 @@ from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..suggestion import BackgroundSuggestion, SearchSetup
+from ..redundant import tov_problem
 from ..tov import TOVProblem, TOVResult
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      run_node, urdf_file)
@@ -265,7 +266,7 @@ class TOVCueNode(Node):
 
     def _use_path(self, path: ObjectPath) -> None:
         self._path = path
-        self._problem = TOVProblem(self.robot, path, self.params["samples"])
+        self._problem = tov_problem(self.robot, path, self.params["samples"])  # n ≥ 6 joints (docs/design.md §8)
         self._previous = None
         if self.suggestion is not None:
             q = self._inputs[JOINT_STATES].value
