@@ -75,3 +75,13 @@ def test_timed_cycle_moves_the_grasp_by_one_step_and_keeps_q_start_on_it(viper):
     offsets = [np.linalg.norm(g[:3, 3] - TOP_GRASP[:3, 3]) for g in grasps]
     assert max(offsets) <= STEPS_PER_SWEEP * STEP_TRANSLATION * (1 + 1e-6)
     np.testing.assert_allclose(grasps[-1], TOP_GRASP, atol=1e-6)
+
+
+def test_redundant_arm_figures():
+    """--urdf panda: the minimum-norm path's exact gradient agrees with central differences."""
+    done = bench("--urdf", "panda", "--samples", "8", "--repeats", "3", "--slow-repeats", "2", "--json")
+    assert done.returncode == 0, done.stderr
+    (record,) = json.loads(done.stdout)
+    assert record["samples"] == 8 and 0 <= record["grad_rel_error"] <= 1e-6
+    wrong = bench("--urdf", "panda", "--q0", "0 0 0 0 0 0")
+    assert wrong.returncode == 2 and "--q0" in wrong.stderr and "expected 7" in wrong.stderr

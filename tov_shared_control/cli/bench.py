@@ -13,6 +13,11 @@ Setting: the Viper s850, trajectory T2, the top grasp of the default scene
     exact gradient (:meth:`.TOVProblem.finite_difference_gradient`, 12 warm-started
     evaluations, same IK tolerance).
 
+``--urdf FILE --tip FRAME --q0 "q1 ... qn"`` times another arm (``--urdf panda``, a packaged
+robot, needs no ``--q0``: its top grasp); an arm with more than 6 joints runs the
+minimum-norm path (:mod:`..redundant`): (a) is its continuation along s, (b) its Newton solve
+of all rows from the previous cycle's path and the adjoint gradient (docs/design.md §8).
+
 Reported: median and p99 of each (ms), the speed-up (c)/(b) of the medians, and the largest
 relative error of the exact gradient against (c) over the timed grasps. Timing uses
 ``time.perf_counter`` after a warm-up, with the garbage collector off in the timing loops.
@@ -37,10 +42,11 @@ from ..errors import InputError
 from ..kinematics import RobotModel
 from ..lie import exp6
 from ..path import load_path
-from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..scene import TOP_GRASP_Q
+from ..redundant import tov_problem
+from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..tov import TOVProblem, relative_error
-from .common import Parser, machine_description, run
+from .common import (Parser, machine_description, native_stderr_silenced, packaged_top_grasp, packaged_urdf,
+                     parse_numbers, run)
 
 PROG = "tov_bench"
 TRAJECTORY = "t2"
@@ -106,16 +112,16 @@ def timed(call: Callable[[], object], repeats: int) -> list[float]:
     return times
 
 
-def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> dict:
-    """The figures of one sample count (module docstring)."""
-    problem = TOVProblem(robot, load_path(TRAJECTORY), samples)
-    grasp = problem.grasp_at(TOP_GRASP_Q)
-    reference = problem.evaluate(grasp, TOP_GRASP_Q)
+def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int, q0: np.ndarray) -> dict:
+    """The figures of one sample count (module docstring), the grasp held at ``q0``."""
+    problem = tov_problem(robot, load_path(TRAJECTORY), samples)
+    grasp = problem.grasp_at(q0)
+    reference = problem.evaluate(grasp, q0)
     if reference.status != "ok":
         raise RuntimeError(f"the top grasp is not feasible at N = {samples}: {reference.message}")
-    h_only = timed(lambda: problem.evaluate(grasp, TOP_GRASP_Q), slow_repeats)
+    h_only = timed(lambda: problem.evaluate(grasp, q0), slow_repeats)
 
-    grasps, configurations = grasp_cycle(problem, TOP_GRASP_Q)
+    grasps, configurations = grasp_cycle(problem, q0)
     exact: dict[int, np.ndarray] = {}
     errors: list[float] = []
 
@@ -150,9 +156,9 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> d
     }
 
 
-def table(records: list[dict], machine: dict) -> str:
+def table(records: list[dict], machine: dict, robot: str) -> str:
     lines = [
-        f"tov_bench: Viper s850, trajectory {TRAJECTORY.upper()}, top grasp; "
+        f"tov_bench: {robot}, trajectory {TRAJECTORY.upper()}, top grasp; "
         f"{machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, "
         f"numpy {machine['numpy']}, Pinocchio {machine['pinocchio']}",
         "times in ms, median / p99; (a) H cold, (b) H + exact gradient warm (1 kHz cycle), "
@@ -171,6 +177,11 @@ def table(records: list[dict], machine: dict) -> str:
 def build_parser() -> Parser:
     parser = Parser(prog=PROG, description="Wall time of the TOV cost and its gradient (module docstring of "
                                            "tov_shared_control.cli.bench).")
+    parser.add_argument("--urdf", default=DEFAULT_URDF,
+                        help="robot URDF file or a packaged robot (viper_s850, panda) (default: %(default)s)")
+    parser.add_argument("--tip", default=DEFAULT_TIP, help="tool frame (default: %(default)s)")
+    parser.add_argument("--q0", help="arm configuration holding the grasp, \"q1 ... qn\" (default for a "
+                                     "packaged robot: its top grasp)")
     parser.add_argument("--samples", type=int, nargs="+", default=[25, 50, 100, 200],
                         help="sample counts N (default: %(default)s)")
     parser.add_argument("--repeats", type=int, default=300,
@@ -203,14 +214,25 @@ def _main(args) -> int:
                            ("--slow-repeats", [args.slow_repeats])):
         if any(value < 1 for value in values):
             raise InputError(option, "", f"must be positive integers, got {values}")
-    robot = RobotModel.from_urdf(robot_file(DEFAULT_URDF), DEFAULT_TIP)
+    urdf = packaged_urdf(args.urdf)
+    with native_stderr_silenced():
+        robot = RobotModel.from_urdf(urdf, args.tip)
+    if args.q0 is not None:
+        try:
+            q0 = robot.check_configuration(parse_numbers(args.q0, "--q0"), "q")
+        except ValueError as error:
+            raise InputError("--q0", "", str(error).removeprefix("q: ")) from None
+    else:
+        q0 = packaged_top_grasp(urdf, args.tip)
+        if q0 is None:
+            raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robots)")
     machine = machine_description()
-    records = [bench(robot, n, args.repeats, args.slow_repeats) for n in args.samples]
+    records = [bench(robot, n, args.repeats, args.slow_repeats, q0) for n in args.samples]
     if args.json:
         print(json.dumps({"machine": machine}), file=sys.stderr)
         print(json.dumps(records, indent=2))
     else:
-        print(table(records, machine))
+        print(table(records, machine, robot.model.name))
     return 0
 
 

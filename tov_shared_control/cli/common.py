@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import Callable, Iterator, NoReturn, Sequence
 
 from ..errors import InputError
+from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
+from ..scene import PANDA, PANDA_TOP_GRASP_Q, TOP_GRASP_Q
 
 EXIT_BAD_INPUT = 2
 
@@ -105,3 +107,19 @@ def _cpu_model() -> str:
 
 def format_vector(values: Sequence[float], digits: int = 4) -> str:
     return "[" + " ".join(f"{value:+.{digits}f}" for value in values) + "]"
+
+
+def packaged_urdf(urdf: str) -> str:
+    """``urdf``, or the packaged robot of that name (``panda``) when there is no such file."""
+    if not Path(urdf).exists() and robot_file(urdf).is_file():
+        return str(robot_file(urdf))
+    return urdf
+
+
+def packaged_top_grasp(urdf: str, tip: str):
+    """The default scene's top-grasp configuration of a packaged robot (``None`` for another arm)."""
+    if tip == DEFAULT_TIP:
+        for robot, q in ((DEFAULT_URDF, TOP_GRASP_Q), (PANDA, PANDA_TOP_GRASP_Q)):
+            if Path(urdf).resolve() == robot_file(robot).resolve():
+                return q
+    return None

@@ -58,9 +58,10 @@ from ..lie import matrix_to_quaternion
 from ..path import PAPER_TRAJECTORIES, load_path
 from ..redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..scene import PANDA, PANDA_TOP_GRASP_Q, TOP_GRASP_Q
+from ..scene import PANDA
 from ..suggestion import SearchSettings, SearchSetup, suggest
-from .common import Parser, format_vector, native_stderr_silenced, parse_axes, parse_numbers, run
+from .common import (Parser, format_vector, native_stderr_silenced, packaged_top_grasp, packaged_urdf, parse_axes,
+                     parse_numbers, run)
 
 PROG = "tov_eval"
 GRADIENTS = ("exact", "paper", "fd")
@@ -265,21 +266,13 @@ def _main(args) -> int:
     return 0
 
 
-def packaged_urdf(urdf: str) -> str:
-    """``urdf``, or the packaged robot of that name (``panda``) when there is no such file."""
-    if not Path(urdf).exists() and robot_file(urdf).is_file():
-        return str(robot_file(urdf))
-    return urdf
-
-
 def _default_q0(args, urdf: str, default_robot: str, evaluator: Evaluator) -> np.ndarray:
     """``--q0``, or the scene's top grasp for a packaged robot."""
     if args.q0 is not None:
         return evaluator.check(parse_numbers(args.q0, "--q0"), "--q0", "")
-    if args.tip == DEFAULT_TIP:
-        for robot, q in ((default_robot, TOP_GRASP_Q), (str(robot_file(PANDA)), PANDA_TOP_GRASP_Q)):
-            if Path(urdf).resolve() == Path(robot).resolve():
-                return q
+    top = packaged_top_grasp(urdf, args.tip)
+    if top is not None:
+        return top
     raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robot)")
 
 
