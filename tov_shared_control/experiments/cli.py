@@ -1,8 +1,10 @@
-"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3} --out DIR``: the paper's experiments.
+"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3,redundant} --out DIR``: the paper's experiments.
 
 ``all`` runs the paper's experiments; ``exp3`` (beyond the paper: the admissible cue and the
 global suggestion against the paper's cue) runs only when asked for, as it takes as long as
-experiment 2 once more.
+experiment 2 once more. ``redundant`` (beyond the paper: a 7-joint arm whose slave lowers H in
+its null space, :mod:`.redundant`) runs on the simulation backend only and writes its own
+``redundant_report.md``.
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
@@ -17,11 +19,11 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, exp3, report, runner, trials, two_link
+from . import accuracy, exp1, exp2, exp3, redundant, report, runner, trials, two_link
 from .tables import write_csv
 
 EXPERIMENTS = ("two_link", "exp1", "exp2", "accuracy")
-BEYOND_THE_PAPER = ("exp3",)
+BEYOND_THE_PAPER = ("exp3", "redundant")
 NODE_SYSTEM = ("exp1", "exp2", "exp3")
 BACKEND_NOTES = {
     "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
@@ -40,12 +42,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--from-csv", action="store_true", help="only regenerate the figures and report.md from the CSVs")
     p.add_argument("--points", type=int, default=81, help="two_link: grasp points along the edge (≥ 2)")
     p.add_argument("--grasps", type=int, default=100, help="accuracy: random grasps per trajectory (≥ 1)")
-    p.add_argument("--trials", type=int, default=6, help="exp2, exp3: trials per trajectory and condition (≥ 1)")
-    p.add_argument("--duration", type=float, default=15.0, help="exp2, exp3: seconds per trial (> 0)")
+    p.add_argument("--trials", type=int, default=6,
+                   help="exp2, exp3, redundant: trials per trajectory and condition (≥ 1)")
+    p.add_argument("--duration", type=float, default=15.0, help="exp2, exp3, redundant: seconds per trial (> 0)")
     p.add_argument("--exp1-duration", type=float, default=20.0, help="exp1: seconds per run (> 0)")
     p.add_argument("--trajectories", default="t1,t2,t3", help="exp2, exp3: comma-separated subset of t1,t2,t3")
-    p.add_argument("--backend", choices=runner.BACKENDS, default=runner.BACKENDS[0],
-                   help="how exp1/exp2/exp3 run the node system")
+    p.add_argument("--backend", choices=runner.BACKENDS,
+                   help=f"how exp1/exp2/exp3 run the node system (default: {runner.BACKENDS[0]}; "
+                        "redundant: simulation only)")
     p.add_argument("--suggestion-workers", type=int, default=1,
                    help="exp3: processes of the global suggestion search (≥ 1)")
     return p
@@ -64,11 +68,21 @@ def _check(args: argparse.Namespace) -> None:
     if not names or any(t not in ("t1", "t2", "t3") for t in names):
         raise InputError("--trajectories", "", f"expected a comma-separated subset of t1,t2,t3, got {args.trajectories!r}")
     args.trajectories = names
+    if args.experiment == "redundant" and args.backend not in (None, "simulation"):
+        raise InputError("--backend", "", "redundant runs on the simulation backend only")
+    args.backend = args.backend or ("simulation" if args.experiment == "redundant" else runner.BACKENDS[0])
 
 
 def run(args: argparse.Namespace) -> Path:
     out: Path = args.out
     chosen = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
+    if args.experiment == "redundant":
+        if args.from_csv:
+            raise InputError("--from-csv", "", "not for redundant (its report is written with the run)")
+        started = time.monotonic()
+        rows, info = redundant.run(args.trials, args.duration, args.trajectories)
+        info["wall_time_s"] = time.monotonic() - started
+        return redundant.write(out, rows, info)
     if args.from_csv:
         return report.write(out, chosen)
     out.mkdir(parents=True, exist_ok=True)

@@ -19,6 +19,11 @@ The loop is the node system's data flow, at the node rates, without DDS:
   found, computed before the trial: the node's search runs in the background and its spring
   starts once the search is done) it is :meth:`~..grasp_set.ObjectModel.spring` towards it.
 
+Redundant arm (docs/design.md §8): with ``slave.nullspace_gain > 0`` the slave gets the
+null-space gradient ``∇_N H`` of each cue cycle's evaluation (the grasp it holds, its
+configuration as the start of the path); the ``slave_arm`` node computes the same quantity
+itself, in a worker thread at ``NULLSPACE_PERIOD`` with ``NULLSPACE_SAMPLES`` samples.
+
 The object stays at the path start ``rTo(0)`` during the approach. A goal operator aims at a
 grasp ``oTg*``; it is mapped to the master pose that puts the gripper there under the
 velocity coupling (``Λ = I``, ``rRm = I``): ``p*_M = p_M0 + (p*_g − p_g0)``,
@@ -37,6 +42,7 @@ from ..kinematics import RobotModel
 from ..lie import inverse, make_transform
 from ..master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator
 from ..path import ObjectPath
+from ..redundant import MinimumNormPathIK
 from ..slave import SlaveArm, SlaveSettings
 from ..tov import TOVProblem
 
@@ -124,7 +130,8 @@ class Trace:
 def start_configuration(robot: RobotModel, object_start: np.ndarray, grasp: np.ndarray,
                         seed_configuration: np.ndarray) -> np.ndarray:
     """The arm configuration with the gripper at ``object_start · grasp``, on the seed's branch."""
-    q, _, _, _, converged, _ = PathIK(robot).newton(seed_configuration[None], (object_start @ grasp)[None])
+    ik = MinimumNormPathIK(robot) if robot.nq > 6 else PathIK(robot)
+    q, _, _, _, converged, _ = ik.newton(seed_configuration[None], (object_start @ grasp)[None])
     if not converged[0]:
         raise ValueError("the start grasp is not reachable from the seed configuration")
     return q[0]
@@ -137,9 +144,11 @@ def master_goal(gripper_start: np.ndarray, gripper_goal: np.ndarray, master_star
 
 
 def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarray,
-             problem: TOVProblem | None = None, suggestion: np.ndarray | None = None) -> Trace:
+             problem: TOVProblem | None = None, suggestion: np.ndarray | None = None,
+             cue_rate: float = CUE_RATE) -> Trace:
     """Run ``trial`` for ``trial.duration`` seconds of simulated time; ``suggestion``: the
-    globally best admissible grasp ``oTg`` for ``trial.shaping.suggest = global``."""
+    globally best admissible grasp ``oTg`` for ``trial.shaping.suggest = global``; ``cue_rate``:
+    the cue node's rate (a divisor of ``MASTER_RATE``)."""
     problem = problem or TOVProblem(robot, path, samples=SAMPLES)
     if trial.shaping.suggest == "global" and suggestion is None:
         raise ValueError("suggest = global needs the suggested grasp")
@@ -154,7 +163,8 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
         operator = GoalOperator(goal, trial.impedance, seed=trial.seed)
     shaper = CueShaper(trial.cue)
     slave_every = int(round(MASTER_RATE / SLAVE_RATE))
-    cue_every = int(round(MASTER_RATE / CUE_RATE))
+    cue_every = int(round(MASTER_RATE / cue_rate))
+    null_space = trial.slave.nullspace_gain > 0.0
     steps = int(round(trial.duration * MASTER_RATE))
     dt_slave, dt_cue = slave_every / MASTER_RATE, cue_every / MASTER_RATE
     object_inverse = inverse(object_start)
@@ -165,9 +175,11 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
         time = k / MASTER_RATE
         if k % cue_every == 0:
             grasp = object_inverse @ slave.tip_pose
-            result = problem.evaluate(grasp, slave.q, trial.gradient if trial.guidance else "none",
-                                      warm_start=previous)
+            mode = trial.gradient if trial.guidance else ("exact" if null_space else "none")
+            result = problem.evaluate(grasp, slave.q, mode, warm_start=previous)
             previous = result if result.ik_ok else None
+            if null_space:
+                slave.set_null_space_gradient(result.gradient_nullspace if result.status == "ok" else None)
             if trial.guidance:
                 descent = descent_gradient(result)
                 gradient = descent if model is None else trial.shaping.gradient(model, grasp, descent, suggestion)
