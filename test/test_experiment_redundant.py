@@ -21,6 +21,10 @@ def test_reduced_run_writes_the_csv_and_the_report(tmp_path):
     assert all(math.isfinite(float(r["H"])) for r in rows)
     report = (tmp_path / redundant.REPORT).read_text()
     assert "paired p" in report and "robot (null space)" in report and "simulation" in report
+    assert (tmp_path / redundant.FIGURE).stat().st_size > 0
+    (tmp_path / redundant.REPORT).unlink()
+    assert cli.main(["redundant", "--out", str(tmp_path), "--from-csv"]) == 0
+    assert (tmp_path / redundant.REPORT).read_text() == report
 
 
 def test_compare_by_hand():
@@ -43,7 +47,7 @@ def test_compare_by_hand():
     assert math.isnan(entries[("robot (null space)", "joint_velocity_integral")]["paired_p"])
 
 
-@pytest.mark.parametrize("argument", [["--backend", "session"], ["--from-csv"]])
+@pytest.mark.parametrize("argument", [["--backend", "session"], ["--from-csv"]])  # no CSV yet
 def test_bad_options_exit_2(tmp_path, capsys, argument):
     assert cli.main(["redundant", "--out", str(tmp_path)] + argument) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -4,7 +4,7 @@
 global suggestion against the paper's cue) runs only when asked for, as it takes as long as
 experiment 2 once more. ``redundant`` (beyond the paper: a 7-joint arm whose slave lowers H in
 its null space, :mod:`.redundant`) runs on the simulation backend only and writes its own
-``redundant_report.md``.
+``redundant_report.md`` and ``redundant.png``.
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> Path:
     chosen = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
     if args.experiment == "redundant":
         if args.from_csv:
-            raise InputError("--from-csv", "", "not for redundant (its report is written with the run)")
+            return redundant.from_csv(out)
         started = time.monotonic()
         rows, info = redundant.run(args.trials, args.duration, args.trajectories)
         info["wall_time_s"] = time.monotonic() - started

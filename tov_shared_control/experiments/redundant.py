@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
+from ..errors import InputError
 from ..kinematics import RobotModel
 from ..lie import matrix_to_quaternion
 from ..path import load_path
@@ -38,7 +39,7 @@ from ..resources import robot_file
 from ..scene import PANDA_TOP_GRASP_Q
 from . import simulation
 from .progress import ProgressBar
-from .tables import write_csv
+from .tables import read_csv, write_csv
 from .trials import trial, variation
 
 CUE_RATE = 50.0
@@ -55,6 +56,8 @@ MEASURES = ("H", "joint_velocity_integral")
 COLUMNS = ("trajectory", "guidance", "nullspace", "trial", *MEASURES,
            "grasp_x", "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 CSV = "redundant.csv"
+SETUP = "redundant_setup.json"
+FIGURE = "redundant.png"
 REPORT = "redundant_report.md"
 
 
@@ -123,10 +126,50 @@ def compare(rows: list[dict]) -> list[dict]:
 
 
 def write(out: Path, rows: list[dict], info: dict) -> Path:
-    """``redundant.csv``, ``redundant_setup.json`` and ``redundant_report.md`` in ``out``."""
+    """``redundant.csv``, ``redundant_setup.json``, the figure and ``redundant_report.md`` in ``out``."""
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / CSV, COLUMNS, rows)
-    (out / "redundant_setup.json").write_text(json.dumps(info, indent=2))
+    (out / SETUP).write_text(json.dumps(info, indent=2))
+    return write_report(out, rows, info)
+
+
+def from_csv(out: Path) -> Path:
+    """The figure and the report again from ``redundant.csv`` and ``redundant_setup.json``."""
+    if not (out / SETUP).is_file():
+        raise InputError(str(out / SETUP), "", "not found (run the experiment first)")
+    return write_report(out, read_csv(out / CSV, COLUMNS), json.loads((out / SETUP).read_text()))
+
+
+def figure(rows: list[dict], file: Path) -> Path:
+    """Final H and joint velocity integral per condition: mean ± sd, one panel per trajectory."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(row["trajectory"] for row in rows))
+    fig, axes = plt.subplots(len(MEASURES), len(names), figsize=(4.5 * len(names), 6.5), squeeze=False)
+    labels = [f"guidance {g}\nnull space {n}" for g, n in CONDITIONS]
+    for column_index, name in enumerate(names):
+        for row_index, measure in enumerate(MEASURES):
+            axis = axes[row_index, column_index]
+            groups = [np.array([r[measure] for r in rows if r["trajectory"] == name
+                                and (r["guidance"], r["nullspace"]) == condition], float) for condition in CONDITIONS]
+            axis.bar(range(len(CONDITIONS)), [_mean(g) for g in groups], yerr=[_sd(g) for g in groups],
+                     color=["#999999", "tab:blue", "tab:orange", "tab:green"], capsize=4)
+            for x, group in enumerate(groups):
+                axis.plot(np.full(len(group), x), group, "k.", ms=4)
+            axis.set_xticks(range(len(CONDITIONS)), labels, fontsize=7)
+            axis.set_ylabel("final H" if measure == "H" else "joint velocity integral [rad]")
+            axis.set_title(f"{name.upper()}, Panda")
+    fig.tight_layout()
+    fig.savefig(file, dpi=110)
+    plt.close(fig)
+    return file
+
+
+def write_report(out: Path, rows: list[dict], info: dict) -> Path:
+    figure(rows, out / FIGURE)
     lines = ["# Experiment `redundant`: a 7-joint arm whose slave uses its null space", "",
              f"Robot: {info['robot']}; {info['trials']} approaches per trajectory by experiment 2's goal operator, "
              f"{info['duration_s']:g} s each, every approach in the four conditions (paired). Cue at "
@@ -142,7 +185,10 @@ def write(out: Path, rows: list[dict], info: dict) -> Path:
                      f"{entry['mean']:.4g} ± {entry['sd']:.2g} | {entry['mean_reference']:.4g} ± "
                      f"{entry['sd_reference']:.2g} | {100 * entry['change']:+.1f} % | {entry['paired_p']:.3g} |")
     lines += ["", "References: human = guidance on vs off (null space off); robot = null space on vs off "
-              "(guidance off); both = both on vs both off; robot added to the human = both on vs guidance only.", ""]
+              "(guidance off); both = both on vs both off; robot added to the human = both on vs guidance only.", "",
+              f"![final H and joint velocity integral per condition]({FIGURE})", ""]
+    if "wall_time_s" in info:
+        lines += [f"Wall time of the run: {info['wall_time_s'] / 60:.1f} min.", ""]
     file = out / REPORT
     file.write_text("\n".join(lines))
     return file
