@@ -22,6 +22,7 @@ slave_arm:
     velocity_scale: 0.5       # fraction of the URDF joint speed limits, 0.01..1
     singularity_decelerate: 17.0   # cond(J): slow down towards a singularity above, 1..1e4
     singularity_hard_stop: 30.0    # cond(J): stop towards a singularity at, 1..1e4
+    nullspace_gain: 0.0       # redundant arm: self-motion -k N grad_N H lowering H of the grasp held, 0..100 (0 = off)
 
 haptic_master:
   ros__parameters:
