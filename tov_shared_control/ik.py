@@ -102,7 +102,7 @@ class PathIK:
             raise ValueError(f"task_axes must be position axes among 0, 1, 2; got {self.task_axes}")
         if task_size != robot.nq:
             raise ValueError(f"the task has {task_size} dof but the arm has {robot.nq} joints "
-                             "(non-redundant arms only: give task_axes for a planar arm)")
+                             "(give task_axes for a planar arm; redundant.MinimumNormPathIK for more joints)")
 
     # -- task-space maps ------------------------------------------------------------------
     def task_jacobian(self, state: ChainState) -> np.ndarray:
