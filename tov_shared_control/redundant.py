@@ -3,49 +3,49 @@ exact gradient of its discretisation (docs/design.md §8).
 
 For n > 6 the gripper path does not fix the joint path. Ours solves the minimum-norm ODE
 
-    dq/ds = J(q)⁺ u(s),     q(0) = q₀,      J⁺ = Jᵀ (J Jᵀ)⁻¹                     (7.1)
+    dq/ds = J(q)⁺ u(s),     q(0) = q₀,      J⁺ = Jᵀ (J Jᵀ)⁻¹                     (8.1)
 
 (``J`` the tool-frame Jacobian, ``u`` the gripper twist of eq. 12), and then, as for six joints,
 
-    h(s) = ūᵀ (J Jᵀ)⁻¹ ū = |J⁺ ū|²,     H = ∫₀¹ h ds ≈ (1/N) Σ_k h(s_k).          (7.2)
+    h(s) = ūᵀ (J Jᵀ)⁻¹ ū = |J⁺ ū|²,     H = ∫₀¹ h ds ≈ (1/N) Σ_k h(s_k).          (8.2)
 
 Discretisation. Rows ``s_0 = 0`` and the midpoints ``s_1 … s_N`` of :mod:`.path`. Each row
 ``q_k`` lies exactly on the gripper pose ``T_k = rTo(s_k) X``, and the step from the previous
 row is orthogonal to the self-motions at the step's midpoint ``q̄_k = (q_k + q_{k−1})/2``:
 
-    T(q_k) = T_k,       N(q̄_k) (q_k − q_{k−1}) = 0,       N = I − J⁺J           (7.3)
+    T(q_k) = T_k,       N(q̄_k) (q_k − q_{k−1}) = 0,       N = I − J⁺J           (8.3)
 
 (``q_{−1} = q_start``, the arm's current configuration, so row 0 is the minimum-norm
 correction of ``q_start`` onto the start pose). The ODE's step lies in the row space of ``J``
-along the step, so (7.3) is its symmetric (midpoint) discretisation: the joint path converges
-to (7.1)'s with error O(1/N²) (tested against a fine-step integration). For n = 6, ``N = 0``
-and (7.3) is the six-joint IK of :mod:`.ik`.
+along the step, so (8.3) is its symmetric (midpoint) discretisation: the joint path converges
+to (8.1)'s with error O(1/N²) (tested against a fine-step integration). For n = 6, ``N = 0``
+and (8.3) is the six-joint IK of :mod:`.ik`.
 
 Each row is solved by the fixed-point iteration ``q ← q + J(q)⁺ e(q) − N(q̄)(q − q_{k−1})``
 (``e`` the tool-frame pose error of :mod:`.ik`); its contraction factor is O(Δs).
 
-Exact gradient (forward sensitivities of (7.3), then an adjoint pass). With ``q_k − q_{k−1} =
+Exact gradient (forward sensitivities of (8.3), then an adjoint pass). With ``q_k − q_{k−1} =
 J(q̄_k)ᵀ λ_k``, perturbing the grasp ``X ← X exp(ξ)`` and the start ``q_start ← q_start + δq_s``,
-(7.3) gives, to first order (``δJᵀ λ = M_k δq̄``, ``M_k[i, l] = λ_kᵀ ∂J_i/∂q_l`` at ``q̄_k``,
+(8.3) gives, to first order (``δJᵀ λ = M_k δq̄``, ``M_k[i, l] = λ_kᵀ ∂J_i/∂q_l`` at ``q̄_k``,
 ``Z_k`` an orthonormal basis of the null space of ``J(q̄_k)``):
 
-    J(q_k) δq_k = ξ,      Z_kᵀ [(I − ½M_k) δq_k − (I + ½M_k) δq_{k−1}] = 0,          (7.4)
+    J(q_k) δq_k = ξ,      Z_kᵀ [(I − ½M_k) δq_k − (I + ½M_k) δq_{k−1}] = 0,          (8.4)
 
 i.e. ``δq_k = T_k δq_{k−1} + U_k ξ`` with the n × n system ``A_k = [J(q_k); Z_kᵀ(I − ½M_k)]``,
 ``T_k = A_k⁻¹ [0; Z_kᵀ(I + ½M_k)]``, ``U_k = A_k⁻¹ [I₆; 0]``. At each sample, as for six joints
 (z = J⁺ū lies in the row space, so the null-space part of ``δ(J⁺)`` drops out),
 
-    δh_k = 2 w_kᵀ P_k ad_{u_k} ξ − 2 g_kᵀ δq_k,   w = (JJᵀ)⁻¹ū,  g[l] = wᵀ (∂J/∂q_l) z.   (7.5)
+    δh_k = 2 w_kᵀ P_k ad_{u_k} ξ − 2 g_kᵀ δq_k,   w = (JJᵀ)⁻¹ū,  g[l] = wᵀ (∂J/∂q_l) z.   (8.5)
 
 The adjoint ``a_N = c_N``, ``a_k = c_k + T_{k+1}ᵀ a_{k+1}`` of the direct joint terms
 ``c_k = −(2/N) g_k`` (``c_0 = 0``) gives
 
-    ∇H = (2/N) Σ_k (P_k ad_{u_k})ᵀ w_k + Σ_k U_kᵀ a_k,       ∂H/∂q_start = T_0ᵀ a_0.   (7.6)
+    ∇H = (2/N) Σ_k (P_k ad_{u_k})ᵀ w_k + Σ_k U_kᵀ a_k,       ∂H/∂q_start = T_0ᵀ a_0.   (8.6)
 
 Null space. A self-motion of the start, ``δq_s = Z(q_start) α``, leaves the tool pose unchanged
 to first order; the derivative of H along it is the n-vector
 
-    ∇_N H = N(q_start) ∂H/∂q_start,                                            (7.7)
+    ∇_N H = N(q_start) ∂H/∂q_start,                                            (8.7)
 
 which lies in the null space of ``J(q_start)``. A slave that moves by ``−k ∇_N H`` lowers H
 without moving its tool (:mod:`.slave`).
@@ -67,7 +67,7 @@ from .path import ObjectPath
 from .tov import DEFAULT_FD_STEP, GRADIENT_MODES, GradientMode, TOVProblem, TOVResult, _checked_pose
 
 FIXED_POINT_TOLERANCE = 1e-13
-"""|N(q̄)(q_k − q_{k−1})|∞ (rad) at which a row satisfies the step condition of (7.3)."""
+"""|N(q̄)(q_k − q_{k−1})|∞ (rad) at which a row satisfies the step condition of (8.3)."""
 MAX_START_ITERATIONS = 100
 """Row 0 may start far from the start pose (a configuration chosen by hand)."""
 
@@ -100,7 +100,7 @@ def null_space_basis(jacobian: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Sensitivities:
-    """The linearisation (7.4) of the rows (7.3) at a joint path: ``A_k``, and
+    """The linearisation (8.4) of the rows (8.3) at a joint path: ``A_k``, and
     ``δq_k = T_k δq_{k−1} + U_k ξ``."""
 
     system: np.ndarray  # A_k (N + 1, n, n)
@@ -113,7 +113,7 @@ class Sensitivities:
            midpoint_jacobian: np.ndarray) -> "Sensitivities":
         """At rows ``q`` (N + 1, n) after ``previous`` (``q_{k−1}``), with ``J(q_k)`` and ``J(q̄_k)``."""
         count, n = q.shape
-        # λ_k of q_k − q_{k−1} = J(q̄_k)ᵀ λ_k (the step lies in that row space by (7.3))
+        # λ_k of q_k − q_{k−1} = J(q̄_k)ᵀ λ_k (the step lies in that row space by (8.3))
         multiplier = (np.swapaxes(pseudo_inverse(midpoint_jacobian), -1, -2) @ (q - previous)[..., None])[..., 0]
         # M[i, l] = λᵀ ad_{J_i} J_l = (Λ(λ) J_i)ᵀ J_l for l > i (ad_Bᵀ λ = Λ(λ) B), else 0
         brackets = np.swapaxes(coadjoint_matrix(multiplier) @ midpoint_jacobian, -1, -2) @ midpoint_jacobian
@@ -129,7 +129,7 @@ class Sensitivities:
 
     def adjoint(self, direct: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(Σ_k U_kᵀ a_k, T_0ᵀ a_0)`` for the direct terms ``c_k = ∂F/∂q_k`` (N + 1, n) of
-        a sum ``F`` over the rows (7.6): its gradients in ``ξ`` and in ``q_start``."""
+        a sum ``F`` over the rows (8.6): its gradients in ``ξ`` and in ``q_start``."""
         adjoint = np.empty_like(direct)
         carried = direct[-1]
         adjoint[-1] = carried
@@ -150,7 +150,7 @@ class Sensitivities:
 
 @dataclass
 class MinimumNormSolution:
-    """A joint path of (7.3) with its linearisation (7.4) (``None`` without a joint path)."""
+    """A joint path of (8.3) with its linearisation (8.4) (``None`` without a joint path)."""
 
     path: JointPath
     q_start: np.ndarray
@@ -158,7 +158,7 @@ class MinimumNormSolution:
 
 
 class MinimumNormPathIK(PathIK):
-    """Joint paths of (7.3) for an arm with n ≥ 6 joints and the full 6-dof task; the pose
+    """Joint paths of (8.3) for an arm with n ≥ 6 joints and the full 6-dof task; the pose
     error and the path checks (singular, branch jump, joint limits) are :class:`PathIK`'s."""
 
     def __init__(self, robot: RobotModel, settings: IKSettings = IKSettings()):
@@ -190,7 +190,7 @@ class MinimumNormPathIK(PathIK):
 
     def project(self, q_previous: np.ndarray, target: np.ndarray, guess: np.ndarray,
                 max_iterations: int) -> tuple[np.ndarray, bool, int]:
-        """The row ``q`` of (7.3) after ``q_previous`` on the pose ``target``, from ``guess``."""
+        """The row ``q`` of (8.3) after ``q_previous`` on the pose ``target``, from ``guess``."""
         q = guess.copy()
         for iteration in range(max_iterations + 1):
             state = self.robot.forward(np.stack([q, 0.5 * (q + q_previous)]))
@@ -210,7 +210,7 @@ class MinimumNormPathIK(PathIK):
 
     def solve_minimum_norm(self, s: np.ndarray, targets: np.ndarray, twists: np.ndarray,
                            q_start: np.ndarray) -> MinimumNormSolution:
-        """Rows ``s`` (``s[0] = 0``) of (7.3) from ``q_start``, checked like :meth:`PathIK.solve`."""
+        """Rows ``s`` (``s[0] = 0``) of (8.3) from ``q_start``, checked like :meth:`PathIK.solve`."""
         settings = self.settings
         q_path = np.empty((len(s), self.robot.nq))
         q, converged, total = self.project(q_start, targets[0], q_start, MAX_START_ITERATIONS)
@@ -243,8 +243,8 @@ class MinimumNormPathIK(PathIK):
 
     def solve_from(self, s: np.ndarray, targets: np.ndarray, twists: np.ndarray, q_start: np.ndarray,
                    guess: np.ndarray, verified_path: np.ndarray | None = None) -> MinimumNormSolution | None:
-        """Rows (7.3) from a ``guess`` of every row (a nearby grasp's joint path) by Newton's
-        method on all rows at once: the linearisation (7.4) at the iterate gives the step
+        """Rows (8.3) from a ``guess`` of every row (a nearby grasp's joint path) by Newton's
+        method on all rows at once: the linearisation (8.4) at the iterate gives the step
         ``δ_k = A_k⁻¹ [e_k; −Z_kᵀ(q_k − q_{k−1})] + T_k δ_{k−1}``. ``None`` when it does not
         converge (the caller continues along s instead)."""
         q = np.array(guess, dtype=float)
@@ -273,8 +273,8 @@ class MinimumNormPathIK(PathIK):
 
 
 class RedundantTOVProblem(TOVProblem):
-    """:class:`.tov.TOVProblem` for an arm with n ≥ 6 joints on the joint path (7.3); for
-    n = 6 it gives the six-joint results. Gradients: ``exact`` (7.6, with ∇_N H of 7.7) and
+    """:class:`.tov.TOVProblem` for an arm with n ≥ 6 joints on the joint path (8.3); for
+    n = 6 it gives the six-joint results. Gradients: ``exact`` (8.6, with ∇_N H of 8.7) and
     ``fd``; the paper's quaternion form is for six joints only."""
 
     ik: MinimumNormPathIK
@@ -287,7 +287,7 @@ class RedundantTOVProblem(TOVProblem):
 
     def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, gradient: GradientMode = "none",
                  warm_start: TOVResult | None = None) -> TOVResult:
-        """TOV of ``grasp`` on the joint path (7.3) from ``q_start``. ``warm_start``: the
+        """TOV of ``grasp`` on the joint path (8.3) from ``q_start``. ``warm_start``: the
         result for a nearby grasp, whose joint path seeds Newton's method on all rows at once
         (:meth:`MinimumNormPathIK.solve_from`); without it, or if that fails, the rows are
         solved one after the other along s."""
@@ -340,7 +340,7 @@ def tov_problem(robot: RobotModel, path: ObjectPath, samples: int = 100, ik: IKS
 
 
 class NullSpaceObjective:
-    """``∇_N H`` (7.7) of the grasp an arm holds at ``q`` (the start of the path), warm-started
+    """``∇_N H`` (8.7) of the grasp an arm holds at ``q`` (the start of the path), warm-started
     from the previous call: what a redundant slave descends in its null space (:mod:`.slave`)."""
 
     def __init__(self, problem: RedundantTOVProblem):
