@@ -8,6 +8,9 @@
   approach axis. Joints 4, 5 and 6 intersect at the wrist centre.
   Tool frame `gripper`: 0.130 m beyond the flange along the approach axis (z), the point
   between the fingertips; same orientation as the flange (z = approach).
+  Collision model: each link's <collision> is its <visual> primitive (cylinders, boxes, a
+  sphere at the wrist), sized from the DH lengths above, so that what is drawn is what the
+  collision cost measures (docs/design.md §10).
   Joint limits are the manufacturer's (deg): q1 +-170, q2 -190..45, q3 -29..256, q4 +-190,
   q5 +-120, q6 +-360. Velocity limits are nominal; masses are placeholders (kinematics only).
 -->
@@ -19,6 +22,10 @@
       <geometry><cylinder radius="0.09" length="0.2"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.09" length="0.2"/></geometry>
+    </collision>
     <inertial>
       <mass value="5.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
@@ -30,6 +37,10 @@
       <geometry><cylinder radius="0.07" length="0.335"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.1675" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.07" length="0.335"/></geometry>
+    </collision>
     <inertial>
       <mass value="1.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
@@ -48,6 +59,10 @@
       <geometry><box size="0.365 0.08 0.08"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="0.1825 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.365 0.08 0.08"/></geometry>
+    </collision>
     <inertial>
       <mass value="1.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
@@ -66,6 +81,10 @@
       <geometry><box size="0.09 0.07 0.07"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="-0.045 0 0" rpy="0 0 0"/>
+      <geometry><box size="0.09 0.07 0.07"/></geometry>
+    </collision>
     <inertial>
       <mass value="1.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
@@ -84,6 +103,10 @@
       <geometry><cylinder radius="0.04" length="0.405"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 -0.2025" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.04" length="0.405"/></geometry>
+    </collision>
     <inertial>
       <mass value="1.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
@@ -102,6 +125,10 @@
       <geometry><sphere radius="0.045"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><sphere radius="0.045"/></geometry>
+    </collision>
     <inertial>
       <mass value="1.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
@@ -120,6 +147,10 @@
       <geometry><cylinder radius="0.03" length="0.08"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.04" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.03" length="0.08"/></geometry>
+    </collision>
     <inertial>
       <mass value="1.0"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
@@ -138,6 +169,10 @@
       <geometry><box size="0.03 0.12 0.13"/></geometry>
       <material name="grey"/>
     </visual>
+    <collision>
+      <origin xyz="0 0 0.065" rpy="0 0 0"/>
+      <geometry><box size="0.03 0.12 0.13"/></geometry>
+    </collision>
     <inertial>
       <mass value="0.2"/>
       <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>

@@ -1,0 +1,284 @@
+"""Collision cost of the post-grasp motion and its exact gradient (docs/design.md §10).
+
+The arm's collision model is the URDF's ``<collision>`` primitives (boxes, spheres,
+cylinders), each fixed in the frame of a joint of the chain (or of the base); the obstacles
+are those of :mod:`.obstacles`. For a pair ``k`` (arm geometry, obstacle) let ``d_k(q)`` be
+their signed distance (coal; negative when they penetrate), and along the joint path ``q(s)``
+of the post-grasp motion (the same path as TOV, midpoint samples ``s_i``)
+
+    φ(d) = max(0, 1 − d/d_safe)²,      C(X) = (1/N) Σ_i Σ_k φ(d_k(q(s_i))).
+
+The minimum clearance is ``min_{i,k} d_k(q(s_i))``; ``≤ 0`` gives the status ``collision``.
+
+Gradient, for the right perturbation ``X ← X exp(ξ)`` (docs/design.md §2). The object follows
+its own path whatever the grasp, so ``C`` depends on ``X`` only through the joint path, and
+``δq_i = J_i⁻¹ ξ``. coal returns the witness points ``p_a`` (on the arm geometry), ``p_b``
+(on the obstacle) and the unit normal ``n`` from the arm to the obstacle; with ``p_a`` fixed
+on its link, moving the arm by ``δq`` changes the distance by ``δd = −nᵀ δp_a`` (the witness
+points move along the surfaces, which changes ``d`` only to second order). The point
+velocity of ``p_a`` is ``J_p(q) δq`` with columns, for the joints ``j`` that move the link
+(world pose ``(R_j, o_j)``, unit screw ``S_j = (v_j, ω_j)`` in its own frame),
+
+    J_p,j = R_j v_j + (R_j ω_j) × (p_a − o_j),
+
+so ``∂d/∂q = −J_pᵀ n`` and
+
+    ∇C = (1/N) Σ_i J_i⁻ᵀ Σ_k φ'(d_ik) ∂d_ik/∂q,      φ'(d) = −(2/d_safe) max(0, 1 − d/d_safe).
+
+It is exact wherever every pair keeps its closest features within a step (a face-to-face or
+edge-to-face contact, where the witness point is not unique, has a kink in ``d``).
+
+Broad phase: each arm geometry is covered by small spheres (a grid of pieces of its
+bounding box, edges ≤ ``COVER_EDGE``; centre ``c``, radius ``r`` the piece's half-diagonal).
+The closest point of the geometry lies in some piece and an obstacle's signed distance
+function ``σ`` is 1-Lipschitz, so ``d ≥ ℓ = min_pieces (σ(c) − r)`` where ``d > 0``, and
+``ℓ ≤ 0`` where the pair penetrates. coal is called only for pairs with ``ℓ < d_safe`` (the
+others have ``φ = 0`` and no gradient) and, for the minimum clearance, for the remaining
+pairs in increasing ``ℓ`` until ``ℓ`` exceeds the smallest distance found.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from .errors import InputError
+from .ik import JointPath
+from .kinematics import RobotModel
+from .obstacles import ObstacleScene
+
+DEFAULT_D_SAFE = 0.05
+GJK_TOLERANCE = 1e-12
+COVER_EDGE = 0.06
+"""Largest edge (m) of the pieces whose spheres cover an arm geometry (broad phase)."""
+BASE = -1
+"""Chain index of a geometry fixed to the robot base (it does not move with ``q``)."""
+
+
+@dataclass(frozen=True)
+class ArmGeometry:
+    """One collision primitive of the arm, fixed in the frame of chain joint ``joint`` (or the base)."""
+
+    name: str
+    joint: int
+    placement: np.ndarray = field(repr=False)
+    shape: coal.ShapeBase = field(repr=False)
+
+
+def covering_spheres(shape: coal.ShapeBase, edge: float = COVER_EDGE) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (P, 3), in the shape's frame, and radii (P,) of spheres that cover ``shape``:
+    its bounding box cut into ``⌈2hᵢ/edge⌉`` pieces along each axis ``i`` (module docstring)."""
+    if isinstance(shape, coal.Sphere):
+        return np.zeros((1, 3)), np.array([shape.radius])
+    if isinstance(shape, coal.Box):
+        half = np.array(shape.halfSide, dtype=float)
+    else:
+        half = np.array([shape.radius, shape.radius, shape.halfLength])
+    counts = np.maximum(1, np.ceil(2 * half / edge).astype(int))
+    piece = half / counts
+    axes = [(-half[i] + piece[i] * (2 * np.arange(counts[i]) + 1)) for i in range(3)]
+    centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    return centres, np.full(len(centres), float(np.linalg.norm(piece)))
+
+
+class ArmCollisionModel:
+    """The URDF's ``<collision>`` primitives of a :class:`.RobotModel`'s chain."""
+
+    def __init__(self, robot: RobotModel, geometries: list[ArmGeometry]):
+        self.robot = robot
+        self.geometries = geometries
+        self.placements = np.array([g.placement for g in geometries])
+        self.joints = np.array([g.joint for g in geometries])
+        covers = [covering_spheres(g.shape) for g in geometries]
+        # every piece's centre in its joint frame, and which geometry it belongs to
+        self.piece_geometry = np.concatenate([np.full(len(c), i) for i, (c, _) in enumerate(covers)])
+        centres = np.concatenate([c @ g.placement[:3, :3].T + g.placement[:3, 3] for g, (c, _) in zip(geometries, covers)])
+        self.piece_centres = np.concatenate([centres, np.ones((len(centres), 1))], axis=1).T  # (4, P)
+        self.piece_frame = self.joints[self.piece_geometry] + 1  # index into frames()
+        self.piece_radii = np.concatenate([r for _, r in covers])
+        self.piece_starts = np.concatenate([[0], np.cumsum([len(c) for c, _ in covers])[:-1]])
+
+    @classmethod
+    def from_urdf(cls, robot: RobotModel, urdf: str | Path | None = None) -> "ArmCollisionModel":
+        source = str(urdf if urdf is not None else robot.source)
+        try:
+            model = pin.buildGeomFromUrdf(robot.model, source, pin.GeometryType.COLLISION)
+        except (RuntimeError, ValueError) as error:
+            raise InputError(source, "collision", f"cannot read the collision model ({str(error).strip()[:80]})") from None
+        chain_index = {robot.model.getJointId(name): i for i, name in enumerate(robot.joint_names)}
+        geometries = []
+        for item in model.geometryObjects:
+            if not isinstance(item.geometry, (coal.Box, coal.Sphere, coal.Cylinder)):
+                raise InputError(source, f"collision of {item.name}",
+                                 f"{type(item.geometry).__name__} is not a box, sphere or cylinder")
+            if item.parentJoint != 0 and item.parentJoint not in chain_index:
+                continue  # a link off the chain is locked (kinematics.py); it is not modelled
+            geometries.append(ArmGeometry(item.name, chain_index.get(item.parentJoint, BASE),
+                                          np.array(item.placement.homogeneous), item.geometry))
+        if not geometries:
+            raise InputError(source, "collision", "the URDF has no <collision> element on the arm")
+        return cls(robot, geometries)
+
+    def frames(self, joint_poses: np.ndarray) -> np.ndarray:
+        """(M, n + 1, 4, 4): the base pose, then the joint frames (M, n, 4, 4)."""
+        return np.concatenate([np.broadcast_to(self.robot.base_pose, joint_poses[:, :1].shape), joint_poses], axis=1)
+
+    def world_poses(self, joint_poses: np.ndarray) -> np.ndarray:
+        """World poses (M, G, 4, 4) of every geometry, for joint frames (M, n, 4, 4)."""
+        return self.frames(joint_poses)[:, self.joints + 1] @ self.placements
+
+    def piece_positions(self, joint_poses: np.ndarray) -> np.ndarray:
+        """World centres (M, P, 3) of the covering spheres."""
+        # every piece in every frame (one matmul), then each piece in its own frame
+        everywhere = self.frames(joint_poses)[:, :, :3, :] @ self.piece_centres  # (M, n + 1, 3, P)
+        return np.swapaxes(everywhere, -1, -2)[:, self.piece_frame, np.arange(self.piece_centres.shape[1])]
+
+
+@dataclass
+class Witness:
+    """The closest points of one pair at one sample (world frame)."""
+
+    geometry: str
+    obstacle: str
+    s: float
+    distance: float
+    arm_point: np.ndarray
+    obstacle_point: np.ndarray
+
+
+@dataclass
+class CollisionResult:
+    """Collision figures of one joint path; ``cost`` is inf without a joint path."""
+
+    cost: float
+    gradient: np.ndarray | None
+    min_clearance: float
+    worst: Witness | None
+    colliding: list[Witness]
+    """The deepest penetration of each pair that penetrates somewhere along the path."""
+    exact_pairs: int
+    """How many (sample, pair) distances coal computed (the rest were culled)."""
+
+    @property
+    def status(self) -> str:
+        if not np.isfinite(self.cost):
+            return "no_path"
+        return "collision" if self.min_clearance <= 0.0 else "ok"
+
+    def summary(self) -> dict:
+        worst = self.worst
+        return {
+            "collision_cost": float(self.cost) if np.isfinite(self.cost) else None,
+            "collision_gradient_body": None if self.gradient is None else [float(x) for x in self.gradient],
+            "min_clearance": float(self.min_clearance) if np.isfinite(self.min_clearance) else None,
+            "collision_status": self.status,
+            "collision_pairs": [{"link": w.geometry, "obstacle": w.obstacle, "s": w.s, "distance": w.distance}
+                                for w in self.colliding],
+            "closest_pair": None if worst is None else {
+                "link": worst.geometry, "obstacle": worst.obstacle, "s": worst.s, "distance": worst.distance,
+                "arm_point": [float(x) for x in worst.arm_point],
+                "obstacle_point": [float(x) for x in worst.obstacle_point]},
+        }
+
+
+class CollisionProblem:
+    """``C``, ``∇C`` and the minimum clearance of joint paths among one scene's obstacles."""
+
+    def __init__(self, arm: ArmCollisionModel, scene: ObstacleScene, d_safe: float = DEFAULT_D_SAFE):
+        if not (np.isfinite(d_safe) and d_safe > 0):
+            raise ValueError(f"d_safe must be > 0 (m), got {d_safe}")
+        self.arm = arm
+        self.scene = scene
+        self.d_safe = float(d_safe)
+        self._obstacle_shapes = [o.geometry() for o in scene.obstacles]
+        self._obstacle_transforms = [coal.Transform3s(o.pose[:3, :3], o.pose[:3, 3]) for o in scene.obstacles]
+        self._request = coal.DistanceRequest()
+        # GJK stops when the duality gap is below this: the normal between curved shapes (a
+        # cylinder) is then right to ~1e-6 (coal's default 1e-6 gives ~1e-3 on a close pair)
+        self._request.gjk_tolerance = GJK_TOLERANCE
+        self._result = coal.DistanceResult()
+        self._screws = arm.robot.screws  # S_j = (v_j, ω_j) of each chain joint, in its own frame
+
+    def lower_bounds(self, joint_poses: np.ndarray) -> np.ndarray:
+        """``ℓ`` (M, G, K) of every (sample, arm geometry, obstacle) (module docstring)."""
+        pieces = self.arm.piece_positions(joint_poses)  # (M, P, 3)
+        clearance = np.stack([o.signed_distance(pieces) for o in self.scene.obstacles], axis=-1)
+        clearance -= self.arm.piece_radii[None, :, None]
+        return np.minimum.reduceat(clearance, self.arm.piece_starts, axis=1)
+
+    def evaluate(self, joint_path: JointPath, s: np.ndarray, gradient: bool = True) -> CollisionResult:
+        """Figures of ``joint_path`` at its midpoint rows ``s`` (row 0, ``s = 0``, is not a sample)."""
+        if joint_path.state is None or joint_path.jacobian_inverse is None:
+            return CollisionResult(np.inf, None, np.inf, None, [], 0)
+        if len(self.scene) == 0:
+            return CollisionResult(0.0, np.zeros(6) if gradient else None, np.inf, None, [], 0)
+        joint_poses = joint_path.state.joint_poses[1:]
+        count = len(joint_poses)
+        poses = self.arm.world_poses(joint_poses)  # (N, G, 4, 4)
+        rotations = np.ascontiguousarray(poses[..., :3, :3])
+        translations = np.ascontiguousarray(poses[..., :3, 3])
+        lower = self.lower_bounds(joint_poses)
+        near = lower < self.d_safe
+        # the near pairs first, then the others by increasing lower bound
+        order = np.argsort(np.where(near, -np.inf, lower), axis=None, kind="stable")
+        samples, geometries, obstacles = np.unravel_index(order, lower.shape)
+        contacts: list[tuple[int, int, float, np.ndarray, np.ndarray]] = []  # (i, g, d, p_a, n) with d < d_safe
+        best: Witness | None = None
+        deepest: dict[tuple[int, int], Witness] = {}
+        exact = 0
+        for i, g, k in zip(samples.tolist(), geometries.tolist(), obstacles.tolist()):
+            if not near[i, g, k] and best is not None and lower[i, g, k] >= best.distance:
+                break
+            distance = self._distance(g, rotations[i, g], translations[i, g], k)
+            exact += 1
+            if best is None or distance < best.distance:
+                best = self._witness(g, k, s[i], distance)
+            if distance <= 0.0 and ((g, k) not in deepest or distance < deepest[(g, k)].distance):
+                deepest[(g, k)] = self._witness(g, k, s[i], distance)
+            if distance < self.d_safe:
+                contacts.append((i, g, distance, np.array(self._result.getNearestPoint1()),
+                                 np.array(self._result.normal)))  # copies: coal reuses its buffers
+        margins = 1.0 - np.array([c[2] for c in contacts]) / self.d_safe
+        cost = float(np.sum(margins ** 2)) / count
+        body = None
+        if gradient:
+            gradient_q = np.zeros((count, self.arm.robot.nq))
+            if contacts:
+                rows = np.array([c[0] for c in contacts])
+                slopes = -2.0 * margins / self.d_safe  # φ'(d)
+                distance_gradient = self._distance_gradients(
+                    joint_poses[rows], self.arm.joints[[c[1] for c in contacts]],
+                    np.array([c[3] for c in contacts]), np.array([c[4] for c in contacts]))
+                np.add.at(gradient_q, rows, slopes[:, None] * distance_gradient)
+            inverse_transpose = np.swapaxes(joint_path.jacobian_inverse[1:], -1, -2)
+            body = np.einsum("nij,nj->i", inverse_transpose, gradient_q) / count
+        return CollisionResult(cost, body, best.distance if best else np.inf, best,
+                               sorted(deepest.values(), key=lambda w: w.distance), exact)
+
+    def _distance(self, geometry: int, rotation: np.ndarray, translation: np.ndarray, obstacle: int) -> float:
+        """Signed distance by coal; its witness points and normal (arm → obstacle, world frame)
+        stay in ``self._result`` until the next call."""
+        self._result.clear()
+        return float(coal.distance(self.arm.geometries[geometry].shape, coal.Transform3s(rotation, translation),
+                                   self._obstacle_shapes[obstacle], self._obstacle_transforms[obstacle],
+                                   self._request, self._result))
+
+    def _distance_gradients(self, joint_poses: np.ndarray, joints: np.ndarray, points: np.ndarray,
+                            normals: np.ndarray) -> np.ndarray:
+        """``∂d/∂q = −J_pᵀ n`` (m, n) of points fixed on the links of chain joints ``joints``
+        (m,), at joint frames (m, n, 4, 4) (module docstring); zero for a base geometry."""
+        rotations = joint_poses[..., :3, :3]
+        linear = np.einsum("mjab,jb->mja", rotations, self._screws[:, :3])
+        axes = np.einsum("mjab,jb->mja", rotations, self._screws[:, 3:])
+        columns = linear + np.cross(axes, points[:, None, :] - joint_poses[..., :3, 3])
+        moving = np.arange(len(self._screws))[None, :] <= joints[:, None]
+        return np.where(moving, -np.einsum("mja,ma->mj", columns, normals), 0.0)
+
+    def _witness(self, geometry: int, obstacle: int, s: float, distance: float) -> Witness:
+        """The pair's witness of the last :meth:`_distance` call."""
+        return Witness(self.arm.geometries[geometry].name, self.scene.obstacles[obstacle].name, float(s),
+                       distance, np.array(self._result.getNearestPoint1()), np.array(self._result.getNearestPoint2()))
+
