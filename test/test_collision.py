@@ -7,6 +7,8 @@ the grasp (each perturbed joint path solved again by the IK).
 """
 from __future__ import annotations
 
+import json
+
 import coal
 import numpy as np
 import pinocchio as pin
@@ -14,7 +16,9 @@ import pytest
 import yaml
 from hypothesis import given, settings, strategies as st
 
-from tov_shared_control.collision import (ArmCollisionModel, CollisionProblem, covering_spheres)
+from tov_shared_control.cli.eval import main as eval_main
+from tov_shared_control.collision import ArmCollisionModel, CollisionProblem, CollisionSettings, covering_spheres
+from tov_shared_control.costs import Cost, CostSpec
 from tov_shared_control.errors import InputError
 from tov_shared_control.lie import exp3, exp6, make_transform
 from tov_shared_control.obstacles import Obstacle, ObstacleScene
@@ -257,3 +261,105 @@ def test_the_exact_gradient_is_central_finite_differences(arm, t1, name):
     finer = finite_difference(problem, collision, grasp, TOP_GRASP_Q, tov, step=1e-7)
     assert relative_error(finer, reference) < 1e-5
     assert relative_error(result.gradient, reference) <= 1e-6
+
+
+# -- the cost interface and tov_eval --------------------------------------------------------------
+def test_tov_plus_collision_is_H_plus_weighted_C_with_its_exact_gradient(viper, t1):
+    problem, grasp, _ = t1
+    settings = {"collision": CollisionSettings(SCENES["spheres"], 0.08)}
+    combined = Cost(CostSpec.parse("tov+collision", {"collision": 4.0}), problem, settings)
+    alone = Cost(CostSpec.parse("collision"), problem, settings)
+    result = combined.evaluate(grasp, TOP_GRASP_Q)
+    collision = alone.evaluate(grasp, TOP_GRASP_Q)
+    tov = problem.evaluate(grasp, TOP_GRASP_Q, "exact")
+    assert result.value == pytest.approx(tov.H + 4.0 * collision.value, rel=1e-12)
+    np.testing.assert_allclose(result.gradient, tov.gradient + 4.0 * collision.gradient, rtol=1e-10, atol=1e-10)
+    reference = np.empty(6)
+    step = 1e-6
+    for i in range(6):
+        xi = np.zeros(6)
+        xi[i] = step
+        plus = combined.evaluate(grasp @ exp6(xi), TOP_GRASP_Q, "none", warm_start=result).value
+        minus = combined.evaluate(grasp @ exp6(-xi), TOP_GRASP_Q, "none", warm_start=result).value
+        reference[i] = (plus - minus) / (2 * step)
+    assert relative_error(result.gradient, reference) <= 1e-6
+
+
+def test_the_collision_cost_needs_a_scene(t1):
+    problem, _, _ = t1
+    with pytest.raises(ValueError, match="needs obstacles"):
+        Cost(CostSpec.parse("collision"), problem)
+    with pytest.raises(ValueError, match="not a sum of distinct terms"):
+        CostSpec.parse("tov+tov")
+
+
+def eval_json(capsys, *args: str) -> dict:
+    code = eval_main([*args, "--json"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    return json.loads(out)
+
+
+def test_tov_eval_reports_C_its_gradient_and_the_clearance_that_pinocchio_confirms(viper, capsys, tmp_path):
+    scene_file = tmp_path / "scene.yaml"
+    scene_file.write_text(yaml.safe_dump({"frame_id": "world", "obstacles": [
+        sphere("a", [0.30, -0.05, 0.62], 0.04), sphere("b", [0.50, 0.05, 0.40], 0.05)]}))
+    plain = eval_json(capsys, "--path", "t1", "--samples", "40")
+    record = eval_json(capsys, "--path", "t1", "--samples", "40", "--obstacles", str(scene_file),
+                       "--cost", "collision", "--d-safe", "0.08")
+    assert record["cost_name"] == "collision" and record["H"] == pytest.approx(plain["H"], rel=1e-12)
+    problem = TOVProblem(viper, load_path("t1"), samples=40)
+    joint_q = problem.evaluate(problem.grasp_at(TOP_GRASP_Q), TOP_GRASP_Q).joint_path.q[1:]
+    cost, clearance = reference_figures(viper, ObstacleScene.load(scene_file), joint_q, 0.08)
+    assert record["cost"] == pytest.approx(cost, rel=1e-6)
+    assert record["min_clearance"] == pytest.approx(clearance, abs=1e-8)
+    assert record["status"] == ("collision" if clearance <= 0 else "ok")
+    assert (record["collision_pairs"] == []) == (clearance > 0)
+    combined = eval_json(capsys, "--path", "t1", "--samples", "40", "--obstacles", str(scene_file),
+                         "--collision-weight", "3", "--d-safe", "0.08")
+    assert combined["cost_name"] == "tov+collision"
+    assert combined["cost"] == pytest.approx(plain["H"] + 3 * cost, rel=1e-6)
+    np.testing.assert_allclose(combined["gradient_body"],
+                               np.array(plain["gradient_body"]) + 3 * np.array(record["gradient_body"]), atol=1e-9)
+
+
+def test_tov_eval_says_collision_for_the_top_grasp_in_the_shelf(capsys):
+    record = eval_json(capsys, "--path", "t1", "--obstacles", "shelf")
+    assert record["status"] == "collision" and "shelf_top" in record["message"]
+    assert record["min_clearance"] < 0 and record["collision_pairs"][0]["obstacle"] == "shelf_top"
+    pair = record["closest_pair"]
+    assert np.linalg.norm(np.subtract(pair["arm_point"], pair["obstacle_point"])) == pytest.approx(-pair["distance"])
+
+
+BAD_OBSTACLES = {
+    "unknown shape": ("obstacles: [{name: a, shape: cone, pose: {position: [0, 0, 0], orientation: [0, 0, 0, 1]}}]",
+                      ["obstacles[0].shape", "cone"]),
+    "non-positive size": ("obstacles: [{name: a, shape: box, size: [1, -1, 1], "
+                          "pose: {position: [0, 0, 0], orientation: [0, 0, 0, 1]}}]", ["obstacles[0].size", "> 0"]),
+    "malformed pose": ("obstacles: [{name: a, shape: sphere, radius: 0.1, pose: {position: [0, 0, 0]}}]",
+                       ["obstacles[0].pose", "orientation"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_OBSTACLES))
+def test_tov_eval_bad_scene_is_one_line_and_exit_code_2(capsys, tmp_path, case):
+    text, expected = BAD_OBSTACLES[case]
+    file = tmp_path / "scene.yaml"
+    file.write_text(text)
+    code = eval_main(["--path", "t1", "--obstacles", str(file), "--json"])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and len(err.strip().splitlines()) == 1
+    assert err.startswith(f"tov_eval: {file}: ") and all(part in err for part in expected), err
+
+
+@pytest.mark.parametrize("arguments, expected", [
+    (["--cost", "collision"], "--cost: collision needs --obstacles"),
+    (["--obstacles", "shelf", "--d-safe", "0"], "--d-safe: must be > 0"),
+    (["--obstacles", "shelf", "--collision-weight", "-1"], "--collision-weight: must be finite and ≥ 0"),
+    (["--obstacles", "shelf", "--cost", "collision", "--collision-weight", "2"], "only used with --cost tov+collision"),
+    (["--obstacles", "nowhere"], "nowhere: no such obstacle file"),
+])
+def test_tov_eval_bad_collision_options_are_exit_code_2(capsys, arguments, expected):
+    code = eval_main(["--path", "t1", *arguments])
+    _, err = capsys.readouterr()
+    assert code == 2 and expected in err and len(err.strip().splitlines()) == 1

@@ -25,6 +25,10 @@ so ``∂d/∂q = −J_pᵀ n`` and
 
     ∇C = (1/N) Σ_i J_i⁻ᵀ Σ_k φ'(d_ik) ∂d_ik/∂q,      φ'(d) = −(2/d_safe) max(0, 1 − d/d_safe).
 
+As a cost term (:mod:`.costs`, docs/design.md §9) ``C`` is the kind ``collision`` and, with
+``H``, the sum ``tov+collision``: ``H + w_c C``, ``∇ = ∇H + w_c ∇C`` (``w_c``: the sum's weight
+of ``collision``). Its settings are a :class:`CollisionSettings` (the scene and ``d_safe``).
+
 It is exact wherever every pair keeps its closest features within a step (a face-to-face or
 edge-to-face contact, where the witness point is not unique, has a kink in ``d``).
 
@@ -45,10 +49,12 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from .costs import CostContext, TermValue, register_term
 from .errors import InputError
 from .ik import JointPath
 from .kinematics import RobotModel
 from .obstacles import ObstacleScene
+from .tov import TOVResult
 
 DEFAULT_D_SAFE = 0.05
 GJK_TOLERANCE = 1e-12
@@ -282,3 +288,38 @@ class CollisionProblem:
         return Witness(self.arm.geometries[geometry].name, self.scene.obstacles[obstacle].name, float(s),
                        distance, np.array(self._result.getNearestPoint1()), np.array(self._result.getNearestPoint2()))
 
+
+
+@dataclass(frozen=True)
+class CollisionSettings:
+    """The collision term's settings (``CostContext.settings["collision"]``)."""
+
+    scene: ObstacleScene
+    d_safe: float = DEFAULT_D_SAFE
+
+
+class CollisionTerm:
+    """``C(X)`` and ``∇C`` as a cost term, on the TOV joint path of the same grasp."""
+
+    name = "collision"
+
+    def __init__(self, context: CostContext):
+        settings = context.setting(self.name)
+        if not isinstance(settings, CollisionSettings):
+            raise ValueError("the collision cost needs obstacles (a scene file)")
+        self.s = context.problem.s
+        self.problem = CollisionProblem(ArmCollisionModel.from_urdf(context.problem.robot), settings.scene,
+                                        settings.d_safe)
+
+    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, tov: TOVResult,
+                 warm_start: TermValue | None, gradient: bool) -> TermValue:
+        result = self.problem.evaluate(tov.joint_path, self.s, gradient)
+        # a penetration is a figure of the grasp (status ``collision`` in the reports), not a
+        # failed evaluation: ∇C is what leads out of it
+        worst = result.worst
+        message = "" if result.status != "collision" else (
+            f"{worst.geometry} penetrates {worst.obstacle} by {-worst.distance * 1000:.1f} mm at s = {worst.s:.3f}")
+        return TermValue(result.cost, result.gradient, "ok", message, detail=result)
+
+
+register_term(CollisionTerm.name, CollisionTerm)

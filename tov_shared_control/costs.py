@@ -7,8 +7,10 @@ A cost is a named combination of *terms*. Every term is a function ``C_k(X)`` of
     tov        C(X) = H(X)                                  (eqs. 5–7)
     <term>     C(X) = C_term(X)                             (any registered term, e.g. effort)
     weighted   C(X) = Σ_k w_k C_k(X) / C_k⁰,   ∇C = Σ_k (w_k / C_k⁰) ∇C_k
+    a+b+…      C(X) = Σ_k w_k C_k(X),          ∇C = Σ_k w_k ∇C_k   (a plain sum, e.g. tov+collision)
 
-``weighted`` takes its terms and weights ``w_k`` from ``CostSpec.weights`` (default
+A sum names its terms (``tov+collision``: ``H + w_c C``); its weights default to 1 and carry
+the units (no normalisers). ``weighted`` takes its terms and weights ``w_k`` from ``CostSpec.weights`` (default
 ``tov: 1, effort: 1``, i.e. ``H/H₀ + w·E/E₀``). The normalisers ``C_k⁰`` make the terms
 dimensionless and comparable: given explicitly (``CostSpec.normalisers``) or, by default,
 frozen at the first grasp the cost evaluates with a joint path (in the cue: the operator's
@@ -39,6 +41,7 @@ from .tov import TOVProblem, TOVResult
 
 TOV = "tov"
 WEIGHTED = "weighted"
+SUM = "+"
 DEFAULT_WEIGHTS: Mapping[str, float] = MappingProxyType({"tov": 1.0})
 
 
@@ -107,8 +110,11 @@ class CostSpec:
     def parse(cls, kind: str, weights: Mapping[str, float] | None = None,
               normalisers: Mapping[str, float] | None = None, source: str = "cost") -> "CostSpec":
         """A checked spec, or a ``ValueError`` naming ``source`` (a parameter or option)."""
+        if isinstance(kind, str) and SUM in kind:
+            return cls._sum(kind, weights, normalisers, source)
         if kind not in cost_kinds():
-            raise ValueError(f"{source}: unknown cost {kind!r} (expected one of {', '.join(cost_kinds())})")
+            raise ValueError(f"{source}: unknown cost {kind!r} (expected one of {', '.join(cost_kinds())}, "
+                             f"or a sum of terms such as tov+{term_names()[-1]})")
         if kind != WEIGHTED:
             if weights or normalisers:
                 raise ValueError(f"{source}: weights and normalisers apply to the weighted cost only")
@@ -130,6 +136,25 @@ class CostSpec:
                     raise ValueError(f"{source}: normaliser of {name} must be finite and > 0, got {value}")
             normalisers = MappingProxyType(normalisers)
         return cls(kind, MappingProxyType(weights), normalisers)
+
+    @classmethod
+    def _sum(cls, kind: str, weights: Mapping[str, float] | None, normalisers: Mapping[str, float] | None,
+             source: str) -> "CostSpec":
+        """``a+b+…``: ``Σ w_k C_k`` with unit normalisers (module docstring)."""
+        terms = kind.split(SUM)
+        unknown = [name for name in terms if name not in term_names()]
+        if unknown or len(set(terms)) != len(terms):
+            raise ValueError(f"{source}: {kind!r} is not a sum of distinct terms (terms: {', '.join(term_names())})")
+        if normalisers:
+            raise ValueError(f"{source}: a sum has no normalisers (its weights carry the units)")
+        weights = dict(weights or {})
+        if set(weights) - set(terms):
+            raise ValueError(f"{source}: weights name terms that are not in {kind!r}: {sorted(set(weights) - set(terms))}")
+        full = {name: float(weights.get(name, 1.0)) for name in terms}
+        for name, weight in full.items():
+            if not (np.isfinite(weight) and weight >= 0.0):
+                raise ValueError(f"{source}: weight of {name} must be finite and ≥ 0, got {weight}")
+        return cls(kind, MappingProxyType(full), MappingProxyType(dict.fromkeys(terms, 1.0)))
 
     @property
     def terms(self) -> tuple[str, ...]:
@@ -262,3 +287,7 @@ def _normaliser(name: str, value: float) -> float:
         raise ValueError(f"cost normaliser of {name}: the reference value {value} is not > 0; give normalisers")
     return float(value)
 
+
+
+# The terms of the core modules register themselves on import.
+from . import collision  # noqa: E402,F401  (circular by design: collision registers its term here)

@@ -19,6 +19,17 @@ is the best grasp and the runners-up (distinct local minima), each with the TOV 
 above plus ``face`` and its parameters ``u, v, roll, standoff``, and how many starts were
 rejected (unreachable or infeasible).
 
+With ``--obstacles FILE`` (a scene YAML, or a packaged one such as ``shelf``) the collision
+cost C of the post-grasp motion (docs/design.md §10) is computed too, and ``--cost`` chooses
+what ``cost`` and ``gradient_body`` are: ``tov`` (H; the default without obstacles),
+``collision`` (C) or ``tov+collision`` (``H + w_c C``, ``w_c = --collision-weight``; the
+default with obstacles). The output then also has ``min_clearance`` (m, the smallest
+arm-obstacle distance along the path), ``collision_pairs`` (every pair that penetrates, with
+its deepest distance) and ``closest_pair`` (the witness points of the smallest distance); a
+penetration makes ``status`` ``collision`` (a result, exit code 0). ``H`` is always reported.
+
+    tov_eval --path t1 --obstacles shelf --json
+
 Exit codes: 0 when the evaluation ran, *also when the grasp is infeasible*: an IK failure,
 a branch jump or a joint-limit violation is a result (``status`` and ``message`` say which),
 not an error. 2 for bad input (a missing or malformed file, an unknown frame, a wrong joint
@@ -44,10 +55,13 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..collision import DEFAULT_D_SAFE, ArmCollisionModel, CollisionProblem, CollisionSettings, CollisionTerm
+from ..costs import TOV, Cost, CostSpec
 from ..errors import InputError, read_yaml
 from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import matrix_to_quaternion
+from ..obstacles import ObstacleScene
 from ..path import PAPER_TRAJECTORIES, load_path
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
 from ..scene import TOP_GRASP_Q
@@ -57,6 +71,8 @@ from .common import Parser, format_vector, native_stderr_silenced, parse_axes, p
 
 PROG = "tov_eval"
 GRADIENTS = ("exact", "paper", "fd")
+COSTS = ("tov", "collision", "tov+collision")
+DEFAULT_COLLISION_WEIGHT = 10.0
 
 
 @dataclass(frozen=True)
@@ -69,6 +85,10 @@ class Setup:
     samples: int
     gradient: str
     task_axes: tuple[int, ...] | None
+    cost: str = TOV
+    obstacles: str | None = None
+    collision_weight: float = DEFAULT_COLLISION_WEIGHT
+    d_safe: float = DEFAULT_D_SAFE
 
 
 @dataclass(frozen=True)
@@ -91,6 +111,14 @@ class Evaluator:
             self.problem = TOVProblem(self.robot, path, setup.samples, task_axes=setup.task_axes)
         except ValueError as error:  # the task does not fit the arm (planar arm without axes, ...)
             raise InputError(setup.urdf, "--task-axes", str(error)) from None
+        self.collision: CollisionProblem | None = None
+        settings = {}
+        if setup.obstacles is not None:
+            collision = CollisionSettings(ObstacleScene.load(setup.obstacles), setup.d_safe)
+            settings[CollisionTerm.name] = collision
+            self.collision = CollisionProblem(ArmCollisionModel.from_urdf(self.robot), collision.scene, setup.d_safe)
+        weights = {CollisionTerm.name: setup.collision_weight} if setup.cost == "tov+collision" else None
+        self.cost = Cost(CostSpec.parse(setup.cost, weights, source="--cost"), self.problem, settings)
 
     def check(self, q: Sequence[float], source: str, key: str) -> np.ndarray:
         try:
@@ -100,9 +128,22 @@ class Evaluator:
 
     def evaluate(self, candidate: Candidate) -> dict[str, Any]:
         grasp = self.problem.grasp_at(candidate.q)
-        result = self.problem.evaluate(grasp, candidate.q, gradient=self.setup.gradient)
+        result = self.cost.evaluate(grasp, candidate.q, gradient=self.setup.gradient)
         record = {"name": candidate.name, **result.summary()}
         record["gradient_method"] = self.setup.gradient
+        if self.collision is not None:
+            term = result.terms.get(CollisionTerm.name)
+            figures = term.detail if term is not None and term.detail is not None else \
+                self.collision.evaluate(result.joint_path, self.problem.s, gradient=False)
+            summary = figures.summary()
+            record.update({key: summary[key] for key in ("min_clearance", "collision_pairs", "closest_pair")})
+            record["collision_weight"] = self.setup.collision_weight if self.setup.cost == "tov+collision" else None
+            record["d_safe"] = self.setup.d_safe
+            if record["status"] == "ok" and figures.status == "collision":
+                worst = figures.worst
+                record["status"] = "collision"
+                record["message"] = (f"{worst.geometry} penetrates {worst.obstacle} by "
+                                     f"{-worst.distance * 1000:.1f} mm at s = {worst.s:.3f}")
         record["grasp"] = {
             "position": [float(x) for x in grasp[:3, 3]],
             "quaternion_xyzw": [float(x) for x in matrix_to_quaternion(grasp[:3, :3])],
@@ -192,6 +233,16 @@ def build_parser() -> Parser:
                              "the default with --task-axes)")
     parser.add_argument("--task-axes", metavar="AXES",
                         help="position task on these world axes, e.g. \"0 1\" for a planar arm")
+    parser.add_argument("--obstacles", metavar="FILE",
+                        help="obstacle scene YAML (or a packaged one: shelf): adds the collision cost C")
+    parser.add_argument("--cost", choices=COSTS,
+                        help="what cost and gradient_body are: tov (H), collision (C) or tov+collision "
+                             "(H + w_c C); default tov, or tov+collision with --obstacles")
+    parser.add_argument("--collision-weight", type=float, metavar="W",
+                        help=f"w_c of tov+collision (default {DEFAULT_COLLISION_WEIGHT:g})")
+    parser.add_argument("--d-safe", type=float, metavar="M",
+                        help=f"distance (m) below which a pair costs, φ(d) = max(0, 1 − d/d_safe)² "
+                             f"(default {DEFAULT_D_SAFE:g})")
     parser.add_argument("--best", action="store_true",
                         help="search the best admissible grasp of --object (multi-start descent of H)")
     parser.add_argument("--object", metavar="FILE",
@@ -230,9 +281,11 @@ def _main(args) -> int:
             raise InputError("--workers", "", f"must be ≥ 1, got {args.workers}")
     elif args.object is not None:
         raise InputError("--object", "", "only used with --best")
+    cost, collision_weight, d_safe = _collision_options(args, task_axes, gradient)
     default_robot = str(robot_file(DEFAULT_URDF))
     urdf = args.urdf or default_robot
-    evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes))
+    evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes,
+                                cost, args.obstacles, collision_weight, d_safe))
 
     if args.best:
         model = ObjectModel.load(args.object)
@@ -251,6 +304,33 @@ def _main(args) -> int:
     del record["name"]
     print(json.dumps(record, indent=2) if args.json else _result_text(record, evaluator.setup))
     return 0
+
+
+def _collision_options(args, task_axes, gradient: str) -> tuple[str, float, float]:
+    """``--cost``, ``--collision-weight``, ``--d-safe``, checked against ``--obstacles``."""
+    if args.obstacles is None:
+        for option, value in (("--collision-weight", args.collision_weight), ("--d-safe", args.d_safe)):
+            if value is not None:
+                raise InputError(option, "", "needs --obstacles FILE")
+        if args.cost not in (None, TOV):
+            raise InputError("--cost", "", f"{args.cost} needs --obstacles FILE")
+        return TOV, DEFAULT_COLLISION_WEIGHT, DEFAULT_D_SAFE
+    if task_axes is not None:
+        raise InputError("--obstacles", "", "needs the full 6-dof task (no --task-axes)")
+    if args.best:
+        raise InputError("--obstacles", "", "not with --best (the suggestion node minimises the combined cost)")
+    cost = args.cost or "tov+collision"
+    if cost == "collision" and gradient != "exact":
+        raise InputError("--gradient", "", "the collision cost has the exact gradient only")
+    collision_weight = DEFAULT_COLLISION_WEIGHT if args.collision_weight is None else args.collision_weight
+    if args.collision_weight is not None and cost != "tov+collision":
+        raise InputError("--collision-weight", "", "only used with --cost tov+collision")
+    if not (np.isfinite(collision_weight) and collision_weight >= 0):
+        raise InputError("--collision-weight", "", f"must be finite and ≥ 0, got {collision_weight}")
+    d_safe = DEFAULT_D_SAFE if args.d_safe is None else args.d_safe
+    if not (np.isfinite(d_safe) and d_safe > 0):
+        raise InputError("--d-safe", "", f"must be > 0 (m), got {d_safe}")
+    return cost, collision_weight, d_safe
 
 
 def _default_q0(args, urdf: str, default_robot: str, evaluator: Evaluator) -> np.ndarray:
@@ -300,6 +380,11 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         f"a_min / a_mean           {record['a_min']:.6g} / {record['a_mean']:.6g}",
         f"joint velocity integral  {number(record['joint_velocity_integral'])}",
     ]
+    if "min_clearance" in record:
+        collision = record["terms"].get("collision")
+        lines.append(f"cost ({record['cost_name']})".ljust(25) + number(record["cost"])
+                     + ("" if collision is None else f"   (collision C = {number(collision)})"))
+        lines.append(f"min clearance            {number(record['min_clearance'], ' m')}")
     gradient = record["gradient_body"]
     if gradient is None:
         lines.append(f"gradient ({setup.gradient})          none (no joint path)")
@@ -307,7 +392,8 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         translation, rotation = np.array(gradient[:3]), np.array(gradient[3:])
         lines.append(f"gradient translation     {format_vector(translation)}  |{np.linalg.norm(translation):.4g}| per m")
         lines.append(f"gradient rotation        {format_vector(rotation)}  |{np.linalg.norm(rotation):.4g}| per rad")
-        lines.append(f"  ({setup.gradient} gradient dH/dξ in the gripper frame, ξ = (δv, δω))")
+        of = "H" if record.get("cost_name", TOV) == TOV else f"({record['cost_name']})"
+        lines.append(f"  ({setup.gradient} gradient d{of}/dξ in the gripper frame, ξ = (δv, δω))")
     return "\n".join(lines)
 
 
