@@ -23,6 +23,11 @@ step length falls below its tolerance, or after ``max_iterations``. Distinct end
 (W-distance ``> distinct``) are ranked by H: the best is the suggestion, the others its
 runners-up. Starts run in parallel over the cores (one worker process per core, each
 building its own robot and problem once).
+
+Another cost (:mod:`.costs`, e.g. ``tov+collision``: ``H + w_c C``, docs/design.md §10) is
+minimised the same way when the setup names it (``SearchSetup.cost``): then ``H`` above, and
+``Descent.H``, stand for that cost's value and ∇H for its gradient (Parsa et al.'s second
+architecture: the suggested grasp is the one best for a collision-free post-grasp motion).
 """
 from __future__ import annotations
 
@@ -34,14 +39,16 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from multiprocessing.context import BaseContext
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
+from .costs import TOV, Cost, CostResult, CostSpec
 from .grasp_set import PARAMETERS, Chart, ObjectModel
 from .kinematics import RobotModel
 from .path import ObjectPath
 from .scene import TOP_GRASP_Q
-from .tov import TOVProblem, TOVResult
+from .tov import TOVProblem
 
 
 TIE_DECIMALS = 9
@@ -83,7 +90,8 @@ class Start:
 
 @dataclass
 class Descent:
-    """Where one start ended. ``H`` is inf and ``status`` says why when it was rejected."""
+    """Where one start ended. ``H`` (the minimised cost: H unless the setup names another) is
+    inf and ``status`` says why when it was rejected."""
 
     start: Start
     p: np.ndarray
@@ -133,14 +141,24 @@ class SearchSetup:
     model: ObjectModel
     seed_q: tuple[float, ...] = tuple(TOP_GRASP_Q)
     settings: SearchSettings = SearchSettings()
+    cost: str = TOV
+    """The cost kind minimised (:meth:`.CostSpec.parse`)."""
+    cost_weights: tuple[tuple[str, float], ...] = ()
+    cost_settings: tuple[tuple[str, Any], ...] = ()
+    """The terms' settings (``CostContext.settings`` as pairs), e.g. the collision scene."""
+
+    def objective(self, problem: TOVProblem) -> Cost:
+        weights = dict(self.cost_weights) or None
+        return Cost(CostSpec.parse(self.cost, weights, source="suggestion cost"), problem, dict(self.cost_settings))
 
 
 class GraspSearch:
     """Descent of H over the admissible set of ``model`` for one problem (module docstring)."""
 
     def __init__(self, problem: TOVProblem, model: ObjectModel, seed_q: np.ndarray = TOP_GRASP_Q,
-                 settings: SearchSettings = SearchSettings()):
+                 settings: SearchSettings = SearchSettings(), objective: Cost | None = None):
         self.problem = problem
+        self.objective = objective or Cost(CostSpec.parse(TOV), problem)
         self.model = model
         self.seed_q = problem.robot.check_configuration(seed_q, "seed_q")
         self.settings = settings
@@ -149,7 +167,8 @@ class GraspSearch:
     @classmethod
     def from_setup(cls, setup: SearchSetup) -> "GraspSearch":
         robot = RobotModel.from_urdf(setup.urdf, setup.tip)
-        return cls(TOVProblem(robot, setup.path, setup.samples), setup.model, np.array(setup.seed_q), setup.settings)
+        problem = TOVProblem(robot, setup.path, setup.samples)
+        return cls(problem, setup.model, np.array(setup.seed_q), setup.settings, setup.objective(problem))
 
     # -- configurations ------------------------------------------------------------------------
     def configuration(self, grasp: np.ndarray, seed: np.ndarray | None = None) -> np.ndarray | None:
@@ -164,13 +183,13 @@ class GraspSearch:
         return None if self.problem.robot.limit_violations(q).any() else q
 
     def evaluate(self, chart: Chart, p: np.ndarray, seed: np.ndarray | None = None,
-                 warm_start: TOVResult | None = None) -> tuple[TOVResult | None, np.ndarray | None, np.ndarray | None]:
+                 warm_start: CostResult | None = None) -> tuple[CostResult | None, np.ndarray | None, np.ndarray | None]:
         """``(result, dH/dp, q_start)`` of ``X(p)``; ``(None, None, None)`` without an IK solution."""
         grasp = self.model.pose(chart, p)
         q = self.configuration(grasp, seed)
         if q is None:
             return None, None, None
-        result = self.problem.evaluate(grasp, q, gradient="exact", warm_start=warm_start)
+        result = self.objective.evaluate(grasp, q, gradient="exact", warm_start=warm_start)
         if result.status != "ok" or result.gradient is None:
             return result, None, q
         return result, self.model.tangent(chart, grasp).T @ result.gradient, q
@@ -223,7 +242,7 @@ class GraspSearch:
                 trial_result, trial_gradient, trial_q = self.evaluate(chart, trial, q, result)
                 evaluations += 1
                 if (trial_gradient is not None
-                        and trial_result.H <= result.H + settings.armijo * float(gradient @ moved)):
+                        and trial_result.value <= result.value + settings.armijo * float(gradient @ moved)):
                     p, result, gradient, q = trial, trial_result, trial_gradient, trial_q
                     accepted = True
                     step_length *= 2.0
@@ -231,7 +250,7 @@ class GraspSearch:
                 step_length *= 0.5
             if not accepted:
                 break
-        return Descent(start, p, result.H, "ok", iterations, evaluations, norm, model.pose(chart, p), q,
+        return Descent(start, p, result.value, "ok", iterations, evaluations, norm, model.pose(chart, p), q,
                        chart.face.name)
 
 

@@ -49,6 +49,14 @@ instead of the local cue; it is published on ``/tov/suggestion`` (PoseStamped, f
 ``world``: the current object pose times the suggested grasp) and as the ``suggestion``
 marker. Until then the local cue is rendered; diagnostics say which (``cue``).
 
+Collision awareness (docs/design.md §10; off by default). ``obstacles`` (a scene file or a
+packaged name such as ``shelf``) places obstacles in the world; ``cost: collision`` or
+``cost: tov+collision`` (``H + collision_weight · C``) then makes the cue render the gradient of
+that cost instead of ∇H (the same shaping, constraint and joint-limit handling), the global
+suggestion minimises it, and the diagnostics add ``cost_name``, ``cost`` and
+``min_clearance``. The markers show the obstacles and the closest points of the pair with the
+smallest clearance along the post-grasp path (red when they penetrate).
+
 Compute stays in the timer and is timed (``compute_ms``); a cycle that overruns its period
 does not queue: the rcl timer skips the missed periods and the rate limit uses the real dt.
 """
@@ -70,11 +78,14 @@ from std_msgs.msg import ColorRGBA, Float64, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import cue
+from ..collision import DEFAULT_D_SAFE, CollisionResult, CollisionSettings, CollisionTerm
 from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
                            numpy_to_wrench_stamped, path_to_object_path, pose_stamped_to_matrix)
+from ..costs import TOV, Cost, CostSpec
 from ..errors import InputError
 from ..grasp_set import ObjectModel
 from ..lie import inverse, quaternion_to_matrix
+from ..obstacles import ObstacleScene
 from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
@@ -96,6 +107,8 @@ ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axi
 ARROW_SCALE = 0.05  # marker metres per newton
 SUGGESTION_MARKER_LENGTH = 0.08  # m, the approach arrow of the suggested grasp
 SHUTDOWN_WAIT = 5.0  # s, longest wait for a running suggestion search at shutdown
+COSTS = ("tov", "collision", "tov+collision")
+OBSTACLE_MARKERS = {"box": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER}
 
 ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
 
@@ -143,6 +156,14 @@ SPECS = (
                   range=(0.001, 1.0)),
     ParameterSpec("suggestion_workers", 1, "worker processes of the suggestion search", range=(1, 64),
                   read_only=True),
+    ParameterSpec("obstacles", "", "obstacle scene: a file or a packaged name (shelf); empty: none",
+                  read_only=True),
+    ParameterSpec("cost", "tov", "what the cue descends: tov (H), collision (C) or tov+collision "
+                  "(H + collision_weight C); the collision kinds need obstacles", choices=COSTS, read_only=True),
+    ParameterSpec("collision_weight", 10.0, "w_c of tov+collision [units of H per unit of C]",
+                  range=(0.0, 1e6), read_only=True),
+    ParameterSpec("d_safe", DEFAULT_D_SAFE, "clearance below which a pair costs [m]", range=(0.001, 1.0),
+                  read_only=True),
     ParameterSpec("rate", 250.0, "cue cycle rate [Hz]", range=(10.0, 1000.0), read_only=True),
     ParameterSpec("marker_rate", 5.0, "/tov/markers rate [Hz]", range=(0.1, 30.0), read_only=True),
 )
@@ -165,7 +186,7 @@ class _Cycle:
 
     state: str
     message: str
-    result: TOVResult | None
+    result: TOVResult | Any | None  # a TOVResult, or a costs.CostResult with cost != tov
     output: cue.CueOutput
     compute_ms: float
 
@@ -181,6 +202,9 @@ class TOVCueNode(Node):
             self.object_model = ObjectModel.load(self.params["object"])
         except InputError as error:
             raise ParameterError("object", str(error)) from None
+        self.obstacles, self.cost_weights, self.cost_settings = self._collision_parameters()
+        self.cost_spec = (None if self.params["cost"] == TOV
+                          else CostSpec.parse(self.params["cost"], self.cost_weights or None, source="cost"))
         self.suggestion = (BackgroundSuggestion(self.params["suggestion_workers"])
                            if self.params["suggest"] == "global" else None)
         self._cue_source = "gradient"
@@ -188,6 +212,7 @@ class TOVCueNode(Node):
         self._inputs = {topic: _Input() for topic in (GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES)}
         self._path: ObjectPath | None = None
         self._problem: TOVProblem | None = None
+        self._objective: TOVProblem | Cost | None = None  # what the cycle evaluates
         self._previous: TOVResult | None = None
         self._last_cycle_time: float | None = None
         self._cycle: _Cycle | None = None
@@ -218,6 +243,22 @@ class TOVCueNode(Node):
                                max_force=p["max_force"], max_torque=p["max_torque"],
                                max_force_rate=p["max_force_rate"], max_torque_rate=p["max_torque_rate"],
                                master_rotation=rotation)
+
+    def _collision_parameters(self) -> tuple[ObstacleScene | None, dict[str, float], dict[str, Any]]:
+        """The obstacle scene, and the cost's weights and term settings (empty for H alone)."""
+        p = self.params
+        obstacles = None
+        if p["obstacles"]:
+            try:
+                obstacles = ObstacleScene.load(p["obstacles"])
+            except InputError as error:
+                raise ParameterError("obstacles", str(error)) from None
+        if p["cost"] == TOV:
+            return obstacles, {}, {}
+        if obstacles is None:
+            raise ParameterError("cost", f"{p['cost']} needs obstacles (a scene file or a packaged name)")
+        weights = {CollisionTerm.name: p["collision_weight"]} if p["cost"] == "tov+collision" else {}
+        return obstacles, weights, {CollisionTerm.name: CollisionSettings(obstacles, p["d_safe"])}
 
     def _parameters_changed(self, changed: dict[str, Any]) -> None:
         if CUE_PARAMETERS & changed.keys():
@@ -259,19 +300,24 @@ class TOVCueNode(Node):
         self._store(OBJECT_PATH, convert)
         entry = self._inputs[OBJECT_PATH]
         if entry.fault is not None:
-            self._path = self._problem = self._previous = None
+            self._path = self._problem = self._objective = self._previous = None
         elif self._path is None or not np.array_equal(entry.value.waypoint_poses(), self._path.waypoint_poses()):
             self._use_path(entry.value)
 
     def _use_path(self, path: ObjectPath) -> None:
         self._path = path
         self._problem = TOVProblem(self.robot, path, self.params["samples"])
+        self._objective = (self._problem if self.cost_spec is None
+                           else Cost(self.cost_spec, self._problem, self.cost_settings))
         self._previous = None
         if self.suggestion is not None:
             q = self._inputs[JOINT_STATES].value
             seed = tuple(float(x) for x in (q if q is not None else TOP_GRASP_Q))
             self.suggestion.request(SearchSetup(str(urdf_file(self.params["urdf"])), self.params["tip_frame"],
-                                                path, self.params["samples"], self.object_model, seed))
+                                                path, self.params["samples"], self.object_model, seed,
+                                                cost=self.params["cost"],
+                                                cost_weights=tuple(self.cost_weights.items()),
+                                                cost_settings=tuple(self.cost_settings.items())))
 
     def destroy_node(self):
         if self.suggestion is not None:
@@ -297,7 +343,7 @@ class TOVCueNode(Node):
         gripper = self._inputs[GRIPPER_POSE].value
         grasp = inverse(self._inputs[OBJECT_POSE].value) @ gripper
         try:
-            result = self._problem.evaluate(grasp, self._inputs[JOINT_STATES].value,
+            result = self._objective.evaluate(grasp, self._inputs[JOINT_STATES].value,
                                             gradient=self.params["gradient"], warm_start=self._previous)
         except ValueError as error:
             self._previous = None
@@ -376,6 +422,11 @@ class TOVCueNode(Node):
         }
         if self.params["constraint"] != "none" or self.suggestion is not None:
             values["cue"] = self._cue_source
+        if self.cost_spec is not None:
+            collision = _collision_figures(result)
+            values["cost_name"] = self.cost_spec.kind
+            values["cost"] = f"{result.value:.9g}" if result is not None else "inf"
+            values["min_clearance"] = f"{collision.min_clearance:.6g}" if collision is not None else "inf"
         if self.suggestion is not None:
             values.update(self._suggestion_values())
         status = DiagnosticStatus(level=level, name=f"{NODE_NAME}: force cue", hardware_id=NODE_NAME,
@@ -417,6 +468,7 @@ class TOVCueNode(Node):
             markers.append(_marker(stamp, "cue", 0, Marker.ARROW, (1.0, 0.3, 0.1, 1.0),
                                    scale=Vector3(x=0.008, y=0.016, z=0.02),
                                    points=[_point(start), _point(start + ARROW_SCALE * force)]))
+        markers.extend(self._collision_markers(stamp, result))
         best = self._suggested_grasp()
         object_pose = self._inputs[OBJECT_POSE].value
         if best is not None and object_pose is not None:
@@ -427,6 +479,33 @@ class TOVCueNode(Node):
                                    scale=Vector3(x=0.006, y=0.012, z=0.015),
                                    points=[_point(tool - SUGGESTION_MARKER_LENGTH * pose[:3, 2]), _point(tool)]))
         self.marker_publisher.publish(MarkerArray(markers=markers))
+
+    def _collision_markers(self, stamp, result) -> list[Marker]:
+        """The obstacles, and the closest points of the worst pair along the path (red: penetrating)."""
+        markers = []
+        for index, obstacle in enumerate(() if self.obstacles is None else self.obstacles.obstacles):
+            size = obstacle.dimensions if obstacle.shape == "box" else (
+                (2 * obstacle.dimensions[0],) * 3 if obstacle.shape == "sphere"
+                else (2 * obstacle.dimensions[0], 2 * obstacle.dimensions[0], obstacle.dimensions[1]))
+            markers.append(_marker(stamp, "obstacles", index, OBSTACLE_MARKERS[obstacle.shape], (0.6, 0.45, 0.3, 0.6),
+                                   pose=matrix_to_pose(obstacle.pose),
+                                   scale=Vector3(x=float(size[0]), y=float(size[1]), z=float(size[2]))))
+        collision = _collision_figures(result)
+        if collision is not None and collision.worst is not None:
+            worst = collision.worst
+            colour = (1.0, 0.0, 0.0, 1.0) if worst.distance <= 0 else (1.0, 0.6, 0.0, 1.0)
+            points = [_point(worst.arm_point), _point(worst.obstacle_point)]
+            markers.append(_marker(stamp, "closest_points", 0, Marker.LINE_LIST, colour, scale=Vector3(x=0.004),
+                                   points=points))
+            markers.append(_marker(stamp, "closest_points", 1, Marker.SPHERE_LIST, colour,
+                                   scale=Vector3(x=0.015, y=0.015, z=0.015), points=points))
+        return markers
+
+
+def _collision_figures(result) -> CollisionResult | None:
+    """The collision figures of a cycle's result (a cost with the collision term), else ``None``."""
+    term = None if result is None else getattr(result, "terms", {}).get(CollisionTerm.name)
+    return None if term is None else term.detail
 
 
 def _header(stamp) -> Header:
