@@ -32,11 +32,13 @@ of ``collision``). Its settings are a :class:`CollisionSettings` (the scene and 
 It is exact wherever every pair keeps its closest features within a step (a face-to-face or
 edge-to-face contact, where the witness point is not unique, has a kink in ``d``).
 
-Broad phase: each arm geometry is covered by small spheres (a grid of pieces of its
-bounding box, edges ≤ ``COVER_EDGE``; centre ``c``, radius ``r`` the piece's half-diagonal).
-The closest point of the geometry lies in some piece and an obstacle's signed distance
-function ``σ`` is 1-Lipschitz, so ``d ≥ ℓ = min_pieces (σ(c) − r)`` where ``d > 0``, and
-``ℓ ≤ 0`` where the pair penetrates. coal is called only for pairs with ``ℓ < d_safe`` (the
+Broad phase, in two levels. An obstacle's signed distance function ``σ`` is 1-Lipschitz, so
+for any sphere ``(c, r)`` containing the part of the arm geometry nearest to the obstacle,
+``d ≥ σ(c) − r`` where ``d > 0`` (and ``σ(c) − r ≤ 0`` where they penetrate). Coarse: one
+sphere per geometry (about its origin), ``ℓ = σ(c_g) − r_g``. Fine, only for the geometries
+whose coarse bound is below ``d_safe``: the geometry is covered by small spheres (a grid of
+pieces of its bounding box, edges ≤ ``COVER_EDGE``; radius the piece's half-diagonal), the
+nearest point lies in one of them, so ``ℓ = max(ℓ_coarse, min_pieces (σ(c) − r))``. coal is called only for pairs with ``ℓ < d_safe`` (the
 others have ``φ = 0`` and no gradient) and, for the minimum clearance, for the remaining
 pairs in increasing ``ℓ`` until ``ℓ`` exceeds the smallest distance found.
 """
@@ -105,7 +107,10 @@ class ArmCollisionModel:
         self.piece_centres = np.concatenate([centres, np.ones((len(centres), 1))], axis=1).T  # (4, P)
         self.piece_frame = self.joints[self.piece_geometry] + 1  # index into frames()
         self.piece_radii = np.concatenate([r for _, r in covers])
-        self.piece_starts = np.concatenate([[0], np.cumsum([len(c) for c, _ in covers])[:-1]])
+        self.piece_counts = np.array([len(c) for c, _ in covers])
+        self.piece_starts = np.concatenate([[0], np.cumsum(self.piece_counts)[:-1]])
+        # the coarse sphere of each geometry: about its origin, containing its pieces' spheres
+        self.radii = np.array([float(np.max(np.linalg.norm(c, axis=1) + r)) for c, r in covers])
 
     @classmethod
     def from_urdf(cls, robot: RobotModel, urdf: str | Path | None = None) -> "ArmCollisionModel":
@@ -136,11 +141,17 @@ class ArmCollisionModel:
         """World poses (M, G, 4, 4) of every geometry, for joint frames (M, n, 4, 4)."""
         return self.frames(joint_poses)[:, self.joints + 1] @ self.placements
 
-    def piece_positions(self, joint_poses: np.ndarray) -> np.ndarray:
-        """World centres (M, P, 3) of the covering spheres."""
-        # every piece in every frame (one matmul), then each piece in its own frame
-        everywhere = self.frames(joint_poses)[:, :, :3, :] @ self.piece_centres  # (M, n + 1, 3, P)
-        return np.swapaxes(everywhere, -1, -2)[:, self.piece_frame, np.arange(self.piece_centres.shape[1])]
+    def piece_positions(self, frames: np.ndarray, rows: np.ndarray, geometries: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World centres (m, 3) and radii (m,) of the covering spheres of geometry
+        ``geometries[j]`` at sample ``rows[j]`` (``frames`` of :meth:`frames`), all of them
+        in one array, and where each (row, geometry)'s pieces start in it."""
+        counts = self.piece_counts[geometries]
+        starts = np.cumsum(counts) - counts
+        pieces = np.repeat(self.piece_starts[geometries] - starts, counts) + np.arange(int(counts.sum()))
+        placed = frames[np.repeat(rows, counts), self.piece_frame[pieces], :3, :]  # (m, 3, 4)
+        centres = np.einsum("mab,bm->ma", placed, self.piece_centres[:, pieces])
+        return centres, self.piece_radii[pieces], starts
 
 
 @dataclass
@@ -200,6 +211,9 @@ class CollisionProblem:
         self.scene = scene
         self.d_safe = float(d_safe)
         self._obstacle_shapes = [o.geometry() for o in scene.obstacles]
+        # one coal distance functor per (arm geometry, obstacle): the shape pair is resolved once
+        self._functors = [[coal.ComputeDistance(g.shape, shape) for shape in self._obstacle_shapes]
+                          for g in arm.geometries]
         self._obstacle_transforms = [coal.Transform3s(o.pose[:3, :3], o.pose[:3, 3]) for o in scene.obstacles]
         self._request = coal.DistanceRequest()
         # GJK stops when the duality gap is below this: the normal between curved shapes (a
@@ -208,12 +222,20 @@ class CollisionProblem:
         self._result = coal.DistanceResult()
         self._screws = arm.robot.screws  # S_j = (v_j, ω_j) of each chain joint, in its own frame
 
-    def lower_bounds(self, joint_poses: np.ndarray) -> np.ndarray:
-        """``ℓ`` (M, G, K) of every (sample, arm geometry, obstacle) (module docstring)."""
-        pieces = self.arm.piece_positions(joint_poses)  # (M, P, 3)
-        clearance = np.stack([o.signed_distance(pieces) for o in self.scene.obstacles], axis=-1)
-        clearance -= self.arm.piece_radii[None, :, None]
-        return np.minimum.reduceat(clearance, self.arm.piece_starts, axis=1)
+    def lower_bounds(self, joint_poses: np.ndarray, poses: np.ndarray) -> np.ndarray:
+        """``ℓ`` (M, G, K) of every (sample, arm geometry, obstacle) (module docstring), for
+        joint frames (M, n, 4, 4) and the geometries' world poses (M, G, 4, 4)."""
+        bounds = self._signed_distances(poses[:, :, :3, 3]) - self.arm.radii[None, :, None]
+        rows, geometries = np.nonzero((bounds < self.d_safe).any(axis=-1))
+        if len(rows):
+            centres, radii, starts = self.arm.piece_positions(self.arm.frames(joint_poses), rows, geometries)
+            fine = np.minimum.reduceat(self._signed_distances(centres) - radii[:, None], starts, axis=0)
+            bounds[rows, geometries] = np.maximum(bounds[rows, geometries], fine)
+        return bounds
+
+    def _signed_distances(self, points: np.ndarray) -> np.ndarray:
+        """``σ_k`` of every obstacle at points (…, 3): (…, K)."""
+        return np.stack([o.signed_distance(points) for o in self.scene.obstacles], axis=-1)
 
     def evaluate(self, joint_path: JointPath, s: np.ndarray, gradient: bool = True) -> CollisionResult:
         """Figures of ``joint_path`` at its midpoint rows ``s`` (row 0, ``s = 0``, is not a sample)."""
@@ -226,24 +248,25 @@ class CollisionProblem:
         poses = self.arm.world_poses(joint_poses)  # (N, G, 4, 4)
         rotations = np.ascontiguousarray(poses[..., :3, :3])
         translations = np.ascontiguousarray(poses[..., :3, 3])
-        lower = self.lower_bounds(joint_poses)
+        lower = self.lower_bounds(joint_poses, poses)
         near = lower < self.d_safe
         # the near pairs first, then the others by increasing lower bound
         order = np.argsort(np.where(near, -np.inf, lower), axis=None, kind="stable")
         samples, geometries, obstacles = np.unravel_index(order, lower.shape)
         contacts: list[tuple[int, int, float, np.ndarray, np.ndarray]] = []  # (i, g, d, p_a, n) with d < d_safe
-        best: Witness | None = None
-        deepest: dict[tuple[int, int], Witness] = {}
+        best = (np.inf, -1, -1, -1)  # (d, i, g, k) of the smallest distance
+        deepest: dict[tuple[int, int], tuple[float, int]] = {}  # (g, k) → (d, i) of a penetrating pair
         exact = 0
-        for i, g, k in zip(samples.tolist(), geometries.tolist(), obstacles.tolist()):
-            if not near[i, g, k] and best is not None and lower[i, g, k] >= best.distance:
+        for i, g, k, is_near, bound in zip(samples.tolist(), geometries.tolist(), obstacles.tolist(),
+                                           near.ravel()[order].tolist(), lower.ravel()[order].tolist()):
+            if not is_near and bound >= best[0]:
                 break
             distance = self._distance(g, rotations[i, g], translations[i, g], k)
             exact += 1
-            if best is None or distance < best.distance:
-                best = self._witness(g, k, s[i], distance)
-            if distance <= 0.0 and ((g, k) not in deepest or distance < deepest[(g, k)].distance):
-                deepest[(g, k)] = self._witness(g, k, s[i], distance)
+            if distance < best[0]:
+                best = (distance, i, g, k)
+            if distance <= 0.0 and distance < deepest.get((g, k), (np.inf,))[0]:
+                deepest[(g, k)] = (distance, i)
             if distance < self.d_safe:
                 contacts.append((i, g, distance, np.array(self._result.getNearestPoint1()),
                                  np.array(self._result.normal)))  # copies: coal reuses its buffers
@@ -261,16 +284,18 @@ class CollisionProblem:
                 np.add.at(gradient_q, rows, slopes[:, None] * distance_gradient)
             inverse_transpose = np.swapaxes(joint_path.jacobian_inverse[1:], -1, -2)
             body = np.einsum("nij,nj->i", inverse_transpose, gradient_q) / count
-        return CollisionResult(cost, body, best.distance if best else np.inf, best,
-                               sorted(deepest.values(), key=lambda w: w.distance), exact)
+        # witness points of the reported pairs: their distance once more (coal's buffers are reused)
+        worst = None if best[1] < 0 else self._witness(best[2], best[3], best[1], poses, s)
+        colliding = [self._witness(g, k, i, poses, s) for (g, k), (_, i) in deepest.items()]
+        return CollisionResult(cost, body, best[0], worst, sorted(colliding, key=lambda w: w.distance), exact)
 
     def _distance(self, geometry: int, rotation: np.ndarray, translation: np.ndarray, obstacle: int) -> float:
         """Signed distance by coal; its witness points and normal (arm → obstacle, world frame)
         stay in ``self._result`` until the next call."""
         self._result.clear()
-        return float(coal.distance(self.arm.geometries[geometry].shape, coal.Transform3s(rotation, translation),
-                                   self._obstacle_shapes[obstacle], self._obstacle_transforms[obstacle],
-                                   self._request, self._result))
+        return float(self._functors[geometry][obstacle](coal.Transform3s(rotation, translation),
+                                                        self._obstacle_transforms[obstacle], self._request,
+                                                        self._result))
 
     def _distance_gradients(self, joint_poses: np.ndarray, joints: np.ndarray, points: np.ndarray,
                             normals: np.ndarray) -> np.ndarray:
@@ -283,9 +308,12 @@ class CollisionProblem:
         moving = np.arange(len(self._screws))[None, :] <= joints[:, None]
         return np.where(moving, -np.einsum("mja,ma->mj", columns, normals), 0.0)
 
-    def _witness(self, geometry: int, obstacle: int, s: float, distance: float) -> Witness:
-        """The pair's witness of the last :meth:`_distance` call."""
-        return Witness(self.arm.geometries[geometry].name, self.scene.obstacles[obstacle].name, float(s),
+    def _witness(self, geometry: int, obstacle: int, row: int, poses: np.ndarray, s: np.ndarray) -> Witness:
+        """The closest points of one pair at sample ``row`` (geometry poses (N, G, 4, 4))."""
+        pose = poses[row, geometry]
+        distance = self._distance(geometry, np.ascontiguousarray(pose[:3, :3]), np.ascontiguousarray(pose[:3, 3]),
+                                  obstacle)
+        return Witness(self.arm.geometries[geometry].name, self.scene.obstacles[obstacle].name, float(s[row]),
                        distance, np.array(self._result.getNearestPoint1()), np.array(self._result.getNearestPoint2()))
 
 

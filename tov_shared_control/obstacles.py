@@ -64,7 +64,8 @@ class Obstacle:
         else:  # cylinder: a 2-D box in (radial, axial)
             radius, length = self.dimensions
             excess = np.stack([np.hypot(local[:, 0], local[:, 1]) - radius, np.abs(local[:, 2]) - 0.5 * length], axis=1)
-        inside = np.minimum(np.max(excess, axis=1), 0.0)
+        largest = excess[:, 0] if excess.shape[1] == 1 else np.maximum(excess[:, 0], excess[:, 1])
+        inside = np.minimum(largest if excess.shape[1] == 2 else np.maximum(largest, excess[:, 2]), 0.0)
         np.maximum(excess, 0.0, out=excess)
         return (np.sqrt(np.einsum("ij,ij->i", excess, excess)) + inside).reshape(points.shape[:-1])
 
