@@ -75,3 +75,14 @@ def test_timed_cycle_moves_the_grasp_by_one_step_and_keeps_q_start_on_it(viper):
     offsets = [np.linalg.norm(g[:3, 3] - TOP_GRASP[:3, 3]) for g in grasps]
     assert max(offsets) <= STEPS_PER_SWEEP * STEP_TRANSLATION * (1 + 1e-6)
     np.testing.assert_allclose(grasps[-1], TOP_GRASP, atol=1e-6)
+
+
+def test_collision_figures_time_the_combined_cost_beside_H():
+    done = bench("--collision", "--samples", "12", "--repeats", "4", "--json")
+    assert done.returncode == 0, done.stderr
+    (record,) = json.loads(done.stdout)
+    assert record["samples"] == 12 and record["obstacles"] == 3
+    for key in ("tov_collision_ms", "tov_ms"):
+        assert 0 < record[key]["median"] <= record[key]["p99"] < 60e3
+    # the top grasp's forearm crosses the shelf: some pairs need coal, most are culled
+    assert 0 < record["exact_pairs_median"] < record["pairs_total"] == 12 * 3 * 8

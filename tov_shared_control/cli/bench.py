@@ -18,6 +18,13 @@ relative error of the exact gradient against (c) over the timed grasps. Timing u
 ``time.perf_counter`` after a warm-up, with the garbage collector off in the timing loops.
 ``--json`` prints a list with one object per N; the machine is described on stderr.
 
+``--collision`` times the collision-aware cost instead (docs/design.md §10): ``H + w_c C`` and
+its exact gradient (``tov+collision``) for the Viper on T1 among the 3 boards of
+``config/obstacles/shelf.yaml``, the same warm-started haptic cycles (b) from the top grasp,
+whose forearm crosses the shelf's top board (the worst case: every cycle has tens of
+penetrating pairs to compute exactly); beside it, (b) for H alone in the same run, and how
+many pair distances coal computed per cycle.
+
 ``--soak MINUTES [--bag DIR] [--interval S]`` runs the soak benchmark instead: a real
 ``tov_session`` for that long, its memory, deadlines and bag checked (:mod:`.soak`).
 """
@@ -33,8 +40,11 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..collision import ArmCollisionModel, CollisionSettings
+from ..costs import Cost, CostSpec
 from ..errors import InputError
 from ..kinematics import RobotModel
+from ..obstacles import ObstacleScene
 from ..lie import exp6
 from ..path import load_path
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
@@ -150,6 +160,54 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> d
     }
 
 
+COLLISION_TRAJECTORY = "t1"
+COLLISION_SCENE = "shelf"
+COLLISION_WEIGHT = 10.0
+
+
+def bench_collision(robot: RobotModel, samples: int, repeats: int) -> dict:
+    """``--collision`` (module docstring): median and p99 of ``tov+collision`` and of H alone."""
+    problem = TOVProblem(robot, load_path(COLLISION_TRAJECTORY), samples)
+    scene = ObstacleScene.load(COLLISION_SCENE)
+    cost = Cost(CostSpec.parse("tov+collision", {"collision": COLLISION_WEIGHT}), problem,
+                {"collision": CollisionSettings(scene)})
+    grasps, configurations = grasp_cycle(problem, TOP_GRASP_Q)
+    pairs: list[int] = []
+
+    def cycles(evaluate, record: bool) -> Callable[[], None]:
+        previous, count = evaluate(problem.grasp_at(TOP_GRASP_Q), TOP_GRASP_Q, None), 0
+
+        def call() -> None:
+            nonlocal previous, count
+            k = count % len(grasps)
+            previous, count = evaluate(grasps[k], configurations[k], previous), count + 1
+            if previous.gradient is None:
+                raise RuntimeError(f"no gradient at cycle {count} ({previous.status}: {previous.message})")
+            if record:
+                pairs.append(previous.terms["collision"].detail.exact_pairs)
+        return call
+
+    combined = timed(cycles(lambda g, q, w: cost.evaluate(g, q, "exact", warm_start=w), True), repeats)
+    alone = timed(cycles(lambda g, q, w: problem.evaluate(g, q, "exact", warm_start=w), False), repeats)
+    return {"samples": samples, "obstacles": len(scene), "tov_collision_ms": Timing.of(combined).to_dict(),
+            "tov_ms": Timing.of(alone).to_dict(), "exact_pairs_median": float(np.median(pairs)),
+            "pairs_total": samples * len(scene) * len(ArmCollisionModel.from_urdf(robot).geometries)}
+
+
+def collision_table(records: list[dict], machine: dict) -> str:
+    lines = [f"tov_bench --collision: Viper s850, trajectory {COLLISION_TRAJECTORY.upper()}, top grasp, "
+             f"{COLLISION_SCENE} ({records[0]['obstacles']} obstacles), w_c = {COLLISION_WEIGHT:g}; "
+             f"{machine['cpu']}, {machine['cores']} cores",
+             "times in ms, median / p99 of warm haptic cycles with the exact gradient",
+             f"{'N':>5}  {'H + w_c C':>17}  {'H alone':>17}  {'coal pairs / all pairs':>22}"]
+    for r in records:
+        def cell(key: str) -> str:
+            return f"{r[key]['median']:.3f} / {r[key]['p99']:.3f}".rjust(17)
+        pairs = f"{r['exact_pairs_median']:.0f} / {r['pairs_total']}"
+        lines.append(f"{r['samples']:>5}  {cell('tov_collision_ms')}  {cell('tov_ms')}  {pairs:>22}")
+    return "\n".join(lines)
+
+
 def table(records: list[dict], machine: dict) -> str:
     lines = [
         f"tov_bench: Viper s850, trajectory {TRAJECTORY.upper()}, top grasp; "
@@ -177,6 +235,8 @@ def build_parser() -> Parser:
                         help="timed cycles of (b), H + exact gradient (default: %(default)s)")
     parser.add_argument("--slow-repeats", type=int, default=100,
                         help="timed runs of (a) cold H and (c) finite differences (default: %(default)s)")
+    parser.add_argument("--collision", action="store_true",
+                        help="instead: the collision-aware cost H + w_c C with the shelf (module docstring)")
     parser.add_argument("--json", action="store_true",
                         help="print the figures as JSON (machine on stderr; with --soak in the JSON)")
     parser.add_argument("--soak", type=float, default=None, metavar="MINUTES",
@@ -205,12 +265,15 @@ def _main(args) -> int:
             raise InputError(option, "", f"must be positive integers, got {values}")
     robot = RobotModel.from_urdf(robot_file(DEFAULT_URDF), DEFAULT_TIP)
     machine = machine_description()
-    records = [bench(robot, n, args.repeats, args.slow_repeats) for n in args.samples]
+    if args.collision:
+        records = [bench_collision(robot, n, args.repeats) for n in args.samples]
+    else:
+        records = [bench(robot, n, args.repeats, args.slow_repeats) for n in args.samples]
     if args.json:
         print(json.dumps({"machine": machine}), file=sys.stderr)
         print(json.dumps(records, indent=2))
     else:
-        print(table(records, machine))
+        print((collision_table if args.collision else table)(records, machine))
     return 0
 
 
