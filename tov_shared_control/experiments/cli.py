@@ -1,8 +1,9 @@
-"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3} --out DIR``: the paper's experiments.
+"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3,collision} --out DIR``: the paper's experiments.
 
 ``all`` runs the paper's experiments; ``exp3`` (beyond the paper: the admissible cue and the
 global suggestion against the paper's cue) runs only when asked for, as it takes as long as
-experiment 2 once more.
+experiment 2 once more; so does ``collision`` (the TOV cue, the collision-aware cue and the
+collision-aware suggestion on T1 with the shelf, through the node system only).
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
@@ -17,12 +18,12 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, exp3, report, runner, trials, two_link
+from . import accuracy, collision, exp1, exp2, exp3, report, runner, trials, two_link
 from .tables import write_csv
 
 EXPERIMENTS = ("two_link", "exp1", "exp2", "accuracy")
-BEYOND_THE_PAPER = ("exp3",)
-NODE_SYSTEM = ("exp1", "exp2", "exp3")
+BEYOND_THE_PAPER = ("exp3", "collision")
+NODE_SYSTEM = ("exp1", "exp2", "exp3", "collision")
 BACKEND_NOTES = {
     "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
                   "operator models, slave controller, TOV cue shaper, at the node rates); it does NOT go "
@@ -40,8 +41,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--from-csv", action="store_true", help="only regenerate the figures and report.md from the CSVs")
     p.add_argument("--points", type=int, default=81, help="two_link: grasp points along the edge (≥ 2)")
     p.add_argument("--grasps", type=int, default=100, help="accuracy: random grasps per trajectory (≥ 1)")
-    p.add_argument("--trials", type=int, default=6, help="exp2, exp3: trials per trajectory and condition (≥ 1)")
-    p.add_argument("--duration", type=float, default=15.0, help="exp2, exp3: seconds per trial (> 0)")
+    p.add_argument("--trials", type=int, default=6,
+                   help="exp2, exp3, collision: trials per trajectory and condition (≥ 1)")
+    p.add_argument("--duration", type=float, default=15.0, help="exp2, exp3, collision: seconds per trial (> 0)")
     p.add_argument("--exp1-duration", type=float, default=20.0, help="exp1: seconds per run (> 0)")
     p.add_argument("--trajectories", default="t1,t2,t3", help="exp2, exp3: comma-separated subset of t1,t2,t3")
     p.add_argument("--backend", choices=runner.BACKENDS, default=runner.BACKENDS[0],
@@ -64,6 +66,8 @@ def _check(args: argparse.Namespace) -> None:
     if not names or any(t not in ("t1", "t2", "t3") for t in names):
         raise InputError("--trajectories", "", f"expected a comma-separated subset of t1,t2,t3, got {args.trajectories!r}")
     args.trajectories = names
+    if args.experiment == "collision" and args.backend != "session" and not args.from_csv:
+        raise InputError("--backend", "", "the collision experiment runs through the node system only (session)")
 
 
 def run(args: argparse.Namespace) -> Path:
@@ -97,6 +101,9 @@ def run(args: argparse.Namespace) -> Path:
         elif name == "exp3":
             rows, info = exp3.run(args.trials, args.duration, args.trajectories, trials_runner)
             write_csv(out / report.CSV["exp3"], exp3.COLUMNS, rows)
+        elif name == "collision":
+            rows, info = collision.run(args.trials, args.duration, trials_runner)
+            write_csv(out / report.CSV["collision"], collision.COLUMNS, rows)
         else:
             rows, info = accuracy.run(args.grasps)
             write_csv(out / report.CSV["accuracy"], accuracy.COLUMNS, rows)

@@ -12,18 +12,19 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, exp3, figures, trials, two_link
+from . import accuracy, collision, exp1, exp2, exp3, figures, trials, two_link
 from .tables import column, read_csv
 
 SETUP_FILE = "setup.json"
 REPORT_FILE = "report.md"
 CSV = {"two_link": "two_link.csv", "two_link_path": "two_link_path.csv", "exp1": "exp1.csv",
-       "exp1_paper": "exp1_paper.csv", "exp2": "exp2.csv", "accuracy": "accuracy.csv", "exp3": "exp3.csv"}
+       "exp1_paper": "exp1_paper.csv", "exp2": "exp2.csv", "accuracy": "accuracy.csv", "exp3": "exp3.csv",
+       "collision": "collision.csv"}
 SECTIONS = {"two_link": ("two_link", "two_link_path"), "exp1": ("exp1", "exp1_paper"),
-            "exp2": ("exp2",), "accuracy": ("accuracy",), "exp3": ("exp3",)}
+            "exp2": ("exp2",), "accuracy": ("accuracy",), "exp3": ("exp3",), "collision": ("collision",)}
 COLUMNS = {"two_link": two_link.COLUMNS, "two_link_path": two_link.PATH_COLUMNS, "exp1": exp1.COLUMNS,
            "exp1_paper": exp1.COLUMNS, "exp2": exp2.COLUMNS, "accuracy": accuracy.COLUMNS,
-           "exp3": exp3.COLUMNS}
+           "exp3": exp3.COLUMNS, "collision": collision.COLUMNS}
 
 
 def load_setup(out: Path) -> dict:
@@ -69,6 +70,8 @@ def write(out: Path, required: tuple[str, ...] = ()) -> Path:
         parts.append(_accuracy(out, tables["accuracy"], setup.get("accuracy", {})))
     if "exp3" in tables:
         parts.append(_exp3(out, tables["exp3"], setup.get("exp3", {})))
+    if "collision" in tables:
+        parts.append(collision.section(out, tables["collision"], setup.get("collision", {}), _fmt))
     parts.append(_setup(setup))
     file = out / REPORT_FILE
     file.write_text("\n\n".join(parts) + "\n")

@@ -81,6 +81,8 @@ class Runner:
     def __call__(self, trial: simulation.Trial, trajectory: str, name: str) -> simulation.Trace:
         problem = _problem(trajectory)
         if self.backend == "simulation":
+            if trial.shaping.cost != "tov":
+                raise ValueError(f"the {trial.shaping.cost} cost runs through the node system only (--backend session)")
             best = None
             if trial.shaping.suggest == "global":
                 best = suggestion(trajectory, trial.shaping.object, self.suggestion_workers)
@@ -133,6 +135,10 @@ def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, ba
                     for item in ("--set", f"tov_cue.{name}={float(getattr(shaping, name))!r}")]
         if shaping.suggest == "global":
             command += ["--set", f"tov_cue.suggestion_workers={int(suggestion_workers)}"]
+        if shaping.obstacles:
+            command += ["--set", f"tov_cue.obstacles={json.dumps(shaping.obstacles)}",
+                        "--set", f"tov_cue.cost={json.dumps(shaping.cost)}",
+                        "--set", f"tov_cue.collision_weight={float(shaping.collision_weight)!r}"]
     return command
 
 

@@ -62,6 +62,9 @@ class Shaping:
     boundary_gain: float = 1000.0
     suggestion_gain: float = 100.0
     suggestion_limit: float = 0.05
+    obstacles: str = ""
+    cost: str = "tov"
+    collision_weight: float = 10.0
 
     def __post_init__(self) -> None:
         if self.constraint not in CONSTRAINTS or self.suggest not in SUGGEST:
@@ -70,8 +73,8 @@ class Shaping:
 
     @property
     def paper(self) -> bool:
-        """The paper's cue: ∇H as it is."""
-        return self.constraint == "none" and self.suggest == "off"
+        """The paper's cue: ∇H as it is, no obstacles."""
+        return self.constraint == "none" and self.suggest == "off" and not self.obstacles and self.cost == "tov"
 
     def gradient(self, model: ObjectModel, grasp: np.ndarray, gradient: np.ndarray | None,
                  suggestion: np.ndarray | None) -> np.ndarray | None:
