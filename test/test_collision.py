@@ -363,3 +363,12 @@ def test_tov_eval_bad_collision_options_are_exit_code_2(capsys, arguments, expec
     code = eval_main(["--path", "t1", *arguments])
     _, err = capsys.readouterr()
     assert code == 2 and expected in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_scene_may_name_its_obstacles_by_key_and_say_type_for_shape():
+    by_key = ObstacleScene.from_dict({"obstacles": {
+        "post": {"type": "cylinder", "radius": 0.02, "length": 0.5, "pose": IDENTITY},
+        "ball": {"shape": "sphere", "radius": 0.1, "pose": IDENTITY}}}, "scene.yaml")
+    assert by_key.names == ["post", "ball"] and [o.shape for o in by_key.obstacles] == ["cylinder", "sphere"]
+    with pytest.raises(InputError, match=r"obstacles\[0\].shape: unknown shape 'cone'"):
+        ObstacleScene.from_dict({"obstacles": {"a": {"type": "cone", "pose": IDENTITY}}}, "scene.yaml")

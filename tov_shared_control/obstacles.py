@@ -13,6 +13,9 @@ Scene file (docs/design.md §10, ``config/obstacles/*.yaml``)::
       - {name: post, shape: cylinder, radius: 0.02, length: 0.5, pose: {...}}   # along its z
       - {name: lamp, shape: sphere, radius: 0.05, pose: {...}}
 
+``type`` is accepted for ``shape``, and ``obstacles`` may also be a mapping from each name
+to its entry (``{shelf_top: {shape: box, ...}, ...}``); ``frame_id`` defaults to ``world``.
+
 Every shape is centred on its pose (coal's convention: a box spans ``±size/2``, a cylinder
 ``±length/2`` along its z). Each obstacle becomes a coal shape for the exact distances; its
 signed distance function (exact and 1-Lipschitz: box ``|max(e, 0)| + min(max_i e_i, 0)`` with
@@ -107,6 +110,8 @@ class ObstacleScene:
         if frame_id != "world":
             raise InputError(source, "frame_id", f"obstacles are given in 'world', got {frame_id!r}")
         entries = data.get("obstacles")
+        if isinstance(entries, dict):  # {name: entry}
+            entries = [{"name": name, **entry} if isinstance(entry, dict) else entry for name, entry in entries.items()]
         if not isinstance(entries, list):
             raise InputError(source, "obstacles", "missing or not a list")
         obstacles: list[Obstacle] = []
@@ -127,6 +132,8 @@ def _obstacle(entry: Any, source: str, key: str) -> Obstacle:
     name = entry.get("name")
     if not isinstance(name, str) or not name:
         raise InputError(source, f"{key}.name", "must be a non-empty string")
+    if "type" in entry and "shape" not in entry:
+        entry = {**{k: v for k, v in entry.items() if k != "type"}, "shape": entry["type"]}
     shape = entry.get("shape")
     if shape not in SHAPES:
         raise InputError(source, f"{key}.shape", f"unknown shape {shape!r} (one of {', '.join(SHAPES)})")
