@@ -32,6 +32,7 @@ from typing import Any, Callable, Mapping, Protocol
 
 import numpy as np
 
+from .effort import EffortProblem, EffortSettings
 from .ik import JointPath
 from .kinematics import RobotModel
 from .path import ObjectPath
@@ -39,7 +40,7 @@ from .tov import TOVProblem, TOVResult
 
 TOV = "tov"
 WEIGHTED = "weighted"
-DEFAULT_WEIGHTS: Mapping[str, float] = MappingProxyType({"tov": 1.0})
+DEFAULT_WEIGHTS: Mapping[str, float] = MappingProxyType({"tov": 1.0, "effort": 1.0})
 
 
 @dataclass(frozen=True)
@@ -262,3 +263,26 @@ def _normaliser(name: str, value: float) -> float:
         raise ValueError(f"cost normaliser of {name}: the reference value {value} is not > 0; give normalisers")
     return float(value)
 
+
+
+class EffortTerm:
+    """The torque-level effort E(X) of :mod:`.effort`; its settings are an :class:`.effort.EffortSettings`."""
+
+    name = "effort"
+
+    def __init__(self, context: CostContext):
+        settings = context.setting(self.name)
+        if not isinstance(settings, EffortSettings):
+            raise ValueError("effort cost: needs the held object (EffortSettings: mass, inertia, duration)")
+        problem = context.problem
+        self.problem = EffortProblem(problem.robot, problem.path, settings.payload, settings.duration,
+                                     settings.samples or problem.samples, problem.ik.settings)
+
+    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, tov: TOVResult,
+                 warm_start: TermValue | None, gradient: bool) -> TermValue:
+        previous = None if warm_start is None else warm_start.detail
+        result = self.problem.evaluate(grasp, q_start, gradient, previous)
+        return TermValue(result.E, result.gradient, result.status, result.message, result)
+
+
+register_term(EffortTerm.name, EffortTerm)
