@@ -21,7 +21,8 @@ from tov_shared_control.effort import EffortProblem, EffortSettings, Payload, Ti
 from tov_shared_control.errors import InputError
 from tov_shared_control.ik import IKSettings
 from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.lie import exp6, inverse
+from tov_shared_control.grasp_set import ObjectModel
+from tov_shared_control.lie import exp3, exp6, inverse, make_transform
 from tov_shared_control.path import load_path
 from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q
 from tov_shared_control.tov import TOVProblem, relative_error
@@ -179,6 +180,40 @@ def test_heavier_objects_cost_more_and_the_cost_interface_wraps_effort(viper, vi
         reference[i] = (weighted.evaluate(moved @ exp6(xi), q_start, "none", result).value
                         - weighted.evaluate(moved @ exp6(-xi), q_start, "none", result).value) / (2 * step)
     assert relative_error(result.gradient, reference) < 1e-6
+
+
+def test_the_object_model_holds_a_uniform_box_unless_told_otherwise():
+    model = ObjectModel.load("box")
+    a, b, c = model.size
+    payload = model.payload()
+    assert payload.mass == model.mass > 0  # box.yaml's CoM frame has the box's axes
+    np.testing.assert_allclose(np.diag(payload.inertia), model.mass / 12 * np.array([b * b + c * c, a * a + c * c,
+                                                                                     a * a + b * b]), rtol=1e-12)
+    # a box whose CoM frame is turned 90° about z swaps the x and y moments
+    turned = ObjectModel(model.size, make_transform(exp3(np.array([0.0, 0.0, np.pi / 2])), np.zeros(3)),
+                         model.faces, model.max_opening, model.rotation_length, mass=2.0)
+    np.testing.assert_allclose(np.diag(turned.payload().inertia), 2.0 / 12 * np.array(
+        [a * a + c * c, b * b + c * c, a * a + b * b]), atol=1e-15)
+    np.testing.assert_allclose(model.payload(3.0, [1e-2, 2e-2, 3e-2]).inertia, np.diag([1e-2, 2e-2, 3e-2]))
+    bare = ObjectModel(model.size, model.com_pose, model.faces, model.max_opening, model.rotation_length, "b.yaml")
+    with pytest.raises(InputError, match="b.yaml: box.mass: missing"):
+        bare.payload()
+
+
+def test_viper_holds_a_heavy_object_within_its_effort_limits(viper):
+    """The packaged inertials and limits: the static torque holding 3 kg at the scene's grasp
+    and at the trajectories' starts (the top grasp) is within the limits, by Pinocchio's own
+    generalized gravity."""
+    model = pin.Model(viper.model)
+    frame = model.frames[viper.tip_frame_id]
+    model.appendBodyToJoint(frame.parentJoint, pin.Inertia(3.0, np.zeros(3), BOX.inertia),
+                            frame.placement * pin.SE3(inverse(TOP_GRASP)))
+    gravity = pin.computeGeneralizedGravity(model, model.createData(), TOP_GRASP_Q)
+    ratio = np.abs(gravity) / np.array(model.effortLimit)
+    assert np.all(ratio < 1.0) and ratio.max() > 0.05  # within the limits, and not negligible
+    for name in ("t1", "t2", "t3"):
+        result = EffortProblem(viper, load_path(name), BOX, 4.0, 50).evaluate(TOP_GRASP, TOP_GRASP_Q, False)
+        assert result.status == "ok" and result.peak_ratio < 1.0
 
 
 @pytest.mark.parametrize("make, message", [

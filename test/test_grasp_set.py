@@ -99,6 +99,9 @@ def test_roll_intervals_are_exactly_the_rolls_the_gripper_spans(a, b, opening):
     (lambda d: d["faces"]["+x"].update(roll={"step_deg": 70}), "faces.+x.roll.step_deg: must divide 360"),
     (lambda d: d["faces"]["+x"].update(colour="red"), "faces.+x.colour: unknown key"),
     (lambda d: d["gripper"].update(max_opening=0.01), "faces: no admissible grasp"),
+    (lambda d: d["box"].update(mass=0.0), "box.mass: must be > 0"),
+    (lambda d: d["box"].update(inertia=[1e-3, 0.0, 1e-3]), "box.inertia: principal moments must be > 0"),
+    (lambda d: (d["box"].pop("mass"), d["box"].update(inertia=[1e-3, 1e-3, 1e-3])), "box.inertia: needs box.mass"),
 ])
 def test_bad_object_files_name_the_key(change, key):
     data = copy.deepcopy(RAW)

@@ -102,6 +102,7 @@ from typing import Any
 
 import numpy as np
 
+from .effort import Payload
 from .errors import InputError, read_yaml
 from .lie import inverse, log3, make_transform, quaternion_to_matrix
 from .resources import config_file
@@ -242,8 +243,11 @@ class ObjectModel:
     """The box, its graspable faces and the metric (module docstring)."""
 
     def __init__(self, size: np.ndarray, com_pose: np.ndarray, faces: list[Face], max_opening: float,
-                 rotation_length: float, source: str = "object"):
+                 rotation_length: float, source: str = "object", mass: float | None = None,
+                 inertia: np.ndarray | None = None):
         self.size = np.asarray(size, dtype=float)
+        self.mass = mass
+        self.inertia = inertia  # principal moments about the CoM in object axes, or None: a uniform box
         self.com_pose = np.asarray(com_pose, dtype=float)
         self.box_in_object = inverse(self.com_pose)  # B = oTb
         self.faces = faces
@@ -303,7 +307,7 @@ class ObjectModel:
         for key in ("box", "gripper", "faces"):
             if key not in data:
                 fail(key, "missing")
-        box = mapping(data["box"], "box", {"size", "com_pose"})
+        box = mapping(data["box"], "box", {"size", "com_pose", "mass", "inertia"})
         if "size" not in box:
             fail("box.size", "missing")
         size = numbers(box["size"], "box.size", 3)
@@ -317,6 +321,12 @@ class ObjectModel:
             if abs(np.linalg.norm(quaternion) - 1.0) > 1e-6:
                 fail("box.com_pose.orientation", "not a unit quaternion (x, y, z, w)")
             com_pose = make_transform(quaternion_to_matrix(quaternion), position)
+        mass = number(box["mass"], "box.mass") if "mass" in box else None
+        inertia = numbers(box["inertia"], "box.inertia", 3) if "inertia" in box else None
+        if inertia is not None and not (inertia > 0).all():
+            fail("box.inertia", "principal moments must be > 0")
+        if inertia is not None and mass is None:
+            fail("box.inertia", "needs box.mass")
         gripper = mapping(data["gripper"], "gripper", {"max_opening"})
         if "max_opening" not in gripper:
             fail("gripper.max_opening", "missing")
@@ -358,7 +368,18 @@ class ObjectModel:
             centre = 0.5 * float(size[i]) * normal
             faces.append(Face(name, normal, e1, e2, centre, (a, b), margin,
                               (float(standoff[0]), float(standoff[1])), tuple(rolls)))
-        return cls(size, com_pose, faces, max_opening, rotation_length, source)
+        return cls(size, com_pose, faces, max_opening, rotation_length, source, mass, inertia)
+
+    def payload(self, mass: float | None = None, inertia: np.ndarray | None = None) -> Payload:
+        """The object as held (docs/design.md §9): ``mass`` and principal ``inertia`` (object axes)
+        override the file's; without an inertia, a uniform box, ``I_c = R_ob diag(m/12 (b² + c²), …) R_obᵀ``."""
+        mass = self.mass if mass is None else mass
+        if mass is None:
+            raise InputError(self.source, "box.mass", "missing (the effort cost needs the object's mass)")
+        inertia = self.inertia if inertia is None else inertia
+        if inertia is None:
+            return Payload.box(mass, self.size, self.box_in_object[:3, :3])
+        return Payload(mass, np.diag(np.asarray(inertia, dtype=float)))
 
     # -- the set ------------------------------------------------------------------------------
     def pose(self, chart: Chart, p: np.ndarray) -> np.ndarray:

@@ -4,6 +4,8 @@
 # point between the fingertips; see tov_shared_control/grasp_set.py for the exact set.
 box:
   size: [0.06, 0.05, 0.10]        # edge lengths along the box axes x, y, z [m]
+  mass: 0.3                       # [kg] (the effort cost); a uniform box unless `inertia` is given
+  # inertia: [ixx, iyy, izz]      # principal moments about the CoM in object axes [kg m²]
   com_pose:                       # the CoM (object) frame in the box frame (centre, edge axes)
     position: [0.0, 0.0, 0.0]
     orientation: [0.0, 0.0, 0.0, 1.0]   # x, y, z, w

@@ -9,7 +9,17 @@
   Tool frame `gripper`: 0.130 m beyond the flange along the approach axis (z), the point
   between the fingertips; same orientation as the flange (z = approach).
   Joint limits are the manufacturer's (deg): q1 +-170, q2 -190..45, q3 -29..256, q4 +-190,
-  q5 +-120, q6 +-360. Velocity limits are nominal; masses are placeholders (kinematics only).
+  q5 +-120, q6 +-360. Velocity limits are nominal.
+  Inertials and effort limits are estimates, not manufacturer data (used by the effort cost):
+  - Masses: the published arm weight (29 kg) split over the links by their size: base 5.5
+    (fixed), link_1 8, link_2 7, link_3 4, link_4 3, link_5 1.2, link_6 0.3 kg; the flange link
+    carries the gripper (1 kg, not part of the 29 kg). Each link's CoM and inertia are those
+    of its visual primitive as a uniform solid of that mass.
+  - Effort limits: 1.5 x the largest static torque with the rated maximum payload (5 kg) at
+    the tool point over 20000 random configurations within the joint limits (joint 2: 113.5,
+    joint 3: 49.2, joints 4 and 5: 11.8 N m), rounded up; joint 1 (vertical axis, no gravity
+    torque) takes joint 2's; joint 6 (the load on its axis) 1.5 x the torque of 5 kg held
+    5 cm off its axis. So: 175, 175, 75, 18, 18, 4 N m.
 -->
 <robot name="viper_s850">
   <material name="grey"><color rgba="0.7 0.7 0.72 1"/></material>
@@ -20,8 +30,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="5.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="0 0 0.1" rpy="0 0 0"/>
+      <mass value="5.5"/>
+      <inertia ixx="0.029471" ixy="0" ixz="0" iyy="0.029471" iyz="0" izz="0.022275"/>
     </inertial>
   </link>
   <link name="link_1">
@@ -31,8 +42,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="0 0 0.1675" rpy="0 0 0"/>
+      <mass value="8.0"/>
+      <inertia ixx="0.084617" ixy="0" ixz="0" iyy="0.084617" iyz="0" izz="0.019600"/>
     </inertial>
   </link>
   <joint name="joint_1" type="revolute">
@@ -40,7 +52,7 @@
     <child link="link_1"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-2.9670597284" upper="2.9670597284" velocity="4.36" effort="100"/>
+    <limit lower="-2.9670597284" upper="2.9670597284" velocity="4.36" effort="175"/>
   </joint>
   <link name="link_2">
     <visual>
@@ -49,8 +61,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="0.1825 0 0" rpy="0 0 0"/>
+      <mass value="7.0"/>
+      <inertia ixx="0.007467" ixy="0" ixz="0" iyy="0.081448" iyz="0" izz="0.081448"/>
     </inertial>
   </link>
   <joint name="joint_2" type="revolute">
@@ -58,7 +71,7 @@
     <child link="link_2"/>
     <origin xyz="0.075 0 0.335" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-3.3161255788" upper="0.7853981634" velocity="4.36" effort="100"/>
+    <limit lower="-3.3161255788" upper="0.7853981634" velocity="4.36" effort="175"/>
   </joint>
   <link name="link_3">
     <visual>
@@ -67,8 +80,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="-0.045 0 0" rpy="0 0 0"/>
+      <mass value="4.0"/>
+      <inertia ixx="0.003267" ixy="0" ixz="0" iyy="0.004333" iyz="0" izz="0.004333"/>
     </inertial>
   </link>
   <joint name="joint_3" type="revolute">
@@ -76,7 +90,7 @@
     <child link="link_3"/>
     <origin xyz="0.365 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-0.5061454831" upper="4.4680428851" velocity="4.36" effort="100"/>
+    <limit lower="-0.5061454831" upper="4.4680428851" velocity="4.36" effort="75"/>
   </joint>
   <link name="link_4">
     <visual>
@@ -85,8 +99,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="0 0 -0.2025" rpy="0 0 0"/>
+      <mass value="3.0"/>
+      <inertia ixx="0.042206" ixy="0" ixz="0" iyy="0.042206" iyz="0" izz="0.002400"/>
     </inertial>
   </link>
   <joint name="joint_4" type="revolute">
@@ -94,7 +109,7 @@
     <child link="link_4"/>
     <origin xyz="-0.09 0 0.405" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-3.3161255788" upper="3.3161255788" velocity="6.54" effort="100"/>
+    <limit lower="-3.3161255788" upper="3.3161255788" velocity="6.54" effort="18"/>
   </joint>
   <link name="link_5">
     <visual>
@@ -103,8 +118,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1.2"/>
+      <inertia ixx="0.000972" ixy="0" ixz="0" iyy="0.000972" iyz="0" izz="0.000972"/>
     </inertial>
   </link>
   <joint name="joint_5" type="revolute">
@@ -112,7 +128,7 @@
     <child link="link_5"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit lower="-2.0943951024" upper="2.0943951024" velocity="6.54" effort="100"/>
+    <limit lower="-2.0943951024" upper="2.0943951024" velocity="6.54" effort="18"/>
   </joint>
   <link name="link_6">
     <visual>
@@ -121,8 +137,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="1.0"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="0 0 0.04" rpy="0 0 0"/>
+      <mass value="0.3"/>
+      <inertia ixx="0.000228" ixy="0" ixz="0" iyy="0.000228" iyz="0" izz="0.000135"/>
     </inertial>
   </link>
   <joint name="joint_6" type="revolute">
@@ -130,7 +147,7 @@
     <child link="link_6"/>
     <origin xyz="0 0 0" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit lower="-6.2831853072" upper="6.2831853072" velocity="10.47" effort="100"/>
+    <limit lower="-6.2831853072" upper="6.2831853072" velocity="10.47" effort="4"/>
   </joint>
   <link name="flange">
     <visual>
@@ -139,8 +156,9 @@
       <material name="grey"/>
     </visual>
     <inertial>
-      <mass value="0.2"/>
-      <inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/>
+      <origin xyz="0 0 0.065" rpy="0 0 0"/>
+      <mass value="1.0"/>
+      <inertia ixx="0.002608" ixy="0" ixz="0" iyy="0.001483" iyz="0" izz="0.001275"/>
     </inertial>
   </link>
   <joint name="flange_joint" type="fixed">
