@@ -185,6 +185,11 @@ class EffortProblem:
         self._tool = TOVProblem(robot, path, samples=1)  # eq. 12 (tool twists) of this path
         self.timing = Timing.midpoints(duration, samples, path.segment_count)
         self.rows = np.concatenate([[0.0], self.timing.s])
+        # The object's path at the rows, once: rTo, V_o and V_o′ = (−ω_o × v_o, 0) (module docstring).
+        self._object_poses = path.pose(self.rows)
+        self._object_twists = path.body_twist(self.rows)
+        v_o, omega_o = self._object_twists[1:, :3], self._object_twists[1:, 3:]
+        self._object_twist_derivatives = np.concatenate([-np.cross(omega_o, v_o), np.zeros_like(omega_o)], axis=-1)
         self.model, self.tip_joint = _dynamics_model(robot)
         self.data = self.model.createData()
         self._arm_inertia = self.model.inertias[self.tip_joint].copy()
@@ -202,16 +207,15 @@ class EffortProblem:
     # -- the timed gripper motion ---------------------------------------------------------------
     def _gripper_path(self, grasp: np.ndarray):
         def at(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            if s is self.rows:
+                return self._object_poses @ grasp, self._tool.tool_twists(grasp, self._object_twists)
             return self.path.pose(s) @ grasp, self._tool.tool_twists(grasp, self.path.body_twist(s))
         return at
 
     def gripper_motion(self, grasp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``V = u ṡ`` and ``A = u′ ṡ² + u s̈`` (N, 6) at the time samples (module docstring)."""
-        twists = self.path.body_twist(self.timing.s)
-        v_o, omega_o = twists[:, :3], twists[:, 3:]
-        derivative = np.concatenate([-np.cross(omega_o, v_o), np.zeros_like(omega_o)], axis=-1)  # V_o′
-        u = self._tool.tool_twists(grasp, twists)
-        u_prime = self._tool.tool_twists(grasp, derivative)
+        u = self._tool.tool_twists(grasp, self._object_twists[1:])
+        u_prime = self._tool.tool_twists(grasp, self._object_twist_derivatives)
         s_dot, s_ddot = self.timing.s_dot[:, None], self.timing.s_ddot[:, None]
         return u * s_dot, u_prime * s_dot ** 2 + u * s_ddot
 
@@ -265,23 +269,23 @@ class EffortProblem:
 
     def _torque_derivatives(self, grasp, q, q_dot, q_ddot, jacobian, jacobian_inverse, velocity, acceleration,
                             gripper_rotation) -> tuple[np.ndarray, np.ndarray]:
-        """``τ_k`` (N, n) and ``dτ_k/dξ`` (N, n, 6) (module docstring)."""
+        """``τ_k`` (N, n) and ``dτ_k/dξ`` (N, n, 6) (module docstring). Pinocchio is called per
+        sample; the chain rule is then one batched product per term."""
         model, data, frame = self.model, self.data, self.robot.tip_frame_id
         count, n = q.shape
         torques = np.empty((count, n))
-        derivative = np.empty((count, n, 6))
-        brackets_v, brackets_a = ad(velocity), ad(acceleration)
+        dtau_dq, dtau_dv, mass_matrix = (np.empty((count, n, n)) for _ in range(3))
+        dv_dq, da_dq, da_dv = (np.empty((count, 6, n)) for _ in range(3))
         for k in range(count):
-            dtau_dq, dtau_dv, mass_matrix = pin.computeRNEADerivatives(model, data, q[k], q_dot[k], q_ddot[k])
+            dtau_dq[k], dtau_dv[k], mass_matrix[k] = pin.computeRNEADerivatives(model, data, q[k], q_dot[k], q_ddot[k])
             torques[k] = data.tau
             pin.computeForwardKinematicsDerivatives(model, data, q[k], q_dot[k], q_ddot[k])
-            dv_dq, da_dq, da_dv, _ = pin.getFrameAccelerationDerivatives(model, data, frame, pin.LOCAL)
-            inverse_k = jacobian_inverse[k]
-            dq = inverse_k
-            dq_dot = inverse_k @ (brackets_v[k] - dv_dq @ dq)
-            dq_ddot = inverse_k @ (brackets_a[k] - da_dq @ dq - da_dv @ dq_dot)
-            mass_matrix = np.triu(mass_matrix) + np.triu(mass_matrix, 1).T  # Pinocchio fills the upper triangle
-            derivative[k] = dtau_dq @ dq + dtau_dv @ dq_dot + mass_matrix @ dq_ddot
+            dv_dq[k], da_dq[k], da_dv[k], _ = pin.getFrameAccelerationDerivatives(model, data, frame, pin.LOCAL)
+        mass_matrix = np.triu(mass_matrix) + np.swapaxes(np.triu(mass_matrix, 1), -1, -2)  # upper triangle given
+        dq = jacobian_inverse
+        dq_dot = jacobian_inverse @ (ad(velocity) - dv_dq @ dq)
+        dq_ddot = jacobian_inverse @ (ad(acceleration) - da_dq @ dq - da_dv @ dq_dot)
+        derivative = dtau_dq @ dq + dtau_dv @ dq_dot + mass_matrix @ dq_ddot
         derivative += np.swapaxes(jacobian, -1, -2) @ self._payload_wrench_derivative(
             grasp, velocity, acceleration, gripper_rotation)
         return torques, derivative
