@@ -208,7 +208,22 @@ BAD_INPUT = {
     "bad task axis": (lambda t: ["--task-axes", "0 5"], ["--task-axes", "'5'"]),
     "samples": (lambda t: ["--samples", "0"], ["--samples", "positive"]),
     "unknown gradient": (lambda t: ["--gradient", "newton"], ["--gradient", "newton"]),
+    "unknown cost": (lambda t: ["--cost", "comfort"], ["--cost", "comfort"]),
+    "non-positive mass": (lambda t: ["--cost", "effort", "--object-mass", "0"], ["--object-mass", "> 0"]),
+    "inertia not positive definite": (lambda t: ["--cost", "effort", "--object-mass", "1", "--object-inertia",
+                                                 "0.01", "-0.01", "0.01"], ["--object-inertia", "positive definite"]),
+    "non-positive duration": (lambda t: ["--cost", "effort", "--duration", "-1"], ["--duration", "> 0"]),
+    "effort on a urdf without inertials": (lambda t: ["--cost", "effort", "--urdf", bare_urdf(t), "--tip", "tool",
+                                                      "--q0", SIX], ["bare.urdf", "no mass"]),
+    "mass without effort": (lambda t: ["--object-mass", "2"], ["--object-mass", "--cost effort"]),
+    "best with effort": (lambda t: ["--best", "--object", "box", "--cost", "effort"], ["--best", "H only"]),
 }
+
+
+def bare_urdf(directory: Path) -> str:
+    """A random 6-joint arm (test_kinematics) without <inertial> elements."""
+    from test_kinematics import random_serial_urdf
+    return write(directory, "bare.urdf", random_serial_urdf(np.random.default_rng(3), finger=False))
 
 
 @pytest.mark.parametrize("case", sorted(BAD_INPUT))
@@ -231,3 +246,47 @@ def test_bad_files_never_show_a_traceback(tmp_path):
         lines = done.stderr.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("tov_eval: ") and "Traceback" not in done.stderr, done.stderr
         assert Path(arguments[1]).name in lines[0]
+
+
+# -- the effort cost ------------------------------------------------------------------------------
+def test_effort_cost_matches_an_independent_rnea_reference_on_an_arm_of_its_own(capsys, tmp_path):
+    """On a random arm with inertials (not a packaged one), ``--cost effort`` against a fine time
+    grid with Pinocchio's ``rnea`` (test_effort) and the gradient against central differences."""
+    from test_effort import RANDOM_CASES, reference_effort, urdf_with_inertials
+    from test_tov import random_scene
+    from tov_shared_control.effort import EffortProblem, Payload
+    from tov_shared_control.ik import IKSettings
+    from tov_shared_control.kinematics import RobotModel
+
+    arm_seed, scene_seed = RANDOM_CASES[2]  # its joint path stays within the joint limits
+    urdf = write(tmp_path, "arm.urdf", urdf_with_inertials(np.random.default_rng(arm_seed), prismatic=arm_seed % 6))
+    robot = RobotModel.from_urdf(urdf, "tool")
+    path, grasp, q_start = random_scene(robot, scene_seed)
+    path_file = write(tmp_path, "path.yaml", yaml.safe_dump(path.to_dict()))
+    inertia = (0.004, 0.003, 0.002)
+    record = figures(capsys, "--cost", "effort", "--urdf", urdf, "--tip", "tool", "--path", path_file,
+                     "--q0", " ".join(f"{x:.17g}" for x in q_start), "--object-mass", "0.8",
+                     "--object-inertia", *map(str, inertia), "--duration", "1.5", "--samples", "150")
+    assert record["cost_name"] == "effort" and record["status"] == "ok" and record["H"] is not None
+    assert record["terms"] == {"effort": record["cost"]}
+    payload = Payload(0.8, np.diag(inertia))
+    core = EffortProblem(robot, path, payload, 1.5, 150, IKSettings())
+    result = core.evaluate(grasp, q_start, gradient=False)
+    reference = reference_effort(robot, path, payload, grasp, q_start, 1.5, result.joint_path)
+    assert record["cost"] == pytest.approx(reference, rel=1e-3)
+    fd = core.finite_difference_gradient(grasp, q_start)
+    assert np.linalg.norm(np.array(record["gradient_body"]) - fd) < 1e-6 * np.linalg.norm(fd)
+
+
+def test_weighted_cost_of_one_grasp_is_one_plus_the_weight_and_tov_is_unchanged(capsys):
+    weighted = figures(capsys, "--cost", "weighted", "--object-mass", "3", "--effort-weight", "0.5")
+    tov = figures(capsys)
+    assert weighted["cost"] == pytest.approx(1.5, rel=1e-12)  # each term at its own normaliser
+    assert weighted["H"] == tov["H"] == tov["cost"] and tov["cost_name"] == "tov"
+    assert weighted["gradient_body"] != tov["gradient_body"]
+
+
+def test_grasps_are_ranked_by_the_chosen_cost(capsys):
+    records = figures(capsys, "--grasps", str(EXAMPLE), "--cost", "effort", "--object-mass", "3")
+    costs = [r["cost"] for r in records if r["status"] == "ok"]
+    assert costs == sorted(costs) and len(costs) >= 2 and all(r["cost_name"] == "effort" for r in records)

@@ -8,8 +8,17 @@ object at the start of the path: the grasp is ``oTg = rTo(0)⁻¹ FK(q0)``
     tov_eval --path t2 --grasps candidates.yaml          # ranked by H, best first
     tov_eval --path t2 --best --object box               # the best admissible grasp of an object
 
-Output: a readable block (or, with ``--json``, one JSON object: :meth:`.TOVResult.summary`
-plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by H, infeasible last).
+Output: a readable block (or, with ``--json``, one JSON object: :meth:`.CostResult.summary`
+plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by the cost, infeasible last).
+
+Costs (docs/design.md §9). ``--cost tov`` (the default) is H. ``--cost effort`` is the
+torque-level effort E of the object held along the path timed over ``--duration`` seconds
+(:mod:`..effort`); ``--cost weighted`` is ``H/H₀ + w·E/E₀`` (``--effort-weight w``, the
+normalisers taken at the evaluated grasp itself, so for one grasp the cost is ``1 + w``; with
+``--grasps``, at the first candidate with a joint path). The object is ``--object`` (default:
+the packaged ``box``) with ``--object-mass`` and ``--object-inertia`` overriding its mass and
+principal moments (object axes; a uniform box by default). The JSON then carries ``cost_name``,
+``cost``, ``gradient_body`` (dC/dξ) and ``terms`` (each term's value), and still ``H``.
 
 With ``--best --object FILE`` (an object model YAML, or the name of a packaged one such as
 ``box``), the grasps are not given but searched: multi-start gradient descent of H over the
@@ -38,12 +47,14 @@ import json
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
+from ..costs import Cost, CostSpec, cost_kinds
+from ..effort import DEFAULT_DURATION, EffortSettings
 from ..errors import InputError, read_yaml
 from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
@@ -69,6 +80,14 @@ class Setup:
     samples: int
     gradient: str
     task_axes: tuple[int, ...] | None
+    cost: str = "tov"
+    effort_weight: float = 1.0
+    object: str = "box"
+    object_mass: float | None = None
+    object_inertia: tuple[float, float, float] | None = None
+    duration: float = DEFAULT_DURATION
+    normalisers: tuple[tuple[str, float], ...] | None = None
+    """weighted: the normalisers C_k⁰ shared by every worker (None: frozen at the first grasp)."""
 
 
 @dataclass(frozen=True)
@@ -91,6 +110,37 @@ class Evaluator:
             self.problem = TOVProblem(self.robot, path, setup.samples, task_axes=setup.task_axes)
         except ValueError as error:  # the task does not fit the arm (planar arm without axes, ...)
             raise InputError(setup.urdf, "--task-axes", str(error)) from None
+        self.cost = Cost(self._spec(), self.problem, self._cost_settings())
+
+    def _spec(self) -> CostSpec:
+        setup = self.setup
+        weights = {"tov": 1.0, "effort": setup.effort_weight} if setup.cost == "weighted" else None
+        try:
+            return CostSpec.parse(setup.cost, weights, None if setup.normalisers is None else dict(setup.normalisers),
+                                  source="--effort-weight")
+        except ValueError as error:  # the message names the option
+            raise InputError("", "", str(error)) from None
+
+    def _cost_settings(self) -> dict[str, Any]:
+        setup = self.setup
+        if setup.cost == "tov":
+            return {}
+        if setup.task_axes is not None:
+            raise InputError("--cost", "", f"{setup.cost} needs the full 6-dof task (no --task-axes)")
+        model = ObjectModel.load(setup.object)
+        if setup.object_mass is not None and not (np.isfinite(setup.object_mass) and setup.object_mass > 0):
+            raise InputError("--object-mass", "", f"must be > 0, got {setup.object_mass}")
+        try:
+            payload = model.payload(setup.object_mass, setup.object_inertia)
+        except InputError:
+            raise
+        except ValueError as error:  # the inertia: not positive definite
+            raise InputError("--object-inertia", "", str(error)) from None
+        if not (np.isfinite(setup.duration) and setup.duration > 0):
+            raise InputError("--duration", "", f"must be > 0, got {setup.duration}")
+        settings = {"effort": EffortSettings(payload, setup.duration)}
+        Cost(CostSpec.parse("effort"), self.problem, settings)  # a URDF without inertials fails here
+        return settings
 
     def check(self, q: Sequence[float], source: str, key: str) -> np.ndarray:
         try:
@@ -100,7 +150,7 @@ class Evaluator:
 
     def evaluate(self, candidate: Candidate) -> dict[str, Any]:
         grasp = self.problem.grasp_at(candidate.q)
-        result = self.problem.evaluate(grasp, candidate.q, gradient=self.setup.gradient)
+        result = self.cost.evaluate(grasp, candidate.q, gradient=self.setup.gradient)
         record = {"name": candidate.name, **result.summary()}
         record["gradient_method"] = self.setup.gradient
         record["grasp"] = {
@@ -112,11 +162,11 @@ class Evaluator:
 
 
 def rank(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Feasible grasps by increasing H, then the infeasible ones in their given order."""
+    """Feasible grasps by increasing cost, then the infeasible ones in their given order."""
     def key(indexed: tuple[int, dict[str, Any]]) -> tuple[int, float, int]:
         index, record = indexed
-        feasible = record["status"] == "ok" and record["H"] is not None
-        return (0, record["H"], index) if feasible else (1, 0.0, index)
+        feasible = record["status"] == "ok" and record["cost"] is not None
+        return (0, record["cost"], index) if feasible else (1, 0.0, index)
 
     ranked = [record for _, record in sorted(enumerate(records), key=key)]
     return [{"rank": i + 1, **record} for i, record in enumerate(ranked)]
@@ -168,9 +218,14 @@ def evaluate_all(evaluator: Evaluator, candidates: list[Candidate]) -> list[dict
     workers = min(os.cpu_count() or 1, len(candidates))
     if workers <= 1:
         return [evaluator.evaluate(candidate) for candidate in candidates]
-    with ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
-                             initargs=(evaluator.setup,)) as pool:
-        return list(pool.map(_evaluate_in_worker, candidates))
+    records, setup = [], evaluator.setup
+    if setup.cost == "weighted":  # fix the normalisers C_k⁰ at the first feasible grasp, for every worker
+        while evaluator.cost.normalisers is None and len(records) < len(candidates):
+            records.append(evaluator.evaluate(candidates[len(records)]))
+        if evaluator.cost.normalisers is not None:
+            setup = replace(setup, normalisers=tuple(evaluator.cost.normalisers.items()))
+    with ProcessPoolExecutor(max_workers=workers, initializer=_start_worker, initargs=(setup,)) as pool:
+        return records + list(pool.map(_evaluate_in_worker, candidates[len(records):]))
 
 
 def build_parser() -> Parser:
@@ -199,6 +254,18 @@ def build_parser() -> Parser:
     parser.add_argument("--random-starts", type=int, default=0,
                         help="--best: random starts per face chart besides the fixed ones (default: %(default)s)")
     parser.add_argument("--workers", type=int, help="--best: worker processes (default: one per core)")
+    parser.add_argument("--cost", choices=cost_kinds(), default="tov",
+                        help="tov: H (default); effort: the torque-level effort E of the held object along "
+                             "the timed path; weighted: H/H0 + w E/E0 (docs/design.md §9)")
+    parser.add_argument("--object-mass", type=float, metavar="M",
+                        help="effort: the object's mass [kg] (default: the --object file's)")
+    parser.add_argument("--object-inertia", type=float, nargs=3, metavar=("IXX", "IYY", "IZZ"),
+                        help="effort: principal moments about the CoM, object axes [kg m^2] "
+                             "(default: a uniform box of the object's size)")
+    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION,
+                        help="effort: duration T of the post-grasp motion [s] (default: %(default)s)")
+    parser.add_argument("--effort-weight", type=float, default=1.0,
+                        help="weighted: the weight w of E/E0 (default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     return parser
 
@@ -228,11 +295,20 @@ def _main(args) -> int:
             raise InputError("--random-starts", "", f"must be ≥ 0, got {args.random_starts}")
         if args.workers is not None and args.workers < 1:
             raise InputError("--workers", "", f"must be ≥ 1, got {args.workers}")
-    elif args.object is not None:
-        raise InputError("--object", "", "only used with --best")
+        if args.cost != "tov":
+            raise InputError("--best", "", "searches the best grasp for H only (no --cost)")
+    elif args.object is not None and args.cost == "tov":
+        raise InputError("--object", "", "only used with --best or --cost effort|weighted")
+    effort_options = {"--object-mass": args.object_mass, "--object-inertia": args.object_inertia}
+    if args.cost == "tov":
+        for option, value in effort_options.items():
+            if value is not None:
+                raise InputError(option, "", "only used with --cost effort|weighted")
     default_robot = str(robot_file(DEFAULT_URDF))
     urdf = args.urdf or default_robot
-    evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes))
+    inertia = None if args.object_inertia is None else tuple(args.object_inertia)
+    evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes, args.cost,
+                                args.effort_weight, args.object or "box", args.object_mass, inertia, args.duration))
 
     if args.best:
         model = ObjectModel.load(args.object)
@@ -297,6 +373,7 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         f"grasp quaternion xyzw    {format_vector(record['grasp']['quaternion_xyzw'])}",
         f"status                   {record['status']}" + (f" ({record['message']})" if record["message"] else ""),
         f"H                        {number(record['H'])}",
+        *([f"cost ({record['cost_name']})".ljust(25) + number(record["cost"])] if record["cost_name"] != "tov" else []),
         f"a_min / a_mean           {record['a_min']:.6g} / {record['a_mean']:.6g}",
         f"joint velocity integral  {number(record['joint_velocity_integral'])}",
     ]
@@ -307,20 +384,26 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         translation, rotation = np.array(gradient[:3]), np.array(gradient[3:])
         lines.append(f"gradient translation     {format_vector(translation)}  |{np.linalg.norm(translation):.4g}| per m")
         lines.append(f"gradient rotation        {format_vector(rotation)}  |{np.linalg.norm(rotation):.4g}| per rad")
-        lines.append(f"  ({setup.gradient} gradient dH/dξ in the gripper frame, ξ = (δv, δω))")
+        what = "dH/dξ" if setup.cost == "tov" else f"d{setup.cost}/dξ"
+        lines.append(f"  ({setup.gradient if setup.cost == 'tov' else 'exact'} gradient {what} in the gripper frame, "
+                     "ξ = (δv, δω))")
     return "\n".join(lines)
 
 
 def _ranking_text(records: list[dict[str, Any]], setup: Setup) -> str:
     width = max(len("name"), *(len(record["name"]) for record in records))
     lines = [f"robot {Path(setup.urdf).name} (tip {setup.tip}), path {setup.path}, "
-             f"{setup.samples} samples, {setup.gradient} gradient; ranked by H",
-             f"{'rank':>4}  {'name':<{width}}  {'H':>10}  {'a_min':>8}  {'|grad|':>9}  status"]
+             f"{setup.samples} samples, {setup.gradient} gradient; ranked by {'H' if setup.cost == 'tov' else setup.cost}",
+             f"{'rank':>4}  {'name':<{width}}  {'H':>10}  {'cost':>10}  {'a_min':>8}  {'|grad|':>9}  status"]
+
+    def number(value: float | None) -> str:
+        return "inf" if value is None else format(value, ".6g")
+
     for record in records:
         gradient = record["gradient_body"]
         lines.append(
             f"{record['rank']:>4}  {record['name']:<{width}}  "
-            f"{'inf' if record['H'] is None else format(record['H'], '.6g'):>10}  {record['a_min']:>8.4f}  "
+            f"{number(record['H']):>10}  {number(record['cost']):>10}  {record['a_min']:>8.4f}  "
             f"{'-' if gradient is None else format(float(np.linalg.norm(gradient)), '.4g'):>9}  "
             f"{record['status']}" + (f" ({record['message']})" if record["message"] else ""))
     return "\n".join(lines)
