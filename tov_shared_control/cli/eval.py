@@ -8,8 +8,17 @@ object at the start of the path: the grasp is ``oTg = rTo(0)⁻¹ FK(q0)``
     tov_eval --path t2 --grasps candidates.yaml          # ranked by H, best first
     tov_eval --path t2 --best --object box               # the best admissible grasp of an object
 
-Output: a readable block (or, with ``--json``, one JSON object: :meth:`.TOVResult.summary`
-plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by H, infeasible last).
+Output: a readable block (or, with ``--json``, one JSON object: :meth:`.CostResult.summary`
+plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by the cost, infeasible last).
+
+Costs (docs/design.md §9). ``--cost tov`` (the default) is H. ``--cost effort`` is the
+torque-level effort E of the object held along the path timed over ``--duration`` seconds
+(:mod:`..effort`); ``--cost weighted`` is ``H/H₀ + w·E/E₀`` (``--effort-weight w``, the
+normalisers taken at the evaluated grasp itself, so for one grasp the cost is ``1 + w``; with
+``--grasps``, at the first candidate with a joint path). The object is ``--object`` (default:
+the packaged ``box``) with ``--object-mass`` and ``--object-inertia`` overriding its mass and
+principal moments (object axes; a uniform box by default). The JSON then carries ``cost_name``,
+``cost``, ``gradient_body`` (dC/dξ) and ``terms`` (each term's value), and still ``H``.
 
 With ``--best --object FILE`` (an object model YAML, or the name of a packaged one such as
 ``box``), the grasps are not given but searched: multi-start gradient descent of H over the
@@ -49,14 +58,15 @@ import json
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
 
 from ..collision import DEFAULT_D_SAFE, ArmCollisionModel, CollisionProblem, CollisionSettings, CollisionTerm
-from ..costs import TOV, Cost, CostSpec
+from ..costs import TOV, Cost, CostSpec, cost_kinds
+from ..effort import DEFAULT_DURATION, EffortSettings
 from ..errors import InputError, read_yaml
 from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
@@ -71,7 +81,7 @@ from .common import Parser, format_vector, native_stderr_silenced, parse_axes, p
 
 PROG = "tov_eval"
 GRADIENTS = ("exact", "paper", "fd")
-COSTS = ("tov", "collision", "tov+collision")
+COLLISION_COSTS = ("collision", "tov+collision")
 DEFAULT_COLLISION_WEIGHT = 10.0
 
 
@@ -86,6 +96,13 @@ class Setup:
     gradient: str
     task_axes: tuple[int, ...] | None
     cost: str = TOV
+    effort_weight: float = 1.0
+    object: str = "box"
+    object_mass: float | None = None
+    object_inertia: tuple[float, float, float] | None = None
+    duration: float = DEFAULT_DURATION
+    normalisers: tuple[tuple[str, float], ...] | None = None
+    """weighted: the normalisers C_k⁰ shared by every worker (None: frozen at the first grasp)."""
     obstacles: str | None = None
     collision_weight: float = DEFAULT_COLLISION_WEIGHT
     d_safe: float = DEFAULT_D_SAFE
@@ -112,13 +129,47 @@ class Evaluator:
         except ValueError as error:  # the task does not fit the arm (planar arm without axes, ...)
             raise InputError(setup.urdf, "--task-axes", str(error)) from None
         self.collision: CollisionProblem | None = None
-        settings = {}
         if setup.obstacles is not None:
-            collision = CollisionSettings(ObstacleScene.load(setup.obstacles), setup.d_safe)
-            settings[CollisionTerm.name] = collision
-            self.collision = CollisionProblem(ArmCollisionModel.from_urdf(self.robot), collision.scene, setup.d_safe)
-        weights = {CollisionTerm.name: setup.collision_weight} if setup.cost == "tov+collision" else None
-        self.cost = Cost(CostSpec.parse(setup.cost, weights, source="--cost"), self.problem, settings)
+            self.collision = CollisionProblem(ArmCollisionModel.from_urdf(self.robot),
+                                              ObstacleScene.load(setup.obstacles), setup.d_safe)
+        self.cost = Cost(self._spec(), self.problem, self._cost_settings())
+
+    def _spec(self) -> CostSpec:
+        setup = self.setup
+        weights = None
+        if setup.cost == "weighted":
+            weights = {"tov": 1.0, "effort": setup.effort_weight}
+        elif setup.cost == "tov+collision":
+            weights = {CollisionTerm.name: setup.collision_weight}
+        try:
+            return CostSpec.parse(setup.cost, weights, None if setup.normalisers is None else dict(setup.normalisers),
+                                  source="--cost" if setup.cost in COLLISION_COSTS else "--effort-weight")
+        except ValueError as error:  # the message names the option
+            raise InputError("", "", str(error)) from None
+
+    def _cost_settings(self) -> dict[str, Any]:
+        setup = self.setup
+        settings: dict[str, Any] = {}
+        if self.collision is not None:
+            settings[CollisionTerm.name] = CollisionSettings(self.collision.scene, setup.d_safe)
+        if setup.cost in (TOV, *COLLISION_COSTS):
+            return settings
+        if setup.task_axes is not None:
+            raise InputError("--cost", "", f"{setup.cost} needs the full 6-dof task (no --task-axes)")
+        model = ObjectModel.load(setup.object)
+        if setup.object_mass is not None and not (np.isfinite(setup.object_mass) and setup.object_mass > 0):
+            raise InputError("--object-mass", "", f"must be > 0, got {setup.object_mass}")
+        try:
+            payload = model.payload(setup.object_mass, setup.object_inertia)
+        except InputError:
+            raise
+        except ValueError as error:  # the inertia: not positive definite
+            raise InputError("--object-inertia", "", str(error)) from None
+        if not (np.isfinite(setup.duration) and setup.duration > 0):
+            raise InputError("--duration", "", f"must be > 0, got {setup.duration}")
+        settings["effort"] = EffortSettings(payload, setup.duration)
+        Cost(CostSpec.parse("effort"), self.problem, settings)  # a URDF without inertials fails here
+        return settings
 
     def check(self, q: Sequence[float], source: str, key: str) -> np.ndarray:
         try:
@@ -153,11 +204,11 @@ class Evaluator:
 
 
 def rank(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Feasible grasps by increasing H, then the infeasible ones in their given order."""
+    """Feasible grasps by increasing cost, then the infeasible ones in their given order."""
     def key(indexed: tuple[int, dict[str, Any]]) -> tuple[int, float, int]:
         index, record = indexed
-        feasible = record["status"] == "ok" and record["H"] is not None
-        return (0, record["H"], index) if feasible else (1, 0.0, index)
+        feasible = record["status"] in ("ok", "collision") and record["cost"] is not None  # C prices a collision
+        return (0, record["cost"], index) if feasible else (1, 0.0, index)
 
     ranked = [record for _, record in sorted(enumerate(records), key=key)]
     return [{"rank": i + 1, **record} for i, record in enumerate(ranked)]
@@ -209,9 +260,14 @@ def evaluate_all(evaluator: Evaluator, candidates: list[Candidate]) -> list[dict
     workers = min(os.cpu_count() or 1, len(candidates))
     if workers <= 1:
         return [evaluator.evaluate(candidate) for candidate in candidates]
-    with ProcessPoolExecutor(max_workers=workers, initializer=_start_worker,
-                             initargs=(evaluator.setup,)) as pool:
-        return list(pool.map(_evaluate_in_worker, candidates))
+    records, setup = [], evaluator.setup
+    if setup.cost == "weighted":  # fix the normalisers C_k⁰ at the first feasible grasp, for every worker
+        while evaluator.cost.normalisers is None and len(records) < len(candidates):
+            records.append(evaluator.evaluate(candidates[len(records)]))
+        if evaluator.cost.normalisers is not None:
+            setup = replace(setup, normalisers=tuple(evaluator.cost.normalisers.items()))
+    with ProcessPoolExecutor(max_workers=workers, initializer=_start_worker, initargs=(setup,)) as pool:
+        return records + list(pool.map(_evaluate_in_worker, candidates[len(records):]))
 
 
 def build_parser() -> Parser:
@@ -235,9 +291,6 @@ def build_parser() -> Parser:
                         help="position task on these world axes, e.g. \"0 1\" for a planar arm")
     parser.add_argument("--obstacles", metavar="FILE",
                         help="obstacle scene YAML (or a packaged one: shelf): adds the collision cost C")
-    parser.add_argument("--cost", choices=COSTS,
-                        help="what cost and gradient_body are: tov (H), collision (C) or tov+collision "
-                             "(H + w_c C); default tov, or tov+collision with --obstacles")
     parser.add_argument("--collision-weight", type=float, metavar="W",
                         help=f"w_c of tov+collision (default {DEFAULT_COLLISION_WEIGHT:g})")
     parser.add_argument("--d-safe", type=float, metavar="M",
@@ -250,6 +303,20 @@ def build_parser() -> Parser:
     parser.add_argument("--random-starts", type=int, default=0,
                         help="--best: random starts per face chart besides the fixed ones (default: %(default)s)")
     parser.add_argument("--workers", type=int, help="--best: worker processes (default: one per core)")
+    parser.add_argument("--cost", choices=tuple(dict.fromkeys(cost_kinds() + COLLISION_COSTS)),
+                        help="tov: H (the default without --obstacles); effort: the torque-level effort E of "
+                             "the held object along the timed path; weighted: H/H0 + w E/E0 (docs/design.md §9); "
+                             "with --obstacles: collision (C) or tov+collision (H + w_c C, the default there; "
+                             "docs/design.md §10)")
+    parser.add_argument("--object-mass", type=float, metavar="M",
+                        help="effort: the object's mass [kg] (default: the --object file's)")
+    parser.add_argument("--object-inertia", type=float, nargs=3, metavar=("IXX", "IYY", "IZZ"),
+                        help="effort: principal moments about the CoM, object axes [kg m^2] "
+                             "(default: a uniform box of the object's size)")
+    parser.add_argument("--duration", type=float, default=DEFAULT_DURATION,
+                        help="effort: duration T of the post-grasp motion [s] (default: %(default)s)")
+    parser.add_argument("--effort-weight", type=float, default=1.0,
+                        help="weighted: the weight w of E/E0 (default: %(default)s)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     return parser
 
@@ -279,13 +346,22 @@ def _main(args) -> int:
             raise InputError("--random-starts", "", f"must be ≥ 0, got {args.random_starts}")
         if args.workers is not None and args.workers < 1:
             raise InputError("--workers", "", f"must be ≥ 1, got {args.workers}")
-    elif args.object is not None:
-        raise InputError("--object", "", "only used with --best")
+        if args.cost not in (None, TOV):
+            raise InputError("--best", "", "searches the best grasp for H only (no --cost)")
+    elif args.object is not None and args.cost in (None, TOV, *COLLISION_COSTS):
+        raise InputError("--object", "", "only used with --best or --cost effort|weighted")
     cost, collision_weight, d_safe = _collision_options(args, task_axes, gradient)
+    effort_options = {"--object-mass": args.object_mass, "--object-inertia": args.object_inertia}
+    if cost in (TOV, *COLLISION_COSTS):
+        for option, value in effort_options.items():
+            if value is not None:
+                raise InputError(option, "", "only used with --cost effort|weighted")
     default_robot = str(robot_file(DEFAULT_URDF))
     urdf = args.urdf or default_robot
-    evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes,
-                                cost, args.obstacles, collision_weight, d_safe))
+    inertia = None if args.object_inertia is None else tuple(args.object_inertia)
+    evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes, cost,
+                                args.effort_weight, args.object or "box", args.object_mass, inertia, args.duration,
+                                None, args.obstacles, collision_weight, d_safe))
 
     if args.best:
         model = ObjectModel.load(args.object)
@@ -312,9 +388,9 @@ def _collision_options(args, task_axes, gradient: str) -> tuple[str, float, floa
         for option, value in (("--collision-weight", args.collision_weight), ("--d-safe", args.d_safe)):
             if value is not None:
                 raise InputError(option, "", "needs --obstacles FILE")
-        if args.cost not in (None, TOV):
+        if args.cost in COLLISION_COSTS:
             raise InputError("--cost", "", f"{args.cost} needs --obstacles FILE")
-        return TOV, DEFAULT_COLLISION_WEIGHT, DEFAULT_D_SAFE
+        return args.cost or TOV, DEFAULT_COLLISION_WEIGHT, DEFAULT_D_SAFE
     if task_axes is not None:
         raise InputError("--obstacles", "", "needs the full 6-dof task (no --task-axes)")
     if args.best:
@@ -377,13 +453,14 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         f"grasp quaternion xyzw    {format_vector(record['grasp']['quaternion_xyzw'])}",
         f"status                   {record['status']}" + (f" ({record['message']})" if record["message"] else ""),
         f"H                        {number(record['H'])}",
+        *([f"cost ({record['cost_name']})".ljust(25) + number(record["cost"])] if record["cost_name"] != "tov" else []),
         f"a_min / a_mean           {record['a_min']:.6g} / {record['a_mean']:.6g}",
         f"joint velocity integral  {number(record['joint_velocity_integral'])}",
     ]
     if "min_clearance" in record:
         collision = record["terms"].get("collision")
-        lines.append(f"cost ({record['cost_name']})".ljust(25) + number(record["cost"])
-                     + ("" if collision is None else f"   (collision C = {number(collision)})"))
+        if collision is not None:
+            lines.append(f"collision C              {number(collision)}")
         lines.append(f"min clearance            {number(record['min_clearance'], ' m')}")
     gradient = record["gradient_body"]
     if gradient is None:
@@ -392,21 +469,26 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         translation, rotation = np.array(gradient[:3]), np.array(gradient[3:])
         lines.append(f"gradient translation     {format_vector(translation)}  |{np.linalg.norm(translation):.4g}| per m")
         lines.append(f"gradient rotation        {format_vector(rotation)}  |{np.linalg.norm(rotation):.4g}| per rad")
-        of = "H" if record.get("cost_name", TOV) == TOV else f"({record['cost_name']})"
-        lines.append(f"  ({setup.gradient} gradient d{of}/dξ in the gripper frame, ξ = (δv, δω))")
+        what = "dH/dξ" if setup.cost == TOV else f"d({setup.cost})/dξ"
+        method = setup.gradient if setup.cost in (TOV, "tov+collision") else "exact"  # H's is --gradient
+        lines.append(f"  ({method} gradient {what} in the gripper frame, ξ = (δv, δω))")
     return "\n".join(lines)
 
 
 def _ranking_text(records: list[dict[str, Any]], setup: Setup) -> str:
     width = max(len("name"), *(len(record["name"]) for record in records))
     lines = [f"robot {Path(setup.urdf).name} (tip {setup.tip}), path {setup.path}, "
-             f"{setup.samples} samples, {setup.gradient} gradient; ranked by H",
-             f"{'rank':>4}  {'name':<{width}}  {'H':>10}  {'a_min':>8}  {'|grad|':>9}  status"]
+             f"{setup.samples} samples, {setup.gradient} gradient; ranked by {'H' if setup.cost == 'tov' else setup.cost}",
+             f"{'rank':>4}  {'name':<{width}}  {'H':>10}  {'cost':>10}  {'a_min':>8}  {'|grad|':>9}  status"]
+
+    def number(value: float | None) -> str:
+        return "inf" if value is None else format(value, ".6g")
+
     for record in records:
         gradient = record["gradient_body"]
         lines.append(
             f"{record['rank']:>4}  {record['name']:<{width}}  "
-            f"{'inf' if record['H'] is None else format(record['H'], '.6g'):>10}  {record['a_min']:>8.4f}  "
+            f"{number(record['H']):>10}  {number(record['cost']):>10}  {record['a_min']:>8.4f}  "
             f"{'-' if gradient is None else format(float(np.linalg.norm(gradient)), '.4g'):>9}  "
             f"{record['status']}" + (f" ({record['message']})" if record["message"] else ""))
     return "\n".join(lines)
