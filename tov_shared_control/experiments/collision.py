@@ -35,6 +35,7 @@ from ..collision import ArmCollisionModel, CollisionProblem
 from ..lie import matrix_to_quaternion
 from ..obstacles import ObstacleScene
 from ..scene import TOP_GRASP_Q
+from .exp3 import settle_thresholds, suggestion_start
 from .progress import ProgressBar
 from .runner import Runner, _problem, viper
 from .simulation import Shaping, start_configuration
@@ -75,7 +76,8 @@ def run(trials: int = 6, duration: float = 15.0, runner: Runner | None = None) -
     runner = runner or Runner()
     collision = CollisionProblem(ArmCollisionModel.from_urdf(viper()), ObstacleScene.load(SCENE))
     bar = ProgressBar(trials * len(CONDITIONS), "collision")
-    rows, retried = [], []
+    rows, retried, switched = [], [], {}
+    thresholds = settle_thresholds()
     for number in range(trials):
         approach = variation(0, number)  # T1 is experiment 2's first trajectory
         for name, shaping in CONDITIONS.items():
@@ -84,6 +86,8 @@ def run(trials: int = 6, duration: float = 15.0, runner: Runner | None = None) -
             if trace.final_grasp is None:
                 raise RuntimeError(f"collision {name} trial {number}: no final grasp recorded")
             grasp = trace.final_grasp
+            if shaping.suggest == "global":
+                switched[str(number)] = suggestion_start(trace, thresholds)
             distance, cost, link, obstacle = clearance(grasp, collision)
             quaternion = matrix_to_quaternion(grasp[:3, :3])
             rows.append({"condition": name, "trial": number, "min_clearance": distance, "collision_cost": cost,
@@ -98,7 +102,7 @@ def run(trials: int = 6, duration: float = 15.0, runner: Runner | None = None) -
     info = {"trials": trials, "duration_s": duration, "operator": "goal", "trajectory": TRAJECTORY,
             "scene": SCENE, "collision_weight": WEIGHT, "d_safe": collision.d_safe, "backend": runner.backend,
             "conditions": {name: asdict(shaping) for name, shaping in CONDITIONS.items()},
-            "sessions_retried": retried}
+            "sessions_retried": retried, "suggestion_started_s": switched}
     return rows, info
 
 
@@ -209,5 +213,13 @@ def section(out: Path, rows: list[dict], setup: dict, fmt) -> str:
     for condition in others:
         lines.append(f"| {NAMES[condition]} | " + " | ".join(
             f"p = {fmt(comparison[(condition, m)]['paired_p'], 2)}" for m in TESTED) + " |")
+    started = setup.get("suggestion_started_s", {})
+    if started:
+        times = [v for v in started.values() if v is not None]
+        lines += ["", f"The spring to the node's suggestion took over the cue in {len(times)} of {len(started)} "
+                  "combined-suggestion trials" + (f", {fmt(min(times), 2)} s to {fmt(max(times), 2)} s after the "
+                                                   "operator started" if times else "")
+                  + ("; in the others its search had not finished when the session ended, and the admissible "
+                     "projection of the combined cue guided throughout." if len(times) < len(started) else ".")]
     lines += ["", f"![collision]({image.name})"]
     return "\n".join(lines)
