@@ -32,7 +32,8 @@ def test_json_figures_per_sample_count():
     records = json.loads(done.stdout)
     assert isinstance(records, list) and [r["samples"] for r in records] == [10, 16]
     for record in records:
-        assert set(record) == {"samples", *TIMINGS, "speedup_vs_fd", "grad_rel_error"}
+        assert set(record) == {"samples", "cost", *TIMINGS, "speedup_vs_fd", "grad_rel_error"}
+        assert record["cost"] == "tov"
         for key in TIMINGS:
             timing = record[key]
             assert set(timing) == {"median", "p99"}
@@ -41,6 +42,16 @@ def test_json_figures_per_sample_count():
         assert 0 <= record["grad_rel_error"] <= 1e-6
     machine = json.loads(done.stderr.strip().splitlines()[-1])["machine"]
     assert {"cpu", "cores", "python", "numpy", "pinocchio"} <= set(machine) and machine["cores"] >= 1
+
+
+@pytest.mark.parametrize("cost", ["effort", "weighted"])
+def test_other_costs_are_timed_the_same_way(cost):
+    done = bench("--samples", "10", "--repeats", "3", "--slow-repeats", "2", "--cost", cost, "--json")
+    assert done.returncode == 0, done.stderr
+    (record,) = json.loads(done.stdout)
+    assert record["cost"] == cost and record["samples"] == 10
+    assert all(0 < record[key]["median"] <= record[key]["p99"] for key in TIMINGS)
+    assert 0 <= record["grad_rel_error"] <= 1e-6  # the exact gradient of that cost against its differences
 
 
 def test_table_has_the_machine_and_one_row_per_sample_count():

@@ -26,7 +26,9 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from tov_shared_control import cue
 from tov_shared_control.conversions import matrix_to_pose_stamped, object_path_to_path
+from tov_shared_control.effort import EffortProblem
 from tov_shared_control.experiments.simulation import start_configuration
+from tov_shared_control.grasp_set import ObjectModel
 from tov_shared_control.lie import exp6, make_transform
 from tov_shared_control.nodes.tov_cue import ERROR_STATES, LATCHED, TOVCueNode
 from tov_shared_control.path import load_path
@@ -177,6 +179,32 @@ def test_wrench_is_minus_the_gradient_of_the_core_library(bench, viper):
     assert bench.spin_until(lambda: bool(bench.markers) and len(bench.markers[-1].markers) > 2)
     kinds = {(m.ns, m.type) for m in bench.markers[-1].markers}
     assert {("path", Marker.LINE_STRIP), ("ellipsoids", Marker.SPHERE), ("cue", Marker.ARROW)} <= kinds
+
+
+@pytest.fixture
+def effort_bench(ros_domain, viper):
+    bench = Bench(ros_domain.domain_id, viper, [Parameter("cost", value="effort"), Parameter("object_mass", value=3.0),
+                                                Parameter("rate", value=50.0)])
+    yield bench
+    bench.close()
+
+
+def test_effort_cost_renders_minus_the_effort_gradient_of_the_core(effort_bench, viper):
+    """``cost: effort``: the wrench follows −∇E of the core (object 3 kg, the box's size, 4 s),
+    /tov/cost is still H and the diagnostics add E."""
+    effort_bench.wait_engaged()
+    spin_for(effort_bench.executor, 0.5)  # past the rate limit ramp
+    gripper = viper.tip_pose(TOP_GRASP_Q[None])[0]
+    grasp = np.linalg.inv(OBJECT_START) @ gripper
+    payload = ObjectModel.load("box").payload(3.0)
+    reference = EffortProblem(viper, load_path("t2"), payload, 4.0, 100).evaluate(grasp, TOP_GRASP_Q)
+    descent = -np.concatenate([gripper[:3, :3] @ reference.gradient[:3], gripper[:3, :3] @ reference.gradient[3:]])
+    wrench = effort_bench.wrenches[-1]
+    assert _cosine(wrench[:3], descent[:3]) >= 0.99 and _cosine(wrench[3:], descent[3:]) >= 0.99
+    tov = TOVProblem(viper, load_path("t2"), 100).evaluate(grasp, TOP_GRASP_Q)
+    assert effort_bench.costs[-1] == pytest.approx(tov.H, rel=1e-6)
+    values = _values(effort_bench.last_status())
+    assert float(values["cost"]) == pytest.approx(reference.E, rel=1e-6)
 
 
 MAX_FORCE_RATE = 30.0  # N/s, the node's default
@@ -408,6 +436,7 @@ def test_good_run_time_parameter_change_takes_effect(bench):
     ("gradient:=fd", "parameter gradient: unknown value 'fd': expected one of exact|paper"),
     ("urdf:=/nonexistent/robot.urdf", "parameter urdf: URDF file '/nonexistent/robot.urdf' not found"),
     ("max_force:=-2.0", "parameter max_force: out of range: expected a number in [0.01, 50]"),
+    ("cost:=comfort", "parameter cost: unknown value 'comfort': expected one of tov|effort|weighted"),
 ])
 def test_bad_start_up_parameter_exits_2_with_one_line(ros_domain, argument, expected):
     code = "import sys; from tov_shared_control.nodes.tov_cue import main; sys.exit(main())"

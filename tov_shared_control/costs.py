@@ -35,6 +35,7 @@ import numpy as np
 from .effort import EffortProblem, EffortSettings
 from .ik import JointPath
 from .kinematics import RobotModel
+from .lie import exp6
 from .path import ObjectPath
 from .tov import TOVProblem, TOVResult
 
@@ -245,6 +246,18 @@ class Cost:
         if status == "ok" and failed:
             status, message = failed[0].status, failed[0].message
         return CostResult(self.kind, value, combined, status, message, tov, values)
+
+    def finite_difference_gradient(self, grasp: np.ndarray, q_start: np.ndarray, base: CostResult,
+                                   step: float = 1e-6) -> np.ndarray | None:
+        """Central differences of ``C(X exp(±ε e_i))``, each warm-started from ``base``."""
+        gradient = np.empty(6)
+        for i in range(6):
+            xi = np.zeros(6)
+            xi[i] = step
+            plus = self.evaluate(grasp @ exp6(xi), q_start, "none", base).value
+            minus = self.evaluate(grasp @ exp6(-xi), q_start, "none", base).value
+            gradient[i] = (plus - minus) / (2 * step)
+        return gradient if np.all(np.isfinite(gradient)) else None
 
     def _combine(self, values: dict[str, TermValue], wants_gradient: bool) -> tuple[float, np.ndarray | None]:
         if not all(np.isfinite(term.value) for term in values.values()):

@@ -190,7 +190,7 @@ class EffortProblem:
         self._object_twists = path.body_twist(self.rows)
         v_o, omega_o = self._object_twists[1:, :3], self._object_twists[1:, 3:]
         self._object_twist_derivatives = np.concatenate([-np.cross(omega_o, v_o), np.zeros_like(omega_o)], axis=-1)
-        self.model, self.tip_joint = _dynamics_model(robot)
+        self.model, self.tip_joint = dynamics_model(robot)
         self.data = self.model.createData()
         self._arm_inertia = self.model.inertias[self.tip_joint].copy()
         self._joint_to_gripper = pin.SE3(robot.model.frames[robot.tip_frame_id].placement)
@@ -321,7 +321,7 @@ def bracket_drift(jacobian: np.ndarray, rates: np.ndarray) -> np.ndarray:
     return np.einsum("nl,nla->na", rates, brackets[..., 0])
 
 
-def _dynamics_model(robot: RobotModel) -> tuple[pin.Model, int]:
+def dynamics_model(robot: RobotModel) -> tuple[pin.Model, int]:
     """A copy of the arm's Pinocchio model (the object is attached to it per grasp), checked
     for what the effort needs: inertials on every moving body and effort limits."""
     model = pin.Model(robot.model)

@@ -18,6 +18,11 @@ relative error of the exact gradient against (c) over the timed grasps. Timing u
 ``time.perf_counter`` after a warm-up, with the garbage collector off in the timing loops.
 ``--json`` prints a list with one object per N; the machine is described on stderr.
 
+``--cost effort|weighted`` times that cost (docs/design.md §9) instead of H, the same way:
+(a) its value cold, (b) value and exact gradient warm, (c) central differences of the same
+cost. The object is the packaged box (``config/objects/box.yaml``, its mass), the duration
+the default 4 s; with ``weighted`` the weight is 1.
+
 ``--soak MINUTES [--bag DIR] [--interval S]`` runs the soak benchmark instead: a real
 ``tov_session`` for that long, its memory, deadlines and bag checked (:mod:`.soak`).
 """
@@ -33,7 +38,10 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..costs import Cost, CostSpec, cost_kinds
+from ..effort import EffortSettings
 from ..errors import InputError
+from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import exp6
 from ..path import load_path
@@ -106,14 +114,37 @@ def timed(call: Callable[[], object], repeats: int) -> list[float]:
     return times
 
 
-def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> dict:
+class CostCycle:
+    """A :class:`.Cost` called as :func:`bench` calls a TOVProblem: ``evaluate(grasp, q, mode,
+    warm_start)`` with ``mode`` none, exact, or fd (central differences of the same cost)."""
+
+    def __init__(self, cost: Cost):
+        self.cost = cost
+
+    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, mode: str = "none", warm_start=None):
+        if mode != "fd":
+            return self.cost.evaluate(grasp, q_start, mode, warm_start)
+        result = self.cost.evaluate(grasp, q_start, "none", warm_start)
+        result.gradient = self.cost.finite_difference_gradient(grasp, q_start, result)
+        return result
+
+
+def cost_cycle(problem: TOVProblem, kind: str) -> CostCycle:
+    """The cost ``kind`` on ``problem``, with the packaged box (module docstring)."""
+    spec = CostSpec.parse(kind, {"tov": 1.0, "effort": 1.0} if kind == "weighted" else None)
+    payload = ObjectModel.load("box").payload()
+    return CostCycle(Cost(spec, problem, {"effort": EffortSettings(payload)}))
+
+
+def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int, cost: str = "tov") -> dict:
     """The figures of one sample count (module docstring)."""
     problem = TOVProblem(robot, load_path(TRAJECTORY), samples)
+    evaluator = problem if cost == "tov" else cost_cycle(problem, cost)
     grasp = problem.grasp_at(TOP_GRASP_Q)
-    reference = problem.evaluate(grasp, TOP_GRASP_Q)
+    reference = evaluator.evaluate(grasp, TOP_GRASP_Q)
     if reference.status != "ok":
         raise RuntimeError(f"the top grasp is not feasible at N = {samples}: {reference.message}")
-    h_only = timed(lambda: problem.evaluate(grasp, TOP_GRASP_Q), slow_repeats)
+    h_only = timed(lambda: evaluator.evaluate(grasp, TOP_GRASP_Q), slow_repeats)
 
     grasps, configurations = grasp_cycle(problem, TOP_GRASP_Q)
     exact: dict[int, np.ndarray] = {}
@@ -126,7 +157,7 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> d
         def call() -> None:
             nonlocal previous, count
             k = count % len(grasps)
-            result = problem.evaluate(grasps[k], configurations[k], mode, warm_start=previous)
+            result = evaluator.evaluate(grasps[k], configurations[k], mode, warm_start=previous)
             if result.gradient is None:
                 raise RuntimeError(f"no gradient at cycle {count} ({result.status}: {result.message})")
             if mode == "exact":
@@ -142,6 +173,7 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> d
     b, c = Timing.of(h_grad), Timing.of(fd)
     return {
         "samples": samples,
+        "cost": cost,
         "h_only_ms": Timing.of(h_only).to_dict(),
         "h_grad_ms": b.to_dict(),
         "fd_ms": c.to_dict(),
@@ -151,8 +183,9 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int) -> d
 
 
 def table(records: list[dict], machine: dict) -> str:
+    cost = records[0]["cost"] if records else "tov"
     lines = [
-        f"tov_bench: Viper s850, trajectory {TRAJECTORY.upper()}, top grasp; "
+        f"tov_bench: Viper s850, trajectory {TRAJECTORY.upper()}, top grasp, cost {cost}; "
         f"{machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, "
         f"numpy {machine['numpy']}, Pinocchio {machine['pinocchio']}",
         "times in ms, median / p99; (a) H cold, (b) H + exact gradient warm (1 kHz cycle), "
@@ -177,6 +210,8 @@ def build_parser() -> Parser:
                         help="timed cycles of (b), H + exact gradient (default: %(default)s)")
     parser.add_argument("--slow-repeats", type=int, default=100,
                         help="timed runs of (a) cold H and (c) finite differences (default: %(default)s)")
+    parser.add_argument("--cost", choices=cost_kinds(), default="tov",
+                        help="the cost timed: tov (H, default), effort or weighted (docs/design.md §9)")
     parser.add_argument("--json", action="store_true",
                         help="print the figures as JSON (machine on stderr; with --soak in the JSON)")
     parser.add_argument("--soak", type=float, default=None, metavar="MINUTES",
@@ -205,7 +240,7 @@ def _main(args) -> int:
             raise InputError(option, "", f"must be positive integers, got {values}")
     robot = RobotModel.from_urdf(robot_file(DEFAULT_URDF), DEFAULT_TIP)
     machine = machine_description()
-    records = [bench(robot, n, args.repeats, args.slow_repeats) for n in args.samples]
+    records = [bench(robot, n, args.repeats, args.slow_repeats, args.cost) for n in args.samples]
     if args.json:
         print(json.dumps({"machine": machine}), file=sys.stderr)
         print(json.dumps(records, indent=2))

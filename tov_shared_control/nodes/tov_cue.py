@@ -7,14 +7,22 @@ Inputs: ``/slave/gripper_pose`` and ``/object/pose`` (PoseStamped, frame ``world
 to the URDF). Every cycle of the ``rate`` timer:
 
     grasp   oTg = (rTo)⁻¹ · rTg                    (/object/pose, /slave/gripper_pose)
-    result  = TOVProblem.evaluate(oTg, q, gradient, warm_start=previous result)
+    result  = Cost.evaluate(oTg, q, gradient, warm_start=previous result)   (H by default)
     wrench  = CueShaper.update(∇H, rRg, dt)        (gains, frames, saturation, rate limit)
 
 and publishes ``/master/cue_wrench`` (frame ``master_base``), ``/tov/cost`` (H),
 ``/tov/diagnostics`` (10 Hz and on every state change) and, at ``marker_rate``,
 ``/tov/markers`` (the path, translational manipulability ellipsoids of ``J_v J_vᵀ`` along the
-gripper path, the cue arrow). The ``TOVProblem`` is rebuilt only when the path (or
+gripper path, the cue arrow). The cost (:mod:`..costs`) is rebuilt only when the path (or
 ``samples``) changes.
+
+``cost`` chooses what is rendered (docs/design.md §9): ``tov`` (default, the paper's H), ``effort``
+(the torque-level effort E of the object, ``object`` with ``object_mass``, moved along the path
+in ``duration`` seconds, :mod:`..effort`) or ``weighted`` (``H/H₀ + effort_weight·E/E₀``, the
+normalisers taken at the first grasp evaluated on each path). Every kind is rendered the same
+way (feasibility, joint limits, constraint, saturation); ``/tov/cost`` stays H, and the
+diagnostics add ``cost``. E costs several times H per cycle: with ``effort`` or ``weighted`` a
+cycle may overrun a 250 Hz ``rate`` (the overrun is skipped, not queued; see ``compute_ms``).
 
 Faults never raise out of a callback. A message with non-finite numbers, a zero or
 non-unit quaternion, a frame other than ``world``, an empty or degenerate path or a joint
@@ -72,6 +80,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from .. import cue
 from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
                            numpy_to_wrench_stamped, path_to_object_path, pose_stamped_to_matrix)
+from ..costs import Cost, CostResult, CostSpec
+from ..effort import DEFAULT_DURATION, EffortSettings, dynamics_model
 from ..errors import InputError
 from ..grasp_set import ObjectModel
 from ..lie import inverse, quaternion_to_matrix
@@ -79,7 +89,7 @@ from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..suggestion import BackgroundSuggestion, SearchSetup
-from ..tov import TOVProblem, TOVResult
+from ..tov import TOVProblem
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      run_node, urdf_file)
 
@@ -130,8 +140,17 @@ SPECS = (
                   "admissible grasps, with a pull back to them", choices=("none", "admissible")),
     ParameterSpec("suggest", "off", "off; global: a spring towards the best admissible grasp, searched "
                   "in the background", choices=("off", "global"), read_only=True),
-    ParameterSpec("object", "box", "object model for constraint and suggest: a file or a packaged name",
+    ParameterSpec("object", "box", "object model for constraint, suggest and the effort cost: a file or a "
+                  "packaged name", read_only=True),
+    ParameterSpec("cost", "tov", "the cost whose gradient is rendered: tov (H, the paper's); effort (torque-level "
+                  "effort E of the held object along the timed path); weighted (H/H0 + effort_weight E/E0, "
+                  "normalised at the first grasp of each path)", choices=("tov", "effort", "weighted"),
                   read_only=True),
+    ParameterSpec("effort_weight", 1.0, "weighted cost: the weight of E/E0", range=(0.0, 1000.0), read_only=True),
+    ParameterSpec("object_mass", 0.0, "effort cost: the object's mass [kg]; 0: the object model's",
+                  range=(0.0, 100.0), read_only=True),
+    ParameterSpec("duration", DEFAULT_DURATION, "effort cost: duration of the post-grasp motion [s]",
+                  range=(0.1, 600.0), read_only=True),
     ParameterSpec("pull_gain", 100.0, "pull back to the admissible set [units of grad H per m]", range=(0.0, 10000.0)),
     ParameterSpec("pull_limit", 0.05, "distance beyond which the pull stops growing [m]", range=(0.001, 1.0)),
     ParameterSpec("boundary_gain", 1000.0, "cap on the push towards a bound of the set, per unit of "
@@ -165,7 +184,7 @@ class _Cycle:
 
     state: str
     message: str
-    result: TOVResult | None
+    result: CostResult | None
     output: cue.CueOutput
     compute_ms: float
 
@@ -181,14 +200,15 @@ class TOVCueNode(Node):
             self.object_model = ObjectModel.load(self.params["object"])
         except InputError as error:
             raise ParameterError("object", str(error)) from None
+        self._cost_spec, self._cost_settings = self._cost_choice()
         self.suggestion = (BackgroundSuggestion(self.params["suggestion_workers"])
                            if self.params["suggest"] == "global" else None)
         self._cue_source = "gradient"
         self.shaper = cue.CueShaper(self._cue_settings())
         self._inputs = {topic: _Input() for topic in (GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES)}
         self._path: ObjectPath | None = None
-        self._problem: TOVProblem | None = None
-        self._previous: TOVResult | None = None
+        self._cost: Cost | None = None
+        self._previous: CostResult | None = None
         self._last_cycle_time: float | None = None
         self._cycle: _Cycle | None = None
         self._reported_state: str | None = None
@@ -218,6 +238,24 @@ class TOVCueNode(Node):
                                max_force=p["max_force"], max_torque=p["max_torque"],
                                max_force_rate=p["max_force_rate"], max_torque_rate=p["max_torque_rate"],
                                master_rotation=rotation)
+
+    def _cost_choice(self) -> tuple[CostSpec, dict[str, Any]]:
+        """The cost spec and its settings, checked at start-up (docs/design.md §9)."""
+        p = self.params
+        kind = p["cost"]
+        spec = CostSpec.parse(kind, {"tov": 1.0, "effort": p["effort_weight"]} if kind == "weighted" else None)
+        if kind == "tov":
+            return spec, {}
+        try:
+            payload = self.object_model.payload(p["object_mass"] or None)
+        except InputError as error:
+            raise ParameterError("object_mass", str(error)) from None
+        settings = {"effort": EffortSettings(payload, p["duration"])}
+        try:
+            dynamics_model(self.robot)
+        except InputError as error:  # a URDF without inertials or effort limits
+            raise ParameterError("cost", str(error)) from None
+        return spec, settings
 
     def _parameters_changed(self, changed: dict[str, Any]) -> None:
         if CUE_PARAMETERS & changed.keys():
@@ -259,13 +297,13 @@ class TOVCueNode(Node):
         self._store(OBJECT_PATH, convert)
         entry = self._inputs[OBJECT_PATH]
         if entry.fault is not None:
-            self._path = self._problem = self._previous = None
+            self._path = self._cost = self._previous = None
         elif self._path is None or not np.array_equal(entry.value.waypoint_poses(), self._path.waypoint_poses()):
             self._use_path(entry.value)
 
     def _use_path(self, path: ObjectPath) -> None:
         self._path = path
-        self._problem = TOVProblem(self.robot, path, self.params["samples"])
+        self._cost = Cost(self._cost_spec, TOVProblem(self.robot, path, self.params["samples"]), self._cost_settings)
         self._previous = None
         if self.suggestion is not None:
             q = self._inputs[JOINT_STATES].value
@@ -280,7 +318,7 @@ class TOVCueNode(Node):
         return super().destroy_node()
 
     # -- the cycle ----------------------------------------------------------------------------
-    def _evaluate(self, now: float) -> tuple[np.ndarray | None, np.ndarray | None, str, str, TOVResult | None]:
+    def _evaluate(self, now: float) -> tuple[np.ndarray | None, np.ndarray | None, str, str, CostResult | None]:
         """``(gradient, rRg, state, message, result)`` of this cycle."""
         for entry in self._inputs.values():
             if entry.fault is not None:
@@ -292,12 +330,12 @@ class TOVCueNode(Node):
                 return None, None, cue.STALE, f"waiting for {topic}", None
             if age > timeout:
                 return None, None, cue.STALE, f"no {topic} for {age:.3f} s (stale_timeout {timeout:g} s)", None
-        if self._problem is None:
+        if self._cost is None:
             return None, None, cue.STALE, f"waiting for {OBJECT_PATH}", None
         gripper = self._inputs[GRIPPER_POSE].value
         grasp = inverse(self._inputs[OBJECT_POSE].value) @ gripper
         try:
-            result = self._problem.evaluate(grasp, self._inputs[JOINT_STATES].value,
+            result = self._cost.evaluate(grasp, self._inputs[JOINT_STATES].value,
                                             gradient=self.params["gradient"], warm_start=self._previous)
         except ValueError as error:
             self._previous = None
@@ -367,13 +405,15 @@ class TOVCueNode(Node):
             "compute_ms": f"{cycle.compute_ms:.3f}",
             "compute_ms_max": f"{self._window_compute_max:.3f}",
             "rate_hz": f"{self._window_cycles / elapsed:.1f}" if elapsed > 0 else "0",
-            "samples": str(self._problem.samples if self._problem is not None else self.params["samples"]),
+            "samples": str(self._cost.problem.samples if self._cost is not None else self.params["samples"]),
             "ik_ok": str(bool(result is not None and result.ik_ok)).lower(),
             "force_norm": f"{np.linalg.norm(cycle.output.wrench[:3]):.6g}",
             "torque_norm": f"{np.linalg.norm(cycle.output.wrench[3:]):.6g}",
             "saturated": str(cycle.output.saturated).lower(),
             "rate_limited": str(cycle.output.rate_limited).lower(),
         }
+        if self.params["cost"] != "tov":
+            values["cost"] = f"{result.value:.9g}" if result is not None else "inf"
         if self.params["constraint"] != "none" or self.suggestion is not None:
             values["cue"] = self._cue_source
         if self.suggestion is not None:
