@@ -279,7 +279,8 @@ class EffortProblem:
         for k in range(count):
             dtau_dq[k], dtau_dv[k], mass_matrix[k] = pin.computeRNEADerivatives(model, data, q[k], q_dot[k], q_ddot[k])
             torques[k] = data.tau
-            pin.computeForwardKinematicsDerivatives(model, data, q[k], q_dot[k], q_ddot[k])
+            # The RNEA derivatives leave in data the kinematic derivatives that
+            # computeForwardKinematicsDerivatives would (the tests check ∇E against differences).
             dv_dq[k], da_dq[k], da_dv[k], _ = pin.getFrameAccelerationDerivatives(model, data, frame, pin.LOCAL)
         mass_matrix = np.triu(mass_matrix) + np.swapaxes(np.triu(mass_matrix, 1), -1, -2)  # upper triangle given
         dq = jacobian_inverse
