@@ -1,8 +1,10 @@
-"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3} --out DIR``: the paper's experiments.
+"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3,effort} --out DIR``: the paper's experiments.
 
 ``all`` runs the paper's experiments; ``exp3`` (beyond the paper: the admissible cue and the
 global suggestion against the paper's cue) runs only when asked for, as it takes as long as
-experiment 2 once more.
+experiment 2 once more. ``effort`` (beyond the paper: the torque-level effort beside H,
+:mod:`.effort_cost`) also runs only when asked for, always on the simulation backend, and
+writes its own ``DIR/report.md``.
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
@@ -17,11 +19,11 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, exp3, report, runner, trials, two_link
+from . import accuracy, effort_cost, exp1, exp2, exp3, report, runner, trials, two_link
 from .tables import write_csv
 
 EXPERIMENTS = ("two_link", "exp1", "exp2", "accuracy")
-BEYOND_THE_PAPER = ("exp3",)
+BEYOND_THE_PAPER = ("exp3", "effort")
 NODE_SYSTEM = ("exp1", "exp2", "exp3")
 BACKEND_NOTES = {
     "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
@@ -45,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--exp1-duration", type=float, default=20.0, help="exp1: seconds per run (> 0)")
     p.add_argument("--trajectories", default="t1,t2,t3", help="exp2, exp3: comma-separated subset of t1,t2,t3")
     p.add_argument("--backend", choices=runner.BACKENDS, default=runner.BACKENDS[0],
-                   help="how exp1/exp2/exp3 run the node system")
+                   help="how exp1/exp2/exp3 run the node system (effort: always simulation)")
     p.add_argument("--suggestion-workers", type=int, default=1,
                    help="exp3: processes of the global suggestion search (≥ 1)")
     return p
@@ -68,6 +70,10 @@ def _check(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> Path:
     out: Path = args.out
+    if args.experiment == "effort":
+        if args.from_csv:
+            raise InputError("--from-csv", "", "effort writes its report as it runs (no --from-csv)")
+        return effort_cost.run(out, args.trajectories)
     chosen = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
     if args.from_csv:
         return report.write(out, chosen)
