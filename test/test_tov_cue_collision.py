@@ -40,6 +40,7 @@ def test_the_cue_renders_the_combined_gradient_and_reports_the_collision(shelf_b
     assert bench.spin_until(lambda: bench.last_status() is not None
                             and _values(bench.last_status()).get("cost_name") == "tov+collision"
                             and float(_values(bench.last_status())["H"]) < 13.0), bench.describe()  # T1, not T2
+    assert bench.spin_until(lambda: bool(bench.wrenches) and np.linalg.norm(bench.wrenches[-1]) > 0.1)
     spin_for(bench.executor, 0.5)  # past the rate limit ramp
     gripper = viper.tip_pose(TOP_GRASP_Q[None])[0]
     problem = TOVProblem(viper, load_path("t1"), 100)
