@@ -32,7 +32,8 @@ def test_json_figures_per_sample_count():
     records = json.loads(done.stdout)
     assert isinstance(records, list) and [r["samples"] for r in records] == [10, 16]
     for record in records:
-        assert set(record) == {"samples", *TIMINGS, "speedup_vs_fd", "grad_rel_error"}
+        assert set(record) == {"samples", "cost", *TIMINGS, "speedup_vs_fd", "grad_rel_error"}
+        assert record["cost"] == "tov"
         for key in TIMINGS:
             timing = record[key]
             assert set(timing) == {"median", "p99"}
@@ -41,6 +42,16 @@ def test_json_figures_per_sample_count():
         assert 0 <= record["grad_rel_error"] <= 1e-6
     machine = json.loads(done.stderr.strip().splitlines()[-1])["machine"]
     assert {"cpu", "cores", "python", "numpy", "pinocchio"} <= set(machine) and machine["cores"] >= 1
+
+
+@pytest.mark.parametrize("cost", ["effort", "weighted"])
+def test_other_costs_are_timed_the_same_way(cost):
+    done = bench("--samples", "10", "--repeats", "3", "--slow-repeats", "2", "--cost", cost, "--json")
+    assert done.returncode == 0, done.stderr
+    (record,) = json.loads(done.stdout)
+    assert record["cost"] == cost and record["samples"] == 10
+    assert all(0 < record[key]["median"] <= record[key]["p99"] for key in TIMINGS)
+    assert 0 <= record["grad_rel_error"] <= 1e-6  # the exact gradient of that cost against its differences
 
 
 def test_table_has_the_machine_and_one_row_per_sample_count():
@@ -85,3 +96,13 @@ def test_redundant_arm_figures():
     assert record["samples"] == 8 and 0 <= record["grad_rel_error"] <= 1e-6
     wrong = bench("--urdf", "panda", "--q0", "0 0 0 0 0 0")
     assert wrong.returncode == 2 and "--q0" in wrong.stderr and "expected 7" in wrong.stderr
+
+def test_collision_figures_time_the_combined_cost_beside_H():
+    done = bench("--collision", "--samples", "12", "--repeats", "4", "--json")
+    assert done.returncode == 0, done.stderr
+    (record,) = json.loads(done.stdout)
+    assert record["samples"] == 12 and record["obstacles"] == 3
+    for key in ("tov_collision_ms", "tov_ms"):
+        assert 0 < record[key]["median"] <= record[key]["p99"] < 60e3
+    # the top grasp's forearm crosses the shelf: some pairs need coal, most are culled
+    assert 0 < record["exact_pairs_median"] < record["pairs_total"] == 12 * 3 * 8

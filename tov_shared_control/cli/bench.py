@@ -23,6 +23,18 @@ relative error of the exact gradient against (c) over the timed grasps. Timing u
 ``time.perf_counter`` after a warm-up, with the garbage collector off in the timing loops.
 ``--json`` prints a list with one object per N; the machine is described on stderr.
 
+``--cost effort|weighted`` times that cost (docs/design.md §9) instead of H, the same way:
+(a) its value cold, (b) value and exact gradient warm, (c) central differences of the same
+cost. The object is the packaged box (``config/objects/box.yaml``, its mass), the duration
+the default 4 s; with ``weighted`` the weight is 1.
+
+``--collision`` times the collision-aware cost instead (docs/design.md §10): ``H + w_c C`` and
+its exact gradient (``tov+collision``) for the Viper on T1 among the 3 boards of
+``config/obstacles/shelf.yaml``, the same warm-started haptic cycles (b) from the top grasp,
+whose forearm crosses the shelf's top board (the worst case: every cycle has tens of
+penetrating pairs to compute exactly); beside it, (b) for H alone in the same run, and how
+many pair distances coal computed per cycle.
+
 ``--soak MINUTES [--bag DIR] [--interval S]`` runs the soak benchmark instead: a real
 ``tov_session`` for that long, its memory, deadlines and bag checked (:mod:`.soak`).
 """
@@ -38,9 +50,14 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+from ..collision import ArmCollisionModel, CollisionSettings
+from ..costs import Cost, CostSpec
+from ..effort import EffortSettings
 from ..errors import InputError
+from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import exp6
+from ..obstacles import ObstacleScene
 from ..path import load_path
 from ..redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
@@ -112,14 +129,38 @@ def timed(call: Callable[[], object], repeats: int) -> list[float]:
     return times
 
 
-def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int, q0: np.ndarray) -> dict:
+class CostCycle:
+    """A :class:`.Cost` called as :func:`bench` calls a TOVProblem: ``evaluate(grasp, q, mode,
+    warm_start)`` with ``mode`` none, exact, or fd (central differences of the same cost)."""
+
+    def __init__(self, cost: Cost):
+        self.cost = cost
+
+    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, mode: str = "none", warm_start=None):
+        if mode != "fd":
+            return self.cost.evaluate(grasp, q_start, mode, warm_start)
+        result = self.cost.evaluate(grasp, q_start, "none", warm_start)
+        result.gradient = self.cost.finite_difference_gradient(grasp, q_start, result)
+        return result
+
+
+def cost_cycle(problem: TOVProblem, kind: str) -> CostCycle:
+    """The cost ``kind`` on ``problem``, with the packaged box (module docstring)."""
+    spec = CostSpec.parse(kind, {"tov": 1.0, "effort": 1.0} if kind == "weighted" else None)
+    payload = ObjectModel.load("box").payload()
+    return CostCycle(Cost(spec, problem, {"effort": EffortSettings(payload)}))
+
+
+def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int, q0: np.ndarray,
+          cost: str = "tov") -> dict:
     """The figures of one sample count (module docstring), the grasp held at ``q0``."""
     problem = tov_problem(robot, load_path(TRAJECTORY), samples)
+    evaluator = problem if cost == "tov" else cost_cycle(problem, cost)
     grasp = problem.grasp_at(q0)
-    reference = problem.evaluate(grasp, q0)
+    reference = evaluator.evaluate(grasp, q0)
     if reference.status != "ok":
         raise RuntimeError(f"the top grasp is not feasible at N = {samples}: {reference.message}")
-    h_only = timed(lambda: problem.evaluate(grasp, q0), slow_repeats)
+    h_only = timed(lambda: evaluator.evaluate(grasp, q0), slow_repeats)
 
     grasps, configurations = grasp_cycle(problem, q0)
     exact: dict[int, np.ndarray] = {}
@@ -132,7 +173,7 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int, q0: 
         def call() -> None:
             nonlocal previous, count
             k = count % len(grasps)
-            result = problem.evaluate(grasps[k], configurations[k], mode, warm_start=previous)
+            result = evaluator.evaluate(grasps[k], configurations[k], mode, warm_start=previous)
             if result.gradient is None:
                 raise RuntimeError(f"no gradient at cycle {count} ({result.status}: {result.message})")
             if mode == "exact":
@@ -148,6 +189,7 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int, q0: 
     b, c = Timing.of(h_grad), Timing.of(fd)
     return {
         "samples": samples,
+        "cost": cost,
         "h_only_ms": Timing.of(h_only).to_dict(),
         "h_grad_ms": b.to_dict(),
         "fd_ms": c.to_dict(),
@@ -156,9 +198,59 @@ def bench(robot: RobotModel, samples: int, repeats: int, slow_repeats: int, q0: 
     }
 
 
+TIMED_COSTS = ("tov", "effort", "weighted")
+COLLISION_TRAJECTORY = "t1"
+COLLISION_SCENE = "shelf"
+COLLISION_WEIGHT = 10.0
+
+
+def bench_collision(robot: RobotModel, samples: int, repeats: int, q0: np.ndarray) -> dict:
+    """``--collision`` (module docstring): median and p99 of ``tov+collision`` and of H alone."""
+    problem = TOVProblem(robot, load_path(COLLISION_TRAJECTORY), samples)
+    scene = ObstacleScene.load(COLLISION_SCENE)
+    cost = Cost(CostSpec.parse("tov+collision", {"collision": COLLISION_WEIGHT}), problem,
+                {"collision": CollisionSettings(scene)})
+    grasps, configurations = grasp_cycle(problem, q0)
+    pairs: list[int] = []
+
+    def cycles(evaluate, record: bool) -> Callable[[], None]:
+        previous, count = evaluate(problem.grasp_at(q0), q0, None), 0
+
+        def call() -> None:
+            nonlocal previous, count
+            k = count % len(grasps)
+            previous, count = evaluate(grasps[k], configurations[k], previous), count + 1
+            if previous.gradient is None:
+                raise RuntimeError(f"no gradient at cycle {count} ({previous.status}: {previous.message})")
+            if record:
+                pairs.append(previous.terms["collision"].detail.exact_pairs)
+        return call
+
+    combined = timed(cycles(lambda g, q, w: cost.evaluate(g, q, "exact", warm_start=w), True), repeats)
+    alone = timed(cycles(lambda g, q, w: problem.evaluate(g, q, "exact", warm_start=w), False), repeats)
+    return {"samples": samples, "obstacles": len(scene), "tov_collision_ms": Timing.of(combined).to_dict(),
+            "tov_ms": Timing.of(alone).to_dict(), "exact_pairs_median": float(np.median(pairs)),
+            "pairs_total": samples * len(scene) * len(ArmCollisionModel.from_urdf(robot).geometries)}
+
+
+def collision_table(records: list[dict], machine: dict) -> str:
+    lines = [f"tov_bench --collision: Viper s850, trajectory {COLLISION_TRAJECTORY.upper()}, top grasp, "
+             f"{COLLISION_SCENE} ({records[0]['obstacles']} obstacles), w_c = {COLLISION_WEIGHT:g}; "
+             f"{machine['cpu']}, {machine['cores']} cores",
+             "times in ms, median / p99 of warm haptic cycles with the exact gradient",
+             f"{'N':>5}  {'H + w_c C':>17}  {'H alone':>17}  {'coal pairs / all pairs':>22}"]
+    for r in records:
+        def cell(key: str) -> str:
+            return f"{r[key]['median']:.3f} / {r[key]['p99']:.3f}".rjust(17)
+        pairs = f"{r['exact_pairs_median']:.0f} / {r['pairs_total']}"
+        lines.append(f"{r['samples']:>5}  {cell('tov_collision_ms')}  {cell('tov_ms')}  {pairs:>22}")
+    return "\n".join(lines)
+
+
 def table(records: list[dict], machine: dict, robot: str) -> str:
+    cost = records[0]["cost"] if records else "tov"
     lines = [
-        f"tov_bench: {robot}, trajectory {TRAJECTORY.upper()}, top grasp; "
+        f"tov_bench: {robot}, trajectory {TRAJECTORY.upper()}, top grasp, cost {cost}; "
         f"{machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, "
         f"numpy {machine['numpy']}, Pinocchio {machine['pinocchio']}",
         "times in ms, median / p99; (a) H cold, (b) H + exact gradient warm (1 kHz cycle), "
@@ -188,6 +280,10 @@ def build_parser() -> Parser:
                         help="timed cycles of (b), H + exact gradient (default: %(default)s)")
     parser.add_argument("--slow-repeats", type=int, default=100,
                         help="timed runs of (a) cold H and (c) finite differences (default: %(default)s)")
+    parser.add_argument("--cost", choices=TIMED_COSTS, default="tov",
+                        help="the cost timed: tov (H, default), effort or weighted (docs/design.md §9)")
+    parser.add_argument("--collision", action="store_true",
+                        help="instead: the collision-aware cost H + w_c C with the shelf (module docstring)")
     parser.add_argument("--json", action="store_true",
                         help="print the figures as JSON (machine on stderr; with --soak in the JSON)")
     parser.add_argument("--soak", type=float, default=None, metavar="MINUTES",
@@ -227,12 +323,17 @@ def _main(args) -> int:
         if q0 is None:
             raise InputError("--q0", "", "required with --urdf/--tip (the default is for the packaged robots)")
     machine = machine_description()
-    records = [bench(robot, n, args.repeats, args.slow_repeats, q0) for n in args.samples]
+    if args.collision:
+        if args.cost != "tov":
+            raise InputError("--collision", "", "times tov+collision; give no --cost")
+        records = [bench_collision(robot, n, args.repeats, q0) for n in args.samples]
+    else:
+        records = [bench(robot, n, args.repeats, args.slow_repeats, q0, args.cost) for n in args.samples]
     if args.json:
         print(json.dumps({"machine": machine}), file=sys.stderr)
         print(json.dumps(records, indent=2))
     else:
-        print(table(records, machine, robot.model.name))
+        print(collision_table(records, machine) if args.collision else table(records, machine, robot.model.name))
     return 0
 
 

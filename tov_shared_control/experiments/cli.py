@@ -1,10 +1,14 @@
-"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3,redundant} --out DIR``: the paper's experiments.
+"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3,redundant,effort,collision} --out DIR``: the paper's
+experiments, and beyond them.
 
 ``all`` runs the paper's experiments; ``exp3`` (beyond the paper: the admissible cue and the
 global suggestion against the paper's cue) runs only when asked for, as it takes as long as
 experiment 2 once more. ``redundant`` (beyond the paper: a 7-joint arm whose slave lowers H in
 its null space, :mod:`.redundant`) runs on the simulation backend only and writes its own
-``redundant_report.md`` and ``redundant.png``.
+``redundant_report.md`` and ``redundant.png``. ``effort`` (the torque-level effort beside H,
+:mod:`.effort_cost`) also runs only when asked for, always on the simulation backend, and
+writes its own ``DIR/report.md``. So does ``collision`` (the TOV cue, the collision-aware cue
+and the collision-aware suggestion on T1 with the shelf), through the node system only.
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
@@ -19,12 +23,12 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, exp3, redundant, report, runner, trials, two_link
+from . import accuracy, collision, effort_cost, exp1, exp2, exp3, redundant, report, runner, trials, two_link
 from .tables import write_csv
 
 EXPERIMENTS = ("two_link", "exp1", "exp2", "accuracy")
-BEYOND_THE_PAPER = ("exp3", "redundant")
-NODE_SYSTEM = ("exp1", "exp2", "exp3")
+BEYOND_THE_PAPER = ("exp3", "redundant", "effort", "collision")
+NODE_SYSTEM = ("exp1", "exp2", "exp3", "collision")
 BACKEND_NOTES = {
     "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
                   "operator models, slave controller, TOV cue shaper, at the node rates); it does NOT go "
@@ -43,13 +47,14 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--points", type=int, default=81, help="two_link: grasp points along the edge (≥ 2)")
     p.add_argument("--grasps", type=int, default=100, help="accuracy: random grasps per trajectory (≥ 1)")
     p.add_argument("--trials", type=int, default=6,
-                   help="exp2, exp3, redundant: trials per trajectory and condition (≥ 1)")
-    p.add_argument("--duration", type=float, default=15.0, help="exp2, exp3, redundant: seconds per trial (> 0)")
+                   help="exp2, exp3, redundant, collision: trials per trajectory and condition (≥ 1)")
+    p.add_argument("--duration", type=float, default=15.0,
+                   help="exp2, exp3, redundant, collision: seconds per trial (> 0)")
     p.add_argument("--exp1-duration", type=float, default=20.0, help="exp1: seconds per run (> 0)")
     p.add_argument("--trajectories", default="t1,t2,t3", help="exp2, exp3: comma-separated subset of t1,t2,t3")
     p.add_argument("--backend", choices=runner.BACKENDS,
                    help=f"how exp1/exp2/exp3 run the node system (default: {runner.BACKENDS[0]}; "
-                        "redundant: simulation only)")
+                        "redundant and effort: simulation only; collision: session only)")
     p.add_argument("--suggestion-workers", type=int, default=1,
                    help="exp3: processes of the global suggestion search (≥ 1)")
     return p
@@ -70,11 +75,17 @@ def _check(args: argparse.Namespace) -> None:
     args.trajectories = names
     if args.experiment == "redundant" and args.backend not in (None, "simulation"):
         raise InputError("--backend", "", "redundant runs on the simulation backend only")
+    if args.experiment == "collision" and args.backend not in (None, "session") and not args.from_csv:
+        raise InputError("--backend", "", "the collision experiment runs through the node system only (session)")
     args.backend = args.backend or ("simulation" if args.experiment == "redundant" else runner.BACKENDS[0])
 
 
 def run(args: argparse.Namespace) -> Path:
     out: Path = args.out
+    if args.experiment == "effort":
+        if args.from_csv:
+            raise InputError("--from-csv", "", "effort writes its report as it runs (no --from-csv)")
+        return effort_cost.run(out, args.trajectories)
     chosen = EXPERIMENTS if args.experiment == "all" else (args.experiment,)
     if args.experiment == "redundant":
         if args.from_csv:
@@ -111,6 +122,9 @@ def run(args: argparse.Namespace) -> Path:
         elif name == "exp3":
             rows, info = exp3.run(args.trials, args.duration, args.trajectories, trials_runner)
             write_csv(out / report.CSV["exp3"], exp3.COLUMNS, rows)
+        elif name == "collision":
+            rows, info = collision.run(args.trials, args.duration, trials_runner)
+            write_csv(out / report.CSV["collision"], collision.COLUMNS, rows)
         else:
             rows, info = accuracy.run(args.grasps)
             write_csv(out / report.CSV["accuracy"], accuracy.COLUMNS, rows)

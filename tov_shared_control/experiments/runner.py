@@ -8,7 +8,7 @@ processes talking over DDS in their own domain, recorded to an MCAP bag). The tr
 to it as parameter overrides: the start grasp as ``slave_arm.initial_joint_positions`` (the
 IK solution on the experiments' branch), the intended grasp as ``tov_session.goal_grasp``,
 the operator stiffness, the seed, the gradient form and, beyond the paper's cue, the
-``tov_cue`` parameters of :class:`..shaping.CueShaping` (``constraint``, ``suggest``, ``object``
+``tov_cue`` parameters of :class:`.simulation.Shaping` (``constraint``, ``suggest``, ``object``
 and the gains: the node then runs its own suggestion search). The trace is read back from
 the bag: ``H`` from ``/tov/cost`` as recorded, the joint velocity integral recomputed with the
 core library at up to ``TRACE_POINTS`` recorded grasps, ``|f|`` from ``/master/cue_wrench``,
@@ -82,6 +82,8 @@ class Runner:
     def __call__(self, trial: simulation.Trial, trajectory: str, name: str) -> simulation.Trace:
         problem = _problem(trajectory)
         if self.backend == "simulation":
+            if trial.shaping.cost != "tov":
+                raise ValueError(f"the {trial.shaping.cost} cost runs through the node system only (--backend session)")
             best = None
             if trial.shaping.suggest == "global":
                 best = suggestion(trajectory, trial.shaping.object, self.suggestion_workers)
@@ -134,6 +136,10 @@ def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, ba
                     for item in ("--set", f"tov_cue.{name}={float(getattr(shaping, name))!r}")]
         if shaping.suggest == "global":
             command += ["--set", f"tov_cue.suggestion_workers={int(suggestion_workers)}"]
+        if shaping.obstacles:
+            command += ["--set", f"tov_cue.obstacles={json.dumps(shaping.obstacles)}",
+                        "--set", f"tov_cue.cost={json.dumps(shaping.cost)}",
+                        "--set", f"tov_cue.collision_weight={float(shaping.collision_weight)!r}"]
     return command
 
 

@@ -51,6 +51,21 @@ SAMPLES = 100
 
 
 @dataclass(frozen=True)
+class Shaping(CueShaping):
+    """The ``tov_cue`` parameters a trial sets beyond the paper: the node's shaping (the core's
+    :class:`~..shaping.CueShaping`) and the cost it descends (same names, the node's defaults)."""
+
+    obstacles: str = ""
+    cost: str = "tov"
+    collision_weight: float = 10.0
+
+    @property
+    def paper(self) -> bool:
+        """The paper's cue: ∇H as it is, no obstacles."""
+        return super().paper and not self.obstacles and self.cost == "tov"
+
+
+@dataclass(frozen=True)
 class Trial:
     """One approach: the start grasp (where the gripper is at t = 0), the operator and the cue."""
 
@@ -65,7 +80,7 @@ class Trial:
     master: MasterParameters = MasterParameters()
     slave: SlaveSettings = SlaveSettings()
     seed: int = 0
-    shaping: CueShaping = CueShaping()
+    shaping: Shaping = Shaping()
 
 
 @dataclass

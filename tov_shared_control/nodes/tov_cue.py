@@ -7,14 +7,22 @@ Inputs: ``/slave/gripper_pose`` and ``/object/pose`` (PoseStamped, frame ``world
 to the URDF). Every cycle of the ``rate`` timer:
 
     grasp   oTg = (rTo)⁻¹ · rTg                    (/object/pose, /slave/gripper_pose)
-    result  = TOVProblem.evaluate(oTg, q, gradient, warm_start=previous result)
+    result  = Cost.evaluate(oTg, q, gradient, warm_start=previous result)   (H by default)
     wrench  = CueShaper.update(∇H, rRg, dt)        (gains, frames, saturation, rate limit)
 
 and publishes ``/master/cue_wrench`` (frame ``master_base``), ``/tov/cost`` (H),
 ``/tov/diagnostics`` (10 Hz and on every state change) and, at ``marker_rate``,
 ``/tov/markers`` (the path, translational manipulability ellipsoids of ``J_v J_vᵀ`` along the
-gripper path, the cue arrow). The ``TOVProblem`` is rebuilt only when the path (or
+gripper path, the cue arrow). The cost (:mod:`..costs`) is rebuilt only when the path (or
 ``samples``) changes.
+
+``cost`` chooses what is rendered (docs/design.md §9): ``tov`` (default, the paper's H), ``effort``
+(the torque-level effort E of the object, ``object`` with ``object_mass``, moved along the path
+in ``duration`` seconds, :mod:`..effort`) or ``weighted`` (``H/H₀ + effort_weight·E/E₀``, the
+normalisers taken at the first grasp evaluated on each path). Every kind is rendered the same
+way (feasibility, joint limits, constraint, saturation); ``/tov/cost`` stays H, and the
+diagnostics add ``cost``. E costs several times H per cycle: with ``effort`` or ``weighted`` a
+cycle may overrun a 250 Hz ``rate`` (the overrun is skipped, not queued; see ``compute_ms``).
 
 Faults never raise out of a callback. A message with non-finite numbers, a zero or
 non-unit quaternion, a frame other than ``world``, an empty or degenerate path or a joint
@@ -49,6 +57,14 @@ instead of the local cue; it is published on ``/tov/suggestion`` (PoseStamped, f
 ``world``: the current object pose times the suggested grasp) and as the ``suggestion``
 marker. Until then the local cue is rendered; diagnostics say which (``cue``).
 
+Collision awareness (docs/design.md §10; off by default). ``obstacles`` (a scene file or a
+packaged name such as ``shelf``) places obstacles in the world; ``cost: collision`` or
+``cost: tov+collision`` (``H + collision_weight · C``) then makes the cue render the gradient of
+that cost instead of ∇H (the same shaping, constraint and joint-limit handling), the global
+suggestion minimises it, and the diagnostics add ``cost_name``, ``cost`` and
+``min_clearance``. The markers show the obstacles and the closest points of the pair with the
+smallest clearance along the post-grasp path (red when they penetrate).
+
 Compute stays in the timer and is timed (``compute_ms``); a cycle that overruns its period
 does not queue: the rcl timer skips the missed periods and the rate limit uses the real dt.
 """
@@ -70,18 +86,21 @@ from std_msgs.msg import ColorRGBA, Float64, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import cue
+from ..collision import DEFAULT_D_SAFE, CollisionResult, CollisionSettings, CollisionTerm
 from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
                            numpy_to_wrench_stamped, path_to_object_path, pose_stamped_to_matrix)
+from ..costs import Cost, CostResult, CostSpec, term_names
+from ..effort import DEFAULT_DURATION, EffortSettings, dynamics_model
 from ..errors import InputError
 from ..grasp_set import ObjectModel
 from ..lie import inverse, quaternion_to_matrix
+from ..obstacles import ObstacleScene
 from ..path import ObjectPath
+from ..redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..shaping import CONSTRAINTS, SOURCE_GRADIENT, SUGGEST, CueShaping
 from ..suggestion import BackgroundSuggestion, SearchSetup
-from ..redundant import tov_problem
-from ..tov import TOVProblem, TOVResult
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      run_node, urdf_file)
 
@@ -98,6 +117,8 @@ ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axi
 ARROW_SCALE = 0.05  # marker metres per newton
 SUGGESTION_MARKER_LENGTH = 0.08  # m, the approach arrow of the suggested grasp
 SHUTDOWN_WAIT = 5.0  # s, longest wait for a running suggestion search at shutdown
+COLLISION_COSTS = ("collision", "tov+collision")
+OBSTACLE_MARKERS = {"box": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER}
 
 ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
 
@@ -133,8 +154,18 @@ SPECS = (
                   "object's admissible grasps, with a pull back to them", choices=CONSTRAINTS),
     ParameterSpec("suggest", SHAPING.suggest, "off; global: a spring towards the best admissible grasp, searched "
                   "in the background", choices=SUGGEST, read_only=True),
-    ParameterSpec("object", SHAPING.object, "object model for constraint and suggest: a file or a packaged name",
+    ParameterSpec("object", SHAPING.object, "object model for constraint, suggest and the effort cost: a file or "
+                  "a packaged name", read_only=True),
+    ParameterSpec("cost", "tov", "the cost whose gradient is rendered: tov (H, the paper's); effort (torque-level "
+                  "effort E of the held object along the timed path); weighted (H/H0 + effort_weight E/E0, "
+                  "normalised at the first grasp of each path); with obstacles: collision (C) or "
+                  "tov+collision (H + collision_weight C)", choices=("tov", "effort", "weighted", *COLLISION_COSTS),
                   read_only=True),
+    ParameterSpec("effort_weight", 1.0, "weighted cost: the weight of E/E0", range=(0.0, 1000.0), read_only=True),
+    ParameterSpec("object_mass", 0.0, "effort cost: the object's mass [kg]; 0: the object model's",
+                  range=(0.0, 100.0), read_only=True),
+    ParameterSpec("duration", DEFAULT_DURATION, "effort cost: duration of the post-grasp motion [s]",
+                  range=(0.1, 600.0), read_only=True),
     ParameterSpec("pull_gain", SHAPING.pull_gain, "pull back to the admissible set [units of grad H per m]",
                   range=(0.0, 10000.0)),
     ParameterSpec("pull_limit", SHAPING.pull_limit, "distance beyond which the pull stops growing [m]",
@@ -147,6 +178,12 @@ SPECS = (
     ParameterSpec("suggestion_limit", SHAPING.suggestion_limit, "distance beyond which the spring stops growing "
                   "[m]", range=(0.001, 1.0)),
     ParameterSpec("suggestion_workers", 1, "worker processes of the suggestion search", range=(1, 64),
+                  read_only=True),
+    ParameterSpec("obstacles", "", "obstacle scene: a file or a packaged name (shelf); empty: none",
+                  read_only=True),
+    ParameterSpec("collision_weight", 10.0, "w_c of tov+collision [units of H per unit of C]",
+                  range=(0.0, 1e6), read_only=True),
+    ParameterSpec("d_safe", DEFAULT_D_SAFE, "clearance below which a pair costs [m]", range=(0.001, 1.0),
                   read_only=True),
     ParameterSpec("rate", 250.0, "cue cycle rate [Hz]", range=(10.0, 1000.0), read_only=True),
     ParameterSpec("marker_rate", 5.0, "/tov/markers rate [Hz]", range=(0.1, 30.0), read_only=True),
@@ -171,7 +208,7 @@ class _Cycle:
 
     state: str
     message: str
-    result: TOVResult | None
+    result: CostResult | None
     output: cue.CueOutput
     compute_ms: float
 
@@ -187,6 +224,8 @@ class TOVCueNode(Node):
             self.object_model = ObjectModel.load(self.params["object"])
         except InputError as error:
             raise ParameterError("object", str(error)) from None
+        self.obstacles = self._obstacle_scene()
+        self._cost_spec, self._cost_settings = self._cost_choice()
         self.suggestion = (BackgroundSuggestion(self.params["suggestion_workers"])
                            if self.params["suggest"] == "global" else None)
         self.shaping = self._cue_shaping()
@@ -194,8 +233,8 @@ class TOVCueNode(Node):
         self.shaper = cue.CueShaper(self._cue_settings())
         self._inputs = {topic: _Input() for topic in (GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES)}
         self._path: ObjectPath | None = None
-        self._problem: TOVProblem | None = None
-        self._previous: TOVResult | None = None
+        self._cost: Cost | None = None
+        self._previous: CostResult | None = None
         self._last_cycle_time: float | None = None
         self._cycle: _Cycle | None = None
         self._reported_state: str | None = None
@@ -228,6 +267,39 @@ class TOVCueNode(Node):
 
     def _cue_shaping(self) -> CueShaping:
         return CueShaping(**{name: self.params[name] for name in SHAPING_PARAMETERS})
+
+    def _obstacle_scene(self) -> ObstacleScene | None:
+        """The ``obstacles`` scene, or ``None`` (docs/design.md §10)."""
+        if not self.params["obstacles"]:
+            return None
+        try:
+            return ObstacleScene.load(self.params["obstacles"])
+        except InputError as error:
+            raise ParameterError("obstacles", str(error)) from None
+
+    def _cost_choice(self) -> tuple[CostSpec, dict[str, Any]]:
+        """The cost spec and its settings, checked at start-up (docs/design.md §9, §10)."""
+        p = self.params
+        kind = p["cost"]
+        if kind in COLLISION_COSTS:
+            if self.obstacles is None:
+                raise ParameterError("cost", f"{kind} needs obstacles (a scene file or a packaged name)")
+            weights = {CollisionTerm.name: p["collision_weight"]} if kind == "tov+collision" else None
+            return (CostSpec.parse(kind, weights, source="cost"),
+                    {CollisionTerm.name: CollisionSettings(self.obstacles, p["d_safe"])})
+        spec = CostSpec.parse(kind, {"tov": 1.0, "effort": p["effort_weight"]} if kind == "weighted" else None)
+        if kind == "tov":
+            return spec, {}
+        try:
+            payload = self.object_model.payload(p["object_mass"] or None)
+        except InputError as error:
+            raise ParameterError("object_mass", str(error)) from None
+        settings = {"effort": EffortSettings(payload, p["duration"])}
+        try:
+            dynamics_model(self.robot)
+        except InputError as error:  # a URDF without inertials or effort limits
+            raise ParameterError("cost", str(error)) from None
+        return spec, settings
 
     def _parameters_changed(self, changed: dict[str, Any]) -> None:
         if CUE_PARAMETERS & changed.keys():
@@ -271,19 +343,27 @@ class TOVCueNode(Node):
         self._store(OBJECT_PATH, convert)
         entry = self._inputs[OBJECT_PATH]
         if entry.fault is not None:
-            self._path = self._problem = self._previous = None
+            self._path = self._cost = self._previous = None
         elif self._path is None or not np.array_equal(entry.value.waypoint_poses(), self._path.waypoint_poses()):
             self._use_path(entry.value)
 
     def _use_path(self, path: ObjectPath) -> None:
         self._path = path
-        self._problem = tov_problem(self.robot, path, self.params["samples"])  # n ≥ 6 joints (docs/design.md §8)
+        self._cost = Cost(self._cost_spec, tov_problem(self.robot, path, self.params["samples"]),  # n ≥ 6 joints
+                          self._cost_settings)
         self._previous = None
         if self.suggestion is not None:
             q = self._inputs[JOINT_STATES].value
             seed = tuple(float(x) for x in (q if q is not None else TOP_GRASP_Q))
             self.suggestion.request(SearchSetup(str(urdf_file(self.params["urdf"])), self.params["tip_frame"],
-                                                path, self.params["samples"], self.object_model, seed))
+                                                path, self.params["samples"], self.object_model, seed,
+                                                cost=self._cost_spec.kind, cost_weights=self._search_weights(),
+                                                cost_settings=tuple(self._cost_settings.items())))
+
+    def _search_weights(self) -> tuple[tuple[str, float], ...]:
+        """The weights of a combination of terms (weighted, a sum) for the suggestion search."""
+        spec = self._cost_spec
+        return () if spec.kind in term_names() else tuple(spec.weights.items())
 
     def destroy_node(self):
         if self.suggestion is not None:
@@ -292,7 +372,7 @@ class TOVCueNode(Node):
         return super().destroy_node()
 
     # -- the cycle ----------------------------------------------------------------------------
-    def _evaluate(self, now: float) -> tuple[np.ndarray | None, np.ndarray | None, str, str, TOVResult | None]:
+    def _evaluate(self, now: float) -> tuple[np.ndarray | None, np.ndarray | None, str, str, CostResult | None]:
         """``(gradient, rRg, state, message, result)`` of this cycle."""
         for entry in self._inputs.values():
             if entry.fault is not None:
@@ -304,12 +384,12 @@ class TOVCueNode(Node):
                 return None, None, cue.STALE, f"waiting for {topic}", None
             if age > timeout:
                 return None, None, cue.STALE, f"no {topic} for {age:.3f} s (stale_timeout {timeout:g} s)", None
-        if self._problem is None:
+        if self._cost is None:
             return None, None, cue.STALE, f"waiting for {OBJECT_PATH}", None
         gripper = self._inputs[GRIPPER_POSE].value
         grasp = inverse(self._inputs[OBJECT_POSE].value) @ gripper
         try:
-            result = self._problem.evaluate(grasp, self._inputs[JOINT_STATES].value,
+            result = self._cost.evaluate(grasp, self._inputs[JOINT_STATES].value,
                                             gradient=self.params["gradient"], warm_start=self._previous)
         except ValueError as error:
             self._previous = None
@@ -369,13 +449,19 @@ class TOVCueNode(Node):
             "compute_ms": f"{cycle.compute_ms:.3f}",
             "compute_ms_max": f"{self._window_compute_max:.3f}",
             "rate_hz": f"{self._window_cycles / elapsed:.1f}" if elapsed > 0 else "0",
-            "samples": str(self._problem.samples if self._problem is not None else self.params["samples"]),
+            "samples": str(self._cost.problem.samples if self._cost is not None else self.params["samples"]),
             "ik_ok": str(bool(result is not None and result.ik_ok)).lower(),
             "force_norm": f"{np.linalg.norm(cycle.output.wrench[:3]):.6g}",
             "torque_norm": f"{np.linalg.norm(cycle.output.wrench[3:]):.6g}",
             "saturated": str(cycle.output.saturated).lower(),
             "rate_limited": str(cycle.output.rate_limited).lower(),
         }
+        if self.params["cost"] != "tov":
+            values["cost_name"] = self.params["cost"]
+            values["cost"] = f"{result.value:.9g}" if result is not None else "inf"
+        if self.params["cost"] in COLLISION_COSTS:
+            collision = _collision_figures(result)
+            values["min_clearance"] = f"{collision.min_clearance:.6g}" if collision is not None else "inf"
         if self.params["constraint"] != "none" or self.suggestion is not None:
             values["cue"] = self._cue_source
         if self.suggestion is not None:
@@ -419,6 +505,7 @@ class TOVCueNode(Node):
             markers.append(_marker(stamp, "cue", 0, Marker.ARROW, (1.0, 0.3, 0.1, 1.0),
                                    scale=Vector3(x=0.008, y=0.016, z=0.02),
                                    points=[_point(start), _point(start + ARROW_SCALE * force)]))
+        markers.extend(self._collision_markers(stamp, result))
         best = self._suggested_grasp()
         object_pose = self._inputs[OBJECT_POSE].value
         if best is not None and object_pose is not None:
@@ -429,6 +516,33 @@ class TOVCueNode(Node):
                                    scale=Vector3(x=0.006, y=0.012, z=0.015),
                                    points=[_point(tool - SUGGESTION_MARKER_LENGTH * pose[:3, 2]), _point(tool)]))
         self.marker_publisher.publish(MarkerArray(markers=markers))
+
+    def _collision_markers(self, stamp, result) -> list[Marker]:
+        """The obstacles, and the closest points of the worst pair along the path (red: penetrating)."""
+        markers = []
+        for index, obstacle in enumerate(() if self.obstacles is None else self.obstacles.obstacles):
+            size = obstacle.dimensions if obstacle.shape == "box" else (
+                (2 * obstacle.dimensions[0],) * 3 if obstacle.shape == "sphere"
+                else (2 * obstacle.dimensions[0], 2 * obstacle.dimensions[0], obstacle.dimensions[1]))
+            markers.append(_marker(stamp, "obstacles", index, OBSTACLE_MARKERS[obstacle.shape], (0.6, 0.45, 0.3, 0.6),
+                                   pose=matrix_to_pose(obstacle.pose),
+                                   scale=Vector3(x=float(size[0]), y=float(size[1]), z=float(size[2]))))
+        collision = _collision_figures(result)
+        if collision is not None and collision.worst is not None:
+            worst = collision.worst
+            colour = (1.0, 0.0, 0.0, 1.0) if worst.distance <= 0 else (1.0, 0.6, 0.0, 1.0)
+            points = [_point(worst.arm_point), _point(worst.obstacle_point)]
+            markers.append(_marker(stamp, "closest_points", 0, Marker.LINE_LIST, colour, scale=Vector3(x=0.004),
+                                   points=points))
+            markers.append(_marker(stamp, "closest_points", 1, Marker.SPHERE_LIST, colour,
+                                   scale=Vector3(x=0.015, y=0.015, z=0.015), points=points))
+        return markers
+
+
+def _collision_figures(result) -> CollisionResult | None:
+    """The collision figures of a cycle's result (a cost with the collision term), else ``None``."""
+    term = None if result is None else getattr(result, "terms", {}).get(CollisionTerm.name)
+    return None if term is None else term.detail
 
 
 def _header(stamp) -> Header:
