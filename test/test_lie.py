@@ -6,7 +6,7 @@ import pinocchio as pin
 from hypothesis import given, settings, strategies as st
 
 from tov_shared_control.lie import (ad, coadjoint_matrix, cross, exp3, exp6, inverse, log3, log6, make_transform,
-                                    matrix_to_quaternion, quaternion_to_matrix, skew)
+                                    matrices_to_quaternions, matrix_to_quaternion, quaternion_to_matrix, skew)
 
 vectors = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
 
@@ -100,3 +100,12 @@ def test_coadjoint_matrix_is_the_transposed_bracket(rng):
     np.testing.assert_allclose(coadjoint @ b[..., None], np.swapaxes(ad(b), -1, -2) @ w[..., None], atol=1e-14)
     np.testing.assert_allclose(coadjoint, -np.swapaxes(coadjoint, -1, -2), atol=0)
     np.testing.assert_allclose(coadjoint_matrix(w[0]), coadjoint[0], atol=0)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(vectors, min_size=1, max_size=8))
+def test_batched_quaternions_equal_the_single_ones(rotation_vectors):
+    rotations = exp3(np.array(rotation_vectors))
+    rotations = np.concatenate([rotations, np.diag([1.0, -1.0, -1.0])[None], np.diag([-1.0, -1.0, 1.0])[None]])
+    batched = matrices_to_quaternions(rotations.reshape(1, -1, 3, 3))[0]
+    np.testing.assert_allclose(batched, [matrix_to_quaternion(r) for r in rotations], atol=1e-12)

@@ -17,7 +17,7 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tov_shared_control.session.bag import (SUMMARY_KEYS, TOPIC_TYPES, BagWriter, IncompleteBagWarning,
+from tov_shared_control.session.bag import (LATCHED_TOPICS, SUMMARY_KEYS, TOPIC_TYPES, BagWriter, IncompleteBagWarning,
                                             bag_info, read_messages, read_raw, read_summary,
                                             write_summary)
 
@@ -101,7 +101,7 @@ def test_bag_is_rosbag2_mcap_readable_by_three_readers(tmp_path):
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
             qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])
-            expected = "transient_local" if channel.topic == "/object/path" else "volatile"
+            expected = "transient_local" if channel.topic in LATCHED_TOPICS else "volatile"
             assert qos[0]["durability"] == expected
         by_mcap = [(c.topic, m.log_time, d) for _, c, m, d in reader.iter_decoded_messages()]
     assert [(t, ns) for t, ns, _ in by_mcap] == [(m[0], m[2]) for m in messages]

@@ -15,8 +15,8 @@ import pytest
 import yaml
 
 from tov_shared_control.path import load_path
-from tov_shared_control.session.bag import (SUMMARY_KEYS, TOPIC_TYPES, IncompleteBagWarning, read_messages,
-                                            read_summary)
+from tov_shared_control.session.bag import (DERIVED_TOPIC_TYPES, SUMMARY_KEYS, TOPIC_TYPES, IncompleteBagWarning,
+                                            read_messages, read_summary)
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 SESSION = "import sys; from tov_shared_control.session.cli import main; sys.exit(main())"
@@ -90,6 +90,31 @@ def _wait_gone(text: str, timeout: float = 10.0) -> list[int]:
     return _processes_mentioning(text)
 
 
+def _assert_tf_chain_is_the_gripper_pose(bag: Path) -> None:
+    """world → … → gripper composed from /tf_static and /tf equals /slave/gripper_pose of the same stamp."""
+    from test_transforms import compose, tf_matrix
+
+    from tov_shared_control.conversions import pose_stamped_to_matrix, time_to_nanoseconds
+
+    static, moving, gripper = {}, {}, {}
+    for topic, _, message in read_messages(bag, ["/tf_static", "/tf", "/slave/gripper_pose"]):
+        if topic == "/slave/gripper_pose":
+            gripper[time_to_nanoseconds(message.header.stamp)] = pose_stamped_to_matrix(message)
+            continue
+        for tf in message.transforms:
+            edge = (tf.header.frame_id, tf_matrix(tf))
+            if topic == "/tf_static":
+                static[tf.child_frame_id] = edge
+            elif tf.child_frame_id != "object":
+                moving.setdefault(tf.header.stamp.sec * 10**9 + tf.header.stamp.nanosec, {})[tf.child_frame_id] = edge
+    common = sorted(set(moving) & set(gripper))
+    assert len(common) > 0.9 * len(gripper)
+    for stamp in common[:: max(1, len(common) // 200)]:
+        pose = compose({**static, **moving[stamp]}, "gripper")
+        assert np.linalg.norm(pose[:3, 3] - gripper[stamp][:3, 3]) < 1e-6
+        np.testing.assert_allclose(pose[:3, :3], gripper[stamp][:3, :3], atol=1e-6)
+
+
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, stop_signal):
     from mcap.reader import make_reader
@@ -109,9 +134,11 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
 
     with Reader(bag) as reader:  # finalised: metadata.yaml + MCAP summary
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert set(counts) == set(TOPIC_TYPES)
-    assert counts["/object/path"] == 1
+    assert set(counts) == set(TOPIC_TYPES) | set(DERIVED_TOPIC_TYPES)
+    assert counts["/object/path"] == counts["/robot_description"] == counts["/tf_static"] == 1
     assert all(counts[t] > 0 for t in TOPIC_TYPES if t != "/tov/cost")
+    assert counts["/tf"] == counts["/slave/joint_states"] + counts["/object/pose"]
+    _assert_tf_chain_is_the_gripper_pose(bag)
     with open(next(bag.glob("*.mcap")), "rb") as stream:
         decoded = {c.topic for _, c, _, _ in make_reader(stream, decoder_factories=[DecoderFactory()])
                    .iter_decoded_messages()}

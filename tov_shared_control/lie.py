@@ -189,3 +189,35 @@ def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
     q = np.array(q)
     q /= np.linalg.norm(q)
     return -q if q[3] < 0 else q
+
+
+def matrices_to_quaternions(rotations: np.ndarray) -> np.ndarray:
+    """:func:`matrix_to_quaternion` of every matrix of ``rotations`` (..., 3, 3) -> (..., 4), ``w ≥ 0``.
+
+    Each is computed from its largest of ``(trace, r_00, r_11, r_22)`` (Shepperd's choice), where
+    the division is well conditioned.
+    """
+    r = np.asarray(rotations, dtype=float)
+    shape = r.shape[:-2]
+    r = r.reshape(-1, 3, 3)
+    diagonal = np.diagonal(r, axis1=1, axis2=2)
+    candidates = np.concatenate([np.trace(r, axis1=1, axis2=2)[:, None], diagonal], axis=1)
+    choice = np.argmax(candidates, axis=1)
+    # 4 w², 4 x², 4 y², 4 z² on the diagonal; the off-diagonal sums and differences give the rest
+    squares = np.stack([1 + candidates[:, 0], 1 + 2 * diagonal[:, 0] - candidates[:, 0],
+                        1 + 2 * diagonal[:, 1] - candidates[:, 0], 1 + 2 * diagonal[:, 2] - candidates[:, 0]], 1)
+    wx, wy, wz = r[:, 2, 1] - r[:, 1, 2], r[:, 0, 2] - r[:, 2, 0], r[:, 1, 0] - r[:, 0, 1]
+    xy, xz, yz = r[:, 1, 0] + r[:, 0, 1], r[:, 0, 2] + r[:, 2, 0], r[:, 2, 1] + r[:, 1, 2]
+    products = np.stack([  # 4 × (w, x, y, z) times the chosen component
+        np.stack([squares[:, 0], wx, wy, wz], 1),
+        np.stack([wx, squares[:, 1], xy, xz], 1),
+        np.stack([wy, xy, squares[:, 2], yz], 1),
+        np.stack([wz, xz, yz, squares[:, 3]], 1)], 1)  # (M, 4 choices, 4 components w, x, y, z)
+    rows = np.arange(len(r))
+    chosen = products[rows, choice]
+    scale = 2.0 * np.sqrt(np.maximum(squares[rows, choice], 1e-300))
+    wxyz = chosen / scale[:, None]
+    q = wxyz[:, [1, 2, 3, 0]]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q = np.where(q[:, 3:4] < 0, -q, q)
+    return q.reshape(shape + (4,))

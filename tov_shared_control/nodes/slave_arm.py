@@ -6,6 +6,8 @@ Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under
 
 - ``/slave/joint_states`` (JointState, the URDF's joint names, positions and velocities),
 - ``/slave/gripper_pose`` (PoseStamped, frame ``world``),
+- ``/robot_description`` (String, reliable + transient-local, once): the URDF text, as
+  ``robot_state_publisher`` offers it (Foxglove and RViz draw the robot from it),
 - ``/slave/status`` (DiagnosticArray, at 10 Hz and on every change of status): the
   :class:`~tov_shared_control.slave.SlaveStatus` and why (stale command, singularity,
   joint limit, joint speed), the Jacobian condition number and the joint positions.
@@ -23,7 +25,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state,
                            twist_stamped_to_numpy)
@@ -32,12 +36,13 @@ from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
-                     named_problem, run_node)
+                     named_problem, run_node, urdf_file)
 
 NODE_NAME = "slave_arm"
 WORLD = "world"
 MASTER_BASE = "master_base"
 STATUS_PERIOD = 0.1  # s
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_STEP = 0.02  # s: a longer gap (a stall) is not integrated in one step
 DEFAULTS = SlaveSettings()
 LEVELS = {SlaveStatus.OK: DiagnosticStatus.OK, SlaveStatus.STALE_COMMAND: DiagnosticStatus.WARN,
@@ -107,6 +112,7 @@ class SlaveArmNode(Node):
         self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
         self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
+        self.description_publisher = publish_robot_description(self, values["urdf"])
         self._period = 1.0 / values["rate"]
         self.create_timer(self._period, self._tick)
         self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
@@ -153,6 +159,13 @@ class SlaveArmNode(Node):
         message = DiagnosticArray(status=[status])
         message.header.stamp = stamp
         return message
+
+
+def publish_robot_description(node: Node, urdf: str):
+    """Offer the URDF text of the ``urdf`` parameter on ``/robot_description`` (latched); the publisher."""
+    publisher = node.create_publisher(String, "/robot_description", LATCHED)
+    publisher.publish(String(data=urdf_file(urdf).read_text()))
+    return publisher
 
 
 def main(args: list[str] | None = None) -> int:

@@ -41,6 +41,7 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 # The topic contract (docs/design.md §4): every topic a session records, and its type.
 TOPIC_TYPES: dict[str, str] = {
+    "/robot_description": "std_msgs/msg/String",
     "/object/path": "nav_msgs/msg/Path",
     "/object/pose": "geometry_msgs/msg/PoseStamped",
     "/slave/joint_states": "sensor_msgs/msg/JointState",
@@ -53,7 +54,13 @@ TOPIC_TYPES: dict[str, str] = {
     "/tov/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/tov/markers": "visualization_msgs/msg/MarkerArray",
 }
-LATCHED_TOPICS = frozenset({"/object/path"})
+# Topics the session derives from the recorded ones and writes into the bag (session/transforms.py):
+# the transform tree. tf2_msgs may have no Python package here: these go through rosbags' typestore.
+DERIVED_TOPIC_TYPES: dict[str, str] = {
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+}
+LATCHED_TOPICS = frozenset({"/object/path", "/robot_description", "/tf_static"})
 
 # summary.json: one JSON object with exactly these keys.
 #   trajectory, operator, guidance: the session's options (str, str, "on"|"off")
@@ -371,15 +378,22 @@ def read_raw(bag_dir: str | Path, topics: Iterable[str] | None = None) -> Iterat
 
 
 def read_messages(bag_dir: str | Path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, int, Any]]:
-    """``(topic, t_ns, message)`` of every message (rclpy message objects), in time order.
+    """``(topic, t_ns, message)`` of every message, in time order.
 
-    ``t_ns`` is the receive time (ns since the epoch). A bag whose writer was killed is read up
-    to its last complete chunk, with one :class:`IncompleteBagWarning`.
+    Messages are rclpy message objects, or rosbags' dataclasses (same field names) for a type
+    with no Python package here (tf2_msgs). ``t_ns`` is the receive time (ns since the epoch).
+    A bag whose writer was killed is read up to its last complete chunk, with one
+    :class:`IncompleteBagWarning`.
     """
     from rclpy.serialization import deserialize_message
 
     for topic, type_name, t_ns, data in read_raw(bag_dir, topics):
-        yield topic, t_ns, deserialize_message(data, message_class(type_name))
+        try:
+            kind = message_class(type_name)
+        except ValueError:
+            yield topic, t_ns, _typestore().deserialize_cdr(data, type_name)
+            continue
+        yield topic, t_ns, deserialize_message(data, kind)
 
 
 def bag_info(bag_dir: str | Path) -> BagInfo:

@@ -80,7 +80,7 @@ NODE_NAMES = tuple(spec.name for spec in NODES)
 
 # Which node publishes each topic of the contract (docs/design.md §4), for start-up errors.
 PUBLISHER_OF: dict[str, str] = {
-    "/object/path": "path_provider", "/object/pose": "path_provider",
+    "/robot_description": "slave_arm", "/object/path": "path_provider", "/object/pose": "path_provider",
     "/slave/joint_states": "slave_arm", "/slave/gripper_pose": "slave_arm",
     "/master/pose": "haptic_master", "/master/twist": "haptic_master",
     "/operator/wrench": "haptic_master", "/master/cue_wrench": "tov_cue",
@@ -565,6 +565,7 @@ class Session:
                 spinner.join(timeout=2.0)
             if recorder is not None:
                 recorder.stop()
+            self._add_transform_tree(writer)
             writer.close()
             if node is not None:
                 node.destroy_node()
@@ -576,6 +577,20 @@ class Session:
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
                               self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu,
                               self._released_ns, self._ended_ns)
+
+    def _add_transform_tree(self, writer: BagWriter) -> None:
+        """/tf and /tf_static derived from the recorded topics (session/transforms.py), after the
+        run, so that deriving them never competes with the nodes for the CPU."""
+        from .transforms import add_tf_to_bag
+
+        slave = self.parameters["slave_arm"]["ros__parameters"]
+        rotation = slave.get("master_base_rotation", _node_default("slave_arm", "master_base_rotation"))
+        try:
+            added = add_tf_to_bag(writer, rotation)
+        except (ValueError, OSError) as error:  # a bag without its tree is still a bag
+            self._log(f"no /tf in the bag: {error}")
+            return
+        self._log(f"/tf, /tf_static: {added} messages derived from the recorded joint states and object poses")
 
     # -- phases ----------------------------------------------------------------------------------
     def _died(self, processes: list[NodeProcess], when: str) -> tuple[str | None, str]:
