@@ -147,46 +147,75 @@ def test_replay_of_a_missing_bag_is_exit_2(tmp_path, capsys):
 
 
 @pytest.mark.ros
-def test_cue_node_rerun_against_the_shipped_session_recomputes_its_costs(ros_domain, tmp_path):
-    """Replaying the recorded inputs to a fresh tov_cue node gives back the recorded H."""
+def test_clock_puts_a_sim_time_node_on_the_bag_time_and_keeps_the_stamps(ros_domain, tmp_path):
     import rclpy
+    from geometry_msgs.msg import PoseStamped
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
-    from std_msgs.msg import Float64
+    from rclpy.parameter import Parameter
 
-    from tov_shared_control.session.orchestrator import NODES, node_command
     from tov_shared_control.session.replay import replay
 
-    spec = next(s for s in NODES if s.name == "tov_cue")
-    command, extra = node_command(spec, SAMPLE / "session.yaml")
-    cue_node = subprocess.Popen(command, env={**ros_domain.environment(), **extra}, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.PIPE)
+    count, period_ns = 40, 10_000_000
+    start = _synthetic_bag(tmp_path / "bag", count, period_ns)
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain.domain_id)
-    costs = []
+    seen = []  # (the sim-time node's clock at arrival, the message's stamp), ns
     try:
-        listener = rclpy.create_node("listener", context=context)
-        listener.create_subscription(Float64, "/tov/cost", lambda m: costs.append(m.data), 100)
+        listener = rclpy.create_node("listener", context=context,
+                                     parameter_overrides=[Parameter("use_sim_time", value=True)])
+        listener.create_subscription(PoseStamped, "/slave/gripper_pose", lambda m: seen.append(
+            (listener.get_clock().now().nanoseconds, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)), 100)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(listener)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
-        deadline = time.monotonic() + 30.0
-        while not listener.get_publishers_info_by_topic("/tov/cost") and time.monotonic() < deadline:
-            time.sleep(0.05)
-        replay(SAMPLE, rate=2.0, topics=["/object/path", "/object/pose", "/slave/gripper_pose",
-                                          "/slave/joint_states"], context=context)
+        replay(tmp_path / "bag", rate=4.0, context=context, clock=True)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
     finally:
         rclpy.try_shutdown(context=context)
-        cue_node.send_signal(signal.SIGINT)
-        try:
-            cue_node.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            cue_node.kill()
-            cue_node.communicate()
-    recorded = read_summary(SAMPLE)
-    assert len(costs) > 50
-    assert costs[0] == pytest.approx(recorded["H_start"], rel=1e-3)
-    assert costs[-1] == pytest.approx(recorded["H_end"], rel=1e-3)
+    recorded = [start + k * period_ns for k in range(count)]
+    assert [stamp for _, stamp in seen] == recorded[-len(seen):] and len(seen) > count // 2
+    # the node's clock is the bag's time: within the recorded span, never backwards, and at the
+    # end the last message's time
+    clocks = [clock for clock, _ in seen]
+    assert start <= clocks[0] and clocks == sorted(clocks) and clocks[-1] == recorded[-1]
+
+
+@pytest.mark.ros
+def test_rerun_cue_with_the_recorded_parameters_reproduces_the_recorded_cost(ros_domain, tmp_path, capsys):
+    """A fresh tov_cue node on the shipped session's inputs, on sim time, gives back its /tov/cost."""
+    from tov_shared_control.session.rerun import CUE_OUTPUTS
+    from tov_shared_control.session.replay import main
+
+    out = tmp_path / "rerun"
+    assert main([str(SAMPLE), "--rerun-cue", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "/tov/cost" in printed and "cosine" in printed
+    comparison = json.loads((out / "comparison.json").read_text())
+    assert comparison["cost"]["compared"] > 100
+    assert comparison["cost"]["median_rel"] <= 1e-3
+    assert comparison["cue_force"]["compared"] > 50 and comparison["cue_force"]["cosine_median"] > 0.99
+    assert all(comparison["counts"][topic]["rerun"] > 0 for topic in CUE_OUTPUTS)
+    recorded = [m.data for _, _, m in read_messages(out, ["/tov/cost"])]
+    assert recorded[0] == pytest.approx(read_summary(SAMPLE)["H_start"], rel=1e-3)
+
+
+def test_rerun_cue_refuses_bad_options(tmp_path, capsys):
+    from tov_shared_control.session.replay import main
+
+    assert main([str(SAMPLE), "--rerun-cue", "--param", "stale_timeout", "--out", str(tmp_path / "x")]) == 2
+    assert main([str(SAMPLE), "--rerun-cue"]) == 2
+    assert main([str(SAMPLE), "--param", "guidance=false"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 3 and "stale_timeout" in err[0] and "--out NEWBAG" in err[1] and "only with --rerun-cue" in err[2]
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.ros
+def test_rerun_cue_names_a_parameter_the_cue_node_refuses(ros_domain, tmp_path, capsys):
+    from tov_shared_control.session.replay import main
+
+    assert main([str(SAMPLE), "--rerun-cue", "--param", "stale_timeout=100", "--out", str(tmp_path / "x")]) == 1
+    assert "stale_timeout" in capsys.readouterr().err

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -51,12 +51,14 @@ class Recorder:
     """Records ``topics`` (name -> type) of ``node``'s graph into ``writer``."""
 
     def __init__(self, node: Node, writer: BagWriter, topics: Mapping[str, str] = TOPIC_TYPES,
-                 flush_period: float = 0.5):
+                 flush_period: float = 0.5, clock: Callable[[], int] = time.time_ns):
+        """``clock()``: the receive time (ns) written into the bag; the wall clock by default."""
         if flush_period <= 0.0 or flush_period > 1.0:
             raise ValueError(f"flush_period: expected a value in (0, 1] s, got {flush_period}")
         self._node = node
         self._writer = writer
         self._types = dict(topics)
+        self._clock = clock
         self._subscriptions: dict[str, Any] = {}
         self._lock = threading.Lock()
         self._counts = {topic: 0 for topic in self._types}
@@ -83,7 +85,7 @@ class Recorder:
     def _on_message(self, topic: str, data: bytes) -> None:
         if self._closed:
             return
-        t_ns = time.time_ns()
+        t_ns = self._clock()
         self._writer.write(topic, t_ns, data)
         with self._lock:
             self._counts[topic] += 1

@@ -1,13 +1,21 @@
 """``tov_replay``: republish a recorded session, or analyse it.
 
-    tov_replay BAG [--rate R] [--topics T [T ...]] [--keep-stamps]
+    tov_replay BAG [--rate R] [--topics T [T ...]] [--keep-stamps | --clock]
+    tov_replay BAG --rerun-cue [--param NAME=VALUE ...] --out NEWBAG [--rate R]
     tov_replay BAG --analyze [--out DIR] [--robot NAME|URDF] [--max-points N]
 
 Republishing sends every recorded message on its topic at the recorded timing (scaled by
 ``--rate``), in this process's ``ROS_DOMAIN_ID``, with the QoS the publishers offered
 (``/object/path`` latched: reliable + transient-local), so the cue node or any subscriber
 can be run again against a recorded session. Header stamps are shifted by the replay's
-start offset (so staleness checks see fresh inputs) unless ``--keep-stamps``.
+start offset (so staleness checks see fresh inputs) unless ``--keep-stamps``. ``--clock``
+also publishes ``/clock`` from the recorded times (stamps kept), for nodes run with
+``use_sim_time:=true``, as ``ros2 bag play --clock`` does.
+
+``--rerun-cue`` re-runs the cue on the recorded human motion with other parameters
+(:mod:`.rerun`): a fresh ``tov_cue_node`` on the bag's time gets the recorded cue inputs, its
+outputs go into NEWBAG, and the comparison with the recorded outputs is printed (and saved as
+``NEWBAG/comparison.json``).
 
 ``--analyze`` recomputes H along the recorded grasp trajectory with the core library
 (:mod:`.analysis`), compares it with the recorded ``/tov/cost`` (max and median difference),
@@ -16,7 +24,8 @@ joint velocity integral over time, as the paper's Fig. 5) and ``DIR/<bag>_grippe
 (3D and projections) and ``DIR/<bag>_analysis.json`` (summary, differences, rates). DIR defaults to the bag's parent directory.
 
 A bag whose writer was killed is read up to its last complete chunk (with a warning).
-Exit codes: 0 done (or stopped by SIGINT/SIGTERM), 2 bad input (no such bag, no messages).
+Exit codes: 0 done (or stopped by SIGINT/SIGTERM), 1 the re-run cue node failed (its last
+stderr lines are printed), 2 bad input (no such bag, no messages, a malformed ``--param``).
 """
 from __future__ import annotations
 
@@ -28,15 +37,18 @@ import threading
 import time
 import warnings
 from pathlib import Path
+from typing import Callable
 
 from .bag import LATCHED_TOPICS, IncompleteBagWarning, bag_info, message_class, read_raw
 
 PROGRAM = "tov_replay"
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
+EXIT_FAILED = 1
 NANOSECONDS = 1_000_000_000
 DISCOVERY_WAIT_S = 0.5  # before the first message, so that subscribers have matched
 LATCHED_HOLD_S = 1.0  # after the last message, so that late subscribers get the latched ones
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 
 
 def parser() -> argparse.ArgumentParser:
@@ -45,14 +57,28 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=1.0, help="replay speed factor (default 1)")
     p.add_argument("--topics", nargs="+", default=None, help="republish only these topics")
     p.add_argument("--keep-stamps", action="store_true", help="do not shift header stamps to the replay time")
+    p.add_argument("--clock", action="store_true",
+                   help="publish /clock from the recorded times (stamps kept), for nodes with use_sim_time")
+    p.add_argument("--rerun-cue", action="store_true",
+                   help="re-run a fresh tov_cue_node on the recorded cue inputs, record its outputs into --out NEWBAG "
+                        "and compare them with the recorded ones")
+    p.add_argument("--param", nargs="+", action="extend", default=[], metavar="NAME=VALUE",
+                   help="--rerun-cue: a tov_cue parameter that differs from the recorded run (YAML value)")
     p.add_argument("--analyze", action="store_true", help="recompute H, compare, summarise and plot instead")
-    p.add_argument("--out", type=Path, default=None, help="where --analyze writes its PNGs (default: beside the bag)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="--analyze: where the PNGs go (default: beside the bag); --rerun-cue: the new bag")
     p.add_argument("--robot", default=None, help="robot for --analyze: packaged name or URDF (default: the session's)")
     p.add_argument("--max-points", type=int, default=2000, help="--analyze: at most this many H recomputations")
     return p
 
 
 # -- republishing ---------------------------------------------------------------------------------
+def _clock_qos():
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # what rclpy's TimeSource asks
+
+
 def _qos(topic: str, offered):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -61,6 +87,12 @@ def _qos(topic: str, offered):
     return QoSProfile(depth=1 if latched else 100,
                       reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _clock_message(t_ns: int):
+    from ..conversions import nanoseconds_to_time
+
+    return message_class(CLOCK_TYPE)(clock=nanoseconds_to_time(t_ns))
 
 
 def _restamped(data: bytes, type_name: str, offset_ns: int) -> bytes:
@@ -81,8 +113,14 @@ def _restamped(data: bytes, type_name: str, offset_ns: int) -> bytes:
 
 
 def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restamp: bool = True,
-           stop: threading.Event | None = None, context=None) -> int:
-    """Republish ``bag``; returns the number of messages sent. ``stop`` ends it early."""
+           stop: threading.Event | None = None, context=None, clock: bool = False,
+           on_time: Callable[[int], None] | None = None) -> int:
+    """Republish ``bag``; returns the number of messages sent. ``stop`` ends it early.
+
+    ``clock``: publish ``/clock`` (rosgraph_msgs/Clock) with each message's recorded time just
+    before the message, so that nodes with ``use_sim_time`` run on the bag's time; the header
+    stamps are then kept as recorded. ``on_time(t_ns)`` is called with that time first.
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
@@ -104,9 +142,11 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
         rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("tov_replay", context=context)
     sent = 0
+    restamp = restamp and not clock  # on the bag's clock the recorded stamps are current
     try:
         publishers = {t: node.create_publisher(message_class(info.topics[t].type_name), t,
                                                _qos(t, info.topics[t].qos)) for t in wanted}
+        clock_publisher = node.create_publisher(message_class(CLOCK_TYPE), "/clock", _clock_qos()) if clock else None
         stop.wait(DISCOVERY_WAIT_S)
         first_ns = start_wall = None
         for topic, type_name, t_ns, data in read_raw(bag, wanted):
@@ -118,6 +158,10 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
             delay = (due - time.time_ns()) / NANOSECONDS
             if delay > 0 and stop.wait(delay):
                 break
+            if on_time is not None:
+                on_time(t_ns)
+            if clock_publisher is not None:
+                clock_publisher.publish(_clock_message(t_ns))
             if restamp:
                 data = _restamped(data, type_name, time.time_ns() - t_ns)
             publishers[topic].publish(data)
@@ -203,12 +247,26 @@ def main(argv: list[str] | None = None) -> int:
             stop = threading.Event()
             for number in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(number, lambda *_: stop.set())
-            sent = replay(args.bag, args.rate, args.topics, not args.keep_stamps, stop)
+            if args.rerun_cue:
+                from .rerun import format_comparison, rerun_cue
+
+                if args.out is None:
+                    raise ValueError("--rerun-cue: give the new bag with --out NEWBAG")
+                result = rerun_cue(args.bag, args.out, args.param, args.rate, stop)
+                print(f"{PROGRAM}: sent {result.sent} messages; re-run outputs in {result.bag}")
+                print(format_comparison(result.comparison))
+                return EXIT_OK
+            if args.param:
+                raise ValueError("--param: only with --rerun-cue")
+            sent = replay(args.bag, args.rate, args.topics, not args.keep_stamps, stop, clock=args.clock)
             print(f"{PROGRAM}: sent {sent} messages")
             return EXIT_OK
-        except (FileNotFoundError, ValueError) as error:
+        except (FileNotFoundError, FileExistsError, ValueError) as error:
             print(f"{PROGRAM}: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        except RuntimeError as error:  # the re-run cue node failed
+            print(f"{PROGRAM}: {error}", file=sys.stderr)
+            return EXIT_FAILED
 
 
 if __name__ == "__main__":
