@@ -20,6 +20,7 @@ def _data_tree(folder: str) -> list[tuple[str, list[str]]]:
 EXECUTABLES = {
     "haptic_master_sim": "nodes.haptic_master",
     "slave_arm_sim": "nodes.slave_arm",
+    "slave_arm_bridge": "nodes.slave_arm_bridge",
     "path_provider": "nodes.path_provider",
     "tov_cue_node": "nodes.tov_cue",
     "tov_session": "session.cli",

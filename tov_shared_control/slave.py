@@ -20,7 +20,9 @@ Then, as MoveIt Servo does, in this order:
 4. a command older than ``command_timeout`` (or none yet) halts the arm.
 
 :meth:`SlaveArm.step` integrates ``q ← q + dt·q̇`` and reports a :class:`SlaveStatus` that
-says why the arm is not doing exactly what it was told.
+says why the arm is not doing exactly what it was told. A real arm (``slave_arm_bridge``)
+calls :meth:`SlaveArm.observe` with its measured joint positions before each step and sends
+the step's guarded ``q̇`` to the robot instead of trusting the integration.
 """
 from __future__ import annotations
 
@@ -115,6 +117,11 @@ class SlaveArm:
         self.q = q
         self.tip_pose = state.tip_pose[0]
         self.jacobian = state.jacobian[0]
+
+    def observe(self, q: np.ndarray) -> None:
+        """A measured configuration (a real arm's joint states): the next step starts from it, so
+        that every guard acts on where the arm is, not where the integration predicted it."""
+        self._set_state(self.robot.check_configuration(q, "joint_states"))
 
     def command(self, master_twist: np.ndarray, time: float) -> None:
         """A new master twist (``master_base``), received at ``time`` (s)."""

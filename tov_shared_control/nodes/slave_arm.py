@@ -121,14 +121,9 @@ class SlaveArmNode(Node):
         self.arm.configure(slave_settings(self.params.values()))
 
     def _on_twist(self, message: TwistStamped) -> None:
-        try:
-            if message.header.frame_id != MASTER_BASE:
-                raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
-            twist = twist_stamped_to_numpy(message, "twist")
-        except ValueError as error:
-            self.get_logger().warn(f"/master/twist ignored: {error}", throttle_duration_sec=1.0)
-            return
-        self.arm.command(twist, self.get_clock().now().nanoseconds * 1e-9)
+        problem = command_from_twist(self.arm, message, self.get_clock().now().nanoseconds * 1e-9)
+        if problem is not None:
+            self.get_logger().warn(f"/master/twist ignored: {problem}", throttle_duration_sec=1.0)
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -148,17 +143,30 @@ class SlaveArmNode(Node):
         self.last_step = step
         if changed or now - self._last_status_time >= STATUS_PERIOD * 1e9:
             self._last_status_time = now
-            self.status_publisher.publish(self._status_message(step, stamp))
+            self.status_publisher.publish(status_array(self.arm, step, stamp))
 
-    def _status_message(self, step: SlaveStep, stamp) -> DiagnosticArray:
-        values = [KeyValue(key="status", value=step.status.value),
-                  KeyValue(key="condition_number", value=f"{step.condition:.3f}")]
-        values += [KeyValue(key=name, value=f"{q:.6f}") for name, q in zip(self.arm.robot.joint_names, self.arm.q)]
-        status = DiagnosticStatus(level=LEVELS[step.status], name=NODE_NAME, message=step.message,
-                                  hardware_id=self.arm.robot.model.name, values=values)
-        message = DiagnosticArray(status=[status])
-        message.header.stamp = stamp
-        return message
+
+def command_from_twist(arm: SlaveArm, message: TwistStamped, now_s: float) -> str | None:
+    """Hand ``/master/twist`` to the arm as its command received at ``now_s``; why not, if refused."""
+    try:
+        if message.header.frame_id != MASTER_BASE:
+            raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
+        arm.command(twist_stamped_to_numpy(message, "twist"), now_s)
+    except ValueError as error:
+        return str(error)
+    return None
+
+
+def status_array(arm: SlaveArm, step: SlaveStep, stamp) -> DiagnosticArray:
+    """``/slave/status``: the step's status and why, cond(J) and the joint positions."""
+    values = [KeyValue(key="status", value=step.status.value),
+              KeyValue(key="condition_number", value=f"{step.condition:.3f}")]
+    values += [KeyValue(key=name, value=f"{q:.6f}") for name, q in zip(arm.robot.joint_names, arm.q)]
+    status = DiagnosticStatus(level=LEVELS[step.status], name=NODE_NAME, message=step.message,
+                              hardware_id=arm.robot.model.name, values=values)
+    message = DiagnosticArray(status=[status])
+    message.header.stamp = stamp
+    return message
 
 
 def publish_robot_description(node: Node, urdf: str):
