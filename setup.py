@@ -1,10 +1,13 @@
 """ament_python package definition of tov_shared_control."""
 from pathlib import Path
+from xml.etree import ElementTree
 
 from setuptools import find_packages, setup
 
 PACKAGE = "tov_shared_control"
 HERE = Path(__file__).resolve().parent
+MANIFEST = ElementTree.parse(HERE / "package.xml").getroot()  # the version and maintainer are written there only
+MAINTAINER = MANIFEST.find("maintainer")
 
 
 def _data_tree(folder: str) -> list[tuple[str, list[str]]]:
@@ -32,7 +35,7 @@ EXECUTABLES = {
 
 setup(
     name=PACKAGE,
-    version="0.1.0",
+    version=MANIFEST.findtext("version"),
     packages=find_packages(exclude=["test"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
@@ -41,10 +44,10 @@ setup(
     ],
     install_requires=["setuptools"],
     zip_safe=False,
-    maintainer="tov_shared_control maintainers",
-    maintainer_email="maintainers@tov-shared-control.org",
+    maintainer=MAINTAINER.text,
+    maintainer_email=MAINTAINER.get("email"),
     description="Task-oriented velocity manipulability force cues for haptic shared-control grasping.",
-    license="Apache-2.0",
+    license=MANIFEST.findtext("license"),
     tests_require=["pytest"],
     entry_points={
         "console_scripts": [

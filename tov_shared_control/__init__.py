@@ -10,4 +10,18 @@ The core library (this package minus ``nodes`` and ``session``) imports no ROS:
 - :mod:`.master`      haptic master dynamics and simulated operators
 """
 
-__version__ = "0.1.0"
+from importlib import metadata as _metadata
+
+
+def _version() -> str:
+    """The version written in package.xml (installed metadata, else the checkout's package.xml)."""
+    try:
+        return _metadata.version("tov_shared_control")
+    except _metadata.PackageNotFoundError:
+        from pathlib import Path
+        from xml.etree import ElementTree
+
+        return ElementTree.parse(Path(__file__).resolve().parent.parent / "package.xml").getroot().findtext("version")
+
+
+__version__ = _version()
