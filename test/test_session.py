@@ -139,6 +139,10 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
     assert all(counts[t] > 0 for t in TOPIC_TYPES if t != "/tov/cost")
     assert counts["/tf"] == counts["/slave/joint_states"] + counts["/object/pose"]
     _assert_tf_chain_is_the_gripper_pose(bag)
+    statuses = [status for _, _, m in read_messages(bag, ["/diagnostics"]) for status in m.status]
+    nodes = {"path_provider", "slave_arm", "tov_cue", "haptic_master"}
+    assert {status.hardware_id for status in statuses} == nodes
+    assert all(status.name.startswith(f"{status.hardware_id}: ") for status in statuses)
     with open(next(bag.glob("*.mcap")), "rb") as stream:
         decoded = {c.topic for _, c, _, _ in make_reader(stream, decoder_factories=[DecoderFactory()])
                    .iter_decoded_messages()}

@@ -48,9 +48,10 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
     start = pose_stamped_to_matrix(poses[-1][1])
     np.testing.assert_allclose(start, viper.tip_pose(TOP_GRASP_Q), atol=1e-9)
 
-    command = numpy_to_twist_stamped([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], "master_base",
-                                     node.get_clock().now().to_msg())
-    harness.spin_for(0.6, every=lambda: publisher.publish(command), period=0.01)
+    def command():  # stamped with the time of the reading, as a master does: the slave dates it so
+        return numpy_to_twist_stamped([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], "master_base", node.get_clock().now().to_msg())
+
+    harness.spin_for(0.6, every=lambda: publisher.publish(command()), period=0.01)
     assert latest_status(statuses) == "ok"
     moved = pose_stamped_to_matrix(poses[-1][1])
     displacement = moved[:3, 3] - start[:3, 3]

@@ -80,7 +80,7 @@ class Bench:
         self.markers: list[MarkerArray] = []
         node.create_subscription(WrenchStamped, "/master/cue_wrench", self._on_wrench, 100)
         node.create_subscription(Float64, "/tov/cost", lambda m: self.costs.append(m.data), 100)
-        node.create_subscription(DiagnosticArray, "/tov/diagnostics",
+        node.create_subscription(DiagnosticArray, "/diagnostics",
                                  lambda m: self.diagnostics.extend(m.status), 100)
         node.create_subscription(MarkerArray, "/tov/markers", self.markers.append, 10)
         node.create_timer(0.01, self._publish)

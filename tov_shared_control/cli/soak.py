@@ -21,7 +21,7 @@ CPU time (user + system). After it, three criteria:
    ``/master/cue_wrench``, ``/master/twist`` and ``/slave/joint_states`` (publishers' header
    stamps, against their nominal rate in the bag's ``session.yaml``) and the fraction of late
    periods (a stamp interval over :data:`LATE_FACTOR` nominal periods); for the cue's compute
-   time (``compute_ms`` of ``/tov/diagnostics``, 10 Hz), the median per window and the fraction
+   time (``compute_ms`` of the cue's ``/diagnostics``, 1 Hz), the median per window and the fraction
    of diagnostics windows whose slowest cycle (``compute_ms_max``) overran the cue period.
    A least-squares line through the windows gives each slope (per minute) and its one-sided
    p-value (t-test of the slope against zero, towards "worse", ``n − 2`` degrees of freedom).
@@ -62,7 +62,8 @@ import yaml
 from scipy.stats import t as student_t
 
 from ..errors import InputError
-from ..session.bag import METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, read_messages
+from ..session.bag import (DIAGNOSTICS_TOPICS, METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, node_status,
+                           read_messages)
 from ..session.orchestrator import EXIT_BAD_INPUT, NODES, SessionOptions, cpu_seconds, load_config, session_parameters
 
 MEMORY_GROWTH_LIMIT = 0.10   # relative RSS growth, last tenth against the second tenth
@@ -337,8 +338,8 @@ def scan_bag(bag: Path) -> BagScan:
                 receive[topic].append(t_ns)
             if topic in stamps:
                 stamps[topic].append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
-            elif topic == "/tov/diagnostics" and message.status:
-                values = {kv.key: kv.value for kv in message.status[0].values}
+            elif topic in DIAGNOSTICS_TOPICS and node_status(message, "tov_cue") is not None:
+                values = {kv.key: kv.value for kv in node_status(message, "tov_cue").values}
                 try:
                     sample = [float(values[COMPUTE]), float(values.get(f"{COMPUTE}_max", values[COMPUTE]))]
                 except (KeyError, ValueError):

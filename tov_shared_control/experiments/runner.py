@@ -14,7 +14,7 @@ the bag: ``H`` from ``/tov/cost`` as recorded, the joint velocity integral recom
 core library at up to ``TRACE_POINTS`` recorded grasps, ``|f|`` from ``/master/cue_wrench``,
 the master speeds from ``/master/twist`` within the run phase (``released_s`` to ``ended_s`` of
 ``summary.json``: a trial that ends by its duration is not seen settling in the shutdown), when the cue switched to the suggestion from
-``/tov/diagnostics`` (``cue: suggestion``); the final grasp and its cost from ``summary.json``.
+the cue's ``/diagnostics`` (``cue: suggestion``); the final grasp and its cost from ``summary.json``.
 
 With ``suggest = global`` the simulation backend searches the suggestion once per trajectory
 and object (:func:`..suggestion.suggest` from the scene's top-grasp configuration, the cue

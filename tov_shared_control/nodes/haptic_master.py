@@ -5,10 +5,11 @@ kept in step with the node clock: every timer tick (at ``publish_rate``) runs as
 ``1/rate`` steps as the clock advanced, then publishes once.
 
 - subscribes ``/master/cue_wrench`` (WrenchStamped, frame ``master_base``): the cue ``f``.
-  A cue received more than ``cue_timeout`` ago, a non-finite one or one in another frame
-  gives ``f = 0``;
+  A cue stamped more than ``cue_timeout`` ago on the node's clock (its arrival if unstamped),
+  a non-finite one or one in another frame gives ``f = 0``;
 - publishes ``/master/pose`` (PoseStamped), ``/master/twist`` (TwistStamped) and
-  ``/operator/wrench`` (WrenchStamped, the simulated human ``τ_h``), all in ``master_base``.
+  ``/operator/wrench`` (WrenchStamped, the simulated human ``τ_h``), all in ``master_base``,
+  and ``/diagnostics`` (the operator and whether a cue is rendered, :mod:`.diagnostics`).
 
 The operator's goal (``operator_goal``) and script (``script_waypoints``) are displacements
 of the master from its start pose, in ``master_base``: ``p = p₀ + Δp``, ``R = ΔR·R₀``. A
@@ -46,6 +47,7 @@ from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanosecon
 from ..lie import make_transform, quaternion_to_matrix
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
                       PassiveOperator, ScriptedOperator, advance)
+from .diagnostics import OK, WARN, Diagnostics, message_time
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 
 FRAME = "master_base"
@@ -184,13 +186,15 @@ class HapticMasterNode(Node):
         self.human = np.zeros(6)
         self._dt = self.master.parameters.dt
         self._cue = np.zeros(6)
-        self._cue_received: int | None = None  # node-clock nanoseconds
+        self._cue_received: int | None = None  # node-clock nanoseconds of the cue's stamp
+        self._cue_state = "no cue"
         self._clock_origin: int | None = None
         self.pose_publisher = self.create_publisher(PoseStamped, "/master/pose", 10)
         self.twist_publisher = self.create_publisher(TwistStamped, "/master/twist", 10)
         self.wrench_publisher = self.create_publisher(WrenchStamped, "/operator/wrench", 10)
         self.create_subscription(WrenchStamped, "/master/cue_wrench", self._on_cue, 10)
         self.create_timer(1.0 / values["publish_rate"], self._tick)
+        self.diagnostics = Diagnostics(self, "device", self._report)
         self.get_logger().info(f"operator {values['operator']}, {values['rate']:g} Hz model, "
                                f"publishing at {values['publish_rate']:g} Hz")
 
@@ -209,13 +213,14 @@ class HapticMasterNode(Node):
             self.get_logger().warn(f"/master/cue_wrench ignored: {error}", throttle_duration_sec=1.0)
             return
         self._cue = cue
-        self._cue_received = self.get_clock().now().nanoseconds
+        self._cue_received = message_time(self, message.header.stamp)
 
     def current_cue(self, now: int) -> np.ndarray:
         """The cue ``f`` at node-clock time ``now`` (ns): zero when none is fresh."""
-        if self._cue_received is None or now - self._cue_received > self.params["cue_timeout"] * 1e9:
-            return np.zeros(6)
-        return self._cue
+        fresh = self._cue_received is not None and now - self._cue_received <= self.params["cue_timeout"] * 1e9
+        self._cue_state = "cue rendered" if fresh else "no fresh cue"
+        self.diagnostics.changed(self._cue_state)
+        return self._cue if fresh else np.zeros(6)
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -229,10 +234,18 @@ class HapticMasterNode(Node):
         if steps == 0:
             return
         self.human = advance(self.master, self.operator, self.current_cue(now), steps)
+        self.diagnostics.tick()
         stamp = nanoseconds_to_time(now)
         self.pose_publisher.publish(matrix_to_pose_stamped(self.master.pose, FRAME, stamp))
         self.twist_publisher.publish(numpy_to_twist_stamped(self.master.twist, FRAME, stamp))
         self.wrench_publisher.publish(numpy_to_wrench_stamped(self.human, FRAME, stamp))
+
+
+    def _report(self) -> tuple[int, str, dict[str, str]]:
+        level = OK if self._cue_state == "cue rendered" else WARN
+        return level, f"operator {self.params['operator']}, {self._cue_state}", {
+            "operator": self.params["operator"], "cue": self._cue_state,
+            "cue_force_n": f"{np.linalg.norm(self._cue[:3]):.4f}", "model_time_s": f"{self.master.time:.3f}"}
 
 
 def main(args: list[str] | None = None) -> int:

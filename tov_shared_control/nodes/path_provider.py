@@ -5,6 +5,7 @@ Publishes ``/object/path`` (nav_msgs/Path, frame ``world``, reliable + transient
 or one of the paper's trajectories ``t1|t2|t3``), and ``/object/pose`` at ``pose_rate``:
 the path start ``rTo(0)``, where the object sits before the grasp. A path that does not load
 stops the node at start-up with one line naming the file and the key (exit code 2).
+``/diagnostics``: the path and the pose rate at 1 Hz (:mod:`.diagnostics`).
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from rclpy.node import Node
 from ..conversions import matrix_to_pose_stamped, object_path_to_path
 from ..errors import InputError
 from ..path import load_path
+from .diagnostics import OK, Diagnostics
 from .params import ParameterError, ParameterSpec, Parameters, run_node
 from .tov_cue import LATCHED, OBJECT_PATH, OBJECT_POSE, OUTPUT, WORLD
 
@@ -43,9 +45,12 @@ class PathProviderNode(Node):
         self.pose_publisher = self.create_publisher(PoseStamped, OBJECT_POSE, OUTPUT)
         self.path_publisher.publish(object_path_to_path(path, self.get_clock().now().to_msg()))
         self.create_timer(1.0 / self.params["pose_rate"], self._publish_pose)
+        self.diagnostics = Diagnostics(self, "object", lambda: (OK, f"path {self.params['path']}", {
+            "waypoints": len(self.path.waypoint_poses()), "pose_rate_nominal_hz": self.params["pose_rate"]}))
 
     def _publish_pose(self) -> None:
         self.pose_publisher.publish(matrix_to_pose_stamped(self.start, WORLD, self.get_clock().now().to_msg()))
+        self.diagnostics.tick()
 
 
 def main(args=None) -> int:

@@ -14,7 +14,8 @@ Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under
 
 A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
 command arrived for ``command_timeout``). The step uses the node-clock time since the last
-step (at most ``MAX_STEP``). Scaling, frames, limits and thresholds may change at run time;
+step (at most ``MAX_STEP``); a twist is dated by its header stamp (its arrival if unstamped).
+``/diagnostics``: the status at 1 Hz and on every change (:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
 """
 from __future__ import annotations
@@ -35,6 +36,7 @@ from ..lie import quaternion_to_matrix
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
+from .diagnostics import Diagnostics, message_time
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      named_problem, run_node, urdf_file)
 
@@ -113,6 +115,7 @@ class SlaveArmNode(Node):
         self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
         self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
         self.description_publisher = publish_robot_description(self, values["urdf"])
+        self.diagnostics = Diagnostics(self, "arm", lambda: arm_report(self.arm, self.last_step))
         self._period = 1.0 / values["rate"]
         self.create_timer(self._period, self._tick)
         self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
@@ -121,7 +124,7 @@ class SlaveArmNode(Node):
         self.arm.configure(slave_settings(self.params.values()))
 
     def _on_twist(self, message: TwistStamped) -> None:
-        problem = command_from_twist(self.arm, message, self.get_clock().now().nanoseconds * 1e-9)
+        problem = command_from_twist(self, self.arm, message)
         if problem is not None:
             self.get_logger().warn(f"/master/twist ignored: {problem}", throttle_duration_sec=1.0)
 
@@ -141,20 +144,32 @@ class SlaveArmNode(Node):
             else:
                 self.get_logger().warn(f"{step.status.value}: {step.message}")
         self.last_step = step
+        self.diagnostics.tick()
+        self.diagnostics.changed(step.status.value)
         if changed or now - self._last_status_time >= STATUS_PERIOD * 1e9:
             self._last_status_time = now
             self.status_publisher.publish(status_array(self.arm, step, stamp))
 
 
-def command_from_twist(arm: SlaveArm, message: TwistStamped, now_s: float) -> str | None:
-    """Hand ``/master/twist`` to the arm as its command received at ``now_s``; why not, if refused."""
+def command_from_twist(node: Node, arm: SlaveArm, message: TwistStamped) -> str | None:
+    """Hand ``/master/twist`` to the arm as its command, dated by its stamp on the node's clock
+    (its arrival if unstamped), so that ``command_timeout`` holds with ``use_sim_time``; why
+    not, if refused."""
     try:
         if message.header.frame_id != MASTER_BASE:
             raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
-        arm.command(twist_stamped_to_numpy(message, "twist"), now_s)
+        arm.command(twist_stamped_to_numpy(message, "twist"), message_time(node, message.header.stamp) * 1e-9)
     except ValueError as error:
         return str(error)
     return None
+
+
+def arm_report(arm: SlaveArm | None, step: SlaveStep | None) -> tuple[int, str, dict[str, str]]:
+    """``/diagnostics`` of the slave: the step's status and why, cond(J)."""
+    if arm is None or step is None:
+        return DiagnosticStatus.WARN, "no step yet", {}
+    return LEVELS[step.status], f"{step.status.value}: {step.message}", {
+        "status": step.status.value, "condition_number": f"{step.condition:.3f}", "robot": arm.robot.model.name}
 
 
 def status_array(arm: SlaveArm, step: SlaveStep, stamp) -> DiagnosticArray:

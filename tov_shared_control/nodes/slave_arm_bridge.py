@@ -37,9 +37,10 @@ from std_msgs.msg import Float64MultiArray
 from ..conversions import (joint_state_to_q, matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped,
                            q_to_joint_state, time_to_nanoseconds)
 from ..slave import SlaveArm, SlaveStatus
+from .diagnostics import ERROR, Diagnostics
 from .params import ParameterError, ParameterSpec, Parameters, load_robot, run_node
 from .slave_arm import (MAX_STEP, NODE_NAME, SPECS as SIMULATOR_SPECS, STATUS_PERIOD, WORLD, _cross_check,
-                        command_from_twist, publish_robot_description, slave_settings, status_array)
+                        arm_report, command_from_twist, publish_robot_description, slave_settings, status_array)
 
 OUTPUTS = ("ros2_control", "servo")
 DEFAULT_COMMAND_TOPICS = {"ros2_control": "/forward_velocity_controller/commands",
@@ -88,6 +89,9 @@ class SlaveArmBridgeNode(Node):
         self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
         self.description_publisher = publish_robot_description(self, values["urdf"])
+        self._step = None
+        self._stale: str | None = None  # why the command is zero, while the joint states are stale
+        self.diagnostics = Diagnostics(self, "arm", self._report)
         topic = values["command_topic"] or DEFAULT_COMMAND_TOPICS[self.output]
         kind = Float64MultiArray if self.output == "ros2_control" else TwistStamped
         self.command_publisher = self.create_publisher(kind, topic, 10)
@@ -124,7 +128,7 @@ class SlaveArmBridgeNode(Node):
     def _on_twist(self, message: TwistStamped) -> None:
         if self.arm is None:
             return  # no joint state yet: the command would have no arm to act on
-        problem = command_from_twist(self.arm, message, self._now() * 1e-9)
+        problem = command_from_twist(self, self.arm, message)
         if problem is not None:
             self.get_logger().warn(f"/master/twist ignored: {problem}", throttle_duration_sec=1.0)
 
@@ -139,11 +143,14 @@ class SlaveArmBridgeNode(Node):
         now = self._now()
         dt = self._period if self._last_time is None else min(MAX_STEP, max(1e-6, (now - self._last_time) * 1e-9))
         self._last_time = now
+        self.diagnostics.tick()
         age = self.joint_states_age(now)
         timeout = self.params["joint_states_timeout"]
         if self.arm is None or age is None or age > timeout:
             why = "no joint states yet" if age is None else f"joint states {age:.3f} s old (timeout {timeout:g} s)"
             self._send(np.zeros(self.robot.nq), None)
+            self._stale = f"zero command: {why}"
+            self.diagnostics.changed(STALE_JOINT_STATES)
             if self._status_due(STALE_JOINT_STATES, f"zero command: {why}", False, now):
                 array = DiagnosticArray(status=[DiagnosticStatus(
                     level=DiagnosticStatus.ERROR, name=NODE_NAME, message=f"zero command: {why}",
@@ -152,11 +159,18 @@ class SlaveArmBridgeNode(Node):
                 self.status_publisher.publish(array)
             return
         jacobian = self.arm.jacobian  # at the measured configuration (the step moves the prediction on)
-        step = self.arm.step(now * 1e-9, dt)
+        step = self._step = self.arm.step(now * 1e-9, dt)
+        self._stale = None
+        self.diagnostics.changed(step.status.value)
         self._send(step.joint_velocity, jacobian)
         if self._status_due(step.status.value, f"{step.status.value}: {step.message}", step.status is SlaveStatus.OK,
                             now):
             self.status_publisher.publish(status_array(self.arm, step, nanoseconds_to_time(now)))
+
+    def _report(self) -> tuple[int, str, dict[str, str]]:
+        if self._stale is not None:
+            return ERROR, self._stale, {"status": STALE_JOINT_STATES}
+        return arm_report(self.arm, self._step)
 
     def _status_due(self, status: str, message: str, ok: bool, now: int) -> bool:
         """Log a change of status; True when ``/slave/status`` is due (a change, or every STATUS_PERIOD)."""

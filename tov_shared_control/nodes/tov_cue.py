@@ -11,7 +11,7 @@ to the URDF). Every cycle of the ``rate`` timer:
     wrench  = CueShaper.update(∇H, rRg, dt)        (gains, frames, saturation, rate limit)
 
 and publishes ``/master/cue_wrench`` (frame ``master_base``), ``/tov/cost`` (H),
-``/tov/diagnostics`` (10 Hz and on every state change) and, at ``marker_rate``,
+``/diagnostics`` (1 Hz and on every state change; docs/design.md §4) and, at ``marker_rate``,
 ``/tov/markers`` (the path, translational manipulability ellipsoids of ``J_v J_vᵀ`` along the
 gripper path, the cue arrow). The ``TOVProblem`` is rebuilt only when the path (or
 ``samples``) changes.
@@ -20,7 +20,9 @@ Faults never raise out of a callback. A message with non-finite numbers, a zero 
 non-unit quaternion, a frame other than ``world``, an empty or degenerate path or a joint
 state without the URDF's joints marks its topic as faulty (``invalid_input``, diagnostics
 ERROR naming the topic and the problem) until a good message arrives on it. A gripper pose,
-object pose or joint state older than ``stale_timeout`` is ``stale`` (WARN). In both cases,
+object pose or joint state older than ``stale_timeout`` is ``stale`` (WARN); its age is the
+node clock minus its header stamp (so the node works with ``use_sim_time``), or minus its
+arrival when the stamp is zero (a stamp that cannot be trusted). In both cases,
 when no joint path exists along the path (IK failure, singular Jacobian, branch jump:
 diagnostics ERROR with the reason), the cue ramps to zero within two cycles (:mod:`..cue`)
 and H is unavailable: ``/tov/cost`` is not published (no fake number enters the logs) and
@@ -80,6 +82,7 @@ from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..suggestion import BackgroundSuggestion, SearchSetup
 from ..tov import TOVProblem, TOVResult
+from .diagnostics import PERIOD_S, TOPIC as DIAGNOSTICS, message_time
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      run_node, urdf_file)
 
@@ -89,7 +92,7 @@ MASTER_BASE = "master_base"
 GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES = (
     "/slave/gripper_pose", "/object/pose", "/object/path", "/slave/joint_states")
 TIMED_INPUTS = (GRIPPER_POSE, OBJECT_POSE, JOINT_STATES)
-DIAGNOSTICS_PERIOD = 0.1  # s
+DIAGNOSTICS_PERIOD = PERIOD_S  # and on every change of state
 PATH_MARKER_POINTS = 50
 ELLIPSOID_COUNT = 5
 ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axis
@@ -152,7 +155,7 @@ CUE_PARAMETERS = {"gain_force", "gain_torque", "max_force", "max_torque", "max_f
 
 @dataclass
 class _Input:
-    """Latest good value of one topic, when it arrived (monotonic s), and a pending fault."""
+    """Latest good value of one topic, when it was taken (node-clock s: its stamp), and a pending fault."""
 
     value: Any = None
     received: float = -math.inf
@@ -193,13 +196,13 @@ class TOVCueNode(Node):
         self._cycle: _Cycle | None = None
         self._reported_state: str | None = None
         self._last_diagnostics = -math.inf
-        self._window_start = time.monotonic()
+        self._window_start = self.get_clock().now().nanoseconds * 1e-9
         self._window_cycles = 0
         self._window_compute_max = 0.0
 
         self.wrench_publisher = self.create_publisher(WrenchStamped, "/master/cue_wrench", OUTPUT)
         self.cost_publisher = self.create_publisher(Float64, "/tov/cost", OUTPUT)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/tov/diagnostics", OUTPUT)
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, OUTPUT)
         self.marker_publisher = self.create_publisher(MarkerArray, "/tov/markers", OUTPUT)
         self.create_subscription(PoseStamped, GRIPPER_POSE, self._on_gripper_pose, LATEST)
         self.create_subscription(PoseStamped, OBJECT_POSE, self._on_object_pose, LATEST)
@@ -226,14 +229,14 @@ class TOVCueNode(Node):
             self._use_path(self._path)
 
     # -- inputs -----------------------------------------------------------------------------
-    def _store(self, topic: str, convert: Callable[[], Any]) -> None:
+    def _store(self, topic: str, convert: Callable[[], Any], stamp) -> None:
         entry = self._inputs[topic]
         try:
             value = convert()
         except ValueError as error:
             entry.fault = str(error)
             return
-        entry.value, entry.received, entry.fault = value, time.monotonic(), None
+        entry.value, entry.received, entry.fault = value, message_time(self, stamp) * 1e-9, None
 
     @staticmethod
     def _world_pose(message: PoseStamped, topic: str) -> np.ndarray:
@@ -242,13 +245,13 @@ class TOVCueNode(Node):
         return pose_stamped_to_matrix(message, topic)
 
     def _on_gripper_pose(self, message: PoseStamped) -> None:
-        self._store(GRIPPER_POSE, lambda: self._world_pose(message, GRIPPER_POSE))
+        self._store(GRIPPER_POSE, lambda: self._world_pose(message, GRIPPER_POSE), message.header.stamp)
 
     def _on_object_pose(self, message: PoseStamped) -> None:
-        self._store(OBJECT_POSE, lambda: self._world_pose(message, OBJECT_POSE))
+        self._store(OBJECT_POSE, lambda: self._world_pose(message, OBJECT_POSE), message.header.stamp)
 
     def _on_joint_states(self, message: JointState) -> None:
-        self._store(JOINT_STATES, lambda: joint_state_to_q(message, self.robot, JOINT_STATES))
+        self._store(JOINT_STATES, lambda: joint_state_to_q(message, self.robot, JOINT_STATES), message.header.stamp)
 
     def _on_path(self, message: Path) -> None:
         def convert() -> ObjectPath:
@@ -256,7 +259,7 @@ class TOVCueNode(Node):
                 raise ValueError(f"{OBJECT_PATH}: frame_id {message.header.frame_id!r}, expected {WORLD!r}")
             return path_to_object_path(message, OBJECT_PATH)
 
-        self._store(OBJECT_PATH, convert)
+        self._store(OBJECT_PATH, convert, message.header.stamp)
         entry = self._inputs[OBJECT_PATH]
         if entry.fault is not None:
             self._path = self._problem = self._previous = None
@@ -328,7 +331,7 @@ class TOVCueNode(Node):
 
     def _on_timer(self) -> None:
         start = time.perf_counter()
-        now = time.monotonic()
+        now = self.get_clock().now().nanoseconds * 1e-9  # the clock of the input stamps (sim time too)
         dt = 0.0 if self._last_cycle_time is None else now - self._last_cycle_time
         self._last_cycle_time = now
         try:

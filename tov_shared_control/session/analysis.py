@@ -4,7 +4,7 @@ The grasp at time ``t`` is ``oTg(t) = rTo(t)⁻¹ · rTg(t)`` from the last ``/o
 ``/slave/gripper_pose`` received by ``t`` (the object sits at the path start ``rTo(0)``
 until it is grasped, so this is the grasp the cue node evaluates). Recomputing ``H`` uses
 the core library only: a :class:`~tov_shared_control.tov.TOVProblem` on the recorded
-``/object/path`` with the cue node's sample count (``samples`` of ``/tov/diagnostics``), the
+``/object/path`` with the cue node's sample count (``samples`` of its ``/diagnostics`` status), the
 joint path anchored at the last ``/slave/joint_states`` (``q_start``), warm-started from the
 previous evaluation as in the cue node. The recorded ``/tov/cost`` at ``t`` was computed from
 inputs the cue node had received slightly before ``t``, so while the gripper moves the two
@@ -25,7 +25,7 @@ from ..lie import inverse, matrix_to_quaternion
 from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
 from ..tov import TOVProblem, TOVResult
-from .bag import read_messages
+from .bag import DIAGNOSTICS_TOPICS, node_status, read_messages
 
 NANOSECONDS = 1_000_000_000
 DEFAULT_SAMPLES = 100
@@ -78,7 +78,8 @@ class SessionData:
 
 
 ANALYSED_TOPICS = ("/object/path", "/object/pose", "/slave/gripper_pose", "/slave/joint_states",
-                   "/tov/cost", "/master/cue_wrench", "/master/twist", "/tov/diagnostics")
+                   "/tov/cost", "/master/cue_wrench", "/master/twist", *DIAGNOSTICS_TOPICS)
+CUE_DIAGNOSTICS = DIAGNOSTICS_TOPICS[0]
 
 
 def load_session(bag_dir: str | Path) -> SessionData:
@@ -106,13 +107,15 @@ def load_session(bag_dir: str | Path) -> SessionData:
             value = wrench_stamped_to_numpy(message, topic)
         elif topic == "/master/twist":
             value = twist_stamped_to_numpy(message, topic)
-        elif topic == "/tov/diagnostics":
-            if not message.status:
+        elif topic in DIAGNOSTICS_TOPICS:
+            status = node_status(message, "tov_cue")
+            if status is None:
                 continue
-            value = {kv.key: kv.value for kv in message.status[0].values}
-            value["level"] = str(int.from_bytes(message.status[0].level, "little")
-                                 if isinstance(message.status[0].level, bytes) else int(message.status[0].level))
-            value["message"] = message.status[0].message
+            topic = CUE_DIAGNOSTICS  # one series, whichever topic the bag has
+            value = {kv.key: kv.value for kv in status.values}
+            value["level"] = str(int.from_bytes(status.level, "little")
+                                 if isinstance(status.level, bytes) else int(status.level))
+            value["message"] = status.message
         else:
             value = message
         series[topic].append(value)
@@ -138,7 +141,7 @@ def load_session(bag_dir: str | Path) -> SessionData:
     data.cue_stamp_ns = np.asarray(stamps["/master/cue_wrench"], dtype=np.int64)
     data.cue_receipt_ns = np.asarray(times["/master/cue_wrench"], dtype=np.int64)
     data.master_twist_t, data.master_twist = t("/master/twist"), stack("/master/twist", (6,))
-    data.diagnostics_t, data.diagnostics = t("/tov/diagnostics"), series["/tov/diagnostics"]
+    data.diagnostics_t, data.diagnostics = t(CUE_DIAGNOSTICS), series[CUE_DIAGNOSTICS]
     data.counts = {topic: len(values) for topic, values in times.items()}
     return data
 

@@ -51,7 +51,7 @@ TOPIC_TYPES: dict[str, str] = {
     "/master/cue_wrench": "geometry_msgs/msg/WrenchStamped",
     "/operator/wrench": "geometry_msgs/msg/WrenchStamped",
     "/tov/cost": "std_msgs/msg/Float64",
-    "/tov/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
     "/tov/markers": "visualization_msgs/msg/MarkerArray",
 }
 # Topics the session derives from the recorded ones and writes into the bag (session/transforms.py):
@@ -61,6 +61,16 @@ DERIVED_TOPIC_TYPES: dict[str, str] = {
     "/tf_static": "tf2_msgs/msg/TFMessage",
 }
 LATCHED_TOPICS = frozenset({"/object/path", "/robot_description", "/tf_static"})
+
+# The cue node's diagnostics: on /diagnostics with hardware_id "tov_cue" (one status per node);
+# bags recorded before /diagnostics have them alone on /tov/diagnostics.
+DIAGNOSTICS_TOPICS = ("/diagnostics", "/tov/diagnostics")
+
+
+def node_status(message: Any, node: str) -> Any | None:
+    """The DiagnosticStatus of ``node`` (its hardware_id) in a DiagnosticArray, or None."""
+    return next((status for status in message.status if status.hardware_id == node), None)
+
 
 # summary.json: one JSON object with exactly these keys.
 #   trajectory, operator, guidance: the session's options (str, str, "on"|"off")

@@ -84,7 +84,7 @@ PUBLISHER_OF: dict[str, str] = {
     "/slave/joint_states": "slave_arm", "/slave/gripper_pose": "slave_arm",
     "/master/pose": "haptic_master", "/master/twist": "haptic_master",
     "/operator/wrench": "haptic_master", "/master/cue_wrench": "tov_cue",
-    "/tov/cost": "tov_cue", "/tov/diagnostics": "tov_cue", "/tov/markers": "tov_cue",
+    "/tov/cost": "tov_cue", "/diagnostics": "tov_cue", "/tov/markers": "tov_cue",
 }
 
 # The slave's own status (not recorded): before the release, it must say the slave is commanded.

@@ -35,7 +35,7 @@ import yaml
 from .bag import TOPIC_TYPES, BagWriter, IncompleteBagWarning, read_messages, read_summary
 
 CUE_INPUTS = ("/object/path", "/object/pose", "/slave/joint_states", "/slave/gripper_pose")
-CUE_OUTPUTS = ("/master/cue_wrench", "/tov/cost", "/tov/diagnostics", "/tov/markers")
+CUE_OUTPUTS = ("/master/cue_wrench", "/tov/cost", "/diagnostics", "/tov/markers")
 MATCH_WINDOW_NS = 20_000_000
 FORCE_FLOOR_N = 1e-3
 STARTUP_TIMEOUT_S = 60.0
