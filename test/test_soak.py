@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 
 from tov_shared_control.cli import soak
-from tov_shared_control.session.bag import METADATA_FILE, TOPIC_TYPES, BagWriter, message_class
+from tov_shared_control.session.bag import DERIVED_TOPIC_TYPES, METADATA_FILE, TOPIC_TYPES, BagWriter, message_class
 
 REPO = Path(__file__).resolve().parent.parent
 NODE_NAMES = ("path_provider", "slave_arm", "tov_cue", "haptic_master")
@@ -76,7 +76,7 @@ def test_short_soak_figures_match_independent_readers(tmp_path):
                 header = store.deserialize_cdr(raw, connection.msgtype).header
                 stamps.append(header.stamp.sec + 1e-9 * header.stamp.nanosec)
     check = figures["bag_check"]
-    assert check["counts"] == dict(counts) and set(counts) == set(TOPIC_TYPES)
+    assert check["counts"] == dict(counts) and set(counts) == set(TOPIC_TYPES) | set(DERIVED_TOPIC_TYPES)
     metadata = yaml.safe_load((bag / METADATA_FILE).read_text())["rosbag2_bagfile_information"]
     assert {e["topic_metadata"]["name"]: e["message_count"] for e in metadata["topics_with_message_count"]} \
         == dict(counts)

@@ -33,7 +33,7 @@ CPU time (user + system). After it, three criteria:
    would fail it.)
 3. **bag**: finalised (``metadata.yaml`` written, MCAP footer present: no
    :class:`~..session.bag.IncompleteBagWarning`), its per-topic message counts equal to those
-   read back with :func:`~..session.bag.read_messages`, every contract topic present, and no
+   read back with :func:`~..session.bag.read_raw`, every contract topic present, and no
    receive gap over :data:`GAP_LIMIT_S` in the high-rate topics. Next to each receive gap the
    publisher's largest header-stamp gap is reported: when the two are alike, the publisher
    stalled (starved of CPU) rather than the recording losing messages.
@@ -62,8 +62,8 @@ import yaml
 from scipy.stats import t as student_t
 
 from ..errors import InputError
-from ..session.bag import (DIAGNOSTICS_TOPICS, METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, node_status,
-                           read_messages)
+from ..session.bag import (DIAGNOSTICS_TOPICS, METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, message_class,
+                           node_status, read_raw)
 from ..session.orchestrator import EXIT_BAD_INPUT, NODES, SessionOptions, cpu_seconds, load_config, session_parameters
 
 MEMORY_GROWTH_LIMIT = 0.10   # relative RSS growth, last tenth against the second tenth
@@ -326,14 +326,19 @@ def metadata_counts(bag: Path) -> dict[str, int] | None:
 
 def scan_bag(bag: Path) -> BagScan:
     """Counts, receive times, stamps and the cue's compute times, in one read of the bag."""
+    from rclpy.serialization import deserialize_message
+
     counts: dict[str, int] = defaultdict(int)
     receive: dict[str, list[int]] = {topic: [] for topic in GAP_TOPICS}
     stamps: dict[str, list[float]] = {topic: [] for topic in GAP_TOPICS}
     diagnostics: dict[str, list[float]] = {"t": [], COMPUTE: [], f"{COMPUTE}_max": []}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteBagWarning)
-        for topic, t_ns, message in read_messages(bag):
+        for topic, type_name, t_ns, data in read_raw(bag):
             counts[topic] += 1
+            if topic not in receive and topic not in DIAGNOSTICS_TOPICS:
+                continue  # counted only: not worth deserialising
+            message = deserialize_message(data, message_class(type_name))
             if topic in receive:
                 receive[topic].append(t_ns)
             if topic in stamps:
