@@ -42,11 +42,8 @@ def test_passive_operator_follows_the_cue_and_h_decreases(ros_domain):
         TOVCueNode(context=context, parameter_overrides=[Parameter("stale_timeout", value=0.5)]),
         # One process, one thread: the lowest rates the nodes accept leave time for the cue.
         HapticMasterNode(context=context, parameter_overrides=[Parameter("operator", value="passive"),
-                                                               Parameter("publish_rate", value=250.0),
-                                                               Parameter("cue_timeout", value=0.5)]),
-        # twists and cues are dated by their stamps: a stall of the shared thread ages them as much
-        SlaveArmNode(context=context, parameter_overrides=[Parameter("rate", value=250.0),
-                                                           Parameter("command_timeout", value=0.5)]),
+                                                               Parameter("publish_rate", value=250.0)]),
+        SlaveArmNode(context=context, parameter_overrides=[Parameter("rate", value=250.0)]),
     ]
     probe = Node("probe", context=context)
     costs: list[float] = []

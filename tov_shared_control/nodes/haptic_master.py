@@ -5,8 +5,8 @@ kept in step with the node clock: every timer tick (at ``publish_rate``) runs as
 ``1/rate`` steps as the clock advanced, then publishes once.
 
 - subscribes ``/master/cue_wrench`` (WrenchStamped, frame ``master_base``): the cue ``f``.
-  A cue stamped more than ``cue_timeout`` ago on the node's clock (its arrival if unstamped),
-  a non-finite one or one in another frame gives ``f = 0``;
+  A cue received more than ``cue_timeout`` ago (on the node's ROS clock), a non-finite one or
+  one in another frame gives ``f = 0``;
 - publishes ``/master/pose`` (PoseStamped), ``/master/twist`` (TwistStamped) and
   ``/operator/wrench`` (WrenchStamped, the simulated human ``τ_h``), all in ``master_base``,
   and ``/diagnostics`` (the operator and whether a cue is rendered, :mod:`.diagnostics`).
@@ -47,7 +47,7 @@ from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanosecon
 from ..lie import make_transform, quaternion_to_matrix
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
                       PassiveOperator, ScriptedOperator, advance)
-from .diagnostics import OK, WARN, Diagnostics, message_time
+from .diagnostics import OK, WARN, Diagnostics
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 
 FRAME = "master_base"
@@ -186,7 +186,7 @@ class HapticMasterNode(Node):
         self.human = np.zeros(6)
         self._dt = self.master.parameters.dt
         self._cue = np.zeros(6)
-        self._cue_received: int | None = None  # node-clock nanoseconds of the cue's stamp
+        self._cue_received: int | None = None  # node-clock nanoseconds of the cue's arrival
         self._cue_state = "no cue"
         self._clock_origin: int | None = None
         self.pose_publisher = self.create_publisher(PoseStamped, "/master/pose", 10)
@@ -213,7 +213,9 @@ class HapticMasterNode(Node):
             self.get_logger().warn(f"/master/cue_wrench ignored: {error}", throttle_duration_sec=1.0)
             return
         self._cue = cue
-        self._cue_received = message_time(self, message.header.stamp)
+        # dated by its arrival on the node's ROS clock (use_sim_time works), like the slave's twist:
+        # by its stamp, delivery delays on a loaded machine dropped most cues
+        self._cue_received = self.get_clock().now().nanoseconds
 
     def current_cue(self, now: int) -> np.ndarray:
         """The cue ``f`` at node-clock time ``now`` (ns): zero when none is fresh."""

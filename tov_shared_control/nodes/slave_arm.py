@@ -14,7 +14,8 @@ Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under
 
 A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
 command arrived for ``command_timeout``). The step uses the node-clock time since the last
-step (at most ``MAX_STEP``); a twist is dated by its header stamp (its arrival if unstamped).
+step (at most ``MAX_STEP``); a twist is dated by its arrival on the node's clock
+(:func:`command_from_twist` says why not by its stamp).
 ``/diagnostics``: the status at 1 Hz and on every change (:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
 """
@@ -36,7 +37,7 @@ from ..lie import quaternion_to_matrix
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
-from .diagnostics import Diagnostics, message_time
+from .diagnostics import Diagnostics
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      named_problem, run_node, urdf_file)
 
@@ -152,13 +153,16 @@ class SlaveArmNode(Node):
 
 
 def command_from_twist(node: Node, arm: SlaveArm, message: TwistStamped) -> str | None:
-    """Hand ``/master/twist`` to the arm as its command, dated by its stamp on the node's clock
-    (its arrival if unstamped), so that ``command_timeout`` holds with ``use_sim_time``; why
-    not, if refused."""
+    """Hand ``/master/twist`` to the arm as its command, dated by its arrival on the node's ROS
+    clock (so ``command_timeout`` holds with ``use_sim_time``); why not, if refused.
+
+    Not by its stamp: a velocity command is followed from when it arrives, and dating it by
+    its stamp halts the arm whenever delivery takes longer than ``command_timeout`` (on the
+    loaded 2-core machine it stopped the arm for a whole trial)."""
     try:
         if message.header.frame_id != MASTER_BASE:
             raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
-        arm.command(twist_stamped_to_numpy(message, "twist"), message_time(node, message.header.stamp) * 1e-9)
+        arm.command(twist_stamped_to_numpy(message, "twist"), node.get_clock().now().nanoseconds * 1e-9)
     except ValueError as error:
         return str(error)
     return None
