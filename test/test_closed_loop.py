@@ -55,8 +55,8 @@ def test_passive_operator_follows_the_cue_and_h_decreases(ros_domain):
         cost_states.append(states[-1].split(":")[0] if states else "")
 
     probe.create_subscription(Float64, "/tov/cost", on_cost, 1000)
-    probe.create_subscription(DiagnosticArray, "/tov/diagnostics",
-                              lambda m: states.extend(s.message for s in m.status), 100)
+    probe.create_subscription(DiagnosticArray, "/diagnostics",
+                              lambda m: states.extend(s.message for s in m.status if s.hardware_id == "tov_cue"), 100)
     executor = SingleThreadedExecutor(context=context)
     for node in nodes + [probe]:
         executor.add_node(node)

@@ -21,7 +21,7 @@ CPU time (user + system). After it, three criteria:
    ``/master/cue_wrench``, ``/master/twist`` and ``/slave/joint_states`` (publishers' header
    stamps, against their nominal rate in the bag's ``session.yaml``) and the fraction of late
    periods (a stamp interval over :data:`LATE_FACTOR` nominal periods); for the cue's compute
-   time (``compute_ms`` of ``/tov/diagnostics``, 10 Hz), the median per window and the fraction
+   time (``compute_ms`` of the cue's ``/diagnostics``, 1 Hz), the median per window and the fraction
    of diagnostics windows whose slowest cycle (``compute_ms_max``) overran the cue period.
    A least-squares line through the windows gives each slope (per minute) and its one-sided
    p-value (t-test of the slope against zero, towards "worse", ``n − 2`` degrees of freedom).
@@ -33,7 +33,7 @@ CPU time (user + system). After it, three criteria:
    would fail it.)
 3. **bag**: finalised (``metadata.yaml`` written, MCAP footer present: no
    :class:`~..session.bag.IncompleteBagWarning`), its per-topic message counts equal to those
-   read back with :func:`~..session.bag.read_messages`, every contract topic present, and no
+   read back with :func:`~..session.bag.read_raw`, every contract topic present, and no
    receive gap over :data:`GAP_LIMIT_S` in the high-rate topics. Next to each receive gap the
    publisher's largest header-stamp gap is reported: when the two are alike, the publisher
    stalled (starved of CPU) rather than the recording losing messages.

@@ -6,6 +6,8 @@ Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under
 
 - ``/slave/joint_states`` (JointState, the URDF's joint names, positions and velocities),
 - ``/slave/gripper_pose`` (PoseStamped, frame ``world``),
+- ``/robot_description`` (String, reliable + transient-local, once): the URDF text, as
+  ``robot_state_publisher`` offers it (Foxglove and RViz draw the robot from it),
 - ``/slave/status`` (DiagnosticArray, at 10 Hz and on every change of status): the
   :class:`~tov_shared_control.slave.SlaveStatus` and why (stale command, singularity,
   joint limit, joint speed), the Jacobian condition number and the joint positions.
@@ -20,7 +22,9 @@ samples); the arm then moves its elbow down that gradient without moving the too
 
 A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
 command arrived for ``command_timeout``). The step uses the node-clock time since the last
-step (at most ``MAX_STEP``). Scaling, frames, limits and thresholds may change at run time;
+step (at most ``MAX_STEP``); a twist is dated by its arrival on the node's clock
+(:func:`command_from_twist` says why not by its stamp).
+``/diagnostics``: the status at 1 Hz and on every change (:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
 """
 from __future__ import annotations
@@ -31,10 +35,11 @@ from typing import Any, Mapping
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.context import Context
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import String
 
 from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time, path_to_object_path,
                            q_to_joint_state, twist_stamped_to_numpy)
@@ -43,18 +48,19 @@ from ..redundant import NullSpaceObjective, RedundantTOVProblem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
+from .diagnostics import Diagnostics
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
-                     named_problem, run_node)
+                     named_problem, run_node, urdf_file)
 
 NODE_NAME = "slave_arm"
 WORLD = "world"
 MASTER_BASE = "master_base"
 STATUS_PERIOD = 0.1  # s
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_STEP = 0.02  # s: a longer gap (a stall) is not integrated in one step
 NULLSPACE_PERIOD = 0.05  # s between two null-space gradients (each takes milliseconds)
 NULLSPACE_SAMPLES = 50
 OBJECT_PATH = "/object/path"
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DEFAULTS = SlaveSettings()
 LEVELS = {SlaveStatus.OK: DiagnosticStatus.OK, SlaveStatus.STALE_COMMAND: DiagnosticStatus.WARN,
           SlaveStatus.NEAR_SINGULARITY: DiagnosticStatus.WARN, SlaveStatus.VELOCITY_LIMITED: DiagnosticStatus.OK,
@@ -133,6 +139,8 @@ class SlaveArmNode(Node):
             self._worker = ThreadPoolExecutor(max_workers=1)
             self.create_subscription(Path, OBJECT_PATH, self._on_path, LATCHED)
             self.create_timer(NULLSPACE_PERIOD, self._update_null_space)
+        self.description_publisher = publish_robot_description(self, values["urdf"])
+        self.diagnostics = Diagnostics(self, "arm", lambda: arm_report(self.arm, self.last_step))
         self._period = 1.0 / values["rate"]
         self.create_timer(self._period, self._tick)
         self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
@@ -166,14 +174,9 @@ class SlaveArmNode(Node):
         return super().destroy_node()
 
     def _on_twist(self, message: TwistStamped) -> None:
-        try:
-            if message.header.frame_id != MASTER_BASE:
-                raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
-            twist = twist_stamped_to_numpy(message, "twist")
-        except ValueError as error:
-            self.get_logger().warn(f"/master/twist ignored: {error}", throttle_duration_sec=1.0)
-            return
-        self.arm.command(twist, self.get_clock().now().nanoseconds * 1e-9)
+        problem = command_from_twist(self, self.arm, message)
+        if problem is not None:
+            self.get_logger().warn(f"/master/twist ignored: {problem}", throttle_duration_sec=1.0)
 
     def _tick(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -191,19 +194,54 @@ class SlaveArmNode(Node):
             else:
                 self.get_logger().warn(f"{step.status.value}: {step.message}")
         self.last_step = step
+        self.diagnostics.tick()
+        self.diagnostics.changed(step.status.value)
         if changed or now - self._last_status_time >= STATUS_PERIOD * 1e9:
             self._last_status_time = now
-            self.status_publisher.publish(self._status_message(step, stamp))
+            self.status_publisher.publish(status_array(self.arm, step, stamp))
 
-    def _status_message(self, step: SlaveStep, stamp) -> DiagnosticArray:
-        values = [KeyValue(key="status", value=step.status.value),
-                  KeyValue(key="condition_number", value=f"{step.condition:.3f}")]
-        values += [KeyValue(key=name, value=f"{q:.6f}") for name, q in zip(self.arm.robot.joint_names, self.arm.q)]
-        status = DiagnosticStatus(level=LEVELS[step.status], name=NODE_NAME, message=step.message,
-                                  hardware_id=self.arm.robot.model.name, values=values)
-        message = DiagnosticArray(status=[status])
-        message.header.stamp = stamp
-        return message
+
+def command_from_twist(node: Node, arm: SlaveArm, message: TwistStamped) -> str | None:
+    """Hand ``/master/twist`` to the arm as its command, dated by its arrival on the node's ROS
+    clock (so ``command_timeout`` holds with ``use_sim_time``); why not, if refused.
+
+    Not by its stamp: a velocity command is followed from when it arrives, and dating it by
+    its stamp halts the arm whenever delivery takes longer than ``command_timeout`` (on the
+    loaded 2-core machine it stopped the arm for a whole trial)."""
+    try:
+        if message.header.frame_id != MASTER_BASE:
+            raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
+        arm.command(twist_stamped_to_numpy(message, "twist"), node.get_clock().now().nanoseconds * 1e-9)
+    except ValueError as error:
+        return str(error)
+    return None
+
+
+def arm_report(arm: SlaveArm | None, step: SlaveStep | None) -> tuple[int, str, dict[str, str]]:
+    """``/diagnostics`` of the slave: the step's status and why, cond(J)."""
+    if arm is None or step is None:
+        return DiagnosticStatus.WARN, "no step yet", {}
+    return LEVELS[step.status], f"{step.status.value}: {step.message}", {
+        "status": step.status.value, "condition_number": f"{step.condition:.3f}", "robot": arm.robot.model.name}
+
+
+def status_array(arm: SlaveArm, step: SlaveStep, stamp) -> DiagnosticArray:
+    """``/slave/status``: the step's status and why, cond(J) and the joint positions."""
+    values = [KeyValue(key="status", value=step.status.value),
+              KeyValue(key="condition_number", value=f"{step.condition:.3f}")]
+    values += [KeyValue(key=name, value=f"{q:.6f}") for name, q in zip(arm.robot.joint_names, arm.q)]
+    status = DiagnosticStatus(level=LEVELS[step.status], name=NODE_NAME, message=step.message,
+                              hardware_id=arm.robot.model.name, values=values)
+    message = DiagnosticArray(status=[status])
+    message.header.stamp = stamp
+    return message
+
+
+def publish_robot_description(node: Node, urdf: str):
+    """Offer the URDF text of the ``urdf`` parameter on ``/robot_description`` (latched); the publisher."""
+    publisher = node.create_publisher(String, "/robot_description", LATCHED)
+    publisher.publish(String(data=urdf_file(urdf).read_text()))
+    return publisher
 
 
 def main(args: list[str] | None = None) -> int:

@@ -18,7 +18,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import yaml
 
-from .bag import METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, read_messages
+from .bag import (DIAGNOSTICS_TOPICS, METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, message_class,
+                  node_status, read_raw)
 
 GAP_LIMIT_S = 1.0            # largest receive gap of a high-rate topic in a complete bag
 COMPUTE = "compute_ms"       # the cue's compute time among its diagnostics values
@@ -64,20 +65,25 @@ def metadata_counts(bag: Path) -> dict[str, int] | None:
 
 def scan_bag(bag: Path) -> BagScan:
     """Counts, receive times, stamps and the cue's compute times, in one read of the bag."""
+    from rclpy.serialization import deserialize_message
+
     counts: dict[str, int] = defaultdict(int)
     receive: dict[str, list[int]] = {topic: [] for topic in GAP_TOPICS}
     stamps: dict[str, list[float]] = {topic: [] for topic in GAP_TOPICS}
     diagnostics: dict[str, list[float]] = {"t": [], COMPUTE: [], f"{COMPUTE}_max": []}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", IncompleteBagWarning)
-        for topic, t_ns, message in read_messages(bag):
+        for topic, type_name, t_ns, data in read_raw(bag):
             counts[topic] += 1
+            if topic not in receive and topic not in DIAGNOSTICS_TOPICS:
+                continue  # counted only: not worth deserialising
+            message = deserialize_message(data, message_class(type_name))
             if topic in receive:
                 receive[topic].append(t_ns)
             if topic in stamps:
                 stamps[topic].append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
-            elif topic == "/tov/diagnostics" and message.status:
-                values = {kv.key: kv.value for kv in message.status[0].values}
+            elif topic in DIAGNOSTICS_TOPICS and node_status(message, "tov_cue") is not None:
+                values = {kv.key: kv.value for kv in node_status(message, "tov_cue").values}
                 try:
                     sample = [float(values[COMPUTE]), float(values.get(f"{COMPUTE}_max", values[COMPUTE]))]
                 except (KeyError, ValueError):
