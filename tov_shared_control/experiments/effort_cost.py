@@ -12,8 +12,9 @@ Setup, fixed before running (docs/design.md §9): the default scene (Viper s850,
    (elbow up); a candidate whose joint path along the trajectory is not ``ok`` (IK failure,
    singular, joint limits) is dropped. Among the rest: the TOV-optimal grasp (least H) and the
    effort-optimal grasp for each mass (least E), and what each gives up in the other cost.
-2. The guided operator. Experiment 2's goal operator (its first ``TRIALS`` seeded approaches per
-   trajectory, aiming at the intuitive top grasp) with the heavy object, in the in-process
+2. The guided operator, on ``GUIDED_TRAJECTORIES`` (T2 only: each effort-cue trial evaluates E
+   with its gradient 250 times per simulated second). Experiment 2's goal operator (its first
+   ``TRIALS`` seeded approaches, aiming at the intuitive top grasp) with the heavy object, in the in-process
    simulation of the node system (:mod:`.simulation`, the nodes' classes at the node rates, not
    through DDS), for ``TRIAL_DURATION`` s under no cue, the TOV cue (``cost: tov``), the effort
    cue (``cost: effort``) and the weighted cue (``cost: weighted``, weight 1), with the node's
@@ -46,6 +47,7 @@ DURATION = 4.0  # s, the post-grasp motion
 SAMPLES = 100
 ROLLS = 2
 TRIALS = 1
+GUIDED_TRAJECTORIES = ("t2",)
 TRIAL_DURATION = 10.0  # s of each simulated approach
 CUES = ("off", "tov", "effort", "weighted")
 GRID_COLUMNS = ("trajectory", "candidate", "face", "u", "v", "roll", "standoff", "status", "H", "E_light",
@@ -108,7 +110,8 @@ def optimal_grasps(robot: RobotModel, model: ObjectModel, trajectories, bar: Pro
 def guided_trials(robot: RobotModel, model: ObjectModel, trajectories, bar: ProgressBar) -> list[dict]:
     rows = []
     settings = {"effort": EffortSettings(model.payload(HEAVY), DURATION)}
-    for index, name in enumerate(trajectories):
+    for name in trajectories:
+        index = PAPER_TRAJECTORIES.index(name)  # experiment 2's seeds for this trajectory
         path = load_path(name)
         heavy = EffortProblem(robot, path, model.payload(HEAVY), DURATION, SAMPLES)
         for number in range(TRIALS):
@@ -192,6 +195,8 @@ def report(out: Path, result: dict, setup: dict) -> Path:
                          f"{e['E_at_tov_optimal_over_E_min']:.3f} | {e['H_at_effort_optimal_over_H_min']:.3f} |")
     lines += ["", f"## 2. The guided operator, {HEAVY} kg object (simulation backend, not through DDS)", "",
               "| traj | cue | n | mean final H | mean final E |", "|---|---|---|---|---|"]
+    if not any(entry["guided"] for entry in result.values()):
+        lines.append("| (the guided trials have not finished) | | | | |")
     for name, entry in result.items():
         for cue, figures in entry["guided"].items():
             lines.append(f"| {name.upper()} | {cue} | {figures['n']} | {figures['mean_H']:.3f} | "
@@ -209,16 +214,22 @@ def run(out: Path, trajectories=PAPER_TRAJECTORIES) -> Path:
     started = time.monotonic()
     robot = RobotModel.from_urdf(robot_file(DEFAULT_URDF), DEFAULT_TIP)
     model = ObjectModel.load("box")
-    grid_size = len(candidates(model))
-    bar = ProgressBar(len(trajectories) * (grid_size + TRIALS * len(CUES)), "effort")
-    grid = optimal_grasps(robot, model, trajectories, bar)
-    trials_rows = guided_trials(robot, model, trajectories, bar)
-    bar.close()
-    write_csv(out / "effort_grid.csv", GRID_COLUMNS, grid)
-    write_csv(out / "effort_trials.csv", TRIAL_COLUMNS, trials_rows)
-    result = summary(grid, trials_rows, trajectories)
+    guided = tuple(name for name in trajectories if name in GUIDED_TRAJECTORIES)
+    bar = ProgressBar(len(trajectories) * len(candidates(model)) + len(guided) * TRIALS * len(CUES), "effort")
     setup = {"masses_kg": [LIGHT, HEAVY], "duration_s": DURATION, "samples": SAMPLES, "rolls_per_chart": ROLLS,
-             "trials": TRIALS, "trial_duration_s": TRIAL_DURATION, "cues": list(CUES),
-             "object": "config/objects/box.yaml (uniform box)", "wall_time_s": round(time.monotonic() - started, 1)}
-    (out / "effort_summary.json").write_text(json.dumps({"setup": setup, "result": result}, indent=2))
-    return report(out, result, setup)
+             "guided_trajectories": list(guided), "trials": TRIALS, "trial_duration_s": TRIAL_DURATION,
+             "cues": list(CUES), "object": "config/objects/box.yaml (uniform box)"}
+
+    def write(grid: list[dict], trials_rows: list[dict]) -> Path:
+        write_csv(out / "effort_grid.csv", GRID_COLUMNS, grid)
+        write_csv(out / "effort_trials.csv", TRIAL_COLUMNS, trials_rows)
+        result = summary(grid, trials_rows, trajectories)
+        setup["wall_time_s"] = round(time.monotonic() - started, 1)
+        (out / "effort_summary.json").write_text(json.dumps({"setup": setup, "result": result}, indent=2))
+        return report(out, result, setup)
+
+    grid = optimal_grasps(robot, model, trajectories, bar)
+    write(grid, [])  # part 1 is on disk before the (long) guided trials
+    trials_rows = guided_trials(robot, model, guided, bar)
+    bar.close()
+    return write(grid, trials_rows)
