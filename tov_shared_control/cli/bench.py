@@ -20,6 +20,8 @@ relative error of the exact gradient against (c) over the timed grasps. Timing u
 
 ``--soak MINUTES [--bag DIR] [--interval S]`` runs the soak benchmark instead: a real
 ``tov_session`` for that long, its memory, deadlines and bag checked (:mod:`.soak`).
+``--session [--duration S] [--load N] [--bag DIR]`` runs one session and reports its rates,
+latencies, CPU per process, lost motion and real-time scheduling (:mod:`.session_bench`).
 """
 from __future__ import annotations
 
@@ -182,8 +184,17 @@ def build_parser() -> Parser:
     parser.add_argument("--soak", type=float, default=None, metavar="MINUTES",
                         help="instead: run tov_session this long and check memory, deadlines and the bag "
                              "(module docstring of tov_shared_control.cli.soak)")
+    parser.add_argument("--session", action="store_true",
+                        help="instead: run one passive T2 tov_session and report per-topic rates and latencies, "
+                             "CPU per process, lost motion and real-time scheduling (module docstring of "
+                             "tov_shared_control.cli.session_bench)")
+    parser.add_argument("--duration", type=float, default=30.0,
+                        help="with --session: seconds of the session after start-up (default: %(default)s)")
+    parser.add_argument("--load", type=int, default=0, metavar="N",
+                        help="with --session: N busy processes run beside the session (default: %(default)s)")
     parser.add_argument("--bag", type=Path, default=None, metavar="DIR",
-                        help="with --soak: the session's bag directory (default bags/soak_<UTC time>)")
+                        help="with --soak: the session's bag directory (default bags/soak_<UTC time>); with "
+                             "--session: keep the session's bag there (default: a temporary directory)")
     parser.add_argument("--interval", type=float, default=5.0,
                         help="with --soak: seconds between process samples (default: %(default)s)")
     return parser
@@ -195,10 +206,16 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(args) -> int:
+    if args.soak is not None and args.session:
+        raise InputError("--session", "", "not with --soak")
     if args.soak is not None:
         return _soak(args)
+    if args.session:
+        from . import session_bench
+
+        return session_bench.main(args.duration, args.load, args.bag, args.json)
     if args.bag is not None:
-        raise InputError("--bag", "", "only with --soak")
+        raise InputError("--bag", "", "only with --soak or --session")
     for option, values in (("--samples", args.samples), ("--repeats", [args.repeats]),
                            ("--slow-repeats", [args.slow_repeats])):
         if any(value < 1 for value in values):

@@ -406,7 +406,7 @@ def session_command(duration_s: float, bag: Path) -> list[str]:
             "--set", f"tov_session.settle_time_s={duration_s + SESSION_MARGIN_S:g}"]
 
 
-def _source_environment() -> dict[str, str]:
+def source_environment() -> dict[str, str]:
     import tov_shared_control
 
     root = str(Path(tov_shared_control.__file__).resolve().parent.parent)
@@ -418,7 +418,7 @@ def run_session(duration_s: float, bag: Path, interval_s: float) -> tuple[int, s
     samples = Samples()
     began = time.monotonic()
     with tempfile.TemporaryFile() as stderr:
-        process = subprocess.Popen(session_command(duration_s, bag), env=_source_environment(),
+        process = subprocess.Popen(session_command(duration_s, bag), env=source_environment(),
                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr)
         deadline = began + duration_s + SESSION_MARGIN_S
         try:
@@ -441,8 +441,9 @@ def run_session(duration_s: float, bag: Path, interval_s: float) -> tuple[int, s
     return process.returncode, text, samples, time.monotonic() - began
 
 
-def nominal_rates(bag: Path) -> dict[str, float]:
-    """Nominal rate of each deadline topic: the bag's ``session.yaml``, else the node default."""
+def nominal_rates(bag: Path, topics: Mapping[str, tuple[str, str]] = DEADLINE_TOPICS) -> dict[str, float]:
+    """Nominal rate of each of ``topics`` (topic -> (node, rate parameter)): the bag's
+    ``session.yaml``, else the node default."""
     import importlib
 
     try:
@@ -451,7 +452,7 @@ def nominal_rates(bag: Path) -> dict[str, float]:
         document = {}
     modules = {spec.name: spec.module for spec in NODES}
     rates = {}
-    for topic, (node, parameter) in DEADLINE_TOPICS.items():
+    for topic, (node, parameter) in topics.items():
         section = (document.get(node) or {}).get("ros__parameters") or {}
         if parameter not in section:
             specs = importlib.import_module(f"tov_shared_control.nodes.{modules[node]}").SPECS

@@ -6,7 +6,8 @@
 
 Writes ``DIR/`` (rosbag2 bag, MCAP storage: ``metadata.yaml``, ``DIR_0.mcap``), ``DIR/summary.json``
 (schema: :data:`.bag.SUMMARY_KEYS`), ``DIR/session.yaml`` (the parameters of the run),
-``DIR/logs/`` (each node's stdout and stderr) and ``DIR.png`` (H and |f| over time).
+``DIR/logs/`` (each node's stdout and stderr; ``run.json``: the run phase's
+system-clock span, the CPU use per process and the real-time scheduling each was granted) and ``DIR.png`` (H and |f| over time).
 An existing ``DIR`` is replaced if it is a bag (or empty), refused otherwise.
 
 Exit codes: 0 the session ran (to ``--duration``, until the master settled, or until
@@ -116,14 +117,19 @@ def main(argv: list[str] | None = None) -> int:
     summary = session_summary(data, robot, **effective, exit_code=outcome.exit_code,
                               failed_node=outcome.failed_node, bag=str(bag))
     write_summary(bag, summary)
-    if outcome.cpu:
-        (bag / "logs" / "cpu.json").write_text(json.dumps(
-            {"percent_of_one_core": outcome.cpu, "total": sum(outcome.cpu.values())}, indent=2) + "\n")
+    if outcome.run_ns is not None:
+        (bag / "logs" / "run.json").write_text(json.dumps(
+            {"run_started_ns": outcome.run_ns[0], "run_ended_ns": outcome.run_ns[1],
+             "cpu_percent_of_one_core": outcome.cpu, "cpu_total": sum(outcome.cpu.values()),
+             "realtime": outcome.realtime}, indent=2) + "\n")
     if not args.quiet:
         print(f"session ended: {outcome.reason} (ROS_DOMAIN_ID {outcome.domain_id})")
         if outcome.cpu:
             print(f"cpu (% of one core): total {sum(outcome.cpu.values()):.0f}; "
                   + ", ".join(f"{name} {value:.0f}" for name, value in outcome.cpu.items()))
+        if outcome.realtime:
+            print("real-time scheduling: " + ", ".join(
+                f"{name} {'not allowed' if grant == 'none' else grant}" for name, grant in outcome.realtime.items()))
     print(format_summary(summary))
     if not args.quiet:
         print("rates (Hz): " + ", ".join(f"{topic} {rate:.0f}" for topic, rate in topic_rates(data).items()))

@@ -47,9 +47,11 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import yaml
 
+from .. import realtime
 from ..errors import InputError, read_yaml
 from ..path import PAPER_TRAJECTORIES, load_path
 from .bag import TOPIC_TYPES, BagWriter
+from ..realtime import process_grant
 from .domain import claim_domain
 
 EXIT_OK = 0
@@ -457,6 +459,10 @@ class SessionOutcome:
     node_pids: dict[str, int]
     cpu: dict[str, float] = field(default_factory=dict)
     """CPU use during the run phase, in % of one core, per process (the recorder is ``tov_session``)."""
+    run_ns: tuple[int, int] | None = None
+    """System-clock time (ns, the bag's receive clock) of the run phase's start and end."""
+    realtime: dict[str, str] = field(default_factory=dict)
+    """Per process, the real-time scheduling its threads were granted (:func:`..realtime.process_grant`)."""
 
 
 @dataclass
@@ -486,6 +492,8 @@ class Session:
         self._stop = threading.Event()
         self._reason = "stopped"
         self._cpu: dict[str, float] = {}
+        self._run_ns: tuple[int, int] | None = None
+        self._realtime: dict[str, str] = {}
 
     def request_stop(self) -> None:
         """Ask for a clean stop (safe from a signal handler)."""
@@ -527,7 +535,8 @@ class Session:
             commanded = self._watch_slave_commands(node)
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
-            spinner = threading.Thread(target=executor.spin, name="recorder", daemon=True)
+            spinner = threading.Thread(target=_spin_recorder, args=(executor, self._log), name="recorder",
+                                       daemon=True)
             spinner.start()
             self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); recording to {bag}")
             deadline = time.monotonic() + self.settings.startup_timeout_s
@@ -566,7 +575,8 @@ class Session:
             domain_id = lease.domain_id
             lease.release()
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
-                              self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu)
+                              self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu,
+                              self._run_ns, self._realtime)
 
     # -- phases ----------------------------------------------------------------------------------
     def _died(self, processes: list[NodeProcess], when: str) -> tuple[str | None, str]:
@@ -662,11 +672,24 @@ class Session:
         return None, ""
 
     def _supervise(self, recorder, processes: list[NodeProcess]) -> tuple[str | None, str]:
-        settings = self.settings
         start = time.monotonic()
+        cpu_start = self._cpu_sample(processes)
+        started_ns = time.time_ns()
+        self._realtime = {p.name: process_grant(p.pid) for p in processes}
+        self._realtime["tov_session"] = process_grant(os.getpid())
+        refused = [name for name, grant in self._realtime.items() if grant == "none"]
+        self._log("real-time scheduling: " + ", ".join(f"{name} {grant}" for name, grant in self._realtime.items())
+                  + (f" (not allowed for {', '.join(refused)}: normal priority)" if refused else ""))
+        try:
+            return self._run_phase(recorder, processes, start, cpu_start)
+        finally:
+            self._run_ns = (started_ns, time.time_ns())
+
+    def _run_phase(self, recorder, processes: list[NodeProcess], start: float,
+                   cpu_start: dict[str, float | None]) -> tuple[str | None, str]:
+        settings = self.settings
         next_status = start
         rest_since: float | None = None
-        cpu_start = self._cpu_sample(processes)
         while True:
             now = time.monotonic()
             elapsed = now - start
@@ -730,6 +753,14 @@ class Session:
             except ValueError:
                 distance = None
         return Status(elapsed, None if cost is None else float(cost[1].data), force, distance)
+
+
+def _spin_recorder(executor, log: Callable[[str], None]) -> None:
+    """The recorder's executor thread, at the recorder's real-time priority where allowed."""
+    grant = realtime.request("recorder")
+    if not grant.granted:
+        log(grant.describe())
+    executor.spin()
 
 
 def _no_signal_handlers():

@@ -1,0 +1,216 @@
+"""``tov_bench --session [--duration S] [--load N] [--json]``: rates, latencies and CPU of a session.
+
+The session: ``tov_session`` on T2 with the passive operator and the cue on (the package's
+``session.yaml``), for ``duration`` seconds after start-up, the settle stop pushed past the run.
+With ``--load N``, N busy processes (one endless Python loop each) run beside it from before its
+start-up to after its stop: the goal is that the rates hold with one per core (``--load 2`` here).
+
+Figures, over the run phase (``logs/run.json``: from the release of the operator to the stop)
+after its first :data:`WARMUP_S`:
+
+- per topic: the achieved rate (header stamps inside the window / window length) against the
+  nominal rate of its node's parameter (the bag's ``session.yaml``), and the latency
+  ``receive − header.stamp`` (ms: p50, p99, max), the receive time being the recorder's
+  (one machine, one system clock). Under the stamp rule (docs/design.md §7) the cue's own latency
+  is the gripper-pose-to-cue latency; ``cue_latency`` also gives the split of
+  :func:`..session.analysis.cue_latency` (the newest gripper pose stamped no later than the cue);
+- CPU per process (% of one core, utime + stime over the run phase, measured by ``tov_session``)
+  and the total, with the load average before and after;
+- lost motion: the velocity coupling (eq. 23) moves the gripper by ``Λ·rRm·Δp_m`` when the
+  master moves by ``Δp_m``; the difference to the gripper's recorded displacement over the run
+  phase, ``|Λ rRm Δp_m − Δp_g|`` (mm), is the motion the slave missed (halted on a stale
+  command, a step cut at ``MAX_STEP``), with the master's displacement and path length beside it.
+  The slave's own limits (joint limits, singularity slow-down) also count here;
+- real-time scheduling granted to each process (read from ``/proc`` by ``tov_session``).
+
+Rates and CPU of a whole session depend on everything else the machine runs: the load average
+is part of the figures.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+import yaml
+
+from ..errors import InputError
+from ..lie import quaternion_to_matrix
+from ..session.bag import read_messages
+from .soak import SESSION_MARGIN_S, nominal_rates, source_environment
+
+WARMUP_S = 2.0
+BUSY_LOOP = "while True:\n    pass\n"
+
+# Topic -> (node, parameter) of its nominal rate.
+RATE_TOPICS: dict[str, tuple[str, str]] = {
+    "/master/pose": ("haptic_master", "publish_rate"),
+    "/master/twist": ("haptic_master", "publish_rate"),
+    "/operator/wrench": ("haptic_master", "publish_rate"),
+    "/slave/joint_states": ("slave_arm", "rate"),
+    "/slave/gripper_pose": ("slave_arm", "rate"),
+    "/master/cue_wrench": ("tov_cue", "rate"),
+    "/object/pose": ("path_provider", "pose_rate"),
+}
+
+
+def session_command(duration_s: float, bag: Path) -> list[str]:
+    """``tov_session`` (this interpreter, this code): passive operator on T2, cue on."""
+    return [sys.executable, "-m", "tov_shared_control.session.cli", "--trajectory", "t2", "--operator", "passive",
+            "--guidance", "on", "--duration", f"{duration_s:g}", "--bag", str(bag), "--quiet", "--no-plot",
+            "--set", f"tov_session.settle_time_s={duration_s + SESSION_MARGIN_S:g}"]
+
+
+def run_session(duration_s: float, bag: Path, load: int) -> tuple[int, str, dict[str, float]]:
+    """Run the session beside ``load`` busy processes: (exit code, stderr tail, load averages)."""
+    busy = [subprocess.Popen([sys.executable, "-c", BUSY_LOOP], stdin=subprocess.DEVNULL) for _ in range(load)]
+    load_before = os.getloadavg()[0]
+    try:
+        done = subprocess.run(session_command(duration_s, bag), env=source_environment(), stdin=subprocess.DEVNULL,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                              timeout=duration_s + SESSION_MARGIN_S)
+    finally:
+        load_after = os.getloadavg()[0]
+        for process in busy:
+            process.kill()
+            process.wait()
+    return done.returncode, "\n".join(done.stderr.strip().splitlines()[-5:]), {"before": load_before,
+                                                                             "end": load_after}
+
+
+def percentiles(values_ms: np.ndarray) -> dict[str, float | None]:
+    if not len(values_ms):
+        return {"p50": None, "p99": None, "max": None}
+    return {"p50": float(np.percentile(values_ms, 50)), "p99": float(np.percentile(values_ms, 99)),
+            "max": float(values_ms.max())}
+
+
+def _stamp_ns(message) -> int:
+    return int(message.header.stamp.sec) * 1_000_000_000 + int(message.header.stamp.nanosec)
+
+
+def _position(message) -> np.ndarray:
+    p = message.pose.position
+    return np.array([p.x, p.y, p.z])
+
+
+def _coupling(bag: Path) -> tuple[float, np.ndarray]:
+    """``(λ_v, rRm)`` of the slave in the bag's ``session.yaml`` (node defaults where absent)."""
+    from ..nodes.slave_arm import SPECS
+
+    defaults = {spec.name: spec.default for spec in SPECS}
+    try:
+        section = (yaml.safe_load((bag / "session.yaml").read_text()) or {}).get("slave_arm", {})
+        values = {**defaults, **(section.get("ros__parameters") or {})}
+    except (OSError, yaml.YAMLError, AttributeError):
+        values = defaults
+    return float(values["linear_scale"]), quaternion_to_matrix(np.asarray(values["master_base_rotation"], float))
+
+
+def analyse(bag: Path) -> dict[str, Any]:
+    """The figures of a bag recorded by :func:`run_session` (module docstring)."""
+    from ..session.analysis import cue_latency, load_session
+
+    run = json.loads((bag / "logs" / "run.json").read_text())
+    start_ns, end_ns = run["run_started_ns"] + int(WARMUP_S * 1e9), run["run_ended_ns"]
+    if end_ns <= start_ns:
+        raise RuntimeError(f"the run phase of {bag} is shorter than the warm-up ({WARMUP_S:g} s)")
+    stamps: dict[str, list[int]] = {topic: [] for topic in RATE_TOPICS}
+    receipts: dict[str, list[int]] = {topic: [] for topic in RATE_TOPICS}
+    positions: dict[str, list[np.ndarray]] = {"/master/pose": [], "/slave/gripper_pose": []}
+    for topic, t_ns, message in read_messages(bag, tuple(RATE_TOPICS)):
+        stamp = _stamp_ns(message)
+        if not start_ns <= stamp <= end_ns:
+            continue
+        stamps[topic].append(stamp)
+        receipts[topic].append(t_ns)
+        if topic in positions:
+            positions[topic].append(_position(message))
+    window_s = (end_ns - start_ns) / 1e9
+    nominal = nominal_rates(bag, RATE_TOPICS)
+    topics = {}
+    for topic in RATE_TOPICS:
+        latency = (np.asarray(receipts[topic], dtype=np.int64) - np.asarray(stamps[topic], dtype=np.int64)) / 1e6
+        rate = len(stamps[topic]) / window_s
+        topics[topic] = {"nominal_hz": nominal[topic], "rate_hz": rate, "rate_fraction": rate / nominal[topic],
+                         "count": len(stamps[topic]), "latency_ms": percentiles(latency)}
+    scale, rotation = _coupling(bag)
+    master, gripper = positions["/master/pose"], positions["/slave/gripper_pose"]
+    lost = None
+    if len(master) >= 2 and len(gripper) >= 2:
+        expected = scale * rotation @ (master[-1] - master[0])
+        moved = gripper[-1] - gripper[0]
+        lost = {"lost_mm": 1e3 * float(np.linalg.norm(expected - moved)),
+                "gripper_expected_mm": 1e3 * float(np.linalg.norm(expected)),
+                "gripper_moved_mm": 1e3 * float(np.linalg.norm(moved)),
+                "master_path_mm": 1e3 * float(np.sum(np.linalg.norm(np.diff(master, axis=0), axis=1)))}
+    return {"window_s": window_s, "topics": topics, "cue_latency": cue_latency(load_session(bag)),
+            "cpu_percent_of_one_core": run["cpu_percent_of_one_core"], "cpu_total": run["cpu_total"],
+            "realtime": run["realtime"], "lost_motion": lost}
+
+
+def bench(duration_s: float, load: int, bag: Path | None) -> dict[str, Any]:
+    """Run the session and return its figures."""
+    from .common import machine_description
+
+    with tempfile.TemporaryDirectory() as scratch:
+        bag = bag if bag is not None else Path(scratch) / "session"
+        code, stderr, load_average = run_session(duration_s, bag, load)
+        if code != 0:
+            raise RuntimeError(f"tov_session exited with code {code}: {stderr}")
+        figures = analyse(bag)
+    return {"machine": machine_description(), "duration_s": duration_s, "busy_processes": load,
+            "load_average_1min": load_average, **figures}
+
+
+def _number(value: float | None, spec: str) -> str:
+    return "n/a" if value is None else format(value, spec)
+
+
+def table(figures: dict[str, Any]) -> str:
+    m, load = figures["machine"], figures["load_average_1min"]
+    lines = [f"tov_bench --session: passive T2 session, {figures['duration_s']:g} s, {figures['busy_processes']} busy "
+             f"processes beside it; {m['cpu']}, {m['cores']} cores, Python {m['python']}; load average (1 min) "
+             f"{load['before']:.2f} before, {load['end']:.2f} at the end",
+             f"window: {figures['window_s']:.1f} s of the run phase after {WARMUP_S:g} s; latency = recorder receive "
+             "time − header.stamp",
+             f"{'topic':<21} {'nominal':>8} {'rate':>8} {'of nominal':>10} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}"]
+    for topic, t in figures["topics"].items():
+        latency = t["latency_ms"]
+        lines.append(f"{topic:<21} {t['nominal_hz']:>5.0f} Hz {t['rate_hz']:>5.0f} Hz {100 * t['rate_fraction']:>9.1f}% "
+                     f"{_number(latency['p50'], '8.2f')} {_number(latency['p99'], '8.2f')} "
+                     f"{_number(latency['max'], '8.2f')}")
+    cue = figures["cue_latency"]
+    if cue.get("count"):
+        lines.append("cue from its newest gripper pose (ms, p50 / p99 / max): " + "; ".join(
+            f"{part} {cue[part]['p50']:.2f} / {cue[part]['p99']:.2f} / {cue[part]['max']:.2f}"
+            for part in ("cycle", "transport", "end_to_end")))
+    cpu = figures["cpu_percent_of_one_core"]
+    lines.append(f"CPU (% of one core): total {figures['cpu_total']:.0f}; "
+                 + ", ".join(f"{name} {value:.0f}" for name, value in cpu.items()))
+    lost = figures["lost_motion"]
+    if lost is not None:
+        lines.append(f"lost motion: {lost['lost_mm']:.2f} mm (gripper moved {lost['gripper_moved_mm']:.1f} mm of "
+                     f"{lost['gripper_expected_mm']:.1f} mm commanded; master path {lost['master_path_mm']:.1f} mm)")
+    lines.append("real-time scheduling: " + ", ".join(
+        f"{name} {'not granted' if grant == 'none' else grant}" for name, grant in figures["realtime"].items()))
+    return "\n".join(lines)
+
+
+def main(duration_s: float, load: int, bag: Path | None, as_json: bool) -> int:
+    """The ``--session`` mode of ``tov_bench``."""
+    if not 0 < duration_s <= 3600:
+        raise InputError("--duration", "", f"expected seconds in (0, 3600], got {duration_s:g}")
+    if not 0 <= load <= 64:
+        raise InputError("--load", "", f"expected a number of busy processes in [0, 64], got {load}")
+    if duration_s <= WARMUP_S:
+        raise InputError("--duration", "", f"must exceed the warm-up of {WARMUP_S:g} s, got {duration_s:g}")
+    figures = bench(duration_s, load, bag)
+    print(json.dumps(figures, indent=2, allow_nan=False, default=float) if as_json else table(figures))
+    return 0
