@@ -28,7 +28,8 @@ haptic_master:
     # operator: passive|goal|none (none = scripted: script_waypoints); left out, tov_session
     # uses its --operator option (default goal) and the node alone its default, passive.
     rate: 1000.0              # Hz model rate, 250..5000
-    publish_rate: 500.0       # Hz, 10..rate
+    publish_rate: 1000.0      # Hz, 10..rate: the device loop, /master/pose and /master/twist
+    wrench_rate: 250.0        # Hz, 1..publish_rate: /operator/wrench (recorded, no loop uses it)
     cue_timeout: 0.1          # s, 0.001..10: older cues count as zero
     mass: 0.5                 # kg, 0.01..100
     inertia: 0.005            # kg m^2, 1e-4..10

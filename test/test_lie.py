@@ -19,6 +19,17 @@ def test_skew_and_cross(rng):
 
 
 @settings(max_examples=60, deadline=None)
+@given(direction=vectors, angle=st.sampled_from([0.0, 1e-9, 1e-7, 1e-6, 1e-3, 0.5, 2.0, np.pi - 1e-7, np.pi]))
+def test_one_vector_paths_equal_the_batched_ones(direction, angle):
+    # exp3/log3 of a single vector or matrix take a scalar path; it must be the batched formula.
+    norm = np.linalg.norm(direction)
+    w = angle * direction / norm if norm > 1e-3 else np.array([angle, 0.0, 0.0])
+    np.testing.assert_allclose(exp3(w), exp3(w[None])[0], rtol=0, atol=1e-15)
+    rotation = exp3(w[None])[0]
+    np.testing.assert_allclose(log3(rotation), log3(rotation[None])[0], rtol=0, atol=1e-13)
+
+
+@settings(max_examples=60, deadline=None)
 @given(w=vectors)
 def test_exp3_log3_against_pinocchio(w):
     rotation = exp3(w)

@@ -5,6 +5,8 @@ ordering Pinocchio and docs/design.md use.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _SMALL_ANGLE = 1e-6
@@ -30,6 +32,8 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def exp3(w: np.ndarray) -> np.ndarray:
     """Rotation matrix ``exp([w]×)`` (Rodrigues), batched."""
     w = np.asarray(w, dtype=float)
+    if w.shape == (3,):
+        return _exp3_one(*w.tolist())
     theta = np.linalg.norm(w, axis=-1)[..., None, None]
     k = skew(w)
     small = theta < _SMALL_ANGLE
@@ -39,6 +43,20 @@ def exp3(w: np.ndarray) -> np.ndarray:
     return np.eye(3) + a * k + b * (k @ k)
 
 
+def _exp3_one(x: float, y: float, z: float) -> np.ndarray:
+    """:func:`exp3` of one vector, in scalars: the same formula, without the batch machinery
+    (the haptic loops call it every millisecond)."""
+    theta2 = x * x + y * y + z * z
+    theta = math.sqrt(theta2)
+    if theta < _SMALL_ANGLE:
+        a, b = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0
+    else:
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / theta2
+    return np.array([[1.0 - b * (y * y + z * z), b * x * y - a * z, b * x * z + a * y],
+                     [b * x * y + a * z, 1.0 - b * (x * x + z * z), b * y * z - a * x],
+                     [b * x * z - a * y, b * y * z + a * x, 1.0 - b * (x * x + y * y)]])
+
+
 def log3(rotation: np.ndarray) -> np.ndarray:
     """Rotation vector ``w`` with ``exp3(w) = rotation``, ``|w| ≤ π``, batched.
 
@@ -46,6 +64,10 @@ def log3(rotation: np.ndarray) -> np.ndarray:
     symmetric part instead.
     """
     rotation = np.asarray(rotation, dtype=float)
+    if rotation.shape == (3, 3):
+        one = _log3_one(rotation.tolist())
+        if one is not None:
+            return one
     vee = 0.5 * np.stack(
         [
             rotation[..., 2, 1] - rotation[..., 1, 2],
@@ -69,6 +91,21 @@ def log3(rotation: np.ndarray) -> np.ndarray:
             axis = sym[:, column] / np.sqrt(max(sym[column, column], 1e-300))
             w[index] = np.pi * axis / np.linalg.norm(axis)
     return w
+
+
+def _log3_one(r: list[list[float]]) -> np.ndarray | None:
+    """:func:`log3` of one rotation in scalars, or None near a half-turn (the batched path's case)."""
+    vx, vy, vz = 0.5 * (r[2][1] - r[1][2]), 0.5 * (r[0][2] - r[2][0]), 0.5 * (r[1][0] - r[0][1])
+    sin_theta = math.sqrt(vx * vx + vy * vy + vz * vz)
+    cos_theta = 0.5 * (r[0][0] + r[1][1] + r[2][2] - 1.0)
+    theta = math.atan2(sin_theta, cos_theta)
+    if sin_theta < _SMALL_ANGLE:
+        if cos_theta < 0.0:
+            return None
+        scale = 1.0 + theta * theta / 6.0
+    else:
+        scale = theta / sin_theta
+    return np.array([vx * scale, vy * scale, vz * scale])
 
 
 def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:

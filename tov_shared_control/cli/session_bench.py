@@ -52,7 +52,7 @@ BUSY_LOOP = "while True:\n    pass\n"
 RATE_TOPICS: dict[str, tuple[str, str]] = {
     "/master/pose": ("haptic_master", "publish_rate"),
     "/master/twist": ("haptic_master", "publish_rate"),
-    "/operator/wrench": ("haptic_master", "publish_rate"),
+    "/operator/wrench": ("haptic_master", "wrench_rate"),
     "/slave/joint_states": ("slave_arm", "rate"),
     "/slave/gripper_pose": ("slave_arm", "rate"),
     "/master/cue_wrench": ("tov_cue", "rate"),

@@ -1,8 +1,11 @@
 """``haptic_master_sim`` (node ``haptic_master``): a simulated haptic master and its operator.
 
 Integrates :class:`~tov_shared_control.master.HapticMaster` (eq. 22) at ``rate`` (1 kHz),
-kept in step with the node clock: every timer tick (at ``publish_rate``) runs as many
-``1/rate`` steps as the clock advanced, then publishes once.
+kept in step with the node clock: every cycle of its device loop (:mod:`.device_loop`, at
+``publish_rate``, 1 kHz as real device drivers publish) runs as many ``1/rate`` steps as the
+clock advanced, then publishes the pose and the twist; the operator wrench, which no control
+loop uses, every ``publish_rate / wrench_rate`` cycles. Messages go out as pre-built CDR
+(:mod:`.messaging`); the loop asks for real-time scheduling (priority order in docs/design.md §7).
 
 - subscribes ``/master/cue_wrench`` (WrenchStamped, frame ``master_base``): the cue ``f``.
   A cue received more than ``cue_timeout`` ago, a non-finite one or one in another frame
@@ -34,6 +37,8 @@ Replacing this simulator with a real device driver (same topics, nothing else ch
 """
 from __future__ import annotations
 
+import math
+import threading
 from typing import Any, Mapping
 
 import numpy as np
@@ -41,11 +46,12 @@ from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.context import Context
 from rclpy.node import Node
 
-from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time,
-                           numpy_to_twist_stamped, numpy_to_wrench_stamped, wrench_stamped_to_numpy)
-from ..lie import make_transform, quaternion_to_matrix
+from ..conversions import checked_quaternion, wrench_stamped_to_numpy
+from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
                       PassiveOperator, ScriptedOperator, advance)
+from .device_loop import DeviceLoop
+from .messaging import StampedTemplate, decode_stamped, deserialize
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 
 FRAME = "master_base"
@@ -79,8 +85,10 @@ SPECS = [
     ParameterSpec("operator", "passive", "simulated operator: passive (τ_h = 0), goal (impedance pull to "
                   "operator_goal) or none (scripted: tracks script_waypoints)", choices=("passive", "goal", "none")),
     ParameterSpec("rate", 1000.0, "integration rate of the device model (Hz)", range=(250.0, 5000.0), read_only=True),
-    ParameterSpec("publish_rate", 500.0, "rate of /master/pose, /master/twist, /operator/wrench (Hz)",
+    ParameterSpec("publish_rate", 1000.0, "rate of the device loop and of /master/pose, /master/twist (Hz)",
                   range=(10.0, 5000.0), read_only=True),
+    ParameterSpec("wrench_rate", 250.0, "rate of /operator/wrench (Hz; publish_rate divided by a whole number)",
+                  range=(1.0, 5000.0), read_only=True),
     ParameterSpec("cue_timeout", 0.1, "a cue received longer ago than this is ignored (s)", range=(0.001, 10.0)),
     ParameterSpec("mass", DEVICE.mass, "device mass m (kg)", range=(0.01, 100.0), read_only=True),
     ParameterSpec("inertia", float(DEVICE.inertia), "device rotational inertia (kg·m², isotropic)",
@@ -166,6 +174,8 @@ def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
     """Build the core objects; their ``ValueError`` names the parameter (``"name: problem"``)."""
     if values["publish_rate"] > values["rate"]:
         return "publish_rate", f"must not exceed rate ({values['rate']:g} Hz)"
+    if values["wrench_rate"] > values["publish_rate"]:
+        return "wrench_rate", f"must not exceed publish_rate ({values['publish_rate']:g} Hz)"
     try:
         make_operator(values, make_master(values).pose)
     except ValueError as error:
@@ -183,33 +193,53 @@ class HapticMasterNode(Node):
         self.operator = make_operator(values, self.start_pose)
         self.human = np.zeros(6)
         self._dt = self.master.parameters.dt
+        self._lock = threading.Lock()  # the operator and the cue, shared with the device loop
         self._cue = np.zeros(6)
         self._cue_received: int | None = None  # node-clock nanoseconds
         self._clock_origin: int | None = None
+        self._wrench_every = max(1, round(values["publish_rate"] / values["wrench_rate"]))
+        self._cycles = 0
+        self._pose_message = StampedTemplate(PoseStamped, FRAME, 7)
+        self._twist_message = StampedTemplate(TwistStamped, FRAME, 6)
+        self._wrench_message = StampedTemplate(WrenchStamped, FRAME, 6)
         self.pose_publisher = self.create_publisher(PoseStamped, "/master/pose", 10)
         self.twist_publisher = self.create_publisher(TwistStamped, "/master/twist", 10)
         self.wrench_publisher = self.create_publisher(WrenchStamped, "/operator/wrench", 10)
-        self.create_subscription(WrenchStamped, "/master/cue_wrench", self._on_cue, 10)
-        self.create_timer(1.0 / values["publish_rate"], self._tick)
-        self.get_logger().info(f"operator {values['operator']}, {values['rate']:g} Hz model, "
-                               f"publishing at {values['publish_rate']:g} Hz")
+        self.create_subscription(WrenchStamped, "/master/cue_wrench", self._on_cue, 10, raw=True)
+        self.loop = DeviceLoop(self, 1.0 / values["publish_rate"], self._tick, NODE_NAME)
+        self.loop.start()
+        self.get_logger().info(f"operator {values['operator']}, {values['rate']:g} Hz model, publishing at "
+                               f"{values['publish_rate']:g} Hz (operator wrench {values['wrench_rate']:g} Hz); "
+                               f"{self.loop.grant.describe() if self.loop.grant else 'real-time scheduling not known'}")
+
+    def destroy_node(self):
+        self.loop.stop()
+        return super().destroy_node()
 
     def _on_change(self, changed: dict[str, Any]) -> None:
         if any(name.startswith("operator") or name == "script_waypoints" for name in changed):
-            self.operator = make_operator(self.params.values(), self.start_pose, self.master.time)
+            with self._lock:
+                self.operator = make_operator(self.params.values(), self.start_pose, self.master.time)
             self.get_logger().info(f"operator now {self.params['operator']}")
 
-    def _on_cue(self, message: WrenchStamped) -> None:
-        try:
-            if message.header.frame_id != FRAME:
-                raise ValueError(f"frame {message.header.frame_id!r}, expected {FRAME!r}")
-            cue = wrench_stamped_to_numpy(message, "cue")
-        except ValueError as error:
-            self._cue_received = None
-            self.get_logger().warn(f"/master/cue_wrench ignored: {error}", throttle_duration_sec=1.0)
-            return
-        self._cue = cue
-        self._cue_received = self.get_clock().now().nanoseconds
+    def _on_cue(self, data: bytes) -> None:
+        decoded = decode_stamped(data, 6)
+        if decoded is not None and decoded[1] == FRAME:
+            cue = np.array(decoded[2])
+        else:  # the message-object path says what is wrong
+            message = deserialize(data, WrenchStamped)
+            try:
+                if message.header.frame_id != FRAME:
+                    raise ValueError(f"frame {message.header.frame_id!r}, expected {FRAME!r}")
+                cue = wrench_stamped_to_numpy(message, "cue")
+            except ValueError as error:
+                with self._lock:
+                    self._cue_received = None
+                self.get_logger().warn(f"/master/cue_wrench ignored: {error}", throttle_duration_sec=1.0)
+                return
+        received = self.get_clock().now().nanoseconds
+        with self._lock:
+            self._cue, self._cue_received = cue, received
 
     def current_cue(self, now: int) -> np.ndarray:
         """The cue ``f`` at node-clock time ``now`` (ns): zero when none is fresh."""
@@ -217,8 +247,7 @@ class HapticMasterNode(Node):
             return np.zeros(6)
         return self._cue
 
-    def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
+    def _tick(self, now: int) -> None:
         if self._clock_origin is None:
             self._clock_origin = now
         behind = (now - self._clock_origin) * 1e-9 - self.master.time
@@ -228,11 +257,17 @@ class HapticMasterNode(Node):
         steps = int(behind / self._dt + 1e-9)
         if steps == 0:
             return
-        self.human = advance(self.master, self.operator, self.current_cue(now), steps)
-        stamp = nanoseconds_to_time(now)
-        self.pose_publisher.publish(matrix_to_pose_stamped(self.master.pose, FRAME, stamp))
-        self.twist_publisher.publish(numpy_to_twist_stamped(self.master.twist, FRAME, stamp))
-        self.wrench_publisher.publish(numpy_to_wrench_stamped(self.human, FRAME, stamp))
+        with self._lock:
+            self.human = advance(self.master, self.operator, self.current_cue(now), steps)
+        pose, twist = self.master.pose, self.master.twist
+        values = (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))
+        if not all(map(math.isfinite, values)) or not all(map(math.isfinite, twist)):
+            raise ValueError(f"master state is not finite: pose {values}, twist {twist.tolist()}")
+        self.pose_publisher.publish(self._pose_message.fill(now, values))
+        self.twist_publisher.publish(self._twist_message.fill(now, twist))
+        if self._cycles % self._wrench_every == 0:
+            self.wrench_publisher.publish(self._wrench_message.fill(now, self.human))
+        self._cycles += 1
 
 
 def main(args: list[str] | None = None) -> int:

@@ -11,12 +11,14 @@ Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under
   joint limit, joint speed), the Jacobian condition number and the joint positions.
 
 A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
-command arrived for ``command_timeout``). The step uses the node-clock time since the last
-step (at most ``MAX_STEP``). Scaling, frames, limits and thresholds may change at run time;
+command arrived for ``command_timeout``). The step runs on the node's device loop
+(:mod:`.device_loop`, real-time scheduling where allowed) and uses the node-clock time since
+the last step (at most ``MAX_STEP``); the hot messages are pre-built CDR (:mod:`.messaging`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
 """
 from __future__ import annotations
 
+import threading
 from typing import Any, Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -25,12 +27,13 @@ from rclpy.context import Context
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state,
-                           twist_stamped_to_numpy)
-from ..lie import quaternion_to_matrix
+from ..conversions import checked_quaternion, nanoseconds_to_time, twist_stamped_to_numpy
+from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
+from .device_loop import DeviceLoop
+from .messaging import JointStateTemplate, StampedTemplate, decode_stamped, deserialize
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      named_problem, run_node)
 
@@ -103,36 +106,52 @@ class SlaveArmNode(Node):
         self.last_step: SlaveStep | None = None
         self._last_time: int | None = None  # node-clock ns of the last step
         self._last_status_time = 0
+        self._lock = threading.Lock()  # the arm, shared by the device loop and the command callback
+        self._joint_message = JointStateTemplate(JointState, robot.joint_names)
+        self._pose_message = StampedTemplate(PoseStamped, WORLD, 7)
         self.joint_state_publisher = self.create_publisher(JointState, "/slave/joint_states", 10)
         self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
-        self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
+        self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10, raw=True)
         self._period = 1.0 / values["rate"]
-        self.create_timer(self._period, self._tick)
-        self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
+        self.loop = DeviceLoop(self, self._period, self._tick, NODE_NAME)
+        self.loop.start()
+        self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz; "
+                               f"{self.loop.grant.describe() if self.loop.grant else 'real-time scheduling not known'}")
+
+    def destroy_node(self):
+        self.loop.stop()
+        return super().destroy_node()
 
     def _on_change(self, changed: dict[str, Any]) -> None:
-        self.arm.configure(slave_settings(self.params.values()))
+        with self._lock:
+            self.arm.configure(slave_settings(self.params.values()))
 
-    def _on_twist(self, message: TwistStamped) -> None:
-        try:
-            if message.header.frame_id != MASTER_BASE:
-                raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
-            twist = twist_stamped_to_numpy(message, "twist")
-        except ValueError as error:
-            self.get_logger().warn(f"/master/twist ignored: {error}", throttle_duration_sec=1.0)
-            return
-        self.arm.command(twist, self.get_clock().now().nanoseconds * 1e-9)
+    def _on_twist(self, data: bytes) -> None:
+        decoded = decode_stamped(data, 6)
+        if decoded is not None and decoded[1] == MASTER_BASE:
+            twist = decoded[2]
+        else:  # the message-object path says what is wrong
+            message = deserialize(data, TwistStamped)
+            try:
+                if message.header.frame_id != MASTER_BASE:
+                    raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
+                twist = twist_stamped_to_numpy(message, "twist")
+            except ValueError as error:
+                self.get_logger().warn(f"/master/twist ignored: {error}", throttle_duration_sec=1.0)
+                return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        with self._lock:
+            self.arm.command(twist, now)
 
-    def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
+    def _tick(self, now: int) -> None:
         dt = self._period if self._last_time is None else min(MAX_STEP, max(1e-6, (now - self._last_time) * 1e-9))
         self._last_time = now
-        step = self.arm.step(now * 1e-9, dt)
-        stamp = nanoseconds_to_time(now)
-        self.joint_state_publisher.publish(q_to_joint_state(self.arm.robot.joint_names, self.arm.q, stamp,
-                                                            step.joint_velocity))
-        self.pose_publisher.publish(matrix_to_pose_stamped(self.arm.tip_pose, WORLD, stamp))
+        with self._lock:
+            step = self.arm.step(now * 1e-9, dt)
+            q, pose = self.arm.q.copy(), self.arm.tip_pose
+        self.joint_state_publisher.publish(self._joint_message.fill(now, q, step.joint_velocity))
+        self.pose_publisher.publish(self._pose_message.fill(now, (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))))
         changed = self.last_step is None or step.status is not self.last_step.status
         if changed:
             if step.status is SlaveStatus.OK:
@@ -142,12 +161,19 @@ class SlaveArmNode(Node):
         self.last_step = step
         if changed or now - self._last_status_time >= STATUS_PERIOD * 1e9:
             self._last_status_time = now
-            self.status_publisher.publish(self._status_message(step, stamp))
+            self.status_publisher.publish(self._status_message(step, nanoseconds_to_time(now), q))
 
-    def _status_message(self, step: SlaveStep, stamp) -> DiagnosticArray:
+    def _realtime(self) -> str:
+        grant = self.loop.grant
+        if grant is None:
+            return "unknown"
+        return f"SCHED_FIFO {grant.priority}" if grant.granted else f"not allowed ({grant.reason})"
+
+    def _status_message(self, step: SlaveStep, stamp, q) -> DiagnosticArray:
         values = [KeyValue(key="status", value=step.status.value),
-                  KeyValue(key="condition_number", value=f"{step.condition:.3f}")]
-        values += [KeyValue(key=name, value=f"{q:.6f}") for name, q in zip(self.arm.robot.joint_names, self.arm.q)]
+                  KeyValue(key="condition_number", value=f"{step.condition:.3f}"),
+                  KeyValue(key="realtime", value=self._realtime())]
+        values += [KeyValue(key=name, value=f"{angle:.6f}") for name, angle in zip(self.arm.robot.joint_names, q)]
         status = DiagnosticStatus(level=LEVELS[step.status], name=NODE_NAME, message=step.message,
                                   hardware_id=self.arm.robot.model.name, values=values)
         message = DiagnosticArray(status=[status])
