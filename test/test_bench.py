@@ -75,3 +75,70 @@ def test_timed_cycle_moves_the_grasp_by_one_step_and_keeps_q_start_on_it(viper):
     offsets = [np.linalg.norm(g[:3, 3] - TOP_GRASP[:3, 3]) for g in grasps]
     assert max(offsets) <= STEPS_PER_SWEEP * STEP_TRANSLATION * (1 + 1e-6)
     np.testing.assert_allclose(grasps[-1], TOP_GRASP, atol=1e-6)
+
+
+def test_session_figures_of_a_known_bag(tmp_path):
+    """tov_bench --session's analysis on a bag whose rates, delays and motions are known by construction."""
+    from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+    from rclpy.serialization import serialize_message
+
+    from tov_shared_control.cli.session_bench import WARMUP_S, analyse
+    from tov_shared_control.conversions import matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped
+    from tov_shared_control.session.bag import TOPIC_TYPES, BagWriter
+
+    start, seconds = 1_700_000_000 * 10**9, 4.0
+    bag = tmp_path / "bag"
+    twist_delays, cue_delays = [], []
+    with BagWriter(bag) as writer:
+        for topic in ("/master/twist", "/master/pose", "/slave/gripper_pose", "/master/cue_wrench"):
+            writer.add_topic(topic, TOPIC_TYPES[topic])
+        for k in range(int(seconds * 1000)):  # master at 1 kHz, moving 0.1 m along x over the run
+            stamp = start + k * 10**6
+            delay = 5_000_000 if k % 100 == 0 else 1_000_000
+            pose = np.eye(4)
+            pose[0, 3] = 0.1 * k / (seconds * 1000)
+            writer.write("/master/pose", stamp + delay,
+                         serialize_message(matrix_to_pose_stamped(pose, "master_base", nanoseconds_to_time(stamp))))
+            writer.write("/master/twist", stamp + delay, serialize_message(
+                numpy_to_twist_stamped(np.zeros(6), "master_base", nanoseconds_to_time(stamp))))
+            if stamp >= start + WARMUP_S * 1e9:
+                twist_delays.append(delay / 1e6)
+            if k % 2 == 0:  # slave at 500 Hz, following 90 % of the master's motion
+                gripper = np.eye(4)
+                gripper[0, 3] = 0.4 + 0.9 * pose[0, 3]
+                writer.write("/slave/gripper_pose", stamp + 10**6,
+                             serialize_message(matrix_to_pose_stamped(gripper, "world", nanoseconds_to_time(stamp))))
+            if k % 4 == 0:  # cue at 250 Hz stamped with the gripper pose it used, received 2-3 ms later
+                cue = WrenchStamped()
+                cue.header.frame_id, cue.header.stamp = "master_base", nanoseconds_to_time(stamp)
+                delay = 3_000_000 if k % 8 == 0 else 2_000_000
+                writer.write("/master/cue_wrench", stamp + delay, serialize_message(cue))
+                if stamp >= start + WARMUP_S * 1e9:
+                    cue_delays.append(delay / 1e6)
+    end = start + int(seconds * 1e9) - 1
+    (bag / "logs").mkdir()
+    (bag / "logs" / "run.json").write_text(json.dumps({
+        "run_started_ns": start, "run_ended_ns": end, "cpu_percent_of_one_core": {"slave_arm": 20.0},
+        "cpu_total": 20.0, "realtime": {"slave_arm": "none"}}))
+
+    figures = analyse(bag)
+    window = (end - start) / 1e9 - WARMUP_S
+    assert figures["window_s"] == pytest.approx(window)
+    topics = figures["topics"]
+    assert topics["/master/twist"]["nominal_hz"] == 1000.0  # the node default (no session.yaml in this bag)
+    assert topics["/master/twist"]["rate_hz"] == pytest.approx(len(twist_delays) / window)
+    assert topics["/master/twist"]["rate_hz"] == pytest.approx(1000.0, rel=1e-3)
+    assert topics["/slave/gripper_pose"]["rate_hz"] == pytest.approx(500.0, rel=1e-3)
+    assert topics["/master/cue_wrench"]["rate_hz"] == pytest.approx(250.0, rel=1e-2)
+    latency = topics["/master/twist"]["latency_ms"]
+    assert latency["p50"] == pytest.approx(1.0) and latency["max"] == pytest.approx(5.0)
+    assert latency["p99"] == pytest.approx(np.percentile(twist_delays, 99))
+    assert topics["/master/cue_wrench"]["latency_ms"]["p50"] == pytest.approx(np.median(cue_delays))
+    assert topics["/object/pose"]["count"] == 0 and topics["/object/pose"]["latency_ms"]["p50"] is None
+    # The cue's stamp is its gripper pose's: no cycle time, all of the delay is delivery.
+    assert figures["cue_latency"]["cycle"]["max"] == 0.0
+    # Over the window the master moved 0.05 m, the gripper 90 % of it: 5 mm lost.
+    lost = figures["lost_motion"]
+    assert lost["gripper_expected_mm"] == pytest.approx(50.0, abs=0.1)
+    assert lost["lost_mm"] == pytest.approx(5.0, abs=0.05)
+    assert figures["realtime"] == {"slave_arm": "none"}

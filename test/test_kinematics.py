@@ -208,9 +208,13 @@ def test_forward_and_jacobian_match_pinocchio(name, viper, planar, random_arm, r
         pin.forwardKinematics(robot.model, robot.data, q[k])
         for j, joint_id in enumerate(joint_ids):
             np.testing.assert_allclose(state.joint_poses[k, j], robot.data.oMi[joint_id].homogeneous, atol=1e-12)
-    single = robot.forward(q[5])  # one configuration (the slave's use)
+    single = robot.forward(q[5])  # one configuration
     assert single.jacobian.shape == (1, 6, robot.nq) and single.joint_poses.shape == (1, robot.nq, 4, 4)
     np.testing.assert_allclose(single.jacobian[0], state.jacobian[5], atol=1e-15)
+    for k in range(len(q)):  # the slave's one-configuration path equals the batched chain
+        pose, jacobian = robot.tip_pose_and_jacobian(q[k])
+        np.testing.assert_allclose(pose, state.tip_pose[k], atol=1e-12)
+        np.testing.assert_allclose(jacobian, state.jacobian[k], atol=1e-12)
 
 
 def test_pinocchio_hessian_layout_checked_numerically(viper, rng):

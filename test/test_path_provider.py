@@ -153,12 +153,12 @@ def test_run_node_treats_the_shutdown_race_as_a_clean_stop(ros_domain, monkeypat
     from tov_shared_control.nodes.path_provider import PathProviderNode
 
     class RacingExecutor(params.SingleThreadedExecutor):
-        def spin(self) -> None:
+        def spin_once(self, timeout_sec: float | None = None) -> None:
             if context_shut_down:
                 rclpy.shutdown(context=self._context)
             raise rclpy_implementation.RCLError("failed to initialize wait set: the given context is not valid")
 
-    monkeypatch.setattr(params, "SingleThreadedExecutor", RacingExecutor)
+    monkeypatch.setattr(params, "events_executor", lambda context: RacingExecutor(context=context))
     try:
         if context_shut_down:
             assert params.run_node(PathProviderNode, [], "path_provider") == 0

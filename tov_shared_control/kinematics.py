@@ -172,6 +172,19 @@ class RobotModel:
         pose = self.forward(q).tip_pose
         return pose[0] if q.ndim == 1 else pose
 
+    def tip_pose_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World tool pose (4, 4) and tool-frame Jacobian (6, n) at one configuration.
+
+        The same quantities as :meth:`forward` (tested equal), computed by Pinocchio's C++
+        algorithms: for a single ``q`` (a control loop's step) the batched numpy chain costs
+        about twenty times more than the product it saves.
+        """
+        q = np.asarray(q, dtype=float)
+        pin.computeJointJacobians(self.model, self.data, q)
+        pin.updateFramePlacements(self.model, self.data)
+        jacobian = np.array(pin.getFrameJacobian(self.model, self.data, self.tip_frame_id, pin.LOCAL))
+        return self.base_pose @ self.data.oMf[self.tip_frame_id].homogeneous, jacobian
+
     @staticmethod
     def jacobian_derivative(jacobian: np.ndarray) -> np.ndarray:
         """``∂J/∂q`` as (N, n, 6, n): ``out[:, l, :, j] = ∂J_j/∂q_l`` (module docstring)."""

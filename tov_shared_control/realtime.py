@@ -1,13 +1,17 @@
 """Real-time scheduling of the device-rate loops, where the system allows it (docs/design.md §7).
 
-A loop asks for ``SCHED_FIFO`` at the priority of its role (:data:`PRIORITIES`) with
-:func:`request`, from the thread that runs it (on Linux ``sched_setscheduler(0, …)`` sets the
-calling thread). The order follows what a late cycle costs:
+A process asks for ``SCHED_FIFO`` at the priority of its role (:data:`PRIORITIES`) with
+:func:`request` from its main thread before it starts rclpy, so that every thread it starts
+later inherits it, the DDS threads that receive its messages and the device loops too (on
+Linux ``sched_setscheduler(0, …)`` sets the calling thread, and new threads inherit the
+creator's policy; :func:`current` tells a thread what it got). Nodes built inside another
+program (tests) run at that program's priority. The order follows what a late cycle costs:
 
-    haptic_master 80 > slave_arm 70 > tov_cue 60 > recorder 50
+    haptic_master 80 > slave_arm 70 > tov_cue 60 > path_provider 55 > recorder 50
 
 the master's 1 kHz device loop first (a late master step is felt by the operator and delays the
-slave's command), then the slave's control loop, then the cue, then the recording. All of them
+slave's command), then the slave's control loop, then the cue, then the object pose (50 Hz, but
+the cue goes stale without it), then the recording. All of them
 sleep between cycles, so a FIFO thread never holds a core for longer than one cycle's work (and
 the kernel's real-time throttling, ``sched_rt_runtime_us``, bounds it anyway).
 
@@ -23,7 +27,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-PRIORITIES = {"haptic_master": 80, "slave_arm": 70, "tov_cue": 60, "recorder": 50}
+PRIORITIES = {"haptic_master": 80, "slave_arm": 70, "tov_cue": 60, "path_provider": 55, "recorder": 50}
 POLICY_NAMES = {0: "SCHED_OTHER", 1: "SCHED_FIFO", 2: "SCHED_RR", 3: "SCHED_BATCH", 5: "SCHED_IDLE",
                 6: "SCHED_DEADLINE"}
 
@@ -40,7 +44,7 @@ class Grant:
     def describe(self) -> str:
         if self.granted:
             return f"real-time scheduling: SCHED_FIFO priority {self.priority} ({self.role})"
-        return f"real-time scheduling not allowed ({self.reason}): normal priority ({self.role})"
+        return f"real-time scheduling not granted ({self.reason}): normal priority ({self.role})"
 
 
 def request(role: str) -> Grant:
@@ -51,6 +55,26 @@ def request(role: str) -> Grant:
     except (OSError, AttributeError) as error:  # EPERM without the privilege; no SCHED_FIFO off Linux
         return Grant(role, priority, False, getattr(error, "strerror", None) or str(error))
     return Grant(role, priority, True)
+
+
+def current(role: str) -> Grant:
+    """What the calling thread runs at, as a :class:`Grant` for ``role`` (a thread inherits the
+    policy of the thread that started it)."""
+    try:
+        policy, priority = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (OSError, AttributeError) as error:
+        return Grant(role, PRIORITIES[role], False, getattr(error, "strerror", None) or str(error))
+    if policy in (getattr(os, "SCHED_FIFO", None), getattr(os, "SCHED_RR", None)):
+        return Grant(role, priority, True)
+    return Grant(role, PRIORITIES[role], False, f"running {POLICY_NAMES.get(policy, str(policy))}")
+
+
+def reset() -> None:
+    """Back to normal scheduling for the calling thread (always allowed)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (OSError, AttributeError):
+        pass
 
 
 def thread_policies(pid: int) -> dict[int, tuple[str, int]]:

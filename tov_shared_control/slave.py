@@ -111,10 +111,8 @@ class SlaveArm:
         self._high = self.robot.upper - settings.joint_limit_margin
 
     def _set_state(self, q: np.ndarray) -> None:
-        state = self.robot.forward(q[None])
         self.q = q
-        self.tip_pose = state.tip_pose[0]
-        self.jacobian = state.jacobian[0]
+        self.tip_pose, self.jacobian = self.robot.tip_pose_and_jacobian(q)
 
     def command(self, master_twist: np.ndarray, time: float) -> None:
         """A new master twist (``master_base``), received at ``time`` (s)."""

@@ -8,8 +8,8 @@ run their cycle here instead, on a thread of their own,
 
 so a late cycle does not delay the following ones; a lag beyond :data:`MAX_LAG_S` (the process was
 suspended or starved) restarts the schedule from now instead of running the missed cycles back
-to back. The thread asks for real-time scheduling for its role (:mod:`..realtime`) and runs at
-normal priority when that is refused. The node's subscriptions and parameter services stay on
+to back. The thread inherits the scheduling of the node's process (real-time where the system
+allows it, :mod:`..realtime`, asked by ``run_node``) and reports it as :attr:`DeviceLoop.grant`. The node's subscriptions and parameter services stay on
 the executor's thread: what they share with the step is handed over under the node's lock.
 
 An exception in ``step`` stops the loop and is raised again on the executor's thread (a
@@ -50,7 +50,7 @@ class DeviceLoop:
         self._started.wait(1.0)
 
     def _run(self) -> None:
-        self.grant = realtime.request(self._role)
+        self.grant = realtime.current(self._role)
         self._started.set()
         clock = self._node.get_clock()
         context = self._node.context

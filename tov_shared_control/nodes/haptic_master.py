@@ -271,7 +271,7 @@ class HapticMasterNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(HapticMasterNode, args)
+    return run_node(HapticMasterNode, args, realtime_role=NODE_NAME)
 
 
 if __name__ == "__main__":

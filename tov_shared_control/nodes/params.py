@@ -13,10 +13,13 @@ accepted range or choices, read-only) and builds a :class:`Parameters` from them
   changes are handed to the node's ``on_change`` hook after they are set.
 
 :func:`load_robot` turns the usual ``urdf``/``tip_frame`` parameters into a ``RobotModel``
-(same error style); :func:`run_node` is the body of every node's ``main()``.
+(same error style); :func:`run_node` is the body of every node's ``main()``: it spins the node
+with rclpy's ``EventsExecutor`` (a third of the per-message cost of the ``SingleThreadedExecutor``
+here, docs/design.md §7), driven by ``spin_once`` (its ``spin()`` busy-loops in rclpy 7.1.6).
 """
 from __future__ import annotations
 
+import io
 import math
 import os
 import sys
@@ -30,13 +33,14 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.context import Context
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
 from ..conversions import checked_quaternion
+from .. import realtime
 from ..errors import InputError
 from ..kinematics import RobotModel
 from ..resources import robot_file
@@ -269,16 +273,38 @@ def load_robot(urdf: str, tip_frame: str) -> RobotModel:
         raise ParameterError("tip_frame" if error.key == "tip" else "urdf", str(error)) from None
 
 
+SPIN_TIMEOUT_S = 0.1
+
+
+def events_executor(context: Context) -> Executor:
+    """rclpy's ``EventsExecutor`` for ``context``, or a ``SingleThreadedExecutor`` where it cannot run.
+
+    Its constructor calls ``faulthandler.enable()``, which needs a ``sys.stderr`` with a file
+    descriptor: a caller that captured stderr (a test, an embedding application) gets the
+    single-threaded executor instead of an exception.
+    """
+    try:
+        sys.stderr.fileno()
+    except (AttributeError, ValueError, io.UnsupportedOperation):
+        return SingleThreadedExecutor(context=context)
+    from rclpy.experimental import EventsExecutor
+
+    return EventsExecutor(context=context)
+
+
 def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = None,
-             executable: str | None = None) -> int:
+             executable: str | None = None, realtime_role: str | None = None) -> int:
     """Run one node until SIGINT/SIGTERM; the exit code for ``main()``.
 
     ``node_factory(context=...)`` builds the node in a context of its own. A
     :class:`ParameterError` (or another ``ValueError`` from bad input) while building it is
     printed as one line ``"<exe>: <error>"`` on stderr and gives exit code 2; ``<exe>`` is
-    ``executable``, by default the program name.
+    ``executable``, by default the program name. With ``realtime_role`` the process asks for
+    real-time scheduling first (:mod:`..realtime`): its executor and DDS threads inherit it.
     """
     executable = executable or os.path.basename(sys.argv[0]) or "node"
+    # Before rclpy starts its threads (DDS receive, executor): they inherit the policy.
+    grant = realtime.request(realtime_role) if realtime_role is not None else None
     context = Context()
     try:
         # rclpy installs SIGINT/SIGTERM handlers only for the default context unless asked.
@@ -287,15 +313,18 @@ def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = Non
         print(f"{executable}: {str(error).strip().splitlines()[0]}", file=sys.stderr)
         return EXIT_BAD_PARAMETER
     node = None
-    executor = SingleThreadedExecutor(context=context)
+    executor = events_executor(context)
     try:
         try:
             node = node_factory(context=context)
         except (ValueError, ParameterException) as error:
             print(f"{executable}: {error}", file=sys.stderr)
             return EXIT_BAD_PARAMETER
+        if grant is not None:
+            node.get_logger().info(grant.describe())
         executor.add_node(node)
-        executor.spin()
+        while context.ok():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except _rclpy.RCLError:

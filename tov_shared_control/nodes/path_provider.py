@@ -49,4 +49,4 @@ class PathProviderNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(PathProviderNode, args, "path_provider")
+    return run_node(PathProviderNode, args, "path_provider", realtime_role="path_provider")

@@ -167,7 +167,7 @@ class SlaveArmNode(Node):
         grant = self.loop.grant
         if grant is None:
             return "unknown"
-        return f"SCHED_FIFO {grant.priority}" if grant.granted else f"not allowed ({grant.reason})"
+        return f"SCHED_FIFO {grant.priority}" if grant.granted else f"normal priority ({grant.reason})"
 
     def _status_message(self, step: SlaveStep, stamp, q) -> DiagnosticArray:
         values = [KeyValue(key="status", value=step.status.value),
@@ -182,7 +182,7 @@ class SlaveArmNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(SlaveArmNode, args)
+    return run_node(SlaveArmNode, args, realtime_role=NODE_NAME)
 
 
 if __name__ == "__main__":

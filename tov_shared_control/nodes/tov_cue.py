@@ -4,7 +4,12 @@ rendered as the force cue on the haptic master (docs/design.md §2, §4).
 Inputs: ``/slave/gripper_pose`` and ``/object/pose`` (PoseStamped, frame ``world``),
 ``/object/path`` (nav_msgs/Path, latched; its poses are the waypoints of an
 :class:`~tov_shared_control.path.ObjectPath`) and ``/slave/joint_states`` (matched by name
-to the URDF). Every cycle of the ``rate`` timer:
+to the URDF). A cycle runs when a ``/slave/gripper_pose`` arrives, at most at ``rate`` (a pose
+arriving sooner than :data:`EARLY` periods after the last cycle waits for the next one), and
+on a ``rate`` timer when no cycle ran for :data:`LATE` periods (the gripper pose is silent: the
+cue still ramps out). The cue is stamped with the stamp of the newest gripper pose the node
+received (docs/design.md §7), so ``receive time − header.stamp`` of the cue is the latency from
+the gripper pose to the force it causes. Each cycle:
 
     grasp   oTg = (rTo)⁻¹ · rTg                    (/object/pose, /slave/gripper_pose)
     result  = TOVProblem.evaluate(oTg, q, gradient, warm_start=previous result)
@@ -49,8 +54,9 @@ instead of the local cue; it is published on ``/tov/suggestion`` (PoseStamped, f
 ``world``: the current object pose times the suggested grasp) and as the ``suggestion``
 marker. Until then the local cue is rendered; diagnostics say which (``cue``).
 
-Compute stays in the timer and is timed (``compute_ms``); a cycle that overruns its period
-does not queue: the rcl timer skips the missed periods and the rate limit uses the real dt.
+Compute is timed (``compute_ms``); a cycle that overruns its period does not queue: poses that
+arrive meanwhile only replace the stored one, and the rate limit uses the real dt. The hot
+inputs are received raw and decoded from their CDR bytes (:mod:`.messaging`).
 """
 from __future__ import annotations
 
@@ -71,15 +77,16 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .. import cue
 from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
-                           numpy_to_wrench_stamped, path_to_object_path, pose_stamped_to_matrix)
+                           path_to_object_path, pose_stamped_to_matrix)
 from ..errors import InputError
 from ..grasp_set import ObjectModel
-from ..lie import inverse, quaternion_to_matrix
+from ..lie import inverse, make_transform, quaternion_to_matrix
 from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..suggestion import BackgroundSuggestion, SearchSetup
 from ..tov import TOVProblem, TOVResult
+from .messaging import StampedTemplate, decode_joint_state, decode_stamped, deserialize
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      run_node, urdf_file)
 
@@ -96,6 +103,8 @@ ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axi
 ARROW_SCALE = 0.05  # marker metres per newton
 SUGGESTION_MARKER_LENGTH = 0.08  # m, the approach arrow of the suggested grasp
 SHUTDOWN_WAIT = 5.0  # s, longest wait for a running suggestion search at shutdown
+EARLY = 0.75  # a gripper pose starts a cycle once this many cue periods passed since the last one
+LATE = 1.5  # the timer runs a cycle when none ran for this many periods
 
 ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
 
@@ -157,6 +166,7 @@ class _Input:
     value: Any = None
     received: float = -math.inf
     fault: str | None = None
+    stamp: int | None = None  # header.stamp (ns) of the latest good message
 
 
 @dataclass
@@ -197,14 +207,16 @@ class TOVCueNode(Node):
         self._window_cycles = 0
         self._window_compute_max = 0.0
 
+        self._wrench_message = StampedTemplate(WrenchStamped, MASTER_BASE, 6)
         self.wrench_publisher = self.create_publisher(WrenchStamped, "/master/cue_wrench", OUTPUT)
         self.cost_publisher = self.create_publisher(Float64, "/tov/cost", OUTPUT)
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, "/tov/diagnostics", OUTPUT)
         self.marker_publisher = self.create_publisher(MarkerArray, "/tov/markers", OUTPUT)
-        self.create_subscription(PoseStamped, GRIPPER_POSE, self._on_gripper_pose, LATEST)
-        self.create_subscription(PoseStamped, OBJECT_POSE, self._on_object_pose, LATEST)
+        self._joint_index: tuple[tuple[str, ...], list[int] | None] = ((), None)
+        self.create_subscription(PoseStamped, GRIPPER_POSE, self._on_gripper_pose, LATEST, raw=True)
+        self.create_subscription(PoseStamped, OBJECT_POSE, self._on_object_pose, LATEST, raw=True)
         self.create_subscription(Path, OBJECT_PATH, self._on_path, LATCHED)
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, LATEST)
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, LATEST, raw=True)
         self.create_timer(1.0 / self.params["rate"], self._on_timer)
         self.create_timer(1.0 / self.params["marker_rate"], self._publish_markers)
         self.suggestion_publisher = (self.create_publisher(PoseStamped, "/tov/suggestion", OUTPUT)
@@ -226,14 +238,14 @@ class TOVCueNode(Node):
             self._use_path(self._path)
 
     # -- inputs -----------------------------------------------------------------------------
-    def _store(self, topic: str, convert: Callable[[], Any]) -> None:
+    def _store(self, topic: str, convert: Callable[[], Any], stamp: int | None = None) -> None:
         entry = self._inputs[topic]
         try:
             value = convert()
         except ValueError as error:
             entry.fault = str(error)
             return
-        entry.value, entry.received, entry.fault = value, time.monotonic(), None
+        entry.value, entry.received, entry.fault, entry.stamp = value, time.monotonic(), None, stamp
 
     @staticmethod
     def _world_pose(message: PoseStamped, topic: str) -> np.ndarray:
@@ -241,14 +253,42 @@ class TOVCueNode(Node):
             raise ValueError(f"{topic}: frame_id {message.header.frame_id!r}, expected {WORLD!r}")
         return pose_stamped_to_matrix(message, topic)
 
-    def _on_gripper_pose(self, message: PoseStamped) -> None:
-        self._store(GRIPPER_POSE, lambda: self._world_pose(message, GRIPPER_POSE))
+    def _store_pose(self, topic: str, data: bytes) -> None:
+        decoded = decode_stamped(data, 7, pose=True)
+        if decoded is not None and decoded[1] == WORLD:
+            stamp, _, (x, y, z, *quaternion) = decoded
+            rotation = quaternion_to_matrix(np.array(quaternion) / math.sqrt(sum(v * v for v in quaternion)))
+            self._store(topic, lambda: make_transform(rotation, np.array([x, y, z])), stamp)
+        else:  # the message-object path says what is wrong
+            message = deserialize(data, PoseStamped)
+            self._store(topic, lambda: self._world_pose(message, topic))
 
-    def _on_object_pose(self, message: PoseStamped) -> None:
-        self._store(OBJECT_POSE, lambda: self._world_pose(message, OBJECT_POSE))
+    def _on_gripper_pose(self, data: bytes) -> None:
+        self._store_pose(GRIPPER_POSE, data)
+        last = self._last_cycle_time
+        if self._inputs[GRIPPER_POSE].fault is None and (
+                last is None or time.monotonic() - last >= EARLY / self.params["rate"]):
+            self._on_cycle()
 
-    def _on_joint_states(self, message: JointState) -> None:
-        self._store(JOINT_STATES, lambda: joint_state_to_q(message, self.robot, JOINT_STATES))
+    def _on_object_pose(self, data: bytes) -> None:
+        self._store_pose(OBJECT_POSE, data)
+
+    def _on_joint_states(self, data: bytes) -> None:
+        decoded = decode_joint_state(data)
+        index = None
+        if decoded is not None:
+            names, index = self._joint_index
+            if decoded[1] != names:
+                known = {name: k for k, name in enumerate(decoded[1])}
+                index = [known[n] for n in self.robot.joint_names] if set(self.robot.joint_names) <= known.keys() \
+                    else None
+                self._joint_index = (decoded[1], index)
+        if index is not None:
+            position = decoded[2]
+            self._store(JOINT_STATES, lambda: np.array([position[k] for k in index]), decoded[0])
+        else:  # the message-object path says what is wrong
+            message = deserialize(data, JointState)
+            self._store(JOINT_STATES, lambda: joint_state_to_q(message, self.robot, JOINT_STATES))
 
     def _on_path(self, message: Path) -> None:
         def convert() -> ObjectPath:
@@ -327,6 +367,16 @@ class TOVCueNode(Node):
         return None if latest is None or latest.best is None else latest.best.grasp
 
     def _on_timer(self) -> None:
+        last = self._last_cycle_time
+        if last is None or time.monotonic() - last >= LATE / self.params["rate"]:
+            self._on_cycle()
+
+    def _cue_stamp(self) -> int:
+        """The stamp (ns) of the newest gripper pose received (docs/design.md §7), else the clock's now."""
+        stamp = self._inputs[GRIPPER_POSE].stamp
+        return self.get_clock().now().nanoseconds if stamp is None else stamp
+
+    def _on_cycle(self) -> None:
         start = time.perf_counter()
         now = time.monotonic()
         dt = 0.0 if self._last_cycle_time is None else now - self._last_cycle_time
@@ -343,14 +393,16 @@ class TOVCueNode(Node):
         output = self.shaper.update(gradient, rotation, dt, state)
         compute_ms = 1e3 * (time.perf_counter() - start)
         self._cycle = _Cycle(output.state, message, result, output, compute_ms)
-        stamp = self.get_clock().now().to_msg()
-        self.wrench_publisher.publish(numpy_to_wrench_stamped(output.wrench, MASTER_BASE, stamp))
+        wrench = output.wrench.tolist()
+        if not all(map(math.isfinite, wrench)):  # the shaper's guarantee, checked where it leaves the node
+            raise ValueError(f"cue wrench: non-finite value {wrench}")
+        self.wrench_publisher.publish(self._wrench_message.fill(self._cue_stamp(), wrench))
         if result is not None and math.isfinite(result.H):
             self.cost_publisher.publish(Float64(data=result.H))
         self._window_cycles += 1
         self._window_compute_max = max(self._window_compute_max, compute_ms)
         if output.state != self._reported_state or now - self._last_diagnostics >= DIAGNOSTICS_PERIOD:
-            self._publish_diagnostics(now, stamp)
+            self._publish_diagnostics(now, self.get_clock().now().to_msg())
 
     # -- diagnostics and markers ---------------------------------------------------------------
     def _publish_diagnostics(self, now: float, stamp) -> None:
@@ -457,4 +509,4 @@ def _ellipsoid(stamp, index: int, tip_pose: np.ndarray, linear_jacobian: np.ndar
 
 
 def main(args=None) -> int:
-    return run_node(TOVCueNode, args, "tov_cue_node")
+    return run_node(TOVCueNode, args, "tov_cue_node", realtime_role=NODE_NAME)

@@ -359,6 +359,7 @@ def released_parameters(parameters: dict[str, Any]) -> dict[str, dict[str, Any]]
 _NODE_BOOT = """\
 import ctypes, os, signal, sys
 ctypes.CDLL(None).prctl(1, signal.SIGKILL)
+os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # not the recorder's priority: the node asks its own
 if os.getppid() != int(sys.argv[1]):
     sys.exit(1)
 sys.argv = sys.argv[2:]
@@ -502,7 +503,7 @@ class Session:
     def run(self) -> SessionOutcome:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
+        from ..nodes.params import events_executor
 
         from .recorder import Recorder
 
@@ -523,20 +524,25 @@ class Session:
         context = Context()
         executor = None
         spinner = None
+        recording = threading.Event()
+        recording.set()
         recorder = None
         node = None
         failed, message = None, ""
         try:
             # The recorder's participant exists before the nodes start, so that each node's
             # discovery announcements find it at once (no wait for the periodic re-announcement).
+            grant = realtime.request("recorder")  # before rclpy starts its threads: they inherit it
+            if not grant.granted:
+                self._log(grant.describe())
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
             commanded = self._watch_slave_commands(node)
-            executor = SingleThreadedExecutor(context=context)
+            executor = events_executor(context)
             executor.add_node(node)
-            spinner = threading.Thread(target=_spin_recorder, args=(executor, self._log), name="recorder",
-                                       daemon=True)
+            spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording),
+                                       name="recorder", daemon=True)
             spinner.start()
             self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); recording to {bag}")
             deadline = time.monotonic() + self.settings.startup_timeout_s
@@ -560,10 +566,11 @@ class Session:
                 self._reason = "startup_failed"
         finally:
             stop_processes(processes, self.settings.stop_timeout_s, self.settings.kill_timeout_s)
-            if executor is not None:
-                executor.shutdown(timeout_sec=2.0)
+            recording.clear()
             if spinner is not None:
                 spinner.join(timeout=2.0)
+            if executor is not None:
+                executor.shutdown(timeout_sec=2.0)
             if recorder is not None:
                 recorder.stop()
             writer.close()
@@ -574,6 +581,7 @@ class Session:
                 process.close()
             domain_id = lease.domain_id
             lease.release()
+            realtime.reset()  # the summary's computation after the run is no real-time work
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
                               self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu,
                               self._run_ns, self._realtime)
@@ -755,12 +763,14 @@ class Session:
         return Status(elapsed, None if cost is None else float(cost[1].data), force, distance)
 
 
-def _spin_recorder(executor, log: Callable[[str], None]) -> None:
-    """The recorder's executor thread, at the recorder's real-time priority where allowed."""
-    grant = realtime.request("recorder")
-    if not grant.granted:
-        log(grant.describe())
-    executor.spin()
+RECORDER_SPIN_S = 0.05
+
+
+def _spin_recorder(executor, context, recording: threading.Event) -> None:
+    """The recorder's executor thread while ``recording`` is set (``spin_once`` in a loop: the
+    EventsExecutor's ``spin()`` busy-loops)."""
+    while recording.is_set() and context.ok():
+        executor.spin_once(timeout_sec=RECORDER_SPIN_S)
 
 
 def _no_signal_handlers():
