@@ -355,14 +355,17 @@ def released_parameters(parameters: dict[str, Any]) -> dict[str, dict[str, Any]]
 # -- node processes ------------------------------------------------------------------------------
 # Each node runs its module's main() in this interpreter (the same code as the session, from
 # an install or from the source tree). It first asks the kernel to SIGKILL it when the session
-# process dies (PR_SET_PDEATHSIG = 1), and exits if the session already died before that.
+# process dies (PR_SET_PDEATHSIG = 1), and exits if the session already died before that; then
+# it takes its own real-time priority (docs/design.md §7) before its slow imports, so that a
+# node starting late is not starved by the session's nodes already running.
 _NODE_BOOT = """\
 import ctypes, os, signal, sys
 ctypes.CDLL(None).prctl(1, signal.SIGKILL)
-os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))  # not the recorder's priority: the node asks its own
 if os.getppid() != int(sys.argv[1]):
     sys.exit(1)
 sys.argv = sys.argv[2:]
+from {package} import realtime
+realtime.request("{name}")  # the node's own priority from its first import on (not the recorder's)
 from {package}.nodes.{module} import main
 sys.exit(main())
 """
@@ -373,7 +376,7 @@ def node_command(spec: NodeSpec, params_file: Path) -> tuple[list[str], dict[str
     import tov_shared_control
 
     source_root = str(Path(tov_shared_control.__file__).resolve().parent.parent)
-    code = _NODE_BOOT.format(package=PACKAGE, module=spec.module)
+    code = _NODE_BOOT.format(package=PACKAGE, module=spec.module, name=spec.name)
     ros_args = ["--ros-args", "--params-file", str(params_file), "-r", f"__node:={spec.name}"]
     python_path = os.pathsep.join(filter(None, [source_root, os.environ.get("PYTHONPATH")]))
     return [sys.executable, "-c", code, str(os.getpid()), spec.executable, *ros_args], {"PYTHONPATH": python_path}
@@ -539,6 +542,7 @@ class Session:
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
             commanded = self._watch_slave_commands(node)
+            clients = self._parameter_clients(node)  # before the executor spins: it sees them
             executor = events_executor(context)
             executor.add_node(node)
             spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording),
@@ -558,7 +562,7 @@ class Session:
                 self._stop.wait(self.settings.hold_s)
                 failed, message = self._wait_until_commanded(commanded, processes, deadline)
             if failed is None and not self._stop.is_set():
-                failed, message = self._release(node)
+                failed, message = self._release(clients)
             if failed is None and not self._stop.is_set():
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
                 failed, message = self._supervise(recorder, processes)
@@ -599,29 +603,33 @@ class Session:
                 return process.name, text
         return None, ""
 
-    def _release(self, node) -> tuple[str | None, str]:
+    def _parameter_clients(self, node) -> dict[str, Any]:
+        """A ``SetParameters`` client per node whose parameters :meth:`_release` sets."""
+        from rcl_interfaces.srv import SetParameters
+
+        return {target: node.create_client(SetParameters, f"/{target}/set_parameters")
+                for target in released_parameters(self.parameters)}
+
+    def _release(self, clients: dict[str, Any]) -> tuple[str | None, str]:
         """Set the held parameters to the session's own values (parameter services)."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
         for target, values in released_parameters(self.parameters).items():
-            client = node.create_client(SetParameters, f"/{target}/set_parameters")
-            try:
-                if not client.wait_for_service(timeout_sec=RELEASE_TIMEOUT_S):
-                    return target, f"node {target} offers no parameter service: cannot start the session"
-                request = SetParameters.Request(
-                    parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
-                future = client.call_async(request)
-                deadline = time.monotonic() + RELEASE_TIMEOUT_S
-                while not future.done() and time.monotonic() < deadline:
-                    time.sleep(0.01)
-                if not future.done():
-                    return target, f"node {target} did not answer the parameter change that starts the session"
-                refused = [r.reason for r in future.result().results if not r.successful]
-                if refused:
-                    return target, f"node {target} refused the session's parameters: {refused[0]}"
-            finally:
-                node.destroy_client(client)
+            client = clients[target]
+            if not client.wait_for_service(timeout_sec=RELEASE_TIMEOUT_S):
+                return target, f"node {target} offers no parameter service: cannot start the session"
+            request = SetParameters.Request(
+                parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+            future = client.call_async(request)
+            deadline = time.monotonic() + RELEASE_TIMEOUT_S
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if not future.done():
+                return target, f"node {target} did not answer the parameter change that starts the session"
+            refused = [r.reason for r in future.result().results if not r.successful]
+            if refused:
+                return target, f"node {target} refused the session's parameters: {refused[0]}"
         return None, ""
 
     @staticmethod
