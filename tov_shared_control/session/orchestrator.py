@@ -506,7 +506,7 @@ class Session:
     def run(self) -> SessionOutcome:
         import rclpy
         from rclpy.context import Context
-        from ..nodes.params import events_executor
+        from rclpy.executors import SingleThreadedExecutor
 
         from .recorder import Recorder
 
@@ -542,8 +542,10 @@ class Session:
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
             commanded = self._watch_slave_commands(node)
-            clients = self._parameter_clients(node)  # before the executor spins: it sees them
-            executor = events_executor(context)
+            clients = self._parameter_clients(node)
+            # Not the EventsExecutor: it does not pick up the subscriptions the recorder creates
+            # as publishers appear, nor clients created from another thread.
+            executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
             spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording),
                                        name="recorder", daemon=True)
@@ -775,8 +777,7 @@ RECORDER_SPIN_S = 0.05
 
 
 def _spin_recorder(executor, context, recording: threading.Event) -> None:
-    """The recorder's executor thread while ``recording`` is set (``spin_once`` in a loop: the
-    EventsExecutor's ``spin()`` busy-loops)."""
+    """The recorder's executor thread while ``recording`` is set."""
     while recording.is_set() and context.ok():
         executor.spin_once(timeout_sec=RECORDER_SPIN_S)
 
