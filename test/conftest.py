@@ -11,6 +11,9 @@ from tov_shared_control.resources import robot_file
 from tov_shared_control.session.domain import claim_domain
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+# Sessions and nodes in tests run at normal priority: several at once, real-time, would starve
+# the test process and each other's start-up on a 2-core machine (docs/design.md §7).
+os.environ["TOV_REALTIME"] = "off"
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 

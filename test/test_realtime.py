@@ -9,6 +9,17 @@ import pytest
 from tov_shared_control import realtime
 
 
+@pytest.fixture(autouse=True)
+def allowed(monkeypatch):
+    monkeypatch.delenv("TOV_REALTIME", raising=False)  # the suite turns requests off (conftest)
+
+
+def test_turned_off_by_the_environment(monkeypatch):
+    monkeypatch.setenv("TOV_REALTIME", "off")
+    grant = realtime.request("tov_cue")
+    assert not grant.granted and "TOV_REALTIME=off" in grant.reason
+
+
 def test_refused_request_is_reported_not_raised(monkeypatch):
     def refuse(*_):
         raise PermissionError(1, "Operation not permitted")

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 PRIORITIES = {"haptic_master": 80, "slave_arm": 70, "tov_cue": 60, "path_provider": 55, "recorder": 50}
+ENVIRONMENT = "TOV_REALTIME"
 POLICY_NAMES = {0: "SCHED_OTHER", 1: "SCHED_FIFO", 2: "SCHED_RR", 3: "SCHED_BATCH", 5: "SCHED_IDLE",
                 6: "SCHED_DEADLINE"}
 
@@ -48,8 +49,13 @@ class Grant:
 
 
 def request(role: str) -> Grant:
-    """Ask SCHED_FIFO at the priority of ``role`` for the calling thread; never raises."""
+    """Ask SCHED_FIFO at the priority of ``role`` for the calling thread; never raises.
+
+    ``TOV_REALTIME=off`` in the environment skips the request (the test suite sets it: it runs
+    several sessions at once beside its own process, which real-time nodes would starve)."""
     priority = PRIORITIES[role]
+    if os.environ.get(ENVIRONMENT, "on").lower() == "off":
+        return Grant(role, priority, False, f"{ENVIRONMENT}=off")
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError) as error:  # EPERM without the privilege; no SCHED_FIFO off Linux
