@@ -535,9 +535,6 @@ class Session:
         try:
             # The recorder's participant exists before the nodes start, so that each node's
             # discovery announcements find it at once (no wait for the periodic re-announcement).
-            grant = realtime.request("recorder")  # before rclpy starts its threads: they inherit it
-            if not grant.granted:
-                self._log(grant.describe())
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
@@ -547,7 +544,7 @@ class Session:
             # as publishers appear, nor clients created from another thread.
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
-            spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording),
+            spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording, self._log),
                                        name="recorder", daemon=True)
             spinner.start()
             self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); recording to {bag}")
@@ -587,7 +584,6 @@ class Session:
                 process.close()
             domain_id = lease.domain_id
             lease.release()
-            realtime.reset()  # the summary's computation after the run is no real-time work
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
                               self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu,
                               self._run_ns, self._realtime)
@@ -776,8 +772,13 @@ class Session:
 RECORDER_SPIN_S = 0.05
 
 
-def _spin_recorder(executor, context, recording: threading.Event) -> None:
-    """The recorder's executor thread while ``recording`` is set."""
+def _spin_recorder(executor, context, recording: threading.Event, log: Callable[[str], None]) -> None:
+    """The recorder's executor thread while ``recording`` is set, at the recorder's real-time
+    priority where allowed (this thread only: with the session's DDS threads real-time too, the
+    nodes' answers to the release were not processed in time)."""
+    grant = realtime.request("recorder")
+    if not grant.granted:
+        log(grant.describe())
     while recording.is_set() and context.ok():
         executor.spin_once(timeout_sec=RECORDER_SPIN_S)
 
