@@ -333,7 +333,7 @@ HOLD_PARAMETERS: dict[str, dict[str, Any]] = {
     "haptic_master": {"operator": "goal", "operator_goal": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]},
     "tov_cue": {"guidance": False},
 }
-RELEASE_TIMEOUT_S = 5.0
+RELEASE_TIMEOUT_S = 15.0  # real-time nodes beside a busy machine can starve the answer's delivery to us
 
 
 def held_parameters(parameters: dict[str, Any]) -> dict[str, Any]:
