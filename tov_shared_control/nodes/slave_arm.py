@@ -21,14 +21,17 @@ samples); the arm then moves its elbow down that gradient without moving the too
 (:mod:`~tov_shared_control.slave`). ``nullspace_gain = 0`` (the default) changes nothing.
 
 A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
-command arrived for ``command_timeout``). The step uses the node-clock time since the last
-step (at most ``MAX_STEP``); a twist is dated by its arrival on the node's clock
-(:func:`command_from_twist` says why not by its stamp).
-``/diagnostics``: the status at 1 Hz and on every change (:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
+command arrived for ``command_timeout``). The step runs on the node's device loop
+(:mod:`.device_loop`, real-time scheduling where allowed) and uses the node-clock time since
+the last step (at most ``MAX_STEP``); a twist is dated by its arrival on the node's clock
+(:func:`command_from_twist` says why not by its stamp); the hot messages are pre-built CDR
+(:mod:`.messaging`). ``/diagnostics``: the status at 1 Hz and on every change
+(:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
 """
 from __future__ import annotations
 
+import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any, Mapping
 
@@ -41,14 +44,15 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time, path_to_object_path,
-                           q_to_joint_state, twist_stamped_to_numpy)
-from ..lie import quaternion_to_matrix
+from ..conversions import checked_quaternion, nanoseconds_to_time, path_to_object_path, twist_stamped_to_numpy
+from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..redundant import NullSpaceObjective, RedundantTOVProblem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
+from .device_loop import DeviceLoop
 from .diagnostics import Diagnostics
+from .messaging import JointStateTemplate, StampedTemplate, decode_stamped, deserialize
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      named_problem, run_node, urdf_file)
 
@@ -128,10 +132,13 @@ class SlaveArmNode(Node):
         self.last_step: SlaveStep | None = None
         self._last_time: int | None = None  # node-clock ns of the last step
         self._last_status_time = 0
+        self._lock = threading.Lock()  # the arm, shared by the device loop and the command callback
+        self._joint_message = JointStateTemplate(JointState, robot.joint_names)
+        self._pose_message = StampedTemplate(PoseStamped, WORLD, 7)
         self.joint_state_publisher = self.create_publisher(JointState, "/slave/joint_states", 10)
         self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
         self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
-        self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
+        self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10, raw=True)
         self._objective: NullSpaceObjective | None = None
         self._pending: Future | None = None
         self._worker: ThreadPoolExecutor | None = None
@@ -142,11 +149,20 @@ class SlaveArmNode(Node):
         self.description_publisher = publish_robot_description(self, values["urdf"])
         self.diagnostics = Diagnostics(self, "arm", lambda: arm_report(self.arm, self.last_step))
         self._period = 1.0 / values["rate"]
-        self.create_timer(self._period, self._tick)
-        self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz")
+        self.loop = DeviceLoop(self, self._period, self._tick, NODE_NAME)
+        self.loop.start()
+        self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz; "
+                               f"{self.loop.grant.describe() if self.loop.grant else 'real-time scheduling not known'}")
+
+    def destroy_node(self):
+        self.loop.stop()
+        if self._worker is not None:
+            self._worker.shutdown(wait=True, cancel_futures=True)
+        return super().destroy_node()
 
     def _on_change(self, changed: dict[str, Any]) -> None:
-        self.arm.configure(slave_settings(self.params.values()))
+        with self._lock:
+            self.arm.configure(slave_settings(self.params.values()))
 
     def _on_path(self, message: Path) -> None:
         try:
@@ -162,31 +178,41 @@ class SlaveArmNode(Node):
             if not self._pending.done():
                 return
             gradient, self._pending = self._pending.result(), None
-            self.arm.set_null_space_gradient(gradient if self.params["nullspace_gain"] > 0.0 else None)
+            with self._lock:
+                self.arm.set_null_space_gradient(gradient if self.params["nullspace_gain"] > 0.0 else None)
         if self._objective is not None and self.params["nullspace_gain"] > 0.0:
-            self._pending = self._worker.submit(self._objective.gradient, self.arm.q.copy())
+            with self._lock:
+                q = self.arm.q.copy()
+            self._pending = self._worker.submit(self._objective.gradient, q)
         else:
-            self.arm.set_null_space_gradient(None)
+            with self._lock:
+                self.arm.set_null_space_gradient(None)
 
-    def destroy_node(self):
-        if self._worker is not None:
-            self._worker.shutdown(wait=True, cancel_futures=True)
-        return super().destroy_node()
+    def _on_twist(self, data: bytes) -> None:
+        decoded = decode_stamped(data, 6)
+        if decoded is not None and decoded[1] == MASTER_BASE:
+            twist = decoded[2]
+        else:  # the message-object path says what is wrong
+            message = deserialize(data, TwistStamped)
+            try:
+                if message.header.frame_id != MASTER_BASE:
+                    raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
+                twist = twist_stamped_to_numpy(message, "twist")
+            except ValueError as error:
+                self.get_logger().warn(f"/master/twist ignored: {error}", throttle_duration_sec=1.0)
+                return
+        now = self.get_clock().now().nanoseconds * 1e-9
+        with self._lock:
+            self.arm.command(twist, now)
 
-    def _on_twist(self, message: TwistStamped) -> None:
-        problem = command_from_twist(self, self.arm, message)
-        if problem is not None:
-            self.get_logger().warn(f"/master/twist ignored: {problem}", throttle_duration_sec=1.0)
-
-    def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds
+    def _tick(self, now: int) -> None:
         dt = self._period if self._last_time is None else min(MAX_STEP, max(1e-6, (now - self._last_time) * 1e-9))
         self._last_time = now
-        step = self.arm.step(now * 1e-9, dt)
-        stamp = nanoseconds_to_time(now)
-        self.joint_state_publisher.publish(q_to_joint_state(self.arm.robot.joint_names, self.arm.q, stamp,
-                                                            step.joint_velocity))
-        self.pose_publisher.publish(matrix_to_pose_stamped(self.arm.tip_pose, WORLD, stamp))
+        with self._lock:
+            step = self.arm.step(now * 1e-9, dt)
+            q, pose = self.arm.q.copy(), self.arm.tip_pose
+        self.joint_state_publisher.publish(self._joint_message.fill(now, q, step.joint_velocity))
+        self.pose_publisher.publish(self._pose_message.fill(now, (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))))
         changed = self.last_step is None or step.status is not self.last_step.status
         if changed:
             if step.status is SlaveStatus.OK:
@@ -198,7 +224,16 @@ class SlaveArmNode(Node):
         self.diagnostics.changed(step.status.value)
         if changed or now - self._last_status_time >= STATUS_PERIOD * 1e9:
             self._last_status_time = now
-            self.status_publisher.publish(status_array(self.arm, step, stamp))
+            self.status_publisher.publish(status_array(self.arm, step, nanoseconds_to_time(now), q,
+                                                       {"realtime": self._realtime()}))
+
+    def _realtime(self) -> str:
+        grant = self.loop.grant
+        if grant is None:
+            return "unknown"
+        return f"SCHED_FIFO {grant.priority}" if grant.granted else f"normal priority ({grant.reason})"
+
+
 
 
 def command_from_twist(node: Node, arm: SlaveArm, message: TwistStamped) -> str | None:
@@ -225,11 +260,14 @@ def arm_report(arm: SlaveArm | None, step: SlaveStep | None) -> tuple[int, str, 
         "status": step.status.value, "condition_number": f"{step.condition:.3f}", "robot": arm.robot.model.name}
 
 
-def status_array(arm: SlaveArm, step: SlaveStep, stamp) -> DiagnosticArray:
-    """``/slave/status``: the step's status and why, cond(J) and the joint positions."""
+def status_array(arm: SlaveArm, step: SlaveStep, stamp, q=None, extra: dict[str, str] | None = None) -> DiagnosticArray:
+    """``/slave/status``: the step's status and why, cond(J), ``extra`` values and the joint
+    positions (``q``, by default the arm's)."""
     values = [KeyValue(key="status", value=step.status.value),
               KeyValue(key="condition_number", value=f"{step.condition:.3f}")]
-    values += [KeyValue(key=name, value=f"{q:.6f}") for name, q in zip(arm.robot.joint_names, arm.q)]
+    values += [KeyValue(key=key, value=value) for key, value in (extra or {}).items()]
+    values += [KeyValue(key=name, value=f"{angle:.6f}")
+               for name, angle in zip(arm.robot.joint_names, arm.q if q is None else q)]
     status = DiagnosticStatus(level=LEVELS[step.status], name=NODE_NAME, message=step.message,
                               hardware_id=arm.robot.model.name, values=values)
     message = DiagnosticArray(status=[status])
@@ -245,7 +283,7 @@ def publish_robot_description(node: Node, urdf: str):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(SlaveArmNode, args)
+    return run_node(SlaveArmNode, args, realtime_role=NODE_NAME)
 
 
 if __name__ == "__main__":

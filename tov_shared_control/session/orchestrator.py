@@ -47,9 +47,11 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import yaml
 
+from .. import realtime
 from ..errors import InputError, read_yaml
 from ..path import PAPER_TRAJECTORIES, load_path
 from .bag import TOPIC_TYPES, BagWriter
+from ..realtime import process_grant
 from .domain import claim_domain
 from .processes import cpu_seconds
 
@@ -327,7 +329,7 @@ HOLD_PARAMETERS: dict[str, dict[str, Any]] = {
     "haptic_master": {"operator": "goal", "operator_goal": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]},
     "tov_cue": {"guidance": False},
 }
-RELEASE_TIMEOUT_S = 5.0
+RELEASE_TIMEOUT_S = 15.0  # real-time nodes beside a busy machine can starve the answer's delivery to us
 
 
 def held_parameters(parameters: dict[str, Any]) -> dict[str, Any]:
@@ -349,13 +351,17 @@ def released_parameters(parameters: dict[str, Any]) -> dict[str, dict[str, Any]]
 # -- node processes ------------------------------------------------------------------------------
 # Each node runs its module's main() in this interpreter (the same code as the session, from
 # an install or from the source tree). It first asks the kernel to SIGKILL it when the session
-# process dies (PR_SET_PDEATHSIG = 1), and exits if the session already died before that.
+# process dies (PR_SET_PDEATHSIG = 1), and exits if the session already died before that; then
+# it takes its own real-time priority (docs/design.md §7) before its slow imports, so that a
+# node starting late is not starved by the session's nodes already running.
 _NODE_BOOT = """\
 import ctypes, os, signal, sys
 ctypes.CDLL(None).prctl(1, signal.SIGKILL)
 if os.getppid() != int(sys.argv[1]):
     sys.exit(1)
 sys.argv = sys.argv[2:]
+from {package} import realtime
+realtime.request("{name}")  # the node's own priority from its first import on (not the recorder's)
 from {package}.nodes.{module} import main
 sys.exit(main())
 """
@@ -366,7 +372,7 @@ def node_command(spec: NodeSpec, params_file: Path) -> tuple[list[str], dict[str
     import tov_shared_control
 
     source_root = str(Path(tov_shared_control.__file__).resolve().parent.parent)
-    code = _NODE_BOOT.format(package=PACKAGE, module=spec.module)
+    code = _NODE_BOOT.format(package=PACKAGE, module=spec.module, name=spec.name)
     ros_args = ["--ros-args", "--params-file", str(params_file), "-r", f"__node:={spec.name}"]
     python_path = os.pathsep.join(filter(None, [source_root, os.environ.get("PYTHONPATH")]))
     return [sys.executable, "-c", code, str(os.getpid()), spec.executable, *ros_args], {"PYTHONPATH": python_path}
@@ -448,6 +454,8 @@ class SessionOutcome:
     """Wall-clock time (ns, the recorder's clock) the operator and cue were released; None if never."""
     ended_ns: int | None = None
     """Wall-clock time (ns) the run phase ended (before the nodes are stopped); None if it never ran."""
+    realtime: dict[str, str] = field(default_factory=dict)
+    """Per process, the real-time scheduling its threads were granted (:func:`..realtime.process_grant`)."""
 
 
 @dataclass
@@ -479,6 +487,7 @@ class Session:
         self._cpu: dict[str, float] = {}
         self._released_ns: int | None = None
         self._ended_ns: int | None = None
+        self._realtime: dict[str, str] = {}
 
     def request_stop(self) -> None:
         """Ask for a clean stop (safe from a signal handler)."""
@@ -508,6 +517,8 @@ class Session:
         context = Context()
         executor = None
         spinner = None
+        recording = threading.Event()
+        recording.set()
         recorder = None
         node = None
         failed, message = None, ""
@@ -518,9 +529,13 @@ class Session:
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
             commanded = self._watch_slave_commands(node)
+            clients = self._parameter_clients(node)
+            # Not the EventsExecutor: it does not pick up the subscriptions the recorder creates
+            # as publishers appear, nor clients created from another thread.
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(node)
-            spinner = threading.Thread(target=executor.spin, name="recorder", daemon=True)
+            spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording, self._log),
+                                       name="recorder", daemon=True)
             spinner.start()
             self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); recording to {bag}")
             deadline = time.monotonic() + self.settings.startup_timeout_s
@@ -536,7 +551,7 @@ class Session:
                 self._stop.wait(self.settings.hold_s)
                 failed, message = self._wait_until_commanded(commanded, processes, deadline)
             if failed is None and not self._stop.is_set():
-                failed, message = self._release(node)
+                failed, message = self._release(clients)
             if failed is None and not self._stop.is_set():
                 self._released_ns = time.time_ns()
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
@@ -546,10 +561,11 @@ class Session:
                 self._reason = "startup_failed"
         finally:
             stop_processes(processes, self.settings.stop_timeout_s, self.settings.kill_timeout_s)
-            if executor is not None:
-                executor.shutdown(timeout_sec=2.0)
+            recording.clear()
             if spinner is not None:
                 spinner.join(timeout=2.0)
+            if executor is not None:
+                executor.shutdown(timeout_sec=2.0)
             if recorder is not None:
                 recorder.stop()
             self._add_transform_tree(writer)
@@ -563,7 +579,7 @@ class Session:
             lease.release()
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
                               self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu,
-                              self._released_ns, self._ended_ns)
+                              self._released_ns, self._ended_ns, self._realtime)
 
     def _add_transform_tree(self, writer: BagWriter) -> None:
         """/tf and /tf_static derived from the recorded topics (session/transforms.py), after the
@@ -592,29 +608,33 @@ class Session:
                 return process.name, text
         return None, ""
 
-    def _release(self, node) -> tuple[str | None, str]:
+    def _parameter_clients(self, node) -> dict[str, Any]:
+        """A ``SetParameters`` client per node whose parameters :meth:`_release` sets."""
+        from rcl_interfaces.srv import SetParameters
+
+        return {target: node.create_client(SetParameters, f"/{target}/set_parameters")
+                for target in released_parameters(self.parameters)}
+
+    def _release(self, clients: dict[str, Any]) -> tuple[str | None, str]:
         """Set the held parameters to the session's own values (parameter services)."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
         for target, values in released_parameters(self.parameters).items():
-            client = node.create_client(SetParameters, f"/{target}/set_parameters")
-            try:
-                if not client.wait_for_service(timeout_sec=RELEASE_TIMEOUT_S):
-                    return target, f"node {target} offers no parameter service: cannot start the session"
-                request = SetParameters.Request(
-                    parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
-                future = client.call_async(request)
-                deadline = time.monotonic() + RELEASE_TIMEOUT_S
-                while not future.done() and time.monotonic() < deadline:
-                    time.sleep(0.01)
-                if not future.done():
-                    return target, f"node {target} did not answer the parameter change that starts the session"
-                refused = [r.reason for r in future.result().results if not r.successful]
-                if refused:
-                    return target, f"node {target} refused the session's parameters: {refused[0]}"
-            finally:
-                node.destroy_client(client)
+            client = clients[target]
+            if not client.wait_for_service(timeout_sec=RELEASE_TIMEOUT_S):
+                return target, f"node {target} offers no parameter service: cannot start the session"
+            request = SetParameters.Request(
+                parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
+            future = client.call_async(request)
+            deadline = time.monotonic() + RELEASE_TIMEOUT_S
+            while not future.done() and time.monotonic() < deadline:
+                time.sleep(0.01)
+            if not future.done():
+                return target, f"node {target} did not answer the parameter change that starts the session"
+            refused = [r.reason for r in future.result().results if not r.successful]
+            if refused:
+                return target, f"node {target} refused the session's parameters: {refused[0]}"
         return None, ""
 
     @staticmethod
@@ -673,11 +693,20 @@ class Session:
         return None, ""
 
     def _supervise(self, recorder, processes: list[NodeProcess]) -> tuple[str | None, str]:
-        settings = self.settings
         start = time.monotonic()
+        cpu_start = self._cpu_sample(processes)
+        self._realtime = {p.name: process_grant(p.pid) for p in processes}
+        self._realtime["tov_session"] = process_grant(os.getpid())
+        refused = [name for name, grant in self._realtime.items() if grant == "none"]
+        self._log("real-time scheduling: " + ", ".join(f"{name} {grant}" for name, grant in self._realtime.items())
+                  + (f" (not allowed for {', '.join(refused)}: normal priority)" if refused else ""))
+        return self._run_phase(recorder, processes, start, cpu_start)
+
+    def _run_phase(self, recorder, processes: list[NodeProcess], start: float,
+                   cpu_start: dict[str, float | None]) -> tuple[str | None, str]:
+        settings = self.settings
         next_status = start
         rest_since: float | None = None
-        cpu_start = self._cpu_sample(processes)
         while True:
             now = time.monotonic()
             elapsed = now - start
@@ -741,6 +770,20 @@ class Session:
             except ValueError:
                 distance = None
         return Status(elapsed, None if cost is None else float(cost[1].data), force, distance)
+
+
+RECORDER_SPIN_S = 0.05
+
+
+def _spin_recorder(executor, context, recording: threading.Event, log: Callable[[str], None]) -> None:
+    """The recorder's executor thread while ``recording`` is set, at the recorder's real-time
+    priority where allowed (this thread only: with the session's DDS threads real-time too, the
+    nodes' answers to the release were not processed in time)."""
+    grant = realtime.request("recorder")
+    if not grant.granted:
+        log(grant.describe())
+    while recording.is_set() and context.ok():
+        executor.spin_once(timeout_sec=RECORDER_SPIN_S)
 
 
 def _no_signal_handlers():
