@@ -110,7 +110,7 @@ def test_collision_figures_time_the_combined_cost_beside_H():
 
 def test_session_figures_of_a_known_bag(tmp_path):
     """tov_bench --session's analysis on a bag whose rates, delays and motions are known by construction."""
-    from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+    from geometry_msgs.msg import WrenchStamped
     from rclpy.serialization import serialize_message
 
     from tov_shared_control.cli.session_bench import WARMUP_S, analyse
