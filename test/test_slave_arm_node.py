@@ -41,7 +41,8 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
     joints = harness.record(JointState, "/slave/joint_states")
     statuses = harness.record(DiagnosticArray, "/slave/status")
     publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
-    assert harness.spin_until(lambda: poses and statuses and publisher.get_subscription_count() > 0, timeout=10.0)
+    assert harness.spin_until(lambda: poses and joints and statuses and publisher.get_subscription_count() > 0,
+                              timeout=10.0)
     assert latest_status(statuses) == "stale_command"  # nothing commanded yet
     assert joints[-1][1].name == viper.joint_names
     np.testing.assert_allclose(joints[-1][1].position, TOP_GRASP_Q)
