@@ -127,7 +127,8 @@ class ObjectPath:
         return {
             "frame_id": self.frame_id,
             "waypoints": [
-                {"position": [float(x) for x in p], "orientation": [float(x) for x in matrix_to_quaternion(r)]}
+                {"position": [round(float(x), 12) for x in p],
+                 "orientation": [float(x) for x in matrix_to_quaternion(r)]}
                 for p, r in zip(self.positions, self.rotations)
             ],
         }
