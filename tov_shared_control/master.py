@@ -32,6 +32,11 @@ Operators produce ``τ_h`` from the time and the master state:
   so a cue ``f`` moves the equilibrium by ``K_h⁻¹ f`` — the operator yields to the cue.
 - :class:`ScriptedOperator`: tracks a timed list of master poses with an impedance
   ``τ_h = sat(K_h (x_ref(t) ⊖ x) + D_h (ẋ_ref(t) − ẋ))``.
+- :class:`~.regrasp.RegraspOperator`: the goal operator whose intent yields to the cue onto
+  the object's admissible grasps (its own module).
+
+Every operator is told the cue ``f`` it feels (:func:`advance` passes it); only the
+re-grasping operator uses it.
 
 Goals and scripts are master poses in ``master_base``; a goal given as a grasp relative to
 the object must be mapped to master coordinates by whoever sets it (the session).
@@ -213,13 +218,15 @@ class HapticMaster:
 class Operator(Protocol):
     """A (simulated) human: the wrench ``τ_h`` on the master at time ``t``."""
 
-    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray: ...
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray,
+               cue: np.ndarray | None = None) -> np.ndarray: ...
 
 
 class PassiveOperator:
     """``τ_h = 0``: the hand rests on the device and follows the cues."""
 
-    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray,
+               cue: np.ndarray | None = None) -> np.ndarray:
         return np.zeros(6)
 
 
@@ -275,7 +282,8 @@ class GoalOperator:
             raise ValueError("operator_goal: expected a finite 4x4 transform")
         self._rng = np.random.default_rng(self.seed)
 
-    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray,
+               cue: np.ndarray | None = None) -> np.ndarray:
         return self.impedance.render(pose_error(self.goal, pose), -np.asarray(twist), self._rng)
 
 
@@ -315,7 +323,8 @@ class ScriptedOperator:
         pose = make_transform(exp3(alpha * segment[3:]) @ poses[k][:3, :3], poses[k][:3, 3] + alpha * segment[:3])
         return pose, segment / duration
 
-    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray,
+               cue: np.ndarray | None = None) -> np.ndarray:
         reference, reference_twist = self.reference(time)
         return self.impedance.render(pose_error(reference, pose), reference_twist - np.asarray(twist), self._rng)
 
@@ -324,6 +333,6 @@ def advance(master: HapticMaster, operator: Operator, cue: np.ndarray, steps: in
     """``steps`` master steps with the operator in the loop; returns the last operator wrench."""
     human = np.zeros(6)
     for _ in range(steps):
-        human = operator.wrench(master.time, master.pose, master.twist)
+        human = operator.wrench(master.time, master.pose, master.twist, cue)
         master.step(cue, human)
     return human

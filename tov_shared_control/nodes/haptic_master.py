@@ -44,8 +44,10 @@ from rclpy.node import Node
 from ..conversions import (checked_quaternion, matrix_to_pose_stamped, nanoseconds_to_time,
                            numpy_to_twist_stamped, numpy_to_wrench_stamped, wrench_stamped_to_numpy)
 from ..lie import make_transform, quaternion_to_matrix
+from ..grasp_set import ObjectModel
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
                       PassiveOperator, ScriptedOperator, advance)
+from ..regrasp import GraspCoupling, RegraspOperator, RegraspSettings
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 
 FRAME = "master_base"
@@ -54,6 +56,20 @@ SCRIPT_STRIDE = 8  # t, Δx, Δy, Δz, Δqx, Δqy, Δqz, Δqw
 MAX_CATCH_UP = 0.05  # s of simulated time run in one tick at most; beyond that the clock is let go
 DEVICE = MasterParameters()
 HAND = Impedance()
+REGRASP = RegraspSettings()
+REGRASP_DESCRIPTIONS = {  # the reasons are in tov_shared_control/regrasp.py
+    "update_period": ("how often the operator re-aims (s)", (1e-4, 1.0)),
+    "force_threshold": ("smallest cue force the operator notices (N)", (1e-6, 100.0)),
+    "torque_threshold": ("smallest cue torque the operator notices (N·m)", (1e-6, 10.0)),
+    "yield_time": ("time the intent takes to accept a steady cue (s)", (1e-3, 100.0)),
+    "max_intent_speed": ("largest speed of the intent while yielding (m/s)", (1e-6, 10.0)),
+    "max_intent_rate": ("largest rotation rate of the intent while yielding (rad/s)", (1e-6, 10.0)),
+    "max_offset": ("farthest the aim may go from an admissible grasp (m, object-model grasp distance)",
+                   (1e-6, 1.0)),
+    "settle_distance": ("the aim moving less than this (m, object-model grasp distance) ...", (1e-6, 1.0)),
+    "settle_time": ("... for this long is a decision: the operator commits (s)", (1e-3, 100.0)),
+    "decision_time": ("the operator commits at the latest this long after it first yielded (s)", (1e-3, 1000.0)),
+}
 
 
 def _pose_problem(values: list[float]) -> str | None:
@@ -77,7 +93,9 @@ def _positive_range(high: float) -> tuple[float, float]:
 
 SPECS = [
     ParameterSpec("operator", "passive", "simulated operator: passive (τ_h = 0), goal (impedance pull to "
-                  "operator_goal) or none (scripted: tracks script_waypoints)", choices=("passive", "goal", "none")),
+                  "operator_goal), regrasp (the goal operator yielding to the cue onto an admissible grasp of "
+                  "regrasp_object) or none (scripted: tracks script_waypoints)",
+                  choices=("passive", "goal", "regrasp", "none")),
     ParameterSpec("rate", 1000.0, "integration rate of the device model (Hz)", range=(250.0, 5000.0), read_only=True),
     ParameterSpec("publish_rate", 500.0, "rate of /master/pose, /master/twist, /operator/wrench (Hz)",
                   range=(10.0, 5000.0), read_only=True),
@@ -123,6 +141,18 @@ SPECS = [
                   range=_positive_range(10.0)),
     ParameterSpec("operator_noise", HAND.noise, "operator force noise, standard deviation (N)", range=(0.0, 10.0)),
     ParameterSpec("seed", 0, "seed of the operator noise", range=(0, 2**31 - 1), read_only=True),
+    ParameterSpec("regrasp_object", "box", "regrasp operator: the object model (config/objects/<name>.yaml or a file)"),
+    ParameterSpec("regrasp_start_grasp", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                  "regrasp operator: the grasp oTg (x, y, z, qx, qy, qz, qw) when the master is at its start pose",
+                  length=7, check=_pose_problem),
+    ParameterSpec("regrasp_frame_rotation", [0.0, 0.0, 0.0, 1.0],
+                  "regrasp operator: master_base axes in the object frame, oRm = rRo(0)ᵀ rRm (x, y, z, w)",
+                  length=4, check=check_quaternion),
+    ParameterSpec("regrasp_linear_scale", 1.0, "regrasp operator: the slave's linear_scale Λ", range=(0.001, 100.0)),
+    ParameterSpec("regrasp_angular_scale", 1.0, "regrasp operator: the slave's angular_scale Λ",
+                  range=(0.001, 100.0)),
+    *(ParameterSpec(f"regrasp_{name}", float(getattr(REGRASP, name)), f"regrasp operator: {text}", range=bounds)
+      for name, (text, bounds) in REGRASP_DESCRIPTIONS.items()),
 ]
 
 
@@ -155,11 +185,26 @@ def make_operator(values: Mapping[str, Any], start: np.ndarray, time_origin: flo
     impedance.check_stable(device_parameters(values))
     if values["operator"] == "goal":
         return GoalOperator(_displaced(start, values["operator_goal"]), impedance, seed=values["seed"])
+    if values["operator"] == "regrasp":
+        grasp = values["regrasp_start_grasp"]
+        coupling = GraspCoupling(_displaced(np.eye(4), grasp), start,
+                                 quaternion_to_matrix(checked_quaternion(values["regrasp_frame_rotation"])),
+                                 values["regrasp_linear_scale"], values["regrasp_angular_scale"])
+        settings = RegraspSettings(**{name: values[f"regrasp_{name}"] for name in REGRASP_DESCRIPTIONS})
+        return RegraspOperator(_displaced(start, values["operator_goal"]), _object_model(values["regrasp_object"]),
+                               coupling, impedance, settings, seed=values["seed"])
     if values["operator"] == "none":
         rows = np.asarray(values["script_waypoints"], dtype=float).reshape(-1, SCRIPT_STRIDE)
         poses = [_displaced(start, list(row[1:])) for row in rows]
         return ScriptedOperator(time_origin + rows[:, 0], poses, impedance, seed=values["seed"])
     return PassiveOperator()
+
+
+def _object_model(name: str) -> ObjectModel:
+    try:
+        return ObjectModel.load(name)
+    except (ValueError, OSError) as error:
+        raise ValueError(f"regrasp_object: {error}") from None
 
 
 def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -195,7 +240,7 @@ class HapticMasterNode(Node):
                                f"publishing at {values['publish_rate']:g} Hz")
 
     def _on_change(self, changed: dict[str, Any]) -> None:
-        if any(name.startswith("operator") or name == "script_waypoints" for name in changed):
+        if any(name.startswith(("operator", "regrasp")) or name == "script_waypoints" for name in changed):
             self.operator = make_operator(self.params.values(), self.start_pose, self.master.time)
             self.get_logger().info(f"operator now {self.params['operator']}")
 
