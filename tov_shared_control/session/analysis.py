@@ -220,7 +220,7 @@ def recompute_cost(data: SessionData, robot: RobotModel, samples: int | None = N
             status[k] = f"invalid: {error}"
             continue
         H[k], jvi[k], status[k] = result.H, result.joint_velocity_integral, result.status
-        previous = result if result.ik_ok else None
+        previous = result if np.isfinite(result.H) else None  # a path beyond the limits still seeds the next
     return Recomputation(at, H, jvi, data.cost[index], status, previous)
 
 
@@ -259,8 +259,10 @@ def _finite_or_none(values: np.ndarray, index: int) -> float | None:
 
 
 def session_summary(data: SessionData, robot: RobotModel, *, trajectory: str, operator: str,
-                    guidance: str, exit_code: int, failed_node: str | None, bag: str) -> dict[str, Any]:
-    """The session summary (schema: :data:`.bag.SUMMARY_KEYS`)."""
+                    guidance: str, exit_code: int, failed_node: str | None, bag: str,
+                    released_s: float | None = None) -> dict[str, Any]:
+    """The session summary (schema: :data:`.bag.SUMMARY_KEYS`); ``released_s``: when the
+    operator and the cue were released (s since the bag's first message; ``None``: unknown)."""
     return {
         "trajectory": trajectory, "operator": operator, "guidance": guidance,
         "duration_s": round(data.duration_s, 3),
@@ -268,6 +270,7 @@ def session_summary(data: SessionData, robot: RobotModel, *, trajectory: str, op
         "joint_velocity_integral": final_joint_velocity_integral(data, robot),
         "final_grasp": final_grasp(data),
         "exit_code": int(exit_code), "failed_node": failed_node, "bag": bag,
+        "released_s": None if released_s is None else round(float(released_s), 3),
     }
 
 

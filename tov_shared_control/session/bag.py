@@ -64,8 +64,11 @@ LATCHED_TOPICS = frozenset({"/object/path"})
 #   bag: the bag directory
 SUMMARY_KEYS: tuple[str, ...] = (
     "trajectory", "operator", "guidance", "duration_s", "H_start", "H_end",
-    "joint_velocity_integral", "final_grasp", "exit_code", "failed_node", "bag",
+    "joint_velocity_integral", "final_grasp", "exit_code", "failed_node", "bag", "released_s",
 )
+OPTIONAL_SUMMARY_KEYS: tuple[str, ...] = ("released_s",)
+"""Keys a summary written before they existed may lack (read as ``None``). ``released_s``: when
+the session released the operator and the cue, in seconds since the bag's first message."""
 
 
 class IncompleteBagWarning(UserWarning):
@@ -421,6 +424,8 @@ def read_summary(bag_dir: str | Path) -> dict[str, Any]:
         raise FileNotFoundError(f"{path}: no session summary") from None
     except json.JSONDecodeError as error:
         raise ValueError(f"{path}: not JSON: {error}") from None
+    for key in OPTIONAL_SUMMARY_KEYS:
+        summary.setdefault(key, None)
     missing = [key for key in SUMMARY_KEYS if key not in summary]
     if missing:
         raise ValueError(f"{path}: missing key {missing[0]!r}")

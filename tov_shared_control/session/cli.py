@@ -1,6 +1,6 @@
 """``tov_session``: run one shared-control session, record it, summarise it.
 
-    tov_session [--trajectory t1|t2|t3|FILE] [--operator passive|goal|none] [--guidance on|off]
+    tov_session [--trajectory t1|t2|t3|FILE] [--operator passive|goal|regrasp|none] [--guidance on|off]
                 [--duration S] [--bag DIR] [--config FILE] [--set NODE.PARAM=VALUE ...]
                 [--seed N] [--quiet] [--no-plot]
 
@@ -113,8 +113,10 @@ def main(argv: list[str] | None = None) -> int:
     from .analysis import format_summary, load_session, session_summary, topic_rates
 
     data = load_session(bag)
+    released_s = (None if outcome.released_ns is None or data.start_ns == 0
+                  else (outcome.released_ns - data.start_ns) / 1e9)
     summary = session_summary(data, robot, **effective, exit_code=outcome.exit_code,
-                              failed_node=outcome.failed_node, bag=str(bag))
+                              failed_node=outcome.failed_node, bag=str(bag), released_s=released_s)
     write_summary(bag, summary)
     if outcome.cpu:
         (bag / "logs" / "cpu.json").write_text(json.dumps(
@@ -130,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_plot and len(data.cost_t):
         from .plots import plot_cost_and_cue
 
-        png = plot_cost_and_cue(data, bag.parent / f"{bag.name}.png")
+        png = plot_cost_and_cue(data, bag.parent / f"{bag.name}.png", released_s)
         print(f"plot: {png}")
     return outcome.exit_code
 

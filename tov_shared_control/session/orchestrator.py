@@ -101,7 +101,8 @@ OPTION_PARAMETERS: dict[str, tuple[str, str]] = {
     "guidance": ("tov_cue", "guidance"),
     "seed": ("haptic_master", "seed"),
 }
-OPERATORS = ("passive", "goal", "none")
+OPERATORS = ("passive", "goal", "regrasp", "none")
+GOAL_OPERATORS = ("goal", "regrasp")  # both aim at tov_session.goal_grasp
 
 
 @dataclass
@@ -248,8 +249,33 @@ def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[f
     the gripper displacement ``(Δp_g, ΔR_g)`` from its start ``rTg0 = FK(q0)`` needs the master
     displacement ``Δp = rRmᵀ Δp_g / λ_v``, ``ΔR = exp(rRmᵀ log(ΔR_g) / λ_ω)`` (master_base).
     """
-    from ..kinematics import RobotModel
     from ..lie import exp3, log3, make_transform, matrix_to_quaternion, quaternion_to_matrix
+
+    gripper_start, object_start, r_rm, scales = _coupling_frames(parameters)
+    goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
+                                         np.asarray(goal_grasp[:3], dtype=float))
+    translation = r_rm.T @ (goal[:3, 3] - gripper_start[:3, 3]) / scales["linear_scale"]
+    rotation = exp3(r_rm.T @ log3(goal[:3, :3] @ gripper_start[:3, :3].T) / scales["angular_scale"])
+    return [float(v) for v in translation] + [float(v) for v in matrix_to_quaternion(rotation)]
+
+
+def regrasp_coupling(parameters: dict[str, Any]) -> dict[str, Any]:
+    """The re-grasping operator's coupling parameters (``haptic_master.regrasp_*``): the grasp
+    ``oTg`` at the master's start (the slave's start configuration on the object at the path
+    start), ``oRm = rRo(0)ᵀ rRm`` and the slave's scales."""
+    from ..lie import inverse, matrix_to_quaternion
+
+    gripper_start, object_start, r_rm, scales = _coupling_frames(parameters)
+    grasp = inverse(object_start) @ gripper_start
+    return {"regrasp_start_grasp": [float(v) for v in grasp[:3, 3]] + [float(v) for v in matrix_to_quaternion(grasp[:3, :3])],
+            "regrasp_frame_rotation": [float(v) for v in matrix_to_quaternion(object_start[:3, :3].T @ r_rm)],
+            "regrasp_linear_scale": scales["linear_scale"], "regrasp_angular_scale": scales["angular_scale"]}
+
+
+def _coupling_frames(parameters: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, float]]:
+    """``(rTg0 = FK(q0), rTo(0), rRm, {linear_scale, angular_scale})`` of the session's slave and path."""
+    from ..kinematics import RobotModel
+    from ..lie import quaternion_to_matrix
     from ..resources import robot_file
 
     slave = parameters["slave_arm"]["ros__parameters"]
@@ -267,12 +293,8 @@ def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[f
         if not scale > 0:
             raise ValueError(f"{name} must be > 0, got {scale}")
     object_start = load_path(parameters["path_provider"]["ros__parameters"]["path"]).pose(0.0)
-    goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
-                                         np.asarray(goal_grasp[:3], dtype=float))
     r_rm = quaternion_to_matrix(np.asarray(value("master_base_rotation"), dtype=float))
-    translation = r_rm.T @ (goal[:3, 3] - gripper_start[:3, 3]) / scales["linear_scale"]
-    rotation = exp3(r_rm.T @ log3(goal[:3, :3] @ gripper_start[:3, :3].T) / scales["angular_scale"])
-    return [float(v) for v in translation] + [float(v) for v in matrix_to_quaternion(rotation)]
+    return gripper_start, object_start, r_rm, scales
 
 
 SESSION_DEFAULTS = {"trajectory": "t2", "operator": "goal", "guidance": "on"}
@@ -310,12 +332,15 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
         raise InputError(source, "path_provider.ros__parameters.path", f"expected a string, got {provider['path']!r}")
     provider["path"] = resolve_trajectory(provider["path"])
     master = merged["haptic_master"]["ros__parameters"]
-    if master["operator"] == "goal" and "operator_goal" not in master:
+    if master["operator"] in GOAL_OPERATORS and "operator_goal" not in master:
         try:
             master["operator_goal"] = operator_goal(merged, settings.goal_grasp)
         except ValueError as error:  # bad slave_arm parameters (robot, joint positions, scales)
             raise InputError(source, "haptic_master.ros__parameters.operator_goal",
                              f"cannot derive it from tov_session.goal_grasp and slave_arm: {error}") from None
+    if master["operator"] == "regrasp":
+        for key, value in regrasp_coupling(merged).items():
+            master.setdefault(key, value)
     guidance = merged["tov_cue"]["ros__parameters"]["guidance"]
     effective = {"trajectory": provider["path"],
                  "operator": str(master["operator"]),
@@ -457,6 +482,8 @@ class SessionOutcome:
     node_pids: dict[str, int]
     cpu: dict[str, float] = field(default_factory=dict)
     """CPU use during the run phase, in % of one core, per process (the recorder is ``tov_session``)."""
+    released_ns: int | None = None
+    """When the operator and the cue were released (the recorder's clock, ns; ``None``: never)."""
 
 
 @dataclass
@@ -518,6 +545,7 @@ class Session:
         recorder = None
         node = None
         failed, message = None, ""
+        released_ns = None
         try:
             # The recorder's participant exists before the nodes start, so that each node's
             # discovery announcements find it at once (no wait for the periodic re-announcement).
@@ -544,6 +572,8 @@ class Session:
                 failed, message = self._wait_until_commanded(commanded, processes, deadline)
             if failed is None and not self._stop.is_set():
                 failed, message = self._release(node)
+                if failed is None:
+                    released_ns = node.get_clock().now().nanoseconds
             if failed is None and not self._stop.is_set():
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
                 failed, message = self._supervise(recorder, processes)
@@ -566,7 +596,8 @@ class Session:
             domain_id = lease.domain_id
             lease.release()
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
-                              self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu)
+                              self._reason, domain_id, bag, {p.name: p.pid for p in processes}, self._cpu,
+                              released_ns)
 
     # -- phases ----------------------------------------------------------------------------------
     def _died(self, processes: list[NodeProcess], when: str) -> tuple[str | None, str]:

@@ -17,9 +17,10 @@ def _pyplot():
     return plt
 
 
-def plot_cost_and_cue(data: SessionData, png: str | Path) -> Path:
+def plot_cost_and_cue(data: SessionData, png: str | Path, released_s: float | None = None) -> Path:
     """H (``/tov/cost``) and the cue force norm |f| (``/master/cue_wrench``) over time (s since
-    the first recorded message), with the start of the operator marked."""
+    the first recorded message), with the start of the operator marked: ``released_s``, when the
+    session released it (the summary's), else (older bags) the master's first message."""
     plt = _pyplot()
     figure, (top, bottom) = plt.subplots(2, 1, sharex=True, figsize=(8, 5))
     top.plot(data.cost_t, data.cost, color="tab:red")
@@ -28,12 +29,13 @@ def plot_cost_and_cue(data: SessionData, png: str | Path) -> Path:
     bottom.plot(data.cue_t, np.linalg.norm(data.cue[:, :3], axis=1) if len(data.cue) else [], color="tab:blue")
     bottom.set_ylabel("|f| (N)")
     bottom.set_xlabel("time (s)")
+    start = released_s if released_s is not None else (data.master_twist_t[0] if len(data.master_twist_t) else None)
     for axis in (top, bottom):
         axis.grid(alpha=0.3)
-        if len(data.master_twist_t):  # the haptic master (with the operator) starts last
-            axis.axvline(data.master_twist_t[0], color="gray", linestyle="--", linewidth=1)
-    if len(data.master_twist_t):
-        top.annotate("operator starts", (data.master_twist_t[0], 1.0), xycoords=("data", "axes fraction"),
+        if start is not None:
+            axis.axvline(start, color="gray", linestyle="--", linewidth=1)
+    if start is not None:
+        top.annotate("operator starts", (start, 1.0), xycoords=("data", "axes fraction"),
                      xytext=(3, -12), textcoords="offset points", fontsize="small", color="gray")
     return _save(figure, png)
 

@@ -159,9 +159,11 @@ def analyze(bag: Path, out: Path | None = None, robot_name: str | None = None, m
     recomputed = recompute_cost(data, robot, max_points=max_points)
     try:
         recorded = read_summary(bag)
-        context = {k: recorded[k] for k in ("trajectory", "operator", "guidance", "exit_code", "failed_node")}
+        context = {k: recorded[k] for k in ("trajectory", "operator", "guidance", "exit_code", "failed_node",
+                                            "released_s")}
     except (FileNotFoundError, ValueError):
-        context = {"trajectory": "?", "operator": "?", "guidance": "?", "exit_code": 0, "failed_node": None}
+        context = {"trajectory": "?", "operator": "?", "guidance": "?", "exit_code": 0, "failed_node": None,
+                   "released_s": None}
     summary = session_summary(data, robot, bag=str(bag), **context)
     out = out or bag.parent
     cost_png = plot_cost_history(data, recomputed, out / f"{bag.name}_cost.png")
