@@ -131,3 +131,39 @@ def test_settings_are_checked():
         RegraspSettings(yield_time=0.0)
     with pytest.raises(ValueError, match="operator_goal"):
         RegraspOperator(np.full((4, 4), np.nan), MODEL, coupling())
+
+
+def test_session_coupling_predicts_where_the_slave_takes_the_gripper():
+    """``tov_session``'s regrasp parameters, built into the operator by the haptic_master node's
+    own factory: a master motion played into the slave model (eq. 23, Λ ≠ I, rotated master base)
+    ends at the grasp the operator's coupling predicts."""
+    from tov_shared_control.kinematics import RobotModel
+    from tov_shared_control.lie import inverse, quaternion_to_matrix
+    from tov_shared_control.nodes.haptic_master import SPECS, _cross_check, make_operator
+    from tov_shared_control.resources import robot_file
+    from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
+    from tov_shared_control.session.orchestrator import regrasp_coupling
+    from tov_shared_control.slave import SlaveArm, SlaveSettings
+
+    half = np.sqrt(0.5)
+    slave = {"urdf": "viper_s850", "tip_frame": "gripper", "initial_joint_positions": list(TOP_GRASP_Q),
+             "linear_scale": 2.0, "angular_scale": 1.0, "master_base_rotation": [0.0, 0.0, half, half]}
+    parameters = {"slave_arm": {"ros__parameters": slave}, "path_provider": {"ros__parameters": {"path": "t2"}}}
+    values = {spec.name: spec.default for spec in SPECS} | regrasp_coupling(parameters) | {"operator": "regrasp"}
+    operator = make_operator(values, np.eye(4))
+    assert isinstance(operator, RegraspOperator)
+
+    robot = RobotModel.from_urdf(robot_file("viper_s850"), "gripper")
+    arm = SlaveArm(robot, np.array(TOP_GRASP_Q), SlaveSettings(
+        linear_scale=2.0, angular_scale=1.0, master_base_rotation=quaternion_to_matrix(np.array([0.0, 0.0, half, half]))))
+    twist = np.array([0.01, -0.005, 0.004, 0.05, -0.04, 0.08])  # master_base, for 2 s
+    duration, dt = 2.0, 0.002
+    for k in range(int(round(duration / dt))):
+        arm.command(twist, k * dt)
+        arm.step(k * dt, dt)
+    master = make_transform(exp3(duration * twist[3:]), duration * twist[:3])
+    predicted = operator.coupling.grasp(master)
+    reached = inverse(OBJECT_START) @ arm.tip_pose
+    assert np.linalg.norm(reached[:3, 3] - predicted[:3, 3]) < 2e-3
+    assert np.linalg.norm(log3(reached[:3, :3] @ predicted[:3, :3].T)) < np.radians(1.0)
+    assert _cross_check(values | {"regrasp_object": "no_such_object"})[0] == "regrasp_object"

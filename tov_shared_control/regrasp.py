@@ -2,7 +2,7 @@
 
 The paper's users, guided, "moved to a different grasping position" that still held the
 object (§V-B, Fig. 8). :class:`RegraspOperator` models that, on top of the goal operator
-(:class:`~.master.GoalOperator`, docs/design.md §12):
+(:class:`~.master.GoalOperator`, docs/design.md §8):
 
 * **Aim.** It aims at a master pose ``x_a``, first the intuitive grasp's ``x_goal``, and pulls
   the master towards it with the goal operator's bounded impedance,

@@ -1,7 +1,7 @@
 """The scene of the paper's experiments (§V): where the object is, its paths, how the arm starts.
 
 The paper gives neither the object's placement, nor the sign of T2/T3's rotations, nor the
-arm's start configuration, so a scene fixes them (docs/design.md §11):
+arm's start configuration, so a scene fixes them (docs/design.md §7):
 
 - ``object_start`` ``rTo(0)``: the object's CoM frame on the table (axes parallel to the
   robot base), where every trajectory starts;

@@ -4,7 +4,7 @@ The paper says of its experiment 2 that on T2 "the resulting post-grasp trajecto
 always passing very close to a kinematic singularity", that on T3 guidance changed little
 (the intuitive grasp was already good) and that T1 lay between. It gives neither the
 object's placement, nor the sign of the rotations of T2 (about y) and T3 (about z), nor the
-arm's start branch. Candidates (docs/design.md §11):
+arm's start branch. Candidates (docs/design.md §7):
 
 - the object's CoM on a coarse grid over the table in reach, ``x ∈ GRID_X``, ``y ∈ GRID_Y``,
   ``z = TABLE_Z`` (axes parallel to the base);
