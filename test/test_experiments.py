@@ -16,7 +16,7 @@ from tov_shared_control.experiments.tables import column, read_csv
 from tov_shared_control.grasp_set import ObjectModel
 from tov_shared_control.lie import log3, make_transform, quaternion_to_matrix
 from tov_shared_control.resources import config_file
-from tov_shared_control.scene import TOP_GRASP
+from tov_shared_control.scene import TOP_GRASP, Scene
 
 LINKS = (0.50, 0.40)  # planar_2link.urdf
 
@@ -36,13 +36,14 @@ def test_csv_columns_figures_and_report(reduced_run):
         "two_link.csv": ["grasp_offset", "a_mean", "joint_velocity_integral", "H"],
         "exp1.csv": ["t", "H", "joint_velocity_integral", "force_norm"],
         "exp1_paper.csv": ["t", "H", "joint_velocity_integral", "force_norm"],
-        "exp2.csv": ["trajectory", "guidance", "trial", "H", "joint_velocity_integral", "grasp_x", "grasp_y",
-                     "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw"],
+        "exp2.csv": ["trajectory", "guidance", "trial", "operator", "H", "joint_velocity_integral", "grasp_x",
+                     "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw", "max_cue_force", "status",
+                     "distance_to_admissible", "lost_motion", "q_final"],
     }
     for name, columns in expected.items():
         assert (out / name).read_text().splitlines()[0].split(",") == columns
     assert len(read_csv(out / "two_link.csv", expected["two_link.csv"])) == 9
-    assert len(read_csv(out / "exp2.csv", expected["exp2.csv"])) == 2
+    assert len(read_csv(out / "exp2.csv", expected["exp2.csv"])) == 4  # goal and regrasp, off and on
     for png in ("two_link.png", "exp1.png", "exp2.png", "accuracy.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"]({png})" in (out / "report.md").read_text()
@@ -130,6 +131,26 @@ def test_exp2_guidance_lowers_H_and_no_guidance_reaches_the_intended_grasp(reduc
     assert np.isclose(np.linalg.norm([off[k] for k in ("grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")]), 1.0)
 
 
+def test_exp2_rows_carry_the_cue_status_and_the_final_configuration(reduced_run):
+    """Unguided rows read max_cue_force 0; with guidance off the re-grasping operator's trial is
+    the goal operator's, number for number; H of every ok row is recomputed from q_final and the
+    scene of setup.json alone."""
+    rows = read_csv(reduced_run / "exp2.csv", exp2.COLUMNS)
+    assert {r["operator"] for r in rows} == {"goal", "regrasp"}
+    for r in rows:
+        assert len(str(r["q_final"]).split()) == 6 and r["status"] in ("ok", "joint_limits", "singular", "ik_failed",
+                                                                         "branch_jump", "unreachable")
+        assert r["distance_to_admissible"] >= 0 and r["lost_motion"] >= 0
+        assert (r["max_cue_force"] == 0.0) == (r["guidance"] == "off")
+    goal_off, regrasp_off = ({k: v for k, v in r.items() if k != "operator"} for r in rows
+                             if r["guidance"] == "off")
+    assert goal_off == regrasp_off
+    scene = report.load_setup(reduced_run)["node_system"]["scene"]
+    assert scene["name"] == "paper" and set(scene["trajectories"]) == {"t1", "t2", "t3"}
+    errors = exp2.recomputation_errors(rows, scene)
+    assert len(errors) == sum(r["status"] == "ok" for r in rows) and max(errors) < exp2.RECOMPUTATION_TOLERANCE
+
+
 def test_gradient_accuracy_exact_beats_the_paper_form(reduced_run):
     rows = read_csv(reduced_run / "accuracy.csv", accuracy.COLUMNS)
     assert len(rows) == 9 and {r["trajectory"] for r in rows} == {"t1", "t2", "t3"}
@@ -145,9 +166,9 @@ def test_monotonicity_by_hand():
 
 
 def test_compare_by_hand():
-    rows = [{"trajectory": "t1", "guidance": g, "H": h, "joint_velocity_integral": j}
-            for g, h, j in (("off", 1.0, 2.0), ("off", 1.2, 2.0), ("off", 0.8, 2.0),
-                            ("on", 0.5, 1.0), ("on", 0.6, 1.0), ("on", 0.4, 1.0))]
+    rows = [{"trajectory": "t1", "guidance": g, "trial": n, "H": h, "joint_velocity_integral": j}
+            for g, n, h, j in (("off", 0, 1.0, 2.0), ("off", 1, 1.2, 2.0), ("off", 2, 0.8, 2.0),
+                               ("on", 0, 0.5, 1.0), ("on", 1, 0.6, 1.0), ("on", 2, 0.4, 1.0))]
     result = {c["measure"]: c for c in exp2.compare(rows)}
     assert result["H"]["reduction"] == pytest.approx(0.5)
     assert result["H"]["sd_off"] == pytest.approx(0.2)
@@ -198,7 +219,7 @@ def test_session_command_sets_the_trial_through_the_session_parameters(tmp_path)
     approach = trials.variation(2, 1)
     trial = trials.trial(approach, 12.0, False, "paper")
     robot = runner.viper()
-    object_start = runner._problem("t3").path.pose(0.0)
+    object_start = runner.problem_of(Scene.original(), "t3").path.pose(0.0)
     q0 = simulation.start_configuration(robot, object_start, trial.start_grasp, trials.TOP_GRASP_Q)
     command = runner.session_command(trial, "t3", q0, tmp_path / "bag")
     assert command[1:3] == ["-m", "tov_shared_control.session.cli"]
@@ -247,7 +268,7 @@ def test_all_leaves_out_experiment_3(reduced_run):
 def exp3_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("exp3")
     code = cli.main(["exp3", "--out", str(out), "--backend", "simulation", "--trials", "1", "--duration", "4",
-                     "--trajectories", "t1"])
+                     "--trajectories", "t1", "--scene", "original"])
     assert code == 0
     return out
 
@@ -281,7 +302,7 @@ def test_exp3_admissible_cue_stays_on_the_object_and_global_goes_to_the_suggesti
         assert row["settle_time"] > 0
     # the paper's cue pushes the grasp off the box; the admissible cue keeps it (nearly) on it
     assert rows["admissible"]["distance_to_set"] < 0.5 * rows["paper_cue"]["distance_to_set"]
-    best = runner.suggestion("t1").grasp
+    best = runner.suggestion(Scene.original(), "t1").grasp
     for cue in ("paper_cue", "admissible"):
         assert model.distance(grasp(rows["global"]), best) < model.distance(grasp(rows[cue]), best)
 
@@ -331,7 +352,7 @@ def test_exp3_session_command_sets_the_cue_of_each_condition(tmp_path):
     from tov_shared_control.session.cli import parser as session_parser
 
     approach = trials.variation(1, 0)
-    q0 = simulation.start_configuration(runner.viper(), runner._problem("t2").path.pose(0.0), approach.start_grasp,
+    q0 = simulation.start_configuration(runner.viper(), runner.problem_of(Scene.original(), "t2").path.pose(0.0), approach.start_grasp,
                                         trials.TOP_GRASP_Q)
     cue_parameters = {}
     for name, shaping in exp3.CUES.items():
@@ -383,7 +404,7 @@ def test_exp3_session_backend_runs_the_global_suggestion_through_the_cue_node(tm
     assert 0 < row["settle_time"] < trial.duration and np.isfinite(row["H"])
 
     data = load_session(tmp_path / "global")
-    best = runner.suggestion("t1").grasp
+    best = runner.suggestion(Scene.original(), "t1").grasp
     pushing = np.linalg.norm(data.cue[:, :3], axis=-1) > 0
     assert pushing.any()
     guidance_on = data.cue_t[np.argmax(pushing)]  # the session holds guidance off until it starts

@@ -1,8 +1,11 @@
-"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3} --out DIR``: the paper's experiments.
+"""``tov_experiment {two_link,exp1,exp2,accuracy,all,exp3,scene} --out DIR``: the paper's experiments.
 
 ``all`` runs the paper's experiments; ``exp3`` (beyond the paper: the admissible cue and the
 global suggestion against the paper's cue) runs only when asked for, as it takes as long as
-experiment 2 once more.
+experiment 2 once more. ``scene`` scans candidate scenes (object position, rotation signs of
+T2/T3, the arm's start branch) by the criteria of :mod:`.scene_scan`, writes ``scene.csv``
+and the chosen scene as ``scene.yaml`` (shipped as ``config/scenes/paper.yaml``).
+Experiments 1–3 run in ``--scene`` (default ``paper``; ``original`` is the scene before).
 
 Writes the CSV files, ``setup.json``, PNG figures and ``DIR/report.md`` (the paper's numbers
 beside ours). ``--from-csv`` only regenerates the figures and the report from the CSV files.
@@ -17,11 +20,13 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, exp3, report, runner, trials, two_link
+from ..scene import Scene
+from . import accuracy, exp1, exp2, exp3, report, runner, scene_scan, trials, two_link
+from .progress import ProgressBar
 from .tables import write_csv
 
 EXPERIMENTS = ("two_link", "exp1", "exp2", "accuracy")
-BEYOND_THE_PAPER = ("exp3",)
+BEYOND_THE_PAPER = ("exp3", "scene")
 NODE_SYSTEM = ("exp1", "exp2", "exp3")
 BACKEND_NOTES = {
     "simulation": "in-process simulation of the node system (the nodes' core classes: master dynamics and "
@@ -47,7 +52,17 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--backend", choices=runner.BACKENDS, default=runner.BACKENDS[0],
                    help="how exp1/exp2/exp3 run the node system")
     p.add_argument("--suggestion-workers", type=int, default=1,
-                   help="exp3: processes of the global suggestion search (≥ 1)")
+                   help="exp3, scene: processes of the global suggestion search (≥ 1)")
+    p.add_argument("--scene", default="paper",
+                   help="exp1/exp2/exp3: the scene (paper, original, or a scene YAML file; default paper)")
+    p.add_argument("--resume", action="store_true",
+                   help="session backend: read back the trials whose bag in DIR/bags already holds a finished "
+                        "session instead of running them again")
+    p.add_argument("--startup-timeout", type=float, default=None,
+                   help="session backend: each session's start-up timeout in s (default the session's, 30; "
+                        "raise it on a loaded machine)")
+    p.add_argument("--operators", default=",".join(exp2.OPERATORS),
+                   help="exp2: comma-separated operator models (goal, regrasp; default both)")
     return p
 
 
@@ -64,6 +79,11 @@ def _check(args: argparse.Namespace) -> None:
     if not names or any(t not in ("t1", "t2", "t3") for t in names):
         raise InputError("--trajectories", "", f"expected a comma-separated subset of t1,t2,t3, got {args.trajectories!r}")
     args.trajectories = names
+    operators = tuple(o.strip() for o in args.operators.split(",") if o.strip())
+    if not operators or any(o not in exp2.OPERATORS for o in operators):
+        raise InputError("--operators", "", f"expected a comma-separated subset of {','.join(exp2.OPERATORS)}, "
+                                            f"got {args.operators!r}")
+    args.operators = operators
 
 
 def run(args: argparse.Namespace) -> Path:
@@ -72,10 +92,14 @@ def run(args: argparse.Namespace) -> Path:
     if args.from_csv:
         return report.write(out, chosen)
     out.mkdir(parents=True, exist_ok=True)
-    trials_runner = runner.Runner(args.backend, out / "bags", args.suggestion_workers)
+    if args.experiment == "scene":
+        return _scene(out, args.suggestion_workers)
+    scene = Scene.load(args.scene)
+    trials_runner = runner.Runner(args.backend, out / "bags", args.suggestion_workers, scene, args.resume,
+                                  args.startup_timeout)
     if any(name in chosen for name in NODE_SYSTEM):
         report.update_setup(out, "backend", {"name": args.backend, "note": BACKEND_NOTES[args.backend]})
-        report.update_setup(out, "node_system", trials.setup())
+        report.update_setup(out, "node_system", trials.setup(scene))
     for name in chosen:
         started = time.monotonic()
         if name == "two_link":
@@ -90,10 +114,10 @@ def run(args: argparse.Namespace) -> Path:
             info = {"trajectory": exp1.TRAJECTORY, "duration_s": args.exp1_duration, "operator": "passive",
                     "grasp_moved": moved}
         elif name == "exp2":
-            rows = exp2.run(args.trials, args.duration, args.trajectories, trials_runner)
+            rows = exp2.run(args.trials, args.duration, args.trajectories, trials_runner, args.operators)
             write_csv(out / report.CSV["exp2"], exp2.COLUMNS, rows)
-            info = {"trials": args.trials, "duration_s": args.duration, "operator": "goal",
-                    "trajectories": list(args.trajectories)}
+            info = {"trials": args.trials, "duration_s": args.duration, "operators": list(args.operators),
+                    "trajectories": list(args.trajectories), "scene": scene.name}
         elif name == "exp3":
             rows, info = exp3.run(args.trials, args.duration, args.trajectories, trials_runner)
             write_csv(out / report.CSV["exp3"], exp3.COLUMNS, rows)
@@ -103,6 +127,24 @@ def run(args: argparse.Namespace) -> Path:
         info["wall_time_s"] = time.monotonic() - started
         report.update_setup(out, name, info)
     return report.write(out, chosen)
+
+
+def _scene(out: Path, workers: int) -> Path:
+    """``scene``: the scan, ``scene.csv``, the chosen ``scene.yaml`` and the report."""
+    import yaml
+
+    started = time.monotonic()
+    candidates = scene_scan.candidates()
+    bar = ProgressBar(len(candidates), "scene")
+    rows = scene_scan.scan(workers, bar.update)
+    bar.close()
+    write_csv(out / report.CSV["scene"], scene_scan.COLUMNS, rows)
+    chosen = next((row for row in rows if row["chosen"]), None)
+    if chosen is not None:
+        (out / "scene.yaml").write_text(yaml.safe_dump(scene_scan.scene_of(chosen).to_dict(), sort_keys=False))
+    report.update_setup(out, "scene", {"wall_time_s": time.monotonic() - started, "candidates": len(rows),
+                                       "chosen": None if chosen is None else int(chosen["candidate"])})
+    return report.write(out, ("scene",))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -12,7 +12,7 @@ import numpy as np
 from .progress import ProgressBar
 from .runner import Runner
 from ..lie import inverse, log3
-from .trials import EXP1_START, trial
+from .trials import trial
 
 TRAJECTORY = "t2"
 COLUMNS = ("t", "H", "joint_velocity_integral", "force_norm")
@@ -29,11 +29,12 @@ def run(duration: float = 20.0, runner: Runner | None = None) -> tuple[dict[str,
     bar = ProgressBar(len(GRADIENTS), "exp1")
     tables, moved = {}, {}
     for gradient in GRADIENTS:
-        trace = runner(trial(None, duration, True, gradient), TRAJECTORY, f"exp1_{gradient}")
+        start = runner.scene.exp1_start
+        trace = runner(trial(None, duration, True, gradient, exp1_start=start), TRAJECTORY, f"exp1_{gradient}")
         tables[gradient] = [{"t": t, "H": h, "joint_velocity_integral": j, "force_norm": f}
                             for t, h, j, f in zip(trace.t, trace.H, trace.joint_velocity_integral, trace.force_norm)]
         if trace.final_grasp is not None:
-            relative = inverse(EXP1_START) @ trace.final_grasp
+            relative = inverse(start) @ trace.final_grasp
             moved[gradient] = {"translation_m": float(np.linalg.norm(relative[:3, 3])),
                                "rotation_rad": float(np.linalg.norm(log3(relative[:3, :3])))}
         bar.update()

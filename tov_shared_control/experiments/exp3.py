@@ -32,6 +32,7 @@ from ..grasp_set import ObjectModel
 from ..lie import matrix_to_quaternion
 from ..path import PAPER_TRAJECTORIES
 from ..resources import config_file
+from ..scene import Scene
 from .progress import ProgressBar
 from .runner import Runner, suggestion
 from .simulation import Shaping, Trace
@@ -120,11 +121,13 @@ def run(trials: int = 6, duration: float = 15.0, trajectories=PAPER_TRAJECTORIES
                 bar.update()
     bar.close()
     info = {"trials": trials, "duration_s": duration, "operator": "goal", "trajectories": list(trajectories),
+            "scene": runner.scene.name,
             "backend": runner.backend, "settle_speed": thresholds[0], "settle_angular_speed": thresholds[1],
             "cues": {name: asdict(shaping) for name, shaping in CUES.items()},
             "suggestion_started_s": switched}
     if runner.backend == "simulation":  # the node searches its own suggestion in a session
-        info["suggestions"] = {name: _suggestion_summary(name, runner.suggestion_workers) for name in trajectories}
+        info["suggestions"] = {name: _suggestion_summary(runner.scene, name, runner.suggestion_workers)
+                               for name in trajectories}
     return rows, info
 
 
@@ -138,8 +141,8 @@ def suggestion_start(trace: Trace, thresholds: tuple[float, float]) -> float | N
     return float(trace.suggestion_t - start)
 
 
-def _suggestion_summary(trajectory: str, workers: int) -> dict | None:
-    best = suggestion(trajectory, CUES["global"].object, workers)
+def _suggestion_summary(scene: Scene, trajectory: str, workers: int) -> dict | None:
+    best = suggestion(scene, trajectory, CUES["global"].object, workers)
     if best is None:
         return None
     grasp = best.grasp

@@ -125,13 +125,21 @@ def _grouped_bars(axis, rows: list[dict], measure: str, key: str, groups, label:
     axis.legend(fontsize=8)
 
 
+EXP2_STYLE = {("goal", "off"): "0.7", ("goal", "on"): "tab:blue", ("regrasp", "off"): "0.45",
+              ("regrasp", "on"): "tab:orange"}
+
+
 def exp2_figure(rows: list[dict], file: Path) -> Path:
-    """Fig. 7: mean ± sd of the joint velocity integral (left) and of H (right)."""
-    figure, axes = plt.subplots(1, 2, figsize=(10, 4))
-    groups = (("off", "guidance off", "0.6"), ("on", "guidance on", "tab:blue"))
-    _grouped_bars(axes[0], rows, "joint_velocity_integral", "guidance", groups, "joint velocity integral [rad]")
-    _grouped_bars(axes[1], rows, "H", "guidance", groups, "H")
-    figure.suptitle("Experiment 2: mean ± sd over the trials")
+    """Fig. 7: mean ± sd of the joint velocity integral (left) and of H (right, log scale) per
+    operator model and guidance, over the trials whose final grasp has status ok."""
+    figure, axes = plt.subplots(1, 2, figsize=(11, 4))
+    ok = [{**r, "arm": (r.get("operator", "goal"), r["guidance"])} for r in rows if r.get("status", "ok") == "ok"]
+    arms = list(dict.fromkeys(r["arm"] for r in ok))
+    groups = [(arm, f"{arm[0]}, guidance {arm[1]}", EXP2_STYLE.get(arm, "0.3")) for arm in arms]
+    _grouped_bars(axes[0], ok, "joint_velocity_integral", "arm", groups, "joint velocity integral [rad]")
+    _grouped_bars(axes[1], ok, "H", "arm", groups, "H")
+    axes[1].set_yscale("log")
+    figure.suptitle("Experiment 2: mean ± sd over the trials with status ok")
     figure.tight_layout()
     return _save(figure, file)
 

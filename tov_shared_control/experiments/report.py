@@ -12,18 +12,19 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from . import accuracy, exp1, exp2, exp3, figures, trials, two_link
+from . import accuracy, exp1, exp2, exp3, figures, scene_scan, two_link
 from .tables import column, read_csv
 
 SETUP_FILE = "setup.json"
 REPORT_FILE = "report.md"
 CSV = {"two_link": "two_link.csv", "two_link_path": "two_link_path.csv", "exp1": "exp1.csv",
-       "exp1_paper": "exp1_paper.csv", "exp2": "exp2.csv", "accuracy": "accuracy.csv", "exp3": "exp3.csv"}
+       "exp1_paper": "exp1_paper.csv", "exp2": "exp2.csv", "accuracy": "accuracy.csv", "exp3": "exp3.csv",
+       "scene": "scene.csv"}
 SECTIONS = {"two_link": ("two_link", "two_link_path"), "exp1": ("exp1", "exp1_paper"),
-            "exp2": ("exp2",), "accuracy": ("accuracy",), "exp3": ("exp3",)}
+            "exp2": ("exp2",), "accuracy": ("accuracy",), "exp3": ("exp3",), "scene": ("scene",)}
 COLUMNS = {"two_link": two_link.COLUMNS, "two_link_path": two_link.PATH_COLUMNS, "exp1": exp1.COLUMNS,
            "exp1_paper": exp1.COLUMNS, "exp2": exp2.COLUMNS, "accuracy": accuracy.COLUMNS,
-           "exp3": exp3.COLUMNS}
+           "exp3": exp3.COLUMNS, "scene": scene_scan.COLUMNS}
 
 
 def load_setup(out: Path) -> dict:
@@ -58,13 +59,15 @@ def write(out: Path, required: tuple[str, ...] = ()) -> Path:
               for name in available(out) for key in SECTIONS[name]}
     setup = load_setup(out)
     parts = [_header(setup, available(out))]
+    if "scene" in tables:
+        parts.append(_scene(tables["scene"]))
     if "two_link" in tables:
         parts.append(_two_link(out, tables["two_link"], tables["two_link_path"], setup.get("two_link", {})))
     if "exp1" in tables:
         parts.append(_exp1(out, {"exact": tables["exp1"], "paper": tables["exp1_paper"]}, setup.get("exp1", {}),
                            setup.get("backend", {}).get("name") == "session"))
     if "exp2" in tables:
-        parts.append(_exp2(out, tables["exp2"], setup.get("exp2", {})))
+        parts.append(_exp2(out, tables["exp2"], setup.get("exp2", {}), setup.get("node_system", {})))
     if "accuracy" in tables:
         parts.append(_accuracy(out, tables["accuracy"], setup.get("accuracy", {})))
     if "exp3" in tables:
@@ -201,69 +204,152 @@ def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict, session: bool) 
     return "\n".join(lines)
 
 
-def _exp2(out: Path, rows: list[dict], setup: dict) -> str:
+def _exp2(out: Path, rows: list[dict], setup: dict, node_system: dict) -> str:
     figure = figures.exp2_figure(rows, out / "exp2.png")
     comparison = exp2.compare(rows)
+    scene = node_system.get("scene", {}).get("name", setup.get("scene", "?"))
     lines = ["## Experiment 2: three trajectories with and without guidance (paper Fig. 7)", "",
-             f"{setup.get('trials', '?')} trials per trajectory and condition, goal operator aiming at the intuitive top "
-             f"grasp, {_fmt(setup.get('duration_s'))} s per trial. Reduction = 1 − mean(with)/mean(without); "
-             "p-values two-sided (Welch's t test; Mann–Whitney U).", "",
-             "| trajectory | measure | paper reduction | our reduction | without: mean ± sd | with: mean ± sd | Welch p | Mann–Whitney p |",
-             "|---|---|---|---|---|---|---|---|"]
+             f"Scene **{scene}**; {setup.get('trials', '?')} trials per trajectory, operator model and condition, "
+             f"{_fmt(setup.get('duration_s'))} s per trial; operators: `goal` (bounded spring to the intended grasp) "
+             "and `regrasp` (yields to the cue onto an admissible grasp of the box). Only trials whose final grasp has "
+             "status ok count; a trial pair enters the numbers when both its rows are ok. Reduction = "
+             "1 − mean(with)/mean(without) over those pairs; p-values two-sided: paired t and Wilcoxon signed-rank "
+             "(trials paired by seed), Welch's t and Mann–Whitney U.", "",
+             "| trajectory | operator | measure | paper | ours | pairs | not ok off/on | without: mean ± sd | "
+             "with: mean ± sd | paired t p | Wilcoxon p | Welch p | Mann–Whitney p |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     names = {"H": "H", "joint_velocity_integral": "joint velocity"}
     for c in comparison:
         paper = "~0 %" if c["trajectory"] == "t3" else _percent(c["paper_reduction"])
-        lines.append(f"| {c['trajectory'].upper()} | {names[c['measure']]} | {paper} | **{_percent(c['reduction'])}** | "
+        lines.append(f"| {c['trajectory'].upper()} | {c['operator']} | {names[c['measure']]} | {paper} | "
+                     f"**{_percent(c['reduction'])}** | {c['pairs']} | {c['not_ok_off']}/{c['not_ok_on']} | "
                      f"{_fmt(c['mean_off'])} ± {_fmt(c['sd_off'])} | {_fmt(c['mean_on'])} ± {_fmt(c['sd_on'])} | "
-                     f"{_fmt(c['welch_p'], 2)} | {_fmt(c['mann_whitney_p'], 2)} |")
-    lines += ["", f"![experiment 2]({figure.name})", "", "### Why our numbers differ from the paper's", ""]
+                     f"{_fmt(c['paired_t_p'], 2)} | {_fmt(c['wilcoxon_p'], 2)} | {_fmt(c['welch_p'], 2)} | "
+                     f"{_fmt(c['mann_whitney_p'], 2)} |")
+    lines += ["", f"![experiment 2]({figure.name})", "", "### Per arm", "",
+              "| trajectory | operator | guidance | statuses | max \\|f\\| [N] | median distance to admissible [mm] | "
+              "median lost motion [mm] | final faces |", "|---|---|---|---|---|---|---|---|"]
+    lines += _exp2_arms(rows)
+    lines += ["", "### Checks", ""]
+    lines += _exp2_checks(rows, node_system.get("scene"))
+    lines += ["", "### What the numbers say", ""]
     lines += _exp2_discussion(rows, comparison)
     return "\n".join(lines)
 
 
-STATIC_SHIFT_BOUND = trials.CUE.max_force / (trials.OPERATOR.stiffness_linear * min(trials.STIFFNESS_RANGE))
-"""Largest translation of the operator's equilibrium by the cue: f_max / (K_h at the softest trial)."""
-
-
 def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
-    by = {(c["trajectory"], c["measure"]): c for c in comparison}
+    """Sentences computed from the rows: the unguided baselines, the paired tests' floor, the two
+    unguided arms (the same operator), the re-grasps, the lost motion."""
+    from ..grasp_set import ObjectModel
+
+    model = ObjectModel.load(exp2.OBJECT)
+    by = {(c["trajectory"], c["operator"], c["measure"]): c for c in comparison}
+    names = list(dict.fromkeys(r["trajectory"] for r in rows))
     out = []
-    h_off = {t: by[(t, "H")]["mean_off"] for t in dict.fromkeys(r["trajectory"] for r in rows)}
-    worst = max(h_off, key=h_off.get)
-    shift = {}
-    for t in h_off:
-        off = np.array([[r["grasp_x"], r["grasp_y"], r["grasp_z"]] for r in rows if r["trajectory"] == t and r["guidance"] == "off"])
-        on = np.array([[r["grasp_x"], r["grasp_y"], r["grasp_z"]] for r in rows if r["trajectory"] == t and r["guidance"] == "on"])
-        if len(off) and len(on):
-            shift[t] = float(np.linalg.norm(on.mean(axis=0) - off.mean(axis=0)))
-    out.append("- **Object placement and trajectories.** The paper does not give the object's start pose; ours is "
-               "(0.40, −0.20, 0.10) m in the base frame with the paper's displacements. How much guidance can gain "
-               "depends on how bad the intuitive top grasp is for each path. In the paper that grasp brought T2 close "
-               "to a singularity (hence 87 %). Here the worst trajectory at the intuitive grasp is "
-               f"**{worst.upper()}** (mean H without guidance: "
-               + ", ".join(f"{t.upper()} {_fmt(v)}" for t, v in h_off.items())
-               + "), so our largest reduction is expected for it, not necessarily for T2.")
-    out.append("- **Operator model.** The simulated operator is a bounded spring towards the intended grasp: at rest "
-               "K_h·e + f = 0, so the cue moves the grasp by at most f_max/K_h (3 N / 100 N/m = 3 cm, "
-               "0.3 N·m / 1 N·m/rad = 0.3 rad at nominal stiffness). The paper's users could move to a different "
-               "grasp face when guided (its Fig. 8); ours never trade the intended grasp for a far-away one. Mean "
-               "displacement of the final grasp with guidance: "
-               + ", ".join(f"{t.upper()} {1000 * v:.0f} mm" for t, v in shift.items()) + "."
-               + (" Where this exceeds the static bound, the gripper did not stay with the master: the slave "
-                  "integrates the sampled master twist (eq. 23), so under load the grasp drifts while the cue pushes."
-                  if shift and max(shift.values()) > STATIC_SHIFT_BOUND else ""))
-    significant = [t.upper() for t in h_off if by[(t, "H")]["welch_p"] < 0.05]
-    out.append("- **Start poses and variation.** Every trial starts 8 cm from its goal in a seeded random direction and "
-               "the same seed is used with and without guidance, so a pair differs only by the cue; the "
-               "trial-to-trial spread (±1 cm, ±0.1 rad yaw, stiffness ×0.7–1.3) is smaller than a human's. "
-               "H differs significantly (Welch p < 0.05) for: " + (", ".join(significant) or "none") + "."
-               + (" For T3 even a small shift is significant here, where the paper saw no effect: our spread is small."
-                  if "T3" in significant else ""))
-    for t in h_off:
-        c = by[(t, "H")]
-        if np.isfinite(c["reduction"]) and abs(c["reduction"] - c["paper_reduction"]) <= 0.15:
-            out.append(f"- {t.upper()}: our H reduction ({_percent(c['reduction'])}) is within 15 points of the paper's.")
+    pairs = min((c["pairs"] for c in comparison), default=0)
+    if pairs:
+        out.append(f"- **Paired tests.** With {pairs} pairs the exact Wilcoxon signed-rank test cannot give p below "
+                   f"{_fmt(2 / 2 ** pairs, 2)} (all differences of one sign); p < 0.01 needs at least 8 pairs. "
+                   "The paired t test has no such floor but assumes normal differences.")
+    off = {}
+    for t in names:
+        goal, regrasp = ({int(r["trial"]): float(r["H"]) for r in rows if r["trajectory"] == t and
+                          r.get("operator", "goal") == o and r["guidance"] == "off" and r.get("status", "ok") == "ok"}
+                         for o in ("goal", "regrasp"))
+        common = sorted(set(goal) & set(regrasp))
+        if common:
+            off[t] = float(np.median([abs(goal[n] - regrasp[n]) / goal[n] for n in common]))
+    if off:
+        out.append("- **The two unguided arms are the same operator** (the re-grasping operator with a zero cue is "
+                   "the goal operator, same seed, same start, same intent); their H still differs by a median of "
+                   + ", ".join(f"{t.upper()} {_percent(v)}" for t, v in off.items())
+                   + " per trial: the node system's timing under load (lost motion, below) moves the final grasp, and "
+                   "near T2's singularity H changes fast with the grasp.")
+    for t in names:
+        on = [r for r in rows if r["trajectory"] == t and r.get("operator") == "regrasp" and r["guidance"] == "on"
+              and np.isfinite(float(r["grasp_x"]))]
+        faces = [model.nearest(exp2.grasp_of(r)).face for r in on]
+        moved = sum(1 for f in faces if f != "+z")
+        c = by.get((t, "regrasp", "H"))
+        if on and c is not None:
+            out.append(f"- **{t.upper()}, re-grasping operator:** H {_fmt(c['mean_off'])} → {_fmt(c['mean_on'])} "
+                       f"({_percent(c['reduction'])}, paper {'~0 %' if t == 't3' else _percent(c['paper_reduction'])}); "
+                       f"{moved} of {len(on)} guided trials ended on another face than the top one.")
+    lost = [float(r["lost_motion"]) for r in rows if np.isfinite(float(r["lost_motion"]))]
+    if lost and np.median(lost) > 0.002:
+        out.append(f"- **Lost motion.** The median over all trials is {1000 * np.median(lost):.0f} mm (2 mm is the "
+                   "bound the issue sets): the gripper did not follow the master. In the in-process simulation of the "
+                   "same trials it is below 1 mm, so the loss is the node system's: the slave integrates the master "
+                   "twists it receives, and a loaded machine starves it (the real-time behaviour of the nodes is its "
+                   "own issue). Every number above carries it.")
     return out
+
+
+def _exp2_arms(rows: list[dict]) -> list[str]:
+    from ..grasp_set import ObjectModel
+
+    model = ObjectModel.load(exp2.OBJECT)
+    out = []
+    arms = dict.fromkeys((r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows)
+    for trajectory, operator, guidance in arms:
+        arm = [r for r in rows if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == (trajectory, operator, guidance)]
+        statuses = dict.fromkeys(str(r["status"]) for r in arm)
+        counts = ", ".join(f"{s} {sum(1 for r in arm if str(r['status']) == s)}" for s in statuses)
+        faces = [model.nearest(exp2.grasp_of(r)).face for r in arm if np.isfinite(float(r["grasp_x"]))]
+        face_counts = ", ".join(f"{f} {faces.count(f)}" for f in dict.fromkeys(faces))
+        force = max(float(r["max_cue_force"]) for r in arm)
+        distance = np.median([1000 * float(r["distance_to_admissible"]) for r in arm])
+        lost = np.nanmedian([1000 * float(r["lost_motion"]) for r in arm])
+        out.append(f"| {trajectory.upper()} | {operator} | {guidance} | {counts} | {_fmt(force)} | {_fmt(distance)} | "
+                   f"{_fmt(lost)} | {face_counts} |")
+    return out
+
+
+def _exp2_checks(rows: list[dict], scene: dict | None) -> list[str]:
+    off_force = max((float(r["max_cue_force"]) for r in rows if r["guidance"] == "off"), default=float("nan"))
+    lines = [f"- Unguided trials: the largest |f| recorded on `/master/cue_wrench` is **{_fmt(off_force)} N** "
+             "(must be 0)."]
+    if scene is not None:
+        errors = exp2.recomputation_errors(rows, scene)
+        bad = sum(1 for e in errors if e > exp2.RECOMPUTATION_TOLERANCE)
+        lines.append(f"- H of every ok row recomputed from its `q_final` and `setup.json`'s scene alone: "
+                     f"{len(errors)} rows, largest relative difference {_fmt(max(errors, default=float('nan')))}, "
+                     f"{bad} beyond {_percent(exp2.RECOMPUTATION_TOLERANCE)}.")
+    lost = {(r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows}
+    high = [k for k in lost if np.nanmedian([float(r["lost_motion"]) for r in rows
+                                             if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == k]) > 0.002]
+    lines.append("- Arms whose median lost motion exceeds 2 mm: "
+                 + (", ".join(f"{t.upper()} {o} {g}" for t, o, g in sorted(high)) or "none") + ".")
+    return lines
+
+
+def _scene(rows: list[dict]) -> str:
+    """The scan of ``tov_experiment scene`` and its pick."""
+    feasible = [r for r in rows if r["feasible_d"]]
+    lines = ["## The scene, chosen by the paper's description", "",
+             f"{len(rows)} candidates: object CoM x ∈ {list(scene_scan.GRID_X)} m, y ∈ {list(scene_scan.GRID_Y)} m, "
+             f"z = {scene_scan.TABLE_Z} m; T2 ±90° about y, T3 ±90° about z; the arm's wrist branch. Criteria "
+             "(fixed before any guided trial): (d) every top-grasp path feasible; (b) T3 H_top/H_best ≤ "
+             f"{scene_scan.NEAR_OPTIMAL}; (c) T1's ratio between T3's and T2's; (a) T2's top path close to a "
+             "singularity. **Pick rule: among the candidates meeting (b), (c) and (d), the smallest min a(s) of "
+             "T2's top path (ties: the larger max cond J).** H_best: the best admissible grasp of the box "
+             "(`tov_eval --best`'s search) from the candidate's branch.", "",
+             f"{len(feasible)} candidates meet (d); the feasible ones:", "",
+             "| # | object (x, y) [m] | T2 sign | T3 sign | branch | T1 ratio | T2 ratio | T2 min a | T2 max cond | "
+             "T3 ratio | (b) | (c) | chosen |", "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in feasible:
+        lines.append(f"| {int(r['candidate'])} | ({r['x']:.3f}, {r['y']:.3f}) | {int(r['t2_sign']):+d} | "
+                     f"{int(r['t3_sign']):+d} | {r['branch']} | {_fmt(r['t1_ratio'])} | {_fmt(r['t2_ratio'])} | "
+                     f"{_fmt(r['t2_a_min'])} | {_fmt(r['t2_cond_max'])} | {_fmt(r['t3_ratio'])} | "
+                     f"{'yes' if r['t3_near_optimal_b'] else 'no'} | {'yes' if r['t1_between_c'] else 'no'} | "
+                     f"{'**yes**' if r['chosen'] else ''} |")
+    chosen = next((r for r in rows if r["chosen"]), None)
+    lines += ["", "No candidate meets (b), (c) and (d)." if chosen is None else
+              f"Chosen: candidate {int(chosen['candidate'])} (written as `scene.yaml`). Its top grasp: "
+              + "; ".join(f"{t.upper()} H_top {_fmt(chosen[f'{t}_H_top'])}, H_best {_fmt(chosen[f'{t}_H_best'])}, "
+                          f"min a {_fmt(chosen[f'{t}_a_min'])}, max cond {_fmt(chosen[f'{t}_cond_max'])}"
+                          for t in ("t1", "t2", "t3")) + "."]
+    return "\n".join(lines)
 
 
 def _accuracy(out: Path, rows: list[dict], setup: dict) -> str:
@@ -372,5 +458,6 @@ def _setup(setup: dict) -> str:
     shown = {k: v for k, v in setup.items() if k != "backend"}
     return "\n".join(["## Setup (to redo it elsewhere)", "",
                       "All poses in the robot base frame `world`, metres and radians; 4x4 matrices row-major; "
-                      "trajectories are `config/trajectories/t{1,2,3}.yaml`.", "",
+                      "the scene (object start, trajectories' waypoints, the arm's seed configuration) is "
+                      "`node_system.scene`, enough to recompute H from a row's `q_final`.", "",
                       "```json", json.dumps(shown, indent=1, default=float), "```"])

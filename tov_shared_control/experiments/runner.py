@@ -1,5 +1,8 @@
 """Run approach trials on one of two backends, both returning a :class:`.simulation.Trace`.
 
+Both run the trials in a :class:`..scene.Scene` (the object start, the trajectories, the arm's
+seed configuration).
+
 ``simulation``: in one process with the nodes' core classes (:mod:`.simulation`); one robot
 model and one TOV problem per trajectory, shared by the trials.
 
@@ -7,13 +10,19 @@ model and one TOV problem per trajectory, shared by the trials.
 processes talking over DDS in their own domain, recorded to an MCAP bag). The trial is given
 to it as parameter overrides: the start grasp as ``slave_arm.initial_joint_positions`` (the
 IK solution on the experiments' branch), the intended grasp as ``tov_session.goal_grasp``,
-the operator stiffness, the seed, the gradient form and, beyond the paper's cue, the
+the operator (goal or regrasp, with the re-grasping operator's settings), its stiffness, the
+seed, the gradient form, the scene's trajectory as a path file and, beyond the paper's cue, the
 ``tov_cue`` parameters of :class:`.simulation.Shaping` (``constraint``, ``suggest``, ``object``
 and the gains: the node then runs its own suggestion search). The trace is read back from
 the bag: ``H`` from ``/tov/cost`` as recorded, the joint velocity integral recomputed with the
 core library at up to ``TRACE_POINTS`` recorded grasps, ``|f|`` from ``/master/cue_wrench``,
 the master speeds from ``/master/twist``, when the cue switched to the suggestion from
-``/tov/diagnostics`` (``cue: suggestion``); the final grasp and its cost from ``summary.json``.
+``/tov/diagnostics`` (``cue: suggestion``); the final grasp and its joint velocity integral from ``summary.json``;
+the largest recorded ``|f|`` over the whole bag (``max_cue_force``), the slave's last joint
+values (``q_final``), H and the status of the final grasp's joint path from them, and the lost
+motion ``|Δp_M − Δp_g|`` (the experiments couple with Λ = I, rRm = I, so the gripper should
+move exactly as the master) between the operator's release (``summary.json``'s
+``released_s``) and the end, from ``/master/pose`` and ``/slave/gripper_pose``.
 
 With ``suggest = global`` the simulation backend searches the suggestion once per trajectory
 and object (:func:`..suggestion.suggest` from the scene's top-grasp configuration, the cue
@@ -23,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+from dataclasses import asdict
 import subprocess
 import sys
 from functools import lru_cache
@@ -33,9 +43,9 @@ import numpy as np
 from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
-from ..path import load_path
 from ..resources import robot_file
-from ..scene import TOP_GRASP_Q
+from ..conversions import joint_state_to_q, pose_stamped_to_matrix
+from ..scene import ORIGINAL, Scene
 from ..suggestion import Descent, SearchSetup, suggest
 from ..tov import TOVProblem
 from . import simulation
@@ -50,26 +60,39 @@ def viper() -> RobotModel:
     return RobotModel.from_urdf(robot_file("viper_s850"), "gripper")
 
 
-@lru_cache(maxsize=None)
-def _problem(trajectory: str) -> TOVProblem:
-    return TOVProblem(viper(), load_path(trajectory), samples=simulation.SAMPLES)
+_PROBLEMS: dict[tuple[str, str], TOVProblem] = {}
+_SUGGESTIONS: dict[tuple, Descent | None] = {}
 
 
-@lru_cache(maxsize=None)
-def suggestion(trajectory: str, object_name: str = "box", workers: int = 1) -> Descent | None:
+def problem_of(scene: Scene, trajectory: str) -> TOVProblem:
+    """The TOV problem of ``trajectory`` in ``scene`` (one per scene and trajectory)."""
+    key = (scene.name, trajectory)
+    if key not in _PROBLEMS:
+        _PROBLEMS[key] = TOVProblem(viper(), scene.path(trajectory), samples=simulation.SAMPLES)
+    return _PROBLEMS[key]
+
+
+def suggestion(scene: Scene, trajectory: str, object_name: str = "box", workers: int = 1) -> Descent | None:
     """The globally best admissible grasp of ``object_name`` for ``trajectory`` (``None``: no
     admissible grasp has a feasible joint path)."""
-    setup = SearchSetup(str(robot_file("viper_s850")), "gripper", _problem(trajectory).path, simulation.SAMPLES,
-                        ObjectModel.load(object_name), tuple(float(x) for x in TOP_GRASP_Q))
-    return suggest(setup, workers).best
+    key = (scene.name, trajectory, object_name)
+    if key not in _SUGGESTIONS:
+        setup = SearchSetup(str(robot_file("viper_s850")), "gripper", scene.path(trajectory), simulation.SAMPLES,
+                            ObjectModel.load(object_name), tuple(float(x) for x in scene.arm_seed_configuration))
+        _SUGGESTIONS[key] = suggest(setup, workers).best
+    return _SUGGESTIONS[key]
 
 
 class Runner:
     """``runner(trial, trajectory, name) -> Trace``; ``work`` keeps the session bags."""
 
-    def __init__(self, backend: str = "simulation", work: Path | None = None, suggestion_workers: int = 1):
+    def __init__(self, backend: str = "simulation", work: Path | None = None, suggestion_workers: int = 1,
+                 scene: Scene | None = None, resume: bool = False, startup_timeout: float | None = None):
         """``backend``: ``session`` (the node system, the CLI's default) or ``simulation``;
-        ``suggestion_workers``: processes of the suggestion search (both backends)."""
+        ``suggestion_workers``: processes of the suggestion search (both backends); ``scene``:
+        default ``original``; ``resume``: a trial whose bag already holds a successful session
+        is read back instead of run again (a run cut short goes on where it stopped);
+        ``startup_timeout``: the sessions' ``startup_timeout_s`` (default: the session's)."""
         if backend not in BACKENDS:
             raise ValueError(f"unknown backend {backend!r}; expected one of {BACKENDS}")
         if backend == "session" and work is None:
@@ -77,34 +100,64 @@ class Runner:
         self.backend = backend
         self.work = None if work is None else Path(work)
         self.suggestion_workers = int(suggestion_workers)
+        self.scene = scene or Scene.original()
+        self.resume = bool(resume)
+        self.startup_timeout = startup_timeout
+        self._path_files: dict[str, Path] | None = None
 
-    def __call__(self, trial: simulation.Trial, trajectory: str, name: str) -> simulation.Trace:
-        problem = _problem(trajectory)
+    def path_spec(self, trajectory: str) -> str:
+        """What ``tov_session --trajectory`` gets: the name in the original scene, else a file."""
+        if self.scene.name == ORIGINAL:
+            return trajectory
+        if self._path_files is None:
+            self._path_files = self.scene.write_paths(self.work / "scene")
+        return str(self._path_files[trajectory])
+
+    def __call__(self, trial: simulation.Trial, trajectory: str, name: str, history: bool = True) -> simulation.Trace:
+        """``history``: also the trace along time (the session backend recomputes the joint velocity
+        integral along the recorded grasps); without, only the final figures."""
+        problem = problem_of(self.scene, trajectory)
         if self.backend == "simulation":
             best = None
             if trial.shaping.suggest == "global":
-                best = suggestion(trajectory, trial.shaping.object, self.suggestion_workers)
+                best = suggestion(self.scene, trajectory, trial.shaping.object, self.suggestion_workers)
                 if best is None:
                     raise RuntimeError(f"no admissible grasp of {trial.shaping.object!r} has a joint path "
                                        f"along {trajectory}: nothing to suggest")
-            return simulation.simulate(trial, viper(), problem.path, TOP_GRASP_Q, problem,
+            return simulation.simulate(trial, viper(), problem.path, self.scene.arm_seed_configuration, problem,
                                        None if best is None else best.grasp)
-        return self._session(trial, trajectory, problem, self.work / name)
+        return self._session(trial, trajectory, problem, self.work / name, history)
 
     # -- through tov_session ------------------------------------------------------------------
-    def _session(self, trial: simulation.Trial, trajectory: str, problem: TOVProblem, bag: Path) -> simulation.Trace:
-        q0 = simulation.start_configuration(viper(), problem.path.pose(0.0), trial.start_grasp, TOP_GRASP_Q)
-        command = session_command(trial, trajectory, q0, bag, self.suggestion_workers)
+    def _session(self, trial: simulation.Trial, trajectory: str, problem: TOVProblem, bag: Path,
+                 history: bool) -> simulation.Trace:
+        if self.resume and _succeeded(bag):
+            return trace_from_bag(bag, problem, history)
+        q0 = simulation.start_configuration(viper(), problem.path.pose(0.0), trial.start_grasp,
+                                            self.scene.arm_seed_configuration)
+        command = session_command(trial, self.path_spec(trajectory), q0, bag, self.suggestion_workers)
+        allowance = STARTUP_ALLOWANCE_S
+        if self.startup_timeout is not None:
+            command += ["--set", f"tov_session.startup_timeout_s={float(self.startup_timeout)!r}"]
+            allowance = max(allowance, 2 * self.startup_timeout + 30.0)
         try:
             done = subprocess.run(command, capture_output=True, text=True,
-                                  timeout=trial.duration + STARTUP_ALLOWANCE_S, env=dict(os.environ))
+                                  timeout=trial.duration + allowance, env=dict(os.environ))
         except subprocess.TimeoutExpired:
             raise RuntimeError(f"tov_session did not finish within {trial.duration + STARTUP_ALLOWANCE_S:.0f} s "
                                f"(bag {bag})") from None
         if done.returncode != 0:
             last = (done.stderr.strip().splitlines() or ["no message"])[-1]
             raise RuntimeError(f"tov_session exited with {done.returncode} for {bag.name}: {last}")
-        return trace_from_bag(bag, problem)
+        return trace_from_bag(bag, problem, history)
+
+
+def _succeeded(bag: Path) -> bool:
+    """A session ran to its end in ``bag`` (summary with exit code 0)."""
+    try:
+        return json.loads((bag / "summary.json").read_text()).get("exit_code") == 0
+    except (OSError, ValueError):
+        return False
 
 
 def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, bag: Path,
@@ -114,7 +167,7 @@ def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, ba
         return "[" + ", ".join(repr(float(v)) for v in values) + "]"
 
     command = [sys.executable, "-m", "tov_shared_control.session.cli",
-               "--trajectory", trajectory, "--operator", "passive" if trial.goal_grasp is None else "goal",
+               "--trajectory", trajectory, "--operator", "passive" if trial.goal_grasp is None else trial.operator,
                "--guidance", "on" if trial.guidance else "off", "--duration", repr(float(trial.duration)),
                "--bag", str(bag), "--seed", str(int(trial.seed)), "--quiet", "--no-plot",
                "--set", f"slave_arm.initial_joint_positions={numbers(q0)}",
@@ -124,6 +177,10 @@ def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, ba
         command += ["--set", f"tov_session.goal_grasp={numbers(goal)}",
                     "--set", f"haptic_master.operator_stiffness_linear={trial.impedance.stiffness_linear!r}",
                     "--set", f"haptic_master.operator_stiffness_angular={trial.impedance.stiffness_angular!r}"]
+        if trial.operator == "regrasp":
+            command += ["--set", f"haptic_master.regrasp_object={json.dumps(trial.regrasp_object)}"]
+            command += [item for name, value in asdict(trial.regrasp).items()
+                        for item in ("--set", f"haptic_master.regrasp_{name}={float(value)!r}")]
     shaping = trial.shaping
     if not shaping.paper:
         # strings quoted: the session reads the values as YAML, where a bare off is false
@@ -136,13 +193,35 @@ def session_command(trial: simulation.Trial, trajectory: str, q0: np.ndarray, ba
     return command
 
 
-def trace_from_bag(bag: Path, problem: TOVProblem) -> simulation.Trace:
+def trace_from_bag(bag: Path, problem: TOVProblem, history: bool = True) -> simulation.Trace:
     from ..session.analysis import load_session, recompute_cost
 
     summary = json.loads((bag / "summary.json").read_text())
     data = load_session(bag)
-    recomputed = recompute_cost(data, viper(), simulation.SAMPLES, max_points=TRACE_POINTS)
     trace = simulation.Trace()
+    if history:
+        _history(trace, data, recompute_cost(data, viper(), simulation.SAMPLES, max_points=TRACE_POINTS))
+    final = summary.get("final_grasp")
+    if final is not None:
+        trace.final_grasp = make_transform(quaternion_to_matrix(np.asarray(final["orientation"], dtype=float)),
+                                           np.asarray(final["position"], dtype=float))
+    jvi = summary.get("joint_velocity_integral")
+    trace.final_joint_velocity_integral = float(jvi) if jvi is not None else float("inf")
+    trace.max_cue_force = float(np.max(np.linalg.norm(data.cue[:, :3], axis=-1))) if len(data.cue) else 0.0
+    if data.joint_states:
+        trace.q_final = joint_state_to_q(data.joint_states[-1], viper())
+    trace.lost_motion = lost_motion_from_bag(bag, data, summary.get("released_s"))
+    if trace.final_grasp is None or trace.q_final is None:
+        trace.status = "no_grasp"
+        trace.final_H = float(summary["H_end"]) if summary.get("H_end") is not None else float("inf")
+    else:  # as the summary's joint velocity integral: the last /tov/cost may predate the arm's last motion
+        final = problem.evaluate(trace.final_grasp, trace.q_final)
+        trace.status, trace.final_H = final.status, final.H
+    return trace
+
+
+def _history(trace: simulation.Trace, data, recomputed) -> None:
+    """The trace along time: H as recorded, the joint velocity integral recomputed, |f|, speeds."""
     cue_index = np.searchsorted(data.cue_t, recomputed.t, side="right") - 1
     force = np.where(cue_index >= 0, np.linalg.norm(data.cue[np.maximum(cue_index, 0), :3], axis=-1)
                      if len(data.cue) else 0.0, 0.0)
@@ -156,11 +235,19 @@ def trace_from_bag(bag: Path, problem: TOVProblem) -> simulation.Trace:
     trace.angular_speed = [float(w) for w in np.linalg.norm(data.master_twist[:, 3:], axis=-1)]
     trace.suggestion_t = next((float(t) for t, values in zip(data.diagnostics_t, data.diagnostics)
                                if values.get("cue") == "suggestion"), None)
-    final = summary.get("final_grasp")
-    if final is not None:
-        trace.final_grasp = make_transform(quaternion_to_matrix(np.asarray(final["orientation"], dtype=float)),
-                                           np.asarray(final["position"], dtype=float))
-    trace.final_H = float(summary["H_end"]) if summary.get("H_end") is not None else float("inf")
-    jvi = summary.get("joint_velocity_integral")
-    trace.final_joint_velocity_integral = float(jvi) if jvi is not None else float("inf")
-    return trace
+
+
+def lost_motion_from_bag(bag: Path, data, released_s: float | None) -> float:
+    """``|Δp_M − Δp_g|`` [m] from the release (else the first master pose) to the end."""
+    from ..session.bag import read_messages
+
+    start_ns = data.start_ns + int(1e9 * released_s) if released_s is not None else 0
+    master = [(t, pose_stamped_to_matrix(m, "/master/pose")[:3, 3])
+              for _, t, m in read_messages(bag, ("/master/pose",)) if t >= start_ns]
+    gripper_t = data.start_ns + (np.asarray(data.gripper_t) * 1e9).astype(np.int64)
+    after = np.nonzero(gripper_t >= (master[0][0] if master else start_ns))[0]
+    if len(master) < 2 or len(after) < 2:
+        return float("nan")
+    moved_master = master[-1][1] - master[0][1]
+    moved_gripper = data.gripper_poses[after[-1]][:3, 3] - data.gripper_poses[after[0]][:3, 3]
+    return float(np.linalg.norm(moved_master - moved_gripper))

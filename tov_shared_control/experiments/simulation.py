@@ -3,8 +3,9 @@
 The loop is the node system's data flow, at the node rates, without DDS:
 
 * ``haptic_master``: :class:`~..master.HapticMaster` (eq. 22) at ``MASTER_RATE`` with the
-  operator model (:class:`~..master.PassiveOperator` or :class:`~..master.GoalOperator`) and
-  the latest cue wrench held between cue cycles;
+  operator model (:class:`~..master.PassiveOperator`, :class:`~..master.GoalOperator` or
+  :class:`~..regrasp.RegraspOperator`, who feels the cue) and the latest cue wrench held
+  between cue cycles;
 * ``slave_arm``: :class:`~..slave.SlaveArm` (eq. 23) at ``SLAVE_RATE``, commanded by the
   latest master twist;
 * ``tov_cue``: at ``CUE_RATE``, the grasp ``oTg = rTo(0)⁻¹ rTg`` of the current gripper pose,
@@ -37,6 +38,7 @@ from ..kinematics import RobotModel
 from ..lie import inverse, make_transform
 from ..master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator
 from ..path import ObjectPath
+from ..regrasp import RegraspOperator, RegraspSettings, coupling_for
 from ..slave import SlaveArm, SlaveSettings
 from ..tov import TOVProblem
 
@@ -46,6 +48,7 @@ CUE_RATE = 250.0  # the tov_cue node's default rate
 SAMPLES = 100
 
 
+OPERATORS = ("goal", "regrasp")
 CONSTRAINTS = ("none", "admissible")
 SUGGEST = ("off", "global")
 
@@ -100,6 +103,15 @@ class Trial:
     slave: SlaveSettings = SlaveSettings()
     seed: int = 0
     shaping: Shaping = Shaping()
+    operator: str = "goal"
+    """With a ``goal_grasp``: ``goal`` or ``regrasp`` (:class:`~..regrasp.RegraspOperator` of
+    ``regrasp_object``, starting at the same intent)."""
+    regrasp: RegraspSettings = RegraspSettings()
+    regrasp_object: str = "box"
+
+    def __post_init__(self) -> None:
+        if self.operator not in OPERATORS:
+            raise ValueError(f"operator must be one of {OPERATORS}, got {self.operator!r}")
 
 
 @dataclass
@@ -119,6 +131,14 @@ class Trace:
     final_grasp: np.ndarray | None = None
     final_H: float = float("inf")
     final_joint_velocity_integral: float = float("inf")
+    max_cue_force: float = 0.0
+    """Largest |f| rendered over the trial (N)."""
+    q_final: np.ndarray | None = None
+    """The slave's joint values at the end."""
+    lost_motion: float = float("nan")
+    """``|Δp_M − Δp_g|`` over the trial (m): master motion the gripper did not follow (Λ = I, rRm = I)."""
+    status: str = "no_grasp"
+    """Status of the final grasp's joint path from ``q_final``."""
 
 
 def start_configuration(robot: RobotModel, object_start: np.ndarray, grasp: np.ndarray,
@@ -151,7 +171,12 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
         operator = PassiveOperator()
     else:
         goal = master_goal(slave.tip_pose, object_start @ trial.goal_grasp, master.pose)
-        operator = GoalOperator(goal, trial.impedance, seed=trial.seed)
+        if trial.operator == "regrasp":
+            coupling = coupling_for(inverse(object_start) @ slave.tip_pose, master.pose, object_start)
+            operator = RegraspOperator(goal, ObjectModel.load(trial.regrasp_object), coupling, trial.impedance,
+                                       trial.regrasp, seed=trial.seed)
+        else:
+            operator = GoalOperator(goal, trial.impedance, seed=trial.seed)
     shaper = CueShaper(trial.cue)
     slave_every = int(round(MASTER_RATE / SLAVE_RATE))
     cue_every = int(round(MASTER_RATE / CUE_RATE))
@@ -159,6 +184,7 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
     dt_slave, dt_cue = slave_every / MASTER_RATE, cue_every / MASTER_RATE
     object_inverse = inverse(object_start)
     trace, previous, wrench = Trace(), None, np.zeros(6)
+    master_start, gripper_start = master.pose[:3, 3].copy(), slave.tip_pose[:3, 3].copy()
     if suggestion is not None:
         trace.suggestion_t = 0.0
     for k in range(steps + 1):
@@ -167,7 +193,7 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
             grasp = object_inverse @ slave.tip_pose
             result = problem.evaluate(grasp, slave.q, trial.gradient if trial.guidance else "none",
                                       warm_start=previous)
-            previous = result if result.ik_ok else None
+            previous = result if np.isfinite(result.H) else None  # as the node: any joint path seeds the next
             if trial.guidance:
                 descent = descent_gradient(result)
                 gradient = descent if model is None else trial.shaping.gradient(model, grasp, descent, suggestion)
@@ -185,11 +211,15 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
             trace.angular_speed.append(float(np.linalg.norm(master.twist[3:])))
             trace.final_grasp = grasp
             trace.final_H, trace.final_joint_velocity_integral = result.H, result.joint_velocity_integral
+            trace.status = result.status
         if k == steps:
             break
-        human = operator.wrench(master.time, master.pose, master.twist)
+        human = operator.wrench(master.time, master.pose, master.twist, wrench)
         master.step(wrench, human)
         if (k + 1) % slave_every == 0:
             slave.command(master.twist, time)
             slave.step(time, dt_slave)
+    trace.max_cue_force = max(trace.force_norm, default=0.0)
+    trace.q_final = slave.q.copy()
+    trace.lost_motion = float(np.linalg.norm((master.pose[:3, 3] - master_start) - (slave.tip_pose[:3, 3] - gripper_start)))
     return trace
