@@ -179,6 +179,27 @@ def test_compare_by_hand():
     assert np.isnan(result["joint_velocity_integral"]["welch_p"])
 
 
+def test_paired_tests_by_hand():
+    """Paired t from its formula, the exact Wilcoxon p of 6 same-sign differences (2/2⁶), Welch's
+    t from its formula; a pair with a grasp that is not ok leaves the test."""
+    off = np.array([1.0, 1.3, 0.9, 1.6, 1.1, 1.2])
+    on = np.array([0.5, 0.9, 0.7, 0.8, 0.6, 1.0])
+    result = exp2.tests(off, on)
+    d = on - off
+    t_paired = d.mean() / (d.std(ddof=1) / np.sqrt(len(d)))
+    assert result["paired_t_p"] == pytest.approx(2 * student_t.sf(abs(t_paired), len(d) - 1), rel=1e-9)
+    assert result["wilcoxon_p"] == pytest.approx(2 / 2 ** 6)
+    v_on, v_off = on.var(ddof=1) / 6, off.var(ddof=1) / 6
+    t_welch = (on.mean() - off.mean()) / np.sqrt(v_on + v_off)
+    dof = (v_on + v_off) ** 2 / (v_on ** 2 / 5 + v_off ** 2 / 5)
+    assert result["welch_p"] == pytest.approx(2 * student_t.sf(abs(t_welch), dof), rel=1e-9)
+    rows = [{"trajectory": "t2", "operator": "regrasp", "guidance": g, "trial": n, "status": "ok", "H": h}
+            for n in range(6) for g, h in (("off", off[n]), ("on", on[n]))]
+    rows[1]["status"] = "joint_limits"  # trial 0, guided
+    kept_off, kept_on = exp2.pairs(rows, "t2", "regrasp", "H")
+    assert np.array_equal(kept_off, off[1:]) and np.array_equal(kept_on, on[1:])
+
+
 def test_trial_variation_is_seeded_and_within_its_bounds():
     a, b = trials.variation(1, 3), trials.variation(1, 3)
     assert np.array_equal(a.start_grasp, b.start_grasp) and a.stiffness_scale == b.stiffness_scale
