@@ -223,7 +223,7 @@ def recompute_cost(data: SessionData, robot: RobotModel, samples: int | None = N
             status[k] = f"invalid: {error}"
             continue
         H[k], jvi[k], status[k] = result.H, result.joint_velocity_integral, result.status
-        previous = result if result.ik_ok else None
+        previous = result if np.isfinite(result.H) else None  # a path beyond the limits still seeds the next
     return Recomputation(at, H, jvi, data.cost[index], status, previous)
 
 

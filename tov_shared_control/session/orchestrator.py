@@ -104,7 +104,8 @@ OPTION_PARAMETERS: dict[str, tuple[str, str]] = {
     "guidance": ("tov_cue", "guidance"),
     "seed": ("haptic_master", "seed"),
 }
-OPERATORS = ("passive", "goal", "none")
+OPERATORS = ("passive", "goal", "regrasp", "none")
+GOAL_OPERATORS = ("goal", "regrasp")  # both aim at tov_session.goal_grasp
 
 
 @dataclass
@@ -249,10 +250,37 @@ def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[f
     start, from the slave's start ``rTg0 = FK(q0)`` through the slave's coupling
     (:func:`..slave.master_displacement`).
     """
-    from ..kinematics import RobotModel
     from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
+    from ..slave import master_displacement
+
+    gripper_start, object_start, coupling = _coupling_frames(parameters)
+    goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
+                                         np.asarray(goal_grasp[:3], dtype=float))
+    translation, rotation = master_displacement(gripper_start, goal, coupling)
+    return [float(v) for v in translation] + [float(v) for v in matrix_to_quaternion(rotation)]
+
+
+def regrasp_coupling(parameters: dict[str, Any]) -> dict[str, Any]:
+    """The re-grasping operator's coupling parameters (``haptic_master.regrasp_*``): the grasp
+    ``oTg`` at the master's start (the slave's start configuration on the object at the path
+    start), ``oRm = rRo(0)ᵀ rRm`` and the slave's scales."""
+    from ..lie import inverse, matrix_to_quaternion
+
+    gripper_start, object_start, coupling = _coupling_frames(parameters)
+    grasp = inverse(object_start) @ gripper_start
+    return {"regrasp_start_grasp": [float(v) for v in grasp[:3, 3]]
+            + [float(v) for v in matrix_to_quaternion(grasp[:3, :3])],
+            "regrasp_frame_rotation": [float(v) for v in matrix_to_quaternion(
+                object_start[:3, :3].T @ coupling.master_base_rotation)],
+            "regrasp_linear_scale": coupling.linear_scale, "regrasp_angular_scale": coupling.angular_scale}
+
+
+def _coupling_frames(parameters: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, Any]:
+    """``(rTg0 = FK(q0), rTo(0), the slave's coupling settings)`` of the session's slave and path."""
+    from ..kinematics import RobotModel
+    from ..lie import quaternion_to_matrix
     from ..resources import robot_file
-    from ..slave import SlaveSettings, master_displacement
+    from ..slave import SlaveSettings
 
     slave = parameters["slave_arm"]["ros__parameters"]
 
@@ -267,10 +295,7 @@ def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[f
                              master_base_rotation=quaternion_to_matrix(
                                  np.asarray(value("master_base_rotation"), dtype=float)))
     object_start = load_path(parameters["path_provider"]["ros__parameters"]["path"]).pose(0.0)
-    goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
-                                         np.asarray(goal_grasp[:3], dtype=float))
-    translation, rotation = master_displacement(robot.tip_pose(q0[None])[0], goal, coupling)
-    return [float(v) for v in translation] + [float(v) for v in matrix_to_quaternion(rotation)]
+    return robot.tip_pose(q0[None])[0], object_start, coupling
 
 
 SESSION_DEFAULTS = {"trajectory": "t2", "operator": "goal", "guidance": "on"}
@@ -308,12 +333,15 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
         raise InputError(source, "path_provider.ros__parameters.path", f"expected a string, got {provider['path']!r}")
     provider["path"] = resolve_trajectory(provider["path"])
     master = merged["haptic_master"]["ros__parameters"]
-    if master["operator"] == "goal" and "operator_goal" not in master:
+    if master["operator"] in GOAL_OPERATORS and "operator_goal" not in master:
         try:
             master["operator_goal"] = operator_goal(merged, settings.goal_grasp)
         except ValueError as error:  # bad slave_arm parameters (robot, joint positions, scales)
             raise InputError(source, "haptic_master.ros__parameters.operator_goal",
                              f"cannot derive it from tov_session.goal_grasp and slave_arm: {error}") from None
+    if master["operator"] == "regrasp":
+        for key, value in regrasp_coupling(merged).items():
+            master.setdefault(key, value)
     guidance = merged["tov_cue"]["ros__parameters"]["guidance"]
     effective = {"trajectory": provider["path"],
                  "operator": str(master["operator"]),
