@@ -12,11 +12,11 @@ from tov_shared_control.collision import ArmCollisionModel, CollisionProblem
 from tov_shared_control.experiments import cli, collision, runner, simulation, trials
 from tov_shared_control.experiments.tables import read_csv, write_csv
 from tov_shared_control.obstacles import ObstacleScene
-from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q
+from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q, Scene
 
 
 def test_clearance_of_the_top_grasp_is_that_of_its_own_joint_path():
-    problem = runner._problem("t1")
+    problem = runner.problem_of(Scene.original(), "t1")
     scene_problem = CollisionProblem(ArmCollisionModel.from_urdf(runner.viper()), ObstacleScene.load("shelf"))
     direct = scene_problem.evaluate(problem.evaluate(problem.grasp_at(TOP_GRASP_Q), TOP_GRASP_Q).joint_path, problem.s)
     distance, cost, link, obstacle = collision.clearance(problem.grasp_at(TOP_GRASP_Q), scene_problem)
@@ -54,7 +54,7 @@ def test_compare_by_hand():
 def test_the_combined_conditions_reach_the_cue_node_as_its_parameters(tmp_path):
     approach = trials.variation(0, 0)
     trial = trials.trial(approach, 10.0, True, "exact", collision.CONDITIONS["combined_suggestion"])
-    q0 = simulation.start_configuration(runner.viper(), runner._problem("t1").path.pose(0.0), trial.start_grasp,
+    q0 = simulation.start_configuration(runner.viper(), runner.problem_of(Scene.original(), "t1").path.pose(0.0), trial.start_grasp,
                                         TOP_GRASP_Q)
     command = runner.session_command(trial, "t1", q0, tmp_path / "bag")
     settings = [command[i + 1] for i, item in enumerate(command) if item == "--set"]

@@ -17,7 +17,7 @@ from hypothesis import given, settings, strategies as st
 
 from tov_shared_control.errors import InputError
 from tov_shared_control.grasp_set import ObjectModel, opening_width, roll_intervals
-from tov_shared_control.lie import exp6, inverse, log6
+from tov_shared_control.lie import exp6, inverse, log6, make_transform
 from tov_shared_control.path import load_path
 from tov_shared_control.resources import config_file
 from tov_shared_control.scene import TOP_GRASP
@@ -262,12 +262,20 @@ def test_admissible_cue_settles_at_a_bound_where_the_exact_cone_chatters():
     from dataclasses import replace
 
     from tov_shared_control.experiments import exp3, runner, trials
+    from tov_shared_control.lie import exp3 as rotation_exp
 
+    # the approach this test was built on (experiment 3's first T1 approach while the trials were
+    # spread by a yaw about the approach axis): the top grasp yawed by −0.0755 rad, 7.6 cm above its goal
+    rotation = TOP_GRASP[:3, :3] @ rotation_exp(np.array([0.0, 0.0, -math.atan2(0.075381441732591023,
+                                                                                 0.99715477145843112)]))
+    approach = trials.OperatorVariation(
+        start_grasp=make_transform(rotation, np.array([0.031797785031902170, -0.0039953047771368062, 0.10546966117788267])),
+        goal_grasp=make_transform(rotation, np.array([0.0090227292211575404, 0.0096291979482127556, 0.03])),
+        stiffness_scale=1.2967721727791566, seed=2017000)
     tail_speeds = {}
     for gain in (0.0, 1000.0):
         shaping = replace(exp3.CUES["admissible"], boundary_gain=gain)
-        trace = runner.Runner("simulation")(trials.trial(trials.variation(0, 0), 12.0, True, "exact", shaping),
-                                            "t1", "settle")
+        trace = runner.Runner("simulation")(trials.trial(approach, 12.0, True, "exact", shaping), "t1", "settle")
         t, speed = np.asarray(trace.speed_t), np.asarray(trace.linear_speed)
         tail_speeds[gain] = speed[t > t[-1] - 3.0].max()
         assert MODEL.nearest(trace.final_grasp).distance < 2e-3  # on the object either way

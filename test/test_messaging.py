@@ -7,6 +7,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from hypothesis import given, settings, strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 
 from tov_shared_control.nodes.messaging import (JointStateTemplate, StampedTemplate, decode_joint_state,
@@ -51,15 +52,22 @@ def test_twist_and_wrench_templates(kind, frame, stamp, values):
     assert decode_stamped(serialize_message(message), 6) == (stamp, frame, tuple(values))
 
 
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
 @settings(max_examples=60, deadline=None)
 @given(joint_names=names, stamp=stamps, data=st.data())
 def test_joint_state_template_and_decoder(joint_names, stamp, data):
     n = len(joint_names)
     q = data.draw(st.lists(numbers, min_size=n, max_size=n))
     v = data.draw(st.lists(numbers, min_size=n, max_size=n))
-    message = deserialize_message(JointStateTemplate(JointState, joint_names).fill(stamp, q, v), JointState)
+    data = JointStateTemplate(JointState, joint_names).fill(stamp, q, v)
+    message = deserialize_message(data, JointState)
     assert list(message.name) == joint_names and list(message.position) == q and list(message.velocity) == v
     assert len(message.effort) == 0
+    # a strict, independent CDR reader (as in rosbags and Foxglove) takes the bytes as they are
+    strict = TYPESTORE.deserialize_cdr(data, "sensor_msgs/msg/JointState")
+    assert list(strict.position) == q and list(strict.velocity) == v
     assert decode_joint_state(serialize_message(message)) == (stamp, tuple(joint_names), tuple(q))
 
 

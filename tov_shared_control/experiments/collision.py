@@ -34,10 +34,10 @@ from scipy import stats
 from ..collision import ArmCollisionModel, CollisionProblem
 from ..lie import matrix_to_quaternion
 from ..obstacles import ObstacleScene
-from ..scene import TOP_GRASP_Q
+from ..scene import Scene, TOP_GRASP_Q
 from .exp3 import settle_thresholds, suggestion_start
 from .progress import ProgressBar
-from .runner import Runner, _problem, viper
+from .runner import Runner, problem_of, viper
 from .simulation import Shaping, start_configuration
 from .tables import column
 from .trials import trial, variation
@@ -62,7 +62,7 @@ COLUMNS = ("condition", "trial", *MEASURES, "collides", "closest_link", "closest
 def clearance(grasp: np.ndarray, collision: CollisionProblem) -> tuple[float, float, str, str]:
     """``(min clearance [m], C, closest link, closest obstacle)`` of the post-grasp motion of
     ``grasp`` on T1 (module docstring); ``(nan, nan, "", "")`` without a joint path."""
-    problem = _problem(TRAJECTORY)
+    problem = problem_of(Scene.original(), TRAJECTORY)  # the shelf stands at T1's end in this scene
     q_start = start_configuration(viper(), problem.path.pose(0.0), grasp, TOP_GRASP_Q)
     result = collision.evaluate(problem.evaluate(grasp, q_start).joint_path, problem.s, gradient=False)
     if not math.isfinite(result.cost):

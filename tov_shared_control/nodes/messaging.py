@@ -77,12 +77,14 @@ class JointStateTemplate:
         marker_q = [1.0 + k / 1024 for k in range(n)]
         marker_v = [-1.0 - k / 1024 for k in range(n)]
         data = serialize_message(message_type(name=list(names), position=marker_q, velocity=marker_v))
-        self._buffer = bytearray(data)
         self._values = struct.Struct(f"<{n}d")
         self._position = data.find(self._values.pack(*marker_q))
         self._velocity = data.find(self._values.pack(*marker_v))
         if data[:2] != LITTLE_ENDIAN_CDR or min(self._position, self._velocity) < 0:
             raise RuntimeError("unexpected CDR layout of JointState")
+        # serialize_message pads its buffer; the message ends with the empty effort's length, and
+        # strict readers (rosbags, Foxglove) refuse trailing bytes
+        self._buffer = bytearray(data[:self._velocity + self._values.size + 4])
 
     def fill(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float]) -> bytes:
         sec, nanosec = divmod(stamp_ns, NANOSECONDS)

@@ -74,7 +74,10 @@ def slope_per_minute(t: np.ndarray, y: np.ndarray) -> tuple[float, float] | None
     if np.ptp(y[ok]) == 0:
         return 0.0, (math.inf if ok.sum() == 2 else 0.0)
     fit = linregress(t[ok] / 60.0, y[ok])
-    return float(fit.slope), (math.inf if ok.sum() == 2 else float(fit.stderr))
+    if ok.sum() == 2:
+        return float(fit.slope), math.inf
+    # nan where y's variance underflows (a constant series up to a denormal): no scatter
+    return float(fit.slope), float(fit.stderr) if math.isfinite(fit.stderr) else 0.0
 
 
 def drift_p_value(slope: float, standard_error: float, degrees_of_freedom: int, worse: float) -> float:
