@@ -11,13 +11,19 @@ from tov_shared_control import realtime
 
 @pytest.fixture(autouse=True)
 def allowed(monkeypatch):
-    monkeypatch.delenv("TOV_REALTIME", raising=False)  # the suite turns requests off (conftest)
+    monkeypatch.setenv("TOV_REALTIME", "on")  # opt-in; the suite turns requests off (conftest)
 
 
-def test_turned_off_by_the_environment(monkeypatch):
-    monkeypatch.setenv("TOV_REALTIME", "off")
+@pytest.mark.parametrize("setting", ["off", "", None])
+def test_only_asked_when_turned_on(monkeypatch, setting):
+    if setting is None:
+        monkeypatch.delenv("TOV_REALTIME")
+    else:
+        monkeypatch.setenv("TOV_REALTIME", setting)
+    calls = []
+    monkeypatch.setattr(os, "sched_setscheduler", lambda *args: calls.append(args))
     grant = realtime.request("tov_cue")
-    assert not grant.granted and "TOV_REALTIME=off" in grant.reason
+    assert not grant.granted and "TOV_REALTIME is not on" in grant.reason and not calls
 
 
 def test_refused_request_is_reported_not_raised(monkeypatch):

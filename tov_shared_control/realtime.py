@@ -51,11 +51,12 @@ class Grant:
 def request(role: str) -> Grant:
     """Ask SCHED_FIFO at the priority of ``role`` for the calling thread; never raises.
 
-    ``TOV_REALTIME=off`` in the environment skips the request (the test suite sets it: it runs
-    several sessions at once beside its own process, which real-time nodes would starve)."""
+    Opt-in: only with ``TOV_REALTIME=on`` in the environment. Granted on this 2-core machine,
+    the FIFO device loops took 72–73 % of a core each and starved the recorder's normal-priority
+    DDS threads (every topic recorded at 8 Hz, idle machine), so by default nothing is asked."""
     priority = PRIORITIES[role]
-    if os.environ.get(ENVIRONMENT, "on").lower() == "off":
-        return Grant(role, priority, False, f"{ENVIRONMENT}=off")
+    if os.environ.get(ENVIRONMENT, "off").lower() != "on":
+        return Grant(role, priority, False, f"{ENVIRONMENT} is not on")
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (OSError, AttributeError) as error:  # EPERM without the privilege; no SCHED_FIFO off Linux
