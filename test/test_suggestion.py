@@ -186,8 +186,13 @@ def test_cue_node_suggests_the_core_suggestion_and_springs_towards_it(ros_domain
         assert message.header.frame_id == "world"
         np.testing.assert_allclose(pose_stamped_to_matrix(message, "suggestion"), bench.object_pose @ expected.grasp,
                                    atol=1e-6)
-        values = {kv.key: kv.value for kv in bench.last_status().values}
-        assert values["suggestion"] == "ready" and values["cue"] == "suggestion"
+        def status() -> dict[str, str]:
+            return {kv.key: kv.value for kv in bench.last_status().values}
+
+        # /diagnostics comes at 1 Hz (and on a change of state): the next one reports the search done
+        assert bench.spin_until(lambda: status()["suggestion"] == "ready", timeout=5.0), status()
+        values = status()
+        assert values["cue"] == "suggestion"
         assert float(values["suggestion_H"]) == pytest.approx(expected.H, rel=1e-8)  # printed to 9 digits
         gripper = viper.tip_pose(bench.q[None])[0]
         spring = MODEL.spring(inverse_pose(bench.object_pose) @ gripper, expected.grasp, 100.0, 0.05)
