@@ -75,7 +75,7 @@ def test_timed_cycle_moves_the_grasp_by_one_step_and_keeps_q_start_on_it(viper):
     grasps, configurations = grasp_cycle(problem, TOP_GRASP_Q)
     assert len(grasps) == 2 * STEPS_PER_SWEEP
     previous = problem.grasp_at(TOP_GRASP_Q)
-    for k, (grasp, q) in enumerate(zip(grasps, configurations)):
+    for grasp, q in zip(grasps, configurations):
         step = log6(inverse(previous) @ grasp)
         assert np.linalg.norm(step[:3]) == pytest.approx(STEP_TRANSLATION, rel=1e-6)
         assert np.linalg.norm(step[3:]) == pytest.approx(STEP_ROTATION, rel=1e-6)

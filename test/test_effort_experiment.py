@@ -16,7 +16,7 @@ def test_the_candidate_grid_is_admissible_and_covers_every_face():
                    for c in model.charts)
     assert len(grid) == expected
     assert {face for face, _, _ in grid} == {face.name for face in model.faces}
-    for _, p, grasp in grid:
+    for _, _, grasp in grid:
         assert model.nearest(grasp).distance < 1e-9  # on the set
     assert len({tuple(np.round(g[:3, :].ravel(), 9)) for _, _, g in grid}) == len(grid)  # all distinct
 

@@ -170,12 +170,12 @@ def _robots(viper, planar, random_arm):
 
 
 def fd_jacobian_derivative(robot: RobotModel, q: np.ndarray, step: float = 1e-6) -> np.ndarray:
-    """Central differences of the batched LOCAL Jacobian, (n, 6, n) with [l, :, j] = ∂J_j/∂q_l."""
+    """Central differences of the batched LOCAL Jacobian, (n, 6, n) with [k, :, j] = ∂J_j/∂q_k."""
     out = np.empty((robot.nq, 6, robot.nq))
-    for l in range(robot.nq):
+    for k in range(robot.nq):
         dq = np.zeros(robot.nq)
-        dq[l] = step
-        out[l] = (robot.pinocchio_jacobian(q + dq) - robot.pinocchio_jacobian(q - dq)) / (2 * step)
+        dq[k] = step
+        out[k] = (robot.pinocchio_jacobian(q + dq) - robot.pinocchio_jacobian(q - dq)) / (2 * step)
     return out
 
 
@@ -183,9 +183,9 @@ def fd_tip_jacobian(robot: RobotModel, q: np.ndarray, step: float = 1e-6) -> np.
     """LOCAL Jacobian from central differences of the Pinocchio tip pose: log(T⁻¹ T(q ± ε))."""
     pose = robot.pinocchio_tip_pose(q)
     columns = []
-    for l in range(robot.nq):
+    for k in range(robot.nq):
         dq = np.zeros(robot.nq)
-        dq[l] = step
+        dq[k] = step
         plus = log6(inverse(pose) @ robot.pinocchio_tip_pose(q + dq))
         minus = log6(inverse(pose) @ robot.pinocchio_tip_pose(q - dq))
         columns.append((plus - minus) / (2 * step))

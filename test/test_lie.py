@@ -77,7 +77,10 @@ def test_ad_is_the_motion_bracket(rng):
     np.testing.assert_allclose(ad(a), np.array(pin.Motion(a).action), atol=1e-15)
     # bracket via the derivative of the adjoint: d/dt Ad_{exp(t a)} b at t = 0
     eps = 1e-6
-    adjoint = lambda x: np.array(pin.SE3(exp6(x)).action)
+
+    def adjoint(x):
+        return np.array(pin.SE3(exp6(x)).action)
+
     np.testing.assert_allclose(ad(a) @ b, (adjoint(eps * a) @ b - adjoint(-eps * a) @ b) / (2 * eps), atol=1e-8)
     np.testing.assert_allclose(ad(np.stack([a, b])), np.stack([ad(a), ad(b)]))
 

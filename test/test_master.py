@@ -15,7 +15,9 @@ vectors = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array).f
     lambda v: np.linalg.norm(v) > 0.1)
 
 
-def run(master: HapticMaster, seconds: float, cue=np.zeros(6), operator=PassiveOperator(), check=None):
+def run(master: HapticMaster, seconds: float, cue=None, operator=None, check=None):
+    cue = np.zeros(6) if cue is None else cue
+    operator = PassiveOperator() if operator is None else operator
     for _ in range(int(round(seconds / master.parameters.dt))):
         advance(master, operator, cue)
         if check is not None:

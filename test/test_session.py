@@ -52,10 +52,10 @@ def _wait_for_status(session: subprocess.Popen) -> list[str]:
 def _finish(session: subprocess.Popen, timeout: float = 60.0) -> tuple[int, str, str]:
     try:
         out, err = session.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
+    except subprocess.TimeoutExpired as timeout_error:
         session.kill()
         out, err = session.communicate()
-        raise AssertionError(f"session did not end: {out} {err}")
+        raise AssertionError(f"session did not end: {out} {err}") from timeout_error
     return session.returncode, out, err
 
 
@@ -211,7 +211,7 @@ def test_two_concurrent_sessions_never_hear_each_other(tmp_path):
                              "--operator", "goal", "--guidance", "off")
                 for name, bag in runs.items()}
     domains = set()
-    for name, session in sessions.items():
+    for session in sessions.values():
         code, out, err = _finish(session, timeout=90)
         assert code == 0, err
         domains.add(int(re.search(r"ROS_DOMAIN_ID (\d+)", out).group(1)))

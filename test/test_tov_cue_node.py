@@ -368,7 +368,7 @@ def test_guidance_off_gives_exactly_zero_wrench_in_every_state(unguided, viper, 
         monkeypatch.setattr(node, "_evaluate", lambda now, state=state: (
             np.full(6, 10.0), np.eye(3), state, "injected", None))
         expected = cue.GUIDANCE_OFF if state == cue.OK else state
-        assert bench.spin_until(lambda: _state_is(bench, expected)), (state, bench.describe())
+        assert bench.spin_until(lambda expected=expected: _state_is(bench, expected)), (state, bench.describe())
         spin_for(bench.executor, 0.05)
     monkeypatch.setattr(node, "_evaluate", real)
     bench.q = _limit_configuration(viper)  # a real joint_limits grasp: ∇V would be rendered

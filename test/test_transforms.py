@@ -124,7 +124,7 @@ def test_derived_tf_chain_world_to_gripper_is_the_gripper_pose_at_the_same_stamp
     np.testing.assert_allclose(edges["master_base"][1][:3, :3], quaternion_to_matrix(np.array(rotation)), atol=1e-12)
     joint_messages = [(t_ns, m) for t_ns, m in dynamic if m.transforms[0].child_frame_id != "object"]
     assert len(joint_messages) == 20  # the joint state before the URDF was kept
-    for q, stamp, (t_ns, message) in zip(qs, stamps, sorted(joint_messages, key=lambda e: e[0])):
+    for q, stamp, (_, message) in zip(qs, stamps, sorted(joint_messages, key=lambda e: e[0])):
         assert {tf.header.stamp.sec * 10**9 + tf.header.stamp.nanosec for tf in message.transforms} == {stamp}
         assert len(message.transforms) == 6
         pose = compose({**edges, **{tf.child_frame_id: (tf.header.frame_id, tf_matrix(tf))

@@ -122,9 +122,10 @@ class Payload:
         object.__setattr__(self, "inertia", inertia)
 
     @classmethod
-    def box(cls, mass: float, size: np.ndarray, rotation: np.ndarray = np.eye(3)) -> "Payload":
+    def box(cls, mass: float, size: np.ndarray, rotation: np.ndarray | None = None) -> "Payload":
         """A uniform box of edge lengths ``size`` (box axes), its axes at ``rotation`` in object axes:
         ``I_c = R diag(m/12 (b² + c²), m/12 (a² + c²), m/12 (a² + b²)) Rᵀ``."""
+        rotation = np.eye(3) if rotation is None else rotation
         a2, b2, c2 = np.asarray(size, dtype=float) ** 2
         principal = mass / 12.0 * np.diag([b2 + c2, a2 + c2, a2 + b2])
         return cls(float(mass), rotation @ principal @ rotation.T)

@@ -242,7 +242,7 @@ def collision_table(records: list[dict], machine: dict) -> str:
              "times in ms, median / p99 of warm haptic cycles with the exact gradient",
              f"{'N':>5}  {'H + w_c C':>17}  {'H alone':>17}  {'coal pairs / all pairs':>22}"]
     for r in records:
-        def cell(key: str) -> str:
+        def cell(key: str, r: dict = r) -> str:
             return f"{r[key]['median']:.3f} / {r[key]['p99']:.3f}".rjust(17)
         pairs = f"{r['exact_pairs_median']:.0f} / {r['pairs_total']}"
         lines.append(f"{r['samples']:>5}  {cell('tov_collision_ms')}  {cell('tov_ms')}  {pairs:>22}")
@@ -261,7 +261,7 @@ def table(records: list[dict], machine: dict, robot: str) -> str:
         f"{'(c)/(b)':>8}  {'grad rel err':>12}",
     ]
     for r in records:
-        def cell(key: str, width: int) -> str:
+        def cell(key: str, width: int, r: dict = r) -> str:
             return f"{r[key]['median']:.3f} / {r[key]['p99']:.3f}".rjust(width)
         lines.append(f"{r['samples']:>5}  {cell('h_only_ms', 15)}  {cell('h_grad_ms', 17)}  "
                      f"{cell('fd_ms', 17)}  {r['speedup_vs_fd']:>8.1f}  {r['grad_rel_error']:>12.2e}")

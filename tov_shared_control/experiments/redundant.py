@@ -108,7 +108,7 @@ def compare(rows: list[dict]) -> list[dict]:
     """Per trajectory, comparison and measure: means, the change and the paired t test."""
     out = []
     for name in dict.fromkeys(row["trajectory"] for row in rows):
-        def values(condition, measure):
+        def values(condition, measure, name=name):
             chosen = [r for r in rows if r["trajectory"] == name and (r["guidance"], r["nullspace"]) == condition]
             return np.array([r[measure] for r in sorted(chosen, key=lambda r: r["trial"])], float)
 
