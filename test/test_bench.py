@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tov_shared_control.contract import (CUE_WRENCH, GRIPPER_POSE, MASTER_POSE, MASTER_TWIST, OBJECT_POSE,
+                                         RECORDED_TYPES)
 from tov_shared_control.cli.bench import STEP_ROTATION, STEP_TRANSLATION, STEPS_PER_SWEEP, grasp_cycle
 from tov_shared_control.lie import inverse, log6
 from tov_shared_control.path import load_path
@@ -115,35 +117,35 @@ def test_session_figures_of_a_known_bag(tmp_path):
 
     from tov_shared_control.cli.session_bench import WARMUP_S, analyse
     from tov_shared_control.conversions import matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped
-    from tov_shared_control.session.bag import TOPIC_TYPES, BagWriter
+    from tov_shared_control.session.bag import BagWriter
 
     start, seconds = 1_700_000_000 * 10**9, 4.0
     bag = tmp_path / "bag"
     twist_delays, cue_delays = [], []
     with BagWriter(bag) as writer:
-        for topic in ("/master/twist", "/master/pose", "/slave/gripper_pose", "/master/cue_wrench"):
-            writer.add_topic(topic, TOPIC_TYPES[topic])
+        for topic in (MASTER_TWIST, MASTER_POSE, GRIPPER_POSE, CUE_WRENCH):
+            writer.add_topic(topic, RECORDED_TYPES[topic])
         for k in range(int(seconds * 1000)):  # master at 1 kHz, moving 0.1 m along x over the run
             stamp = start + k * 10**6
             delay = 5_000_000 if k % 100 == 0 else 1_000_000
             pose = np.eye(4)
             pose[0, 3] = 0.1 * k / (seconds * 1000)
-            writer.write("/master/pose", stamp + delay,
+            writer.write(MASTER_POSE, stamp + delay,
                          serialize_message(matrix_to_pose_stamped(pose, "master_base", nanoseconds_to_time(stamp))))
-            writer.write("/master/twist", stamp + delay, serialize_message(
+            writer.write(MASTER_TWIST, stamp + delay, serialize_message(
                 numpy_to_twist_stamped(np.zeros(6), "master_base", nanoseconds_to_time(stamp))))
             if stamp >= start + WARMUP_S * 1e9:
                 twist_delays.append(delay / 1e6)
             if k % 2 == 0:  # slave at 500 Hz, following 90 % of the master's motion
                 gripper = np.eye(4)
                 gripper[0, 3] = 0.4 + 0.9 * pose[0, 3]
-                writer.write("/slave/gripper_pose", stamp + 10**6,
+                writer.write(GRIPPER_POSE, stamp + 10**6,
                              serialize_message(matrix_to_pose_stamped(gripper, "world", nanoseconds_to_time(stamp))))
             if k % 4 == 0:  # cue at 250 Hz stamped with the gripper pose it used, received 2-3 ms later
                 cue = WrenchStamped()
                 cue.header.frame_id, cue.header.stamp = "master_base", nanoseconds_to_time(stamp)
                 delay = 3_000_000 if k % 8 == 0 else 2_000_000
-                writer.write("/master/cue_wrench", stamp + delay, serialize_message(cue))
+                writer.write(CUE_WRENCH, stamp + delay, serialize_message(cue))
                 if stamp >= start + WARMUP_S * 1e9:
                     cue_delays.append(delay / 1e6)
     end = start + int(seconds * 1e9) - 1
@@ -156,16 +158,16 @@ def test_session_figures_of_a_known_bag(tmp_path):
     window = (end - start) / 1e9 - WARMUP_S
     assert figures["window_s"] == pytest.approx(window)
     topics = figures["topics"]
-    assert topics["/master/twist"]["nominal_hz"] == 1000.0  # the node default (no session.yaml in this bag)
-    assert topics["/master/twist"]["rate_hz"] == pytest.approx(len(twist_delays) / window)
-    assert topics["/master/twist"]["rate_hz"] == pytest.approx(1000.0, rel=1e-3)
-    assert topics["/slave/gripper_pose"]["rate_hz"] == pytest.approx(500.0, rel=1e-3)
-    assert topics["/master/cue_wrench"]["rate_hz"] == pytest.approx(250.0, rel=1e-2)
-    latency = topics["/master/twist"]["latency_ms"]
+    assert topics[MASTER_TWIST]["nominal_hz"] == 1000.0  # the node default (no session.yaml in this bag)
+    assert topics[MASTER_TWIST]["rate_hz"] == pytest.approx(len(twist_delays) / window)
+    assert topics[MASTER_TWIST]["rate_hz"] == pytest.approx(1000.0, rel=1e-3)
+    assert topics[GRIPPER_POSE]["rate_hz"] == pytest.approx(500.0, rel=1e-3)
+    assert topics[CUE_WRENCH]["rate_hz"] == pytest.approx(250.0, rel=1e-2)
+    latency = topics[MASTER_TWIST]["latency_ms"]
     assert latency["p50"] == pytest.approx(1.0) and latency["max"] == pytest.approx(5.0)
     assert latency["p99"] == pytest.approx(np.percentile(twist_delays, 99))
-    assert topics["/master/cue_wrench"]["latency_ms"]["p50"] == pytest.approx(np.median(cue_delays))
-    assert topics["/object/pose"]["count"] == 0 and topics["/object/pose"]["latency_ms"]["p50"] is None
+    assert topics[CUE_WRENCH]["latency_ms"]["p50"] == pytest.approx(np.median(cue_delays))
+    assert topics[OBJECT_POSE]["count"] == 0 and topics[OBJECT_POSE]["latency_ms"]["p50"] is None
     # The cue's stamp is its gripper pose's: no cycle time, all of the delay is delivery.
     assert figures["cue_latency"]["cycle"]["max"] == 0.0
     # Over the window the master moved 0.05 m, the gripper 90 % of it: 5 mm lost.

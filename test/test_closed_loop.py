@@ -19,6 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64
 
+from tov_shared_control.contract import COST, DIAGNOSTICS
 from tov_shared_control.nodes.haptic_master import HapticMasterNode
 from tov_shared_control.nodes.path_provider import PathProviderNode
 from tov_shared_control.nodes.slave_arm import SlaveArmNode
@@ -56,8 +57,8 @@ def test_passive_operator_follows_the_cue_and_h_decreases(ros_domain):
         costs.append(message.data)
         cost_states.append(states[-1].split(":")[0] if states else "")
 
-    probe.create_subscription(Float64, "/tov/cost", on_cost, 1000)
-    probe.create_subscription(DiagnosticArray, "/diagnostics",
+    probe.create_subscription(Float64, COST, on_cost, 1000)
+    probe.create_subscription(DiagnosticArray, DIAGNOSTICS,
                               lambda m: states.extend(s.message for s in m.status if s.hardware_id == "tov_cue"), 100)
     executor = SingleThreadedExecutor(context=context)
     for node in nodes + [probe]:

@@ -6,8 +6,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
-from tov_shared_control.cue import (FAULT_RAMP_CYCLES, INVALID_INPUT, NO_GRADIENT, OK, STALE, CueSettings,
-                                    CueShaper)
+from tov_shared_control.contract import INVALID_INPUT, NO_GRADIENT, OK, STALE
+from tov_shared_control.cue import FAULT_RAMP_CYCLES, CueSettings, CueShaper
 
 DT = 0.004
 # Written out by hand: 90° about z (gripper in world) and 90° about x (master_base in world).

@@ -7,6 +7,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from test_haptic_master_node import Harness
 
+from tov_shared_control.contract import DIAGNOSTICS
 from tov_shared_control.nodes.diagnostics import OK, WARN, Diagnostics, message_time
 
 pytestmark = pytest.mark.ros
@@ -23,7 +24,7 @@ def test_status_names_the_node_and_is_published_on_change_and_periodically(harne
     node = harness.add(Node("widget", context=harness.context))
     state = {"level": OK, "message": "fine"}
     diagnostics = Diagnostics(node, "thing", lambda: (state["level"], state["message"], {"k": "v"}), period=1.0)
-    received = harness.record(DiagnosticArray, "/diagnostics")
+    received = harness.record(DiagnosticArray, DIAGNOSTICS)
     assert harness.spin_until(lambda: received, timeout=10.0)  # the periodic one
     status = received[-1][1].status[0]
     assert (status.hardware_id, status.name, status.level, status.message) == ("widget", "widget: thing", OK, "fine")

@@ -6,10 +6,11 @@ from pathlib import Path
 
 import pytest
 
-from tov_shared_control.session.bag import DERIVED_TOPIC_TYPES, TOPIC_TYPES, message_class
+from tov_shared_control.contract import COST, CUE_WRENCH, MARKERS, ROBOT_DESCRIPTION, TOPICS
+from tov_shared_control.session.bag import message_class
 
 LAYOUT = Path(__file__).resolve().parent.parent / "config" / "foxglove" / "session.json"
-CONTRACT = {**TOPIC_TYPES, **DERIVED_TOPIC_TYPES, "/tov/suggestion": "geometry_msgs/msg/PoseStamped"}
+CONTRACT = {name: spec.type for name, spec in TOPICS.items()}
 # Panel types of Foxglove's layout format (the part of a panel id before "!")
 PANEL_TYPES = {"3D", "Plot", "DiagnosticSummary", "DiagnosticStatusPanel"}
 
@@ -48,8 +49,8 @@ def test_3d_panel_draws_the_robot_from_robot_description_in_the_world_frame(layo
     (scene,) = [c for p, c in layout["configById"].items() if p.startswith("3D!")]
     assert scene["followTf"] == "world"
     urdf = [layer for layer in scene["layers"].values() if layer["layerId"] == "foxglove.Urdf"]
-    assert [(layer["sourceType"], layer["topic"]) for layer in urdf] == [("topic", "/robot_description")]
-    assert "/tov/markers" in scene["topics"] and set(scene["topics"]) <= set(CONTRACT)
+    assert [(layer["sourceType"], layer["topic"]) for layer in urdf] == [("topic", ROBOT_DESCRIPTION)]
+    assert MARKERS in scene["topics"] and set(scene["topics"]) <= set(CONTRACT)
     for frame in scene["transforms"]:
         assert frame.removeprefix("frame:") in {"world", "gripper", "object", "master_base"}
 
@@ -65,4 +66,4 @@ def test_plots_and_diagnostics_read_existing_topics_and_fields(layout):
                 plotted.append(topic)
         elif panel.startswith("Diagnostic"):
             assert CONTRACT[config["topicToRender"]] == "diagnostic_msgs/msg/DiagnosticArray"
-    assert {"/tov/cost", "/master/cue_wrench"} <= set(plotted)
+    assert {COST, CUE_WRENCH} <= set(plotted)

@@ -17,6 +17,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 
+from tov_shared_control.contract import CUE_WRENCH, MASTER_POSE, MASTER_TWIST, OPERATOR_WRENCH
 from tov_shared_control.conversions import numpy_to_wrench_stamped
 from tov_shared_control.nodes.haptic_master import HapticMasterNode
 from tov_shared_control.nodes.params import ParameterError
@@ -106,11 +107,11 @@ def assert_rate(harness, received: list, rate: float, window: float = 2.0, attem
 
 def test_publishes_pose_twist_and_operator_wrench_at_rate(harness):
     node = harness.add(HapticMasterNode(context=harness.context))
-    twists = harness.record(TwistStamped, "/master/twist")
+    twists = harness.record(TwistStamped, MASTER_TWIST)
     assert harness.spin_until(lambda: len(twists) > 0, timeout=10.0), "no /master/twist"
     # The pose and the operator wrench go out in the same tick as the twist.
-    poses = harness.record(PoseStamped, "/master/pose")
-    wrenches = harness.record(WrenchStamped, "/operator/wrench")
+    poses = harness.record(PoseStamped, MASTER_POSE)
+    wrenches = harness.record(WrenchStamped, OPERATOR_WRENCH)
     assert harness.spin_until(lambda: len(poses) > 50 and len(wrenches) > 50, timeout=5.0)
     for _, message in (poses[-1], twists[-1], wrenches[-1]):
         assert message.header.frame_id == "master_base"
@@ -121,8 +122,8 @@ def test_publishes_pose_twist_and_operator_wrench_at_rate(harness):
     # The model keeps up with the node clock: it has simulated (about) as long as it has run.
     elapsed = (node.get_clock().now().nanoseconds - node._clock_origin) * 1e-9
     assert elapsed - 0.05 <= node.master.time <= elapsed + 1e-9
-    harness.stop_recording("/master/pose")  # measure the twist alone
-    harness.stop_recording("/operator/wrench")
+    harness.stop_recording(MASTER_POSE)  # measure the twist alone
+    harness.stop_recording(OPERATOR_WRENCH)
     assert_rate(harness, twists, 250.0)
 
 
@@ -138,8 +139,8 @@ def test_fresh_cue_drives_the_master_and_stale_nan_or_foreign_cues_do_not(harnes
     timeout = 0.3  # longer than the default so that a loaded machine does not starve the push
     node = harness.add(HapticMasterNode(context=harness.context,
                                         parameter_overrides=[Parameter("cue_timeout", value=timeout)]))
-    twists = harness.record(TwistStamped, "/master/twist")
-    publisher = harness.probe.create_publisher(WrenchStamped, "/master/cue_wrench", 10)
+    twists = harness.record(TwistStamped, MASTER_TWIST)
+    publisher = harness.probe.create_publisher(WrenchStamped, CUE_WRENCH, 10)
     assert harness.spin_until(lambda: len(twists) > 0 and publisher.get_subscription_count() > 0, timeout=10.0)
     steady = 0.5 / node.params["damping_linear"]  # f / B for a 0.5 N cue (time constant m / B = 0.1 s)
 
@@ -174,8 +175,8 @@ def test_goal_operator_pulls_towards_its_goal_and_reports_its_wrench(harness):
     node = harness.add(HapticMasterNode(context=harness.context, parameter_overrides=[
         Parameter("operator", value="goal"),
         Parameter("operator_goal", value=[0.03, -0.02, 0.0, 0.0, 0.0, 0.0, 1.0])]))
-    poses = harness.record(PoseStamped, "/master/pose")
-    wrenches = harness.record(WrenchStamped, "/operator/wrench")
+    poses = harness.record(PoseStamped, MASTER_POSE)
+    wrenches = harness.record(WrenchStamped, OPERATOR_WRENCH)
     assert harness.spin_until(lambda: len(wrenches) > 0, timeout=10.0)
     first = wrenches[0][1].wrench.force
     assert first.x > 0.0 and first.y < 0.0
@@ -216,7 +217,7 @@ def test_bad_parameters_are_refused_naming_the_parameter(harness, name, value):
 
 def test_operator_can_change_at_run_time_and_bad_values_are_refused(harness):
     node = harness.add(HapticMasterNode(context=harness.context))
-    poses = harness.record(PoseStamped, "/master/pose")
+    poses = harness.record(PoseStamped, MASTER_POSE)
     assert harness.spin_until(lambda: len(poses) > 0, timeout=10.0)
     refused = node.set_parameters([Parameter("operator_max_force", value=-1.0)])[0]
     assert not refused.successful and "operator_max_force" in refused.reason
@@ -233,7 +234,7 @@ def test_operator_can_change_at_run_time_and_bad_values_are_refused(harness):
 
 def test_a_script_set_at_run_time_starts_when_it_is_set(harness):
     node = harness.add(HapticMasterNode(context=harness.context))
-    poses = harness.record(PoseStamped, "/master/pose")
+    poses = harness.record(PoseStamped, MASTER_POSE)
     assert harness.spin_until(lambda: node.master.time > 0.5, timeout=10.0)
     set_at = node.master.time
     script = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,

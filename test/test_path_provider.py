@@ -17,9 +17,10 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from tov_shared_control.contract import OBJECT_PATH, OBJECT_POSE
 from tov_shared_control.conversions import path_to_object_path, pose_stamped_to_matrix
 from tov_shared_control.nodes.path_provider import PathProviderNode
-from tov_shared_control.nodes.tov_cue import LATCHED
+from tov_shared_control.nodes.qos import offered
 from tov_shared_control.path import ObjectPath
 
 pytestmark = pytest.mark.ros
@@ -53,8 +54,8 @@ def test_publishes_the_latched_path_and_its_start_pose(ros_domain, tmp_path):
     listener = Node("listener", context=context)
     paths: list[Path] = []
     poses: list[tuple[float, PoseStamped]] = []
-    listener.create_subscription(Path, "/object/path", paths.append, LATCHED)
-    listener.create_subscription(PoseStamped, "/object/pose", lambda m: poses.append((time.monotonic(), m)), 10)
+    listener.create_subscription(Path, OBJECT_PATH, paths.append, offered(OBJECT_PATH))
+    listener.create_subscription(PoseStamped, OBJECT_POSE, lambda m: poses.append((time.monotonic(), m)), 10)
     executor.add_node(listener)
     try:
         end = time.monotonic() + WAIT
@@ -127,7 +128,7 @@ def _hear_object_pose(domain_id: int) -> bool:
     rclpy.init(context=context, domain_id=domain_id)
     listener = Node("listener", context=context)
     heard: list[PoseStamped] = []
-    listener.create_subscription(PoseStamped, "/object/pose", heard.append, 10)
+    listener.create_subscription(PoseStamped, OBJECT_POSE, heard.append, 10)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(listener)
     try:

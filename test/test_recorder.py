@@ -17,7 +17,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from tov_shared_control.session.bag import (LATCHED_TOPICS, SUMMARY_KEYS, TOPIC_TYPES, BagWriter, IncompleteBagWarning,
+from tov_shared_control.contract import COST, GRIPPER_POSE, LATCHED_TOPICS, OBJECT_PATH, RECORDED_TYPES
+from tov_shared_control.session.bag import (SUMMARY_KEYS, BagWriter, IncompleteBagWarning,
                                             bag_info, read_messages, read_raw, read_summary,
                                             write_summary)
 
@@ -31,7 +32,7 @@ def _messages():
     from tov_shared_control.session.bag import message_class
 
     written = []
-    for i, (topic, type_name) in enumerate(TOPIC_TYPES.items()):
+    for i, (topic, type_name) in enumerate(RECORDED_TYPES.items()):
         message = message_class(type_name)()
         if hasattr(message, "header"):
             message.header.frame_id = f"frame{i}"
@@ -86,7 +87,7 @@ def test_bag_is_rosbag2_mcap_readable_by_three_readers(tmp_path):
     metadata = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
     assert metadata["storage_identifier"] == "mcap"
     assert metadata["message_count"] == len(messages)
-    assert {t["topic_metadata"]["name"] for t in metadata["topics_with_message_count"]} == set(TOPIC_TYPES)
+    assert {t["topic_metadata"]["name"] for t in metadata["topics_with_message_count"]} == set(RECORDED_TYPES)
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
     with Reader(bag) as reader:
@@ -111,7 +112,7 @@ def test_bag_is_rosbag2_mcap_readable_by_three_readers(tmp_path):
     for (_, _, from_rosbags), (_, _, from_mcap), (_, _, mine) in zip(by_rosbags, by_mcap, ours):
         if hasattr(mine, "header"):
             assert from_rosbags.header.frame_id == from_mcap.header.frame_id == mine.header.frame_id
-    assert [m for t, _, m in ours if t == "/tov/cost"][0].data == 1.25
+    assert [m for t, _, m in ours if t == COST][0].data == 1.25
 
 
 @pytest.fixture(scope="module")
@@ -191,27 +192,27 @@ def test_recorder_adapts_qos_and_records_everything(ros_domain, tmp_path):
     rclpy.init(context=context, domain_id=ros_domain.domain_id)
     try:
         talker = rclpy.create_node("talker", context=context)
-        latched = talker.create_publisher(PathMessage, "/object/path", QoSProfile(
+        latched = talker.create_publisher(PathMessage, OBJECT_PATH, QoSProfile(
             depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE))
         path = PathMessage()
         path.header.frame_id = "world"
         latched.publish(path)  # before the recorder exists: it must still get it
-        poses = talker.create_publisher(PoseStamped, "/slave/gripper_pose",
+        poses = talker.create_publisher(PoseStamped, GRIPPER_POSE,
                                         QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
-        costs = talker.create_publisher(Float64, "/tov/cost", 10)
+        costs = talker.create_publisher(Float64, COST, 10)
         writer = BagWriter(tmp_path / "bag")
         listener = rclpy.create_node("recorder", context=context)
-        recorder = Recorder(listener, writer, {t: TOPIC_TYPES[t] for t in ("/object/path", "/slave/gripper_pose",
-                                                                            "/tov/cost")}, flush_period=0.2)
+        recorder = Recorder(listener, writer, {t: RECORDED_TYPES[t] for t in (OBJECT_PATH, GRIPPER_POSE,
+                                                                            COST)}, flush_period=0.2)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(listener)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
         deadline = time.monotonic() + 10.0
         while (poses.get_subscription_count() == 0 or costs.get_subscription_count() == 0
-               or recorder.counts()["/object/path"] == 0) and time.monotonic() < deadline:
+               or recorder.counts()[OBJECT_PATH] == 0) and time.monotonic() < deadline:
             time.sleep(0.02)
-        assert recorder.subscribed == {"/object/path", "/slave/gripper_pose", "/tov/cost"}
+        assert recorder.subscribed == {OBJECT_PATH, GRIPPER_POSE, COST}
         sent = 200
         for k in range(sent):
             message = PoseStamped()
@@ -220,7 +221,7 @@ def test_recorder_adapts_qos_and_records_everything(ros_domain, tmp_path):
             costs.publish(Float64(data=float(k)))
             time.sleep(0.002)
         deadline = time.monotonic() + 5.0
-        while recorder.counts()["/tov/cost"] < sent and time.monotonic() < deadline:
+        while recorder.counts()[COST] < sent and time.monotonic() < deadline:
             time.sleep(0.02)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
@@ -230,12 +231,12 @@ def test_recorder_adapts_qos_and_records_everything(ros_domain, tmp_path):
         rclpy.try_shutdown(context=context)
     info = bag_info(tmp_path / "bag")
     assert info.complete
-    assert info.topics["/object/path"].count == 1
-    assert info.topics["/object/path"].qos[0].durability == "transient_local"
-    assert info.topics["/slave/gripper_pose"].qos[0].reliability == "best_effort"
-    recorded = [m.data for t, _, m in read_messages(tmp_path / "bag", ["/tov/cost"])]
+    assert info.topics[OBJECT_PATH].count == 1
+    assert info.topics[OBJECT_PATH].qos[0].durability == "transient_local"
+    assert info.topics[GRIPPER_POSE].qos[0].reliability == "best_effort"
+    recorded = [m.data for t, _, m in read_messages(tmp_path / "bag", [COST])]
     assert recorded == [float(k) for k in range(sent)]  # reliable: all of them, in order
-    xs = [m.pose.position.x for _, _, m in read_messages(tmp_path / "bag", ["/slave/gripper_pose"])]
+    xs = [m.pose.position.x for _, _, m in read_messages(tmp_path / "bag", [GRIPPER_POSE])]
     assert xs == sorted(xs) and len(xs) >= sent // 2  # best effort: in order, few losses on localhost
 
 
@@ -245,14 +246,15 @@ RECORDING_CHILD = textwrap.dedent("""
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64
+    from tov_shared_control.contract import COST
     from tov_shared_control.session.bag import BagWriter
     from tov_shared_control.session.recorder import Recorder
     context = Context()
     rclpy.init(context=context, domain_id=int(sys.argv[2]))
     node = rclpy.create_node("recorder", context=context)
     writer = BagWriter(sys.argv[1])
-    recorder = Recorder(node, writer, {"/tov/cost": "std_msgs/msg/Float64"}, flush_period=0.5)
-    publisher = node.create_publisher(Float64, "/tov/cost", 10)
+    recorder = Recorder(node, writer, {COST: "std_msgs/msg/Float64"}, flush_period=0.5)
+    publisher = node.create_publisher(Float64, COST, 10)
     count = [0]
     def tick():
         publisher.publish(Float64(data=time.time()))

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tov_shared_control.contract import COST, GRIPPER_POSE, OBJECT_PATH
 from tov_shared_control.session.bag import BagWriter, read_messages, read_summary
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
@@ -24,18 +25,18 @@ def _synthetic_bag(bag: Path, count: int, period_ns: int) -> int:
 
     start = 1_000_000_000_000
     with BagWriter(bag) as writer:
-        writer.add_topic("/object/path", "nav_msgs/msg/Path")
-        writer.add_topic("/tov/cost", "std_msgs/msg/Float64")
-        writer.add_topic("/slave/gripper_pose", "geometry_msgs/msg/PoseStamped")
+        writer.add_topic(OBJECT_PATH, "nav_msgs/msg/Path")
+        writer.add_topic(COST, "std_msgs/msg/Float64")
+        writer.add_topic(GRIPPER_POSE, "geometry_msgs/msg/PoseStamped")
         path = PathMessage()
         path.header.frame_id = "world"
-        writer.write("/object/path", start, serialize_message(path))
+        writer.write(OBJECT_PATH, start, serialize_message(path))
         for k in range(count):
             t = start + k * period_ns
-            writer.write("/tov/cost", t, serialize_message(Float64(data=float(k))))
+            writer.write(COST, t, serialize_message(Float64(data=float(k))))
             pose = PoseStamped()
             pose.header.stamp.sec, pose.header.stamp.nanosec = divmod(t, 1_000_000_000)
-            writer.write("/slave/gripper_pose", t, serialize_message(pose))
+            writer.write(GRIPPER_POSE, t, serialize_message(pose))
     return start
 
 
@@ -58,8 +59,8 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
     costs, stamps, paths = [], [], []
     try:
         listener = rclpy.create_node("listener", context=context)
-        listener.create_subscription(Float64, "/tov/cost", lambda m: costs.append((time.monotonic(), m.data)), 100)
-        listener.create_subscription(PoseStamped, "/slave/gripper_pose",
+        listener.create_subscription(Float64, COST, lambda m: costs.append((time.monotonic(), m.data)), 100)
+        listener.create_subscription(PoseStamped, GRIPPER_POSE,
                                      lambda m: stamps.append((time.time_ns(), m.header.stamp)), 100)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(listener)
@@ -69,12 +70,12 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
         sent = replay(tmp_path / "bag", rate=rate, context=context)
         elapsed = time.monotonic() - began
         # a subscriber that joins after the path was sent still gets it (latched) while replay holds it
-        late = threading.Thread(target=lambda: replay(tmp_path / "bag", rate=50.0, topics=["/object/path"],
+        late = threading.Thread(target=lambda: replay(tmp_path / "bag", rate=50.0, topics=[OBJECT_PATH],
                                                       context=context))
         late.start()
         time.sleep(0.8)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        listener.create_subscription(PathMessage, "/object/path", lambda m: paths.append(m), latched)
+        listener.create_subscription(PathMessage, OBJECT_PATH, lambda m: paths.append(m), latched)
         late.join(timeout=30)
         deadline = time.monotonic() + 5.0
         while (len(costs) < count or not paths) and time.monotonic() < deadline:
@@ -114,7 +115,7 @@ def test_analyze_the_shipped_session(tmp_path, capsys):
     summary = report["summary"]
     assert summary["H_start"] == recorded["H_start"] and summary["H_end"] == recorded["H_end"]
     assert np.allclose(summary["final_grasp"]["position"], recorded["final_grasp"]["position"])
-    assert report["rates"]["/slave/gripper_pose"] >= 200.0
+    assert report["rates"][GRIPPER_POSE] >= 200.0
 
 
 def test_analyze_a_bag_whose_writer_was_killed(tmp_path, capsys):
@@ -126,7 +127,7 @@ def test_analyze_a_bag_whose_writer_was_killed(tmp_path, capsys):
     mcap = next(bag.glob("*.mcap"))
     with open(mcap, "r+b") as stream:
         stream.truncate(int(mcap.stat().st_size * 0.6))
-    full = sum(1 for _ in read_messages(SAMPLE, ["/tov/cost"]))
+    full = sum(1 for _ in read_messages(SAMPLE, [COST]))
     assert main([str(bag), "--analyze", "--out", str(tmp_path)]) == 0
     stderr = capsys.readouterr().err
     assert "writer did not finish the bag" in stderr
@@ -162,7 +163,7 @@ def test_clock_puts_a_sim_time_node_on_the_bag_time_and_keeps_the_stamps(ros_dom
     try:
         listener = rclpy.create_node("listener", context=context,
                                      parameter_overrides=[Parameter("use_sim_time", value=True)])
-        listener.create_subscription(PoseStamped, "/slave/gripper_pose", lambda m: seen.append(
+        listener.create_subscription(PoseStamped, GRIPPER_POSE, lambda m: seen.append(
             (listener.get_clock().now().nanoseconds, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)), 100)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(listener)
@@ -190,13 +191,13 @@ def test_rerun_cue_with_the_recorded_parameters_reproduces_the_recorded_cost(ros
     out = tmp_path / "rerun"
     assert main([str(SAMPLE), "--rerun-cue", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert "/tov/cost" in printed and "cosine" in printed
+    assert COST in printed and "cosine" in printed
     comparison = json.loads((out / "comparison.json").read_text())
     assert comparison["cost"]["compared"] > 100
     assert comparison["cost"]["median_rel"] <= 1e-3
     assert comparison["cue_force"]["compared"] > 50 and comparison["cue_force"]["cosine_median"] > 0.99
     assert all(comparison["counts"][topic]["rerun"] > 0 for topic in CUE_OUTPUTS)
-    recorded = [m.data for _, _, m in read_messages(out, ["/tov/cost"])]
+    recorded = [m.data for _, _, m in read_messages(out, [COST])]
     assert recorded[0] == pytest.approx(read_summary(SAMPLE)["H_start"], rel=1e-3)
 
 

@@ -14,8 +14,11 @@ import numpy as np
 import pytest
 import yaml
 
+from tov_shared_control.contract import (COST, DERIVED_TYPES, DIAGNOSTICS, GRIPPER_POSE, JOINT_STATES, MASTER_TWIST,
+                                         OBJECT_PATH, OBJECT_POSE, RECORDED_TYPES, ROBOT_DESCRIPTION, SLAVE_STATUS,
+                                         TF, TF_STATIC)
 from tov_shared_control.path import load_path
-from tov_shared_control.session.bag import (DERIVED_TOPIC_TYPES, SUMMARY_KEYS, TOPIC_TYPES, IncompleteBagWarning,
+from tov_shared_control.session.bag import (SUMMARY_KEYS, IncompleteBagWarning,
                                             read_messages, read_summary)
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
@@ -97,13 +100,13 @@ def _assert_tf_chain_is_the_gripper_pose(bag: Path) -> None:
     from tov_shared_control.conversions import pose_stamped_to_matrix, time_to_nanoseconds
 
     static, moving, gripper = {}, {}, {}
-    for topic, _, message in read_messages(bag, ["/tf_static", "/tf", "/slave/gripper_pose"]):
-        if topic == "/slave/gripper_pose":
+    for topic, _, message in read_messages(bag, [TF_STATIC, TF, GRIPPER_POSE]):
+        if topic == GRIPPER_POSE:
             gripper[time_to_nanoseconds(message.header.stamp)] = pose_stamped_to_matrix(message)
             continue
         for tf in message.transforms:
             edge = (tf.header.frame_id, tf_matrix(tf))
-            if topic == "/tf_static":
+            if topic == TF_STATIC:
                 static[tf.child_frame_id] = edge
             elif tf.child_frame_id != "object":
                 moving.setdefault(tf.header.stamp.sec * 10**9 + tf.header.stamp.nanosec, {})[tf.child_frame_id] = edge
@@ -134,12 +137,12 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
 
     with Reader(bag) as reader:  # finalised: metadata.yaml + MCAP summary
         counts = {c.topic: c.msgcount for c in reader.connections}
-    assert set(counts) == set(TOPIC_TYPES) | set(DERIVED_TOPIC_TYPES)
-    assert counts["/object/path"] == counts["/robot_description"] == counts["/tf_static"] == 1
-    assert all(counts[t] > 0 for t in TOPIC_TYPES if t != "/tov/cost")
-    assert counts["/tf"] == counts["/slave/joint_states"] + counts["/object/pose"]
+    assert set(counts) == set(RECORDED_TYPES) | set(DERIVED_TYPES)
+    assert counts[OBJECT_PATH] == counts[ROBOT_DESCRIPTION] == counts[TF_STATIC] == 1
+    assert all(counts[t] > 0 for t in RECORDED_TYPES if t != COST)
+    assert counts[TF] == counts[JOINT_STATES] + counts[OBJECT_POSE]
     _assert_tf_chain_is_the_gripper_pose(bag)
-    statuses = [status for _, _, m in read_messages(bag, ["/diagnostics"]) for status in m.status]
+    statuses = [status for _, _, m in read_messages(bag, [DIAGNOSTICS]) for status in m.status]
     nodes = {"path_provider", "slave_arm", "tov_cue", "haptic_master"}
     assert {status.hardware_id for status in statuses} == nodes
     assert all(status.name.startswith(f"{status.hardware_id}: ") for status in statuses)
@@ -185,7 +188,7 @@ def test_node_killed_mid_session_stops_the_others(tmp_path):
     summary = read_summary(bag)
     assert (summary["failed_node"], summary["exit_code"]) == ("slave_arm", 1)
     topics = {topic for topic, _, _ in read_messages(bag)}
-    assert "/slave/gripper_pose" in topics
+    assert GRIPPER_POSE in topics
 
 
 def test_sigkill_of_the_orchestrator_leaves_a_readable_bag_and_no_nodes(tmp_path):
@@ -200,7 +203,7 @@ def test_sigkill_of_the_orchestrator_leaves_a_readable_bag_and_no_nodes(tmp_path
     assert not (bag / "metadata.yaml").exists()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        times = [t for _, t, _ in read_messages(bag, ["/slave/gripper_pose"])]
+        times = [t for _, t, _ in read_messages(bag, [GRIPPER_POSE])]
     assert [w for w in caught if issubclass(w.category, IncompleteBagWarning)]
     assert times and killed_at - times[-1] < 1_000_000_000  # at most the last second is lost
 
@@ -217,7 +220,7 @@ def test_two_concurrent_sessions_never_hear_each_other(tmp_path):
         domains.add(int(re.search(r"ROS_DOMAIN_ID (\d+)", out).group(1)))
     assert len(domains) == 2
     for name, bag in runs.items():
-        paths = [m for _, _, m in read_messages(bag, ["/object/path"])]
+        paths = [m for _, _, m in read_messages(bag, [OBJECT_PATH])]
         assert len(paths) == 1  # one path provider heard, not two
         expected = load_path(name).waypoint_poses()[:, :3, 3]
         recorded = [[p.pose.position.x, p.pose.position.y, p.pose.position.z] for p in paths[0].poses]
@@ -300,13 +303,13 @@ def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from rclpy.executors import SingleThreadedExecutor
 
-    from tov_shared_control.session.orchestrator import SLAVE_STATUS, Session, SessionOptions, SessionSettings
+    from tov_shared_control.session.orchestrator import Session, SessionOptions, SessionSettings
 
     session = Session(SessionOptions(), {}, SessionSettings(startup_timeout_s=0.3))
     never = threading.Event()
     started = time.monotonic()
     failed, message = session._wait_until_commanded(never, [], started + 0.3)
-    assert failed == "slave_arm" and "/master/twist" in message and time.monotonic() - started < 2.0
+    assert failed == "slave_arm" and MASTER_TWIST in message and time.monotonic() - started < 2.0
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain.domain_id)
@@ -345,6 +348,6 @@ def test_the_slave_is_commanded_before_the_operator_starts(tmp_path):
     assert code == 0, err
     log = (bag / "logs" / "slave_arm.stderr").read_text()
     first_ok = next(float(m.group(1)) for m in re.finditer(r"\[INFO\] \[(\d+\.\d+)\] \[slave_arm\]: ok", log))
-    moving = next(t_ns for _, t_ns, m in read_messages(bag, ["/master/twist"])
+    moving = next(t_ns for _, t_ns, m in read_messages(bag, [MASTER_TWIST])
                   if np.linalg.norm([m.twist.linear.x, m.twist.linear.y, m.twist.linear.z]) > 1e-4)
     assert first_ok < moving * 1e-9, (first_ok, moving * 1e-9)

@@ -16,6 +16,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from test_haptic_master_node import Harness
 
+from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST
 from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
 from tov_shared_control.nodes.params import ParameterError
 from tov_shared_control.nodes.slave_arm_bridge import SlaveArmBridgeNode
@@ -78,9 +79,9 @@ def twist(node, values) -> TwistStamped:
 def test_twist_drives_the_arm_in_the_controller_order_and_the_loop_closes(harness, viper):
     arm = harness.add(IntegratingArm(harness.context, TOP_GRASP_Q))
     node = bridge(harness)
-    poses = harness.record(PoseStamped, "/slave/gripper_pose")
-    joints = harness.record(JointState, "/slave/joint_states")
-    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    poses = harness.record(PoseStamped, GRIPPER_POSE)
+    joints = harness.record(JointState, JOINT_STATES)
+    publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: poses and joints and arm.commands and publisher.get_subscription_count() > 0,
                               timeout=10.0)
     # no twist yet: zero commands, and the bridge republishes the measured joints in URDF order
@@ -109,7 +110,7 @@ def test_twist_drives_the_arm_in_the_controller_order_and_the_loop_closes(harnes
 def test_stale_twist_and_stale_joint_states_give_zero_commands(harness):
     arm = harness.add(IntegratingArm(harness.context, TOP_GRASP_Q))
     node = bridge(harness, command_timeout=0.1, joint_states_timeout=0.05)
-    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: arm.commands and publisher.get_subscription_count() > 0, timeout=10.0)
     harness.spin_for(0.3, every=lambda: publisher.publish(twist(node, [0.02, 0.0, 0.0, 0, 0, 0])), period=0.01)
     assert any(abs(v) > 1e-6 for v in arm.commands[-1])
@@ -124,7 +125,7 @@ def test_stale_twist_and_stale_joint_states_give_zero_commands(harness):
 def test_joint_speed_guard_of_the_simulator_bounds_the_commands(harness, viper):
     arm = harness.add(IntegratingArm(harness.context, TOP_GRASP_Q))
     node = bridge(harness, velocity_scale=0.05)
-    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: arm.commands and publisher.get_subscription_count() > 0, timeout=10.0)
     harness.spin_for(0.4, every=lambda: publisher.publish(twist(node, [0.5, 0.5, 0.0, 0, 0, 1.0])), period=0.01)
     command = dict(zip(CONTROLLER_ORDER, arm.commands[-1]))
@@ -136,7 +137,7 @@ def test_servo_output_is_the_guarded_twist_in_the_tool_frame(harness, viper):
     arm = harness.add(IntegratingArm(harness.context, TOP_GRASP_Q))  # its joints stand still: no commands reach it
     node = bridge(harness, output="servo")
     servo = harness.record(TwistStamped, "/servo_node/delta_twist_cmds")
-    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: servo and publisher.get_subscription_count() > 0, timeout=10.0)
     harness.spin_for(0.3, every=lambda: publisher.publish(twist(node, [0.0, 0.0, 0.02, 0, 0, 0.05])), period=0.01)
     message = servo[-1][1]

@@ -11,6 +11,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from test_haptic_master_node import Harness, assert_rate, console_script
 
+from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATUS
 from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
 from tov_shared_control.nodes.params import ParameterError
 from tov_shared_control.nodes.slave_arm import SlaveArmNode
@@ -37,10 +38,10 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
         Parameter("master_base_rotation", value=[0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]),
         Parameter("linear_scale", value=2.0),
         Parameter("command_timeout", value=0.3)]))  # a loaded machine may stall the probe for > 0.1 s
-    poses = harness.record(PoseStamped, "/slave/gripper_pose")
-    joints = harness.record(JointState, "/slave/joint_states")
-    statuses = harness.record(DiagnosticArray, "/slave/status")
-    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    poses = harness.record(PoseStamped, GRIPPER_POSE)
+    joints = harness.record(JointState, JOINT_STATES)
+    statuses = harness.record(DiagnosticArray, SLAVE_STATUS)
+    publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: poses and joints and statuses and publisher.get_subscription_count() > 0,
                               timeout=10.0)
     assert latest_status(statuses) == "stale_command"  # nothing commanded yet
@@ -73,8 +74,8 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
 
 def test_commands_in_a_wrong_frame_or_with_nan_are_dropped(harness):
     node = harness.add(SlaveArmNode(context=harness.context))
-    poses = harness.record(PoseStamped, "/slave/gripper_pose")
-    publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    poses = harness.record(PoseStamped, GRIPPER_POSE)
+    publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: poses and publisher.get_subscription_count() > 0, timeout=10.0)
     wrong_frame = numpy_to_twist_stamped([0.05, 0, 0, 0, 0, 0], "world", node.get_clock().now().to_msg())
     nan = numpy_to_twist_stamped([0.0, 0, 0, 0, 0, 0], "master_base", node.get_clock().now().to_msg())
@@ -87,10 +88,10 @@ def test_commands_in_a_wrong_frame_or_with_nan_are_dropped(harness):
 
 def test_publishes_at_rate(harness):
     harness.add(SlaveArmNode(context=harness.context))
-    joints = harness.record(JointState, "/slave/joint_states")
-    poses = harness.record(PoseStamped, "/slave/gripper_pose")
+    joints = harness.record(JointState, JOINT_STATES)
+    poses = harness.record(PoseStamped, GRIPPER_POSE)
     assert harness.spin_until(lambda: len(joints) > 50 and len(poses) > 50, timeout=10.0)
-    harness.stop_recording("/slave/gripper_pose")  # measure the joint states alone
+    harness.stop_recording(GRIPPER_POSE)  # measure the joint states alone
     assert_rate(harness, joints, 250.0)
 
 

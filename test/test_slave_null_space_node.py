@@ -9,8 +9,10 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from test_haptic_master_node import Harness
 
+from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, OBJECT_PATH
 from tov_shared_control.conversions import numpy_to_twist_stamped, object_path_to_path, pose_stamped_to_matrix
-from tov_shared_control.nodes.slave_arm import LATCHED, SlaveArmNode
+from tov_shared_control.nodes.qos import offered
+from tov_shared_control.nodes.slave_arm import SlaveArmNode
 from tov_shared_control.path import load_path
 from tov_shared_control.scene import PANDA_TOP_GRASP_Q
 
@@ -31,11 +33,11 @@ def test_null_space_gain_moves_the_joints_and_not_the_tool(harness, gain):
         Parameter("initial_joint_positions", value=[float(q) for q in PANDA_TOP_GRASP_Q]),
         Parameter("command_timeout", value=0.3),
         Parameter("nullspace_gain", value=gain)]))
-    poses = harness.record(PoseStamped, "/slave/gripper_pose")
-    joints = harness.record(JointState, "/slave/joint_states")
-    path_publisher = harness.probe.create_publisher(Path, "/object/path", LATCHED)
+    poses = harness.record(PoseStamped, GRIPPER_POSE)
+    joints = harness.record(JointState, JOINT_STATES)
+    path_publisher = harness.probe.create_publisher(Path, OBJECT_PATH, offered(OBJECT_PATH))
     path_publisher.publish(object_path_to_path(load_path("t2"), node.get_clock().now().to_msg()))
-    twist_publisher = harness.probe.create_publisher(TwistStamped, "/master/twist", 10)
+    twist_publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: poses and twist_publisher.get_subscription_count() > 0, timeout=10.0)
     start = pose_stamped_to_matrix(poses[-1][1])
     hold = numpy_to_twist_stamped(np.zeros(6), "master_base", node.get_clock().now().to_msg())

@@ -22,9 +22,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 
+from tov_shared_control.contract import CUE_WRENCH, DERIVED_TYPES, JOINT_STATES, MARKERS, MASTER_TWIST, RECORDED_TYPES
 from tov_shared_control.cli import soak
 from tov_shared_control.session import bag_check, processes, trends
-from tov_shared_control.session.bag import DERIVED_TOPIC_TYPES, METADATA_FILE, TOPIC_TYPES, BagWriter, message_class
+from tov_shared_control.session.bag import METADATA_FILE, BagWriter, message_class
 
 REPO = Path(__file__).resolve().parent.parent
 NODE_NAMES = ("path_provider", "slave_arm", "tov_cue", "haptic_master")
@@ -74,11 +75,11 @@ def test_short_soak_figures_match_independent_readers(tmp_path):
         counts = Counter()
         for connection, _, raw in reader.messages():
             counts[connection.topic] += 1
-            if connection.topic == "/slave/joint_states":
+            if connection.topic == JOINT_STATES:
                 header = store.deserialize_cdr(raw, connection.msgtype).header
                 stamps.append(header.stamp.sec + 1e-9 * header.stamp.nanosec)
     check = figures["bag_check"]
-    assert check["counts"] == dict(counts) and set(counts) == set(TOPIC_TYPES) | set(DERIVED_TOPIC_TYPES)
+    assert check["counts"] == dict(counts) and set(counts) == set(RECORDED_TYPES) | set(DERIVED_TYPES)
     metadata = yaml.safe_load((bag / METADATA_FILE).read_text())["rosbag2_bagfile_information"]
     assert {e["topic_metadata"]["name"]: e["message_count"] for e in metadata["topics_with_message_count"]} \
         == dict(counts)
@@ -87,7 +88,7 @@ def test_short_soak_figures_match_independent_readers(tmp_path):
 
     # Deadlines: one series per topic, and the joint-state rates recomputed from the stamps.
     assert set(figures["deadlines"]) == {*bag_check.DEADLINE_TOPICS, bag_check.COMPUTE}
-    joint = figures["deadlines"]["/slave/joint_states"]
+    joint = figures["deadlines"][JOINT_STATES]
     assert joint["nominal_hz"] == recorded["slave_arm"]["ros__parameters"]["rate"]
     assert joint["windows"] >= trends.MIN_WINDOWS and len(joint["rate_hz"]) == joint["windows"]
     stamps = np.asarray(stamps)
@@ -110,7 +111,7 @@ def test_table_has_a_verdict_per_criterion():
     figures = {"machine": {"cpu": "x", "cores": 2, "python": "3"}, "minutes": 1.0,
                "session": {"exit_code": 0, "run_phase_s": 60.0, "wall_s": 70.0},
                "load_average_1min": {"before": 1.0, "mean": 1.0, "max": 1.5}, "memory": memory,
-               "deadlines": {"/master/cue_wrench": steady, bag_check.COMPUTE: compute},
+               "deadlines": {CUE_WRENCH: steady, bag_check.COMPUTE: compute},
                "bag_check": {"passed": False},
                "criteria": {"session": True, "memory": True, "deadlines": True, "bag": False}}
     lines = soak.table(figures).splitlines()
@@ -290,13 +291,13 @@ def write_bag(path: Path, *, gap: tuple[float, float] | None = None, skip: str |
     """A 3-s bag of every contract topic (default messages), the soak's gap topics at 100 Hz."""
     writer = BagWriter(path)
     start = 1_700_000_000 * 10 ** 9
-    for topic, type_name in TOPIC_TYPES.items():
+    for topic, type_name in RECORDED_TYPES.items():
         if topic == skip:
             continue
         writer.add_topic(topic, type_name)
         rate = HIGH_RATE_HZ if topic in bag_check.GAP_TOPICS else 10.0
         for t in np.arange(0.0, 3.0, 1 / rate):
-            if topic == "/slave/joint_states" and gap is not None and gap[0] < t < gap[1]:
+            if topic == JOINT_STATES and gap is not None and gap[0] < t < gap[1]:
                 continue
             message = message_class(type_name)()
             t_ns = start + int(t * 1e9)
@@ -313,23 +314,23 @@ def test_a_complete_bag_passes(tmp_path):
     write_bag(tmp_path / "bag")
     result = bag_check.bag_completeness(bag_check.scan_bag(tmp_path / "bag"))
     assert result["passed"] and result["finalised"] and not result["missing_topics"]
-    assert result["counts"]["/slave/joint_states"] == 300
-    assert result["max_gap_s"]["/slave/joint_states"] == pytest.approx(1 / HIGH_RATE_HZ)
+    assert result["counts"][JOINT_STATES] == 300
+    assert result["max_gap_s"][JOINT_STATES] == pytest.approx(1 / HIGH_RATE_HZ)
 
 
 def test_a_gap_over_one_second_is_incomplete(tmp_path):
     write_bag(tmp_path / "bag", gap=(1.0, 2.2))
     result = bag_check.bag_completeness(bag_check.scan_bag(tmp_path / "bag"))
-    assert not result["passed"] and set(result["long_gaps"]) == {"/slave/joint_states"}
-    assert result["max_gap_s"]["/slave/joint_states"] == pytest.approx(1.2, abs=0.011)
-    assert result["max_stamp_gap_s"]["/slave/joint_states"] == pytest.approx(1.2, abs=0.011)
-    assert result["max_stamp_gap_s"]["/master/twist"] == pytest.approx(1 / HIGH_RATE_HZ, abs=1e-6)
+    assert not result["passed"] and set(result["long_gaps"]) == {JOINT_STATES}
+    assert result["max_gap_s"][JOINT_STATES] == pytest.approx(1.2, abs=0.011)
+    assert result["max_stamp_gap_s"][JOINT_STATES] == pytest.approx(1.2, abs=0.011)
+    assert result["max_stamp_gap_s"][MASTER_TWIST] == pytest.approx(1 / HIGH_RATE_HZ, abs=1e-6)
 
 
 def test_a_missing_topic_is_incomplete(tmp_path):
-    write_bag(tmp_path / "bag", skip="/tov/markers")
+    write_bag(tmp_path / "bag", skip=MARKERS)
     result = bag_check.bag_completeness(bag_check.scan_bag(tmp_path / "bag"))
-    assert not result["passed"] and result["missing_topics"] == ["/tov/markers"]
+    assert not result["passed"] and result["missing_topics"] == [MARKERS]
 
 
 def test_metadata_counts_that_differ_from_the_read_back_are_incomplete(tmp_path):
@@ -350,7 +351,7 @@ def test_a_bag_whose_writer_did_not_finish_is_incomplete(tmp_path):
     try:
         result = bag_check.bag_completeness(bag_check.scan_bag(tmp_path / "bag"))
         assert not result["finalised"] and not result["metadata"] and not result["passed"]
-        assert result["counts"]["/slave/joint_states"] == 300  # every flushed chunk is read back
+        assert result["counts"][JOINT_STATES] == 300  # every flushed chunk is read back
     finally:
         writer.close()
 

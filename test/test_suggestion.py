@@ -15,6 +15,7 @@ import pytest
 import yaml
 from test_cli_eval import call as run_eval
 
+from tov_shared_control.contract import SUGGESTION
 from tov_shared_control.grasp_set import PARAMETERS, ObjectModel
 from tov_shared_control.lie import inverse as inverse_pose, make_transform, quaternion_to_matrix
 from tov_shared_control.path import load_path
@@ -177,7 +178,7 @@ def test_cue_node_suggests_the_core_suggestion_and_springs_towards_it(ros_domain
     bench = Bench(ros_domain.domain_id, viper, [Parameter("suggest", value="global"),
                                                 Parameter("samples", value=SAMPLES)])
     suggestions = []
-    bench.node.create_subscription(PoseStamped, "/tov/suggestion", suggestions.append, 10)
+    bench.node.create_subscription(PoseStamped, SUGGESTION, suggestions.append, 10)
     try:
         expected = suggest(setup(), workers=1).best  # the node's search: same path, samples, seed
         assert bench.spin_until(lambda: bool(suggestions), timeout=60.0), bench.describe()

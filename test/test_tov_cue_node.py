@@ -24,13 +24,16 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 from visualization_msgs.msg import Marker, MarkerArray
 
-from tov_shared_control import cue
+from tov_shared_control.contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, JOINT_STATES, MARKERS,
+                                         OBJECT_PATH, OBJECT_POSE, SUGGESTION)
+from tov_shared_control import contract
 from tov_shared_control.conversions import matrix_to_pose_stamped, object_path_to_path
 from tov_shared_control.effort import EffortProblem
 from tov_shared_control.experiments.simulation import start_configuration
 from tov_shared_control.grasp_set import ObjectModel
 from tov_shared_control.lie import exp6, make_transform
-from tov_shared_control.nodes.tov_cue import ERROR_STATES, LATCHED, TOVCueNode
+from tov_shared_control.nodes.qos import offered
+from tov_shared_control.nodes.tov_cue import ERROR_STATES, TOVCueNode
 from tov_shared_control.path import load_path
 from tov_shared_control.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
 from tov_shared_control.tov import TOVProblem
@@ -69,10 +72,10 @@ class Bench:
         self.object_pose = OBJECT_START.copy()
         node = self.node
         self.publishers = {
-            "gripper": node.create_publisher(PoseStamped, "/slave/gripper_pose", 10),
-            "object": node.create_publisher(PoseStamped, "/object/pose", 10),
-            "joints": node.create_publisher(JointState, "/slave/joint_states", 10),
-            "path": node.create_publisher(Path, "/object/path", LATCHED),
+            "gripper": node.create_publisher(PoseStamped, GRIPPER_POSE, 10),
+            "object": node.create_publisher(PoseStamped, OBJECT_POSE, 10),
+            "joints": node.create_publisher(JointState, JOINT_STATES, 10),
+            "path": node.create_publisher(Path, OBJECT_PATH, offered(OBJECT_PATH)),
         }
         self.inputs = {"gripper": self.good_gripper, "object": self.good_object, "joints": self.good_joints}
         self.wrenches: list[np.ndarray] = []
@@ -80,11 +83,11 @@ class Bench:
         self.costs: list[float] = []
         self.diagnostics: list[DiagnosticStatus] = []
         self.markers: list[MarkerArray] = []
-        node.create_subscription(WrenchStamped, "/master/cue_wrench", self._on_wrench, 100)
-        node.create_subscription(Float64, "/tov/cost", lambda m: self.costs.append(m.data), 100)
-        node.create_subscription(DiagnosticArray, "/diagnostics",
+        node.create_subscription(WrenchStamped, CUE_WRENCH, self._on_wrench, 100)
+        node.create_subscription(Float64, COST, lambda m: self.costs.append(m.data), 100)
+        node.create_subscription(DiagnosticArray, DIAGNOSTICS,
                                  lambda m: self.diagnostics.extend(m.status), 100)
-        node.create_subscription(MarkerArray, "/tov/markers", self.markers.append, 10)
+        node.create_subscription(MarkerArray, MARKERS, self.markers.append, 10)
         node.create_timer(0.01, self._publish)
         self.publish_path(object_path_to_path(load_path("t2"), Time()))
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -231,7 +234,7 @@ def test_stale_input_ramps_the_wrench_to_zero(bench, silent):
     assert np.linalg.norm(bench.wrenches[start][:3]) > 2.0
     good = bench.inputs[silent]
     bench.inputs[silent] = None
-    topic = {"gripper": "/slave/gripper_pose", "object": "/object/pose", "joints": "/slave/joint_states"}[silent]
+    topic = {"gripper": GRIPPER_POSE, "object": OBJECT_POSE, "joints": JOINT_STATES}[silent]
     assert bench.spin_until(lambda: bench.status_is(DiagnosticStatus.WARN, topic)), bench.describe()
     assert "stale" in bench.last_status().message
     assert bench.spin_until(lambda: np.array_equal(bench.wrenches[-1], np.zeros(6)))
@@ -361,13 +364,13 @@ def test_guidance_off_gives_exactly_zero_wrench_in_every_state(unguided, viper, 
     worst case), then the real inputs of three of them and a suggestion's spring: not one
     non-zero wrench, ever."""
     bench, node = unguided, unguided.cue
-    assert bench.spin_until(lambda: _state_is(bench, cue.GUIDANCE_OFF)), bench.describe()
-    states = sorted(ERROR_STATES | {cue.OK, cue.STALE, "joint_limits"})
+    assert bench.spin_until(lambda: _state_is(bench, contract.GUIDANCE_OFF)), bench.describe()
+    states = sorted(ERROR_STATES | {contract.OK, contract.STALE, "joint_limits"})
     real = node._evaluate
     for state in states:
         monkeypatch.setattr(node, "_evaluate", lambda now, state=state: (
             np.full(6, 10.0), np.eye(3), state, "injected", None))
-        expected = cue.GUIDANCE_OFF if state == cue.OK else state
+        expected = contract.GUIDANCE_OFF if state == contract.OK else state
         assert bench.spin_until(lambda expected=expected: _state_is(bench, expected)), (state, bench.describe())
         spin_for(bench.executor, 0.05)
     monkeypatch.setattr(node, "_evaluate", real)
@@ -376,11 +379,11 @@ def test_guidance_off_gives_exactly_zero_wrench_in_every_state(unguided, viper, 
     bench.q = TOP_GRASP_Q.copy()
     far = make_transform(np.eye(3), np.array([0.0, 0.0, 0.2])) @ TOP_GRASP
     monkeypatch.setattr(node, "_suggested_grasp", lambda: far)  # the spring needs no gradient
-    monkeypatch.setattr(node, "suggestion_publisher", node.create_publisher(PoseStamped, "/tov/suggestion", 10))
-    assert bench.spin_until(lambda: _state_is(bench, cue.GUIDANCE_OFF)), bench.describe()
+    monkeypatch.setattr(node, "suggestion_publisher", node.create_publisher(PoseStamped, SUGGESTION, 10))
+    assert bench.spin_until(lambda: _state_is(bench, contract.GUIDANCE_OFF)), bench.describe()
     spin_for(bench.executor, 0.1)
     bench.inputs["joints"] = None
-    assert bench.spin_until(lambda: _state_is(bench, cue.STALE)), bench.describe()
+    assert bench.spin_until(lambda: _state_is(bench, contract.STALE)), bench.describe()
     spin_for(bench.executor, 0.05)
     wrenches = np.array(bench.wrenches)
     assert len(wrenches) > 50 and np.array_equal(wrenches, np.zeros_like(wrenches))

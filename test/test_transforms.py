@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 
+from tov_shared_control.contract import JOINT_STATES, OBJECT_POSE, ROBOT_DESCRIPTION, TF, TF_STATIC
 from tov_shared_control.conversions import matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state
 from tov_shared_control.errors import InputError
 from tov_shared_control.lie import quaternion_to_matrix
@@ -97,14 +98,14 @@ def test_bad_urdf_is_one_line_naming_the_joint(text, what):
 def _records(viper, qs, stamps_ns, object_pose):
     from std_msgs.msg import String
 
-    yield "/slave/joint_states", "", stamps_ns[0] - 5, bytes(serialize_message(
+    yield JOINT_STATES, "", stamps_ns[0] - 5, bytes(serialize_message(
         q_to_joint_state(viper.joint_names, qs[0], nanoseconds_to_time(stamps_ns[0]))))  # before the URDF
-    yield "/robot_description", "", stamps_ns[0], bytes(serialize_message(String(
+    yield ROBOT_DESCRIPTION, "", stamps_ns[0], bytes(serialize_message(String(
         data=robot_file("viper_s850").read_text())))
     for q, stamp in zip(qs[1:], stamps_ns[1:]):
-        yield "/slave/joint_states", "", stamp + 1000, bytes(serialize_message(
+        yield JOINT_STATES, "", stamp + 1000, bytes(serialize_message(
             q_to_joint_state(viper.joint_names, q, nanoseconds_to_time(stamp))))
-    yield "/object/pose", "", stamps_ns[-1], bytes(serialize_message(
+    yield OBJECT_POSE, "", stamps_ns[-1], bytes(serialize_message(
         matrix_to_pose_stamped(object_pose, "world", nanoseconds_to_time(stamps_ns[-1]))))
 
 
@@ -117,8 +118,8 @@ def test_derived_tf_chain_world_to_gripper_is_the_gripper_pose_at_the_same_stamp
     rotation = [0.0, 0.0, np.sqrt(0.5), np.sqrt(0.5)]
     derived = list(derive_tf(_records(viper, qs, stamps, object_pose), rotation))
     store = _typestore()
-    static = [store.deserialize_cdr(d, "tf2_msgs/msg/TFMessage") for t, _, d in derived if t == "/tf_static"]
-    dynamic = [(t_ns, store.deserialize_cdr(d, "tf2_msgs/msg/TFMessage")) for t, t_ns, d in derived if t == "/tf"]
+    static = [store.deserialize_cdr(d, "tf2_msgs/msg/TFMessage") for t, _, d in derived if t == TF_STATIC]
+    dynamic = [(t_ns, store.deserialize_cdr(d, "tf2_msgs/msg/TFMessage")) for t, t_ns, d in derived if t == TF]
     assert len(static) == 1
     edges = {tf.child_frame_id: (tf.header.frame_id, tf_matrix(tf)) for tf in static[0].transforms}
     np.testing.assert_allclose(edges["master_base"][1][:3, :3], quaternion_to_matrix(np.array(rotation)), atol=1e-12)

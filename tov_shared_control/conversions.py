@@ -17,6 +17,7 @@ from geometry_msgs.msg import (Point, Pose, PoseStamped, Quaternion, Twist, Twis
 from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 
+from .contract import OBJECT_PATH, WORLD
 from .kinematics import RobotModel
 from .lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
 from .path import QUATERNION_NORM_TOLERANCE, ObjectPath
@@ -145,12 +146,12 @@ def seconds_to_time(seconds: float) -> Time:
 
 
 # -- paths and joint states -------------------------------------------------------------------
-def path_to_object_path(message: Path, source: str = "/object/path") -> ObjectPath:
+def path_to_object_path(message: Path, source: str = OBJECT_PATH) -> ObjectPath:
     """``ObjectPath`` through the poses of a ``nav_msgs/Path`` (piecewise geodesic)."""
     if not message.poses:
         raise ValueError(f"{source}: empty path")
     poses = np.array([pose_to_matrix(p.pose, f"{source}.poses[{i}]") for i, p in enumerate(message.poses)])
-    return ObjectPath.from_poses(poses, message.header.frame_id or "world", source)
+    return ObjectPath.from_poses(poses, message.header.frame_id or WORLD, source)
 
 
 def object_path_to_path(path: ObjectPath, stamp: Time) -> Path:

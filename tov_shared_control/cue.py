@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .checks import is_rotation, non_negative, positive
+from .contract import INVALID_INPUT, NO_GRADIENT, OK
 from .master import saturate
 
 if TYPE_CHECKING:
@@ -49,11 +50,6 @@ if TYPE_CHECKING:
 FAULT_RAMP_CYCLES = 2
 DEFAULT_LIMIT_GAIN = 1000.0
 
-OK = "ok"
-STALE = "stale"
-INVALID_INPUT = "invalid_input"
-GUIDANCE_OFF = "guidance_off"
-NO_GRADIENT = "no_gradient"
 
 
 @dataclass(frozen=True)

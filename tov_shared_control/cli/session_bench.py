@@ -39,6 +39,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from ..contract import (CUE_WRENCH, GRIPPER_POSE, JOINT_STATES, MASTER_POSE, MASTER_TWIST, OBJECT_POSE, OPERATOR_WRENCH,
+                        RATE_PARAMETERS)
 from ..errors import InputError
 from ..lie import quaternion_to_matrix
 from ..session.bag import read_messages
@@ -49,14 +51,8 @@ BUSY_LOOP = "while True:\n    pass\n"
 
 # Topic -> (node, parameter) of its nominal rate.
 RATE_TOPICS: dict[str, tuple[str, str]] = {
-    "/master/pose": ("haptic_master", "publish_rate"),
-    "/master/twist": ("haptic_master", "publish_rate"),
-    "/operator/wrench": ("haptic_master", "wrench_rate"),
-    "/slave/joint_states": ("slave_arm", "rate"),
-    "/slave/gripper_pose": ("slave_arm", "rate"),
-    "/master/cue_wrench": ("tov_cue", "rate"),
-    "/object/pose": ("path_provider", "pose_rate"),
-}
+    topic: RATE_PARAMETERS[topic]
+    for topic in (MASTER_POSE, MASTER_TWIST, OPERATOR_WRENCH, JOINT_STATES, GRIPPER_POSE, CUE_WRENCH, OBJECT_POSE)}
 
 
 def session_command(duration_s: float, bag: Path) -> list[str]:
@@ -122,7 +118,7 @@ def analyse(bag: Path) -> dict[str, Any]:
         raise RuntimeError(f"the run phase of {bag} is shorter than the warm-up ({WARMUP_S:g} s)")
     stamps: dict[str, list[int]] = {topic: [] for topic in RATE_TOPICS}
     receipts: dict[str, list[int]] = {topic: [] for topic in RATE_TOPICS}
-    positions: dict[str, list[np.ndarray]] = {"/master/pose": [], "/slave/gripper_pose": []}
+    positions: dict[str, list[np.ndarray]] = {MASTER_POSE: [], GRIPPER_POSE: []}
     for topic, t_ns, message in read_messages(bag, tuple(RATE_TOPICS)):
         stamp = _stamp_ns(message)
         if not start_ns <= stamp <= end_ns:
@@ -140,7 +136,7 @@ def analyse(bag: Path) -> dict[str, Any]:
         topics[topic] = {"nominal_hz": nominal[topic], "rate_hz": rate, "rate_fraction": rate / nominal[topic],
                          "count": len(stamps[topic]), "latency_ms": percentiles(latency)}
     scale, rotation = _coupling(bag)
-    master, gripper = positions["/master/pose"], positions["/slave/gripper_pose"]
+    master, gripper = positions[MASTER_POSE], positions[GRIPPER_POSE]
     lost = None
     if len(master) >= 2 and len(gripper) >= 2:
         expected = scale * rotation @ (master[-1] - master[0])

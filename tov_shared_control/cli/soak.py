@@ -56,8 +56,9 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
+from ..contract import CUE_WRENCH, RECORDED_TYPES
 from ..errors import InputError
-from ..session.bag import METADATA_FILE, TOPIC_TYPES
+from ..session.bag import METADATA_FILE
 from ..session.bag_check import COMPUTE, DEADLINE_TOPICS, GAP_LIMIT_S, bag_completeness, scan_bag
 from ..session.orchestrator import EXIT_BAD_INPUT, NODES, SessionOptions, load_config, session_parameters
 from ..session.processes import Samples
@@ -165,13 +166,13 @@ def nominal_rates(bag: Path, topics: Mapping[str, tuple[str, str]] = DEADLINE_TO
 def analyse_bag(bag: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """Criteria 2 and 3 of a session bag: (deadline trends per series, completeness)."""
     if not (bag / METADATA_FILE).exists() and not any(bag.glob("*.mcap")):
-        return {}, {"passed": False, "finalised": False, "missing_topics": list(TOPIC_TYPES)}
+        return {}, {"passed": False, "finalised": False, "missing_topics": list(RECORDED_TYPES)}
     scan = scan_bag(bag)
     rates = nominal_rates(bag)
     edges = windows(*scan.span)
     deadlines = {topic: deadline_trend(scan.stamp_s[topic], rates[topic], edges) for topic in DEADLINE_TOPICS}
     d = scan.diagnostics
-    deadlines[COMPUTE] = compute_trend(d["t"], d[COMPUTE], d[f"{COMPUTE}_max"], rates["/master/cue_wrench"], edges)
+    deadlines[COMPUTE] = compute_trend(d["t"], d[COMPUTE], d[f"{COMPUTE}_max"], rates[CUE_WRENCH], edges)
     return deadlines, bag_completeness(scan)
 
 

@@ -42,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..contract import MASTER_POSE
 from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
@@ -258,8 +259,8 @@ def lost_motion_from_bag(bag: Path, data, released_s: float | None) -> float:
     from ..session.bag import read_messages
 
     start_ns = data.start_ns + int(1e9 * released_s) if released_s is not None else 0
-    master = [(t, pose_stamped_to_matrix(m, "/master/pose")[:3, 3])
-              for _, t, m in read_messages(bag, ("/master/pose",)) if t >= start_ns]
+    master = [(t, pose_stamped_to_matrix(m, MASTER_POSE)[:3, 3])
+              for _, t, m in read_messages(bag, (MASTER_POSE,)) if t >= start_ns]
     gripper_t = data.start_ns + (np.asarray(data.gripper_t) * 1e9).astype(np.int64)
     after = np.nonzero(gripper_t >= (master[0][0] if master else start_ns))[0]
     if len(master) < 2 or len(after) < 2:

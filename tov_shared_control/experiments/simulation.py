@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..cue import GUIDANCE_OFF, OK, CueSettings, CueShaper, descent_gradient
+from ..contract import GUIDANCE_OFF, OK
+from ..cue import CueSettings, CueShaper, descent_gradient
 from ..grasp_set import ObjectModel
 from ..ik import PathIK
 from ..kinematics import RobotModel

@@ -20,10 +20,10 @@ from typing import Callable, Mapping
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
+from ..contract import DIAGNOSTICS, DIAGNOSTICS_PERIOD_S
 from ..conversions import nanoseconds_to_time, time_to_nanoseconds
+from .qos import offered
 
-TOPIC = "/diagnostics"
-PERIOD_S = 1.0
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR
 
 Report = Callable[[], "tuple[int, str, Mapping[str, str]]"]
@@ -38,11 +38,11 @@ def message_time(node: Node, stamp) -> int:
 class Diagnostics:
     """``/diagnostics`` of one node (module docstring)."""
 
-    def __init__(self, node: Node, what: str, report: Report, period: float = PERIOD_S):
+    def __init__(self, node: Node, what: str, report: Report, period: float = DIAGNOSTICS_PERIOD_S):
         self._node = node
         self._name = f"{node.get_name()}: {what}"
         self._report = report
-        self._publisher = node.create_publisher(DiagnosticArray, TOPIC, 10)
+        self._publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS, offered(DIAGNOSTICS))
         self._state: str | None = None
         self._ticks = 0
         self._window_start = node.get_clock().now().nanoseconds

@@ -47,6 +47,8 @@ from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.context import Context
 from rclpy.node import Node
 
+from ..contract import (CUE_WRENCH, HAPTIC_MASTER, MASTER_BASE, MASTER_POSE, MASTER_RATE_HZ, MASTER_TWIST,
+                        OPERATOR_WRENCH, OPERATOR_WRENCH_RATE_HZ)
 from ..conversions import checked_quaternion, wrench_stamped_to_numpy
 from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..grasp_set import ObjectModel
@@ -57,9 +59,10 @@ from .diagnostics import OK, WARN, Diagnostics
 from .messaging import StampedTemplate, decode_stamped, deserialize
 from ..regrasp import GraspCoupling, RegraspOperator, RegraspSettings
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
+from .qos import offered
 
-FRAME = "master_base"
-NODE_NAME = "haptic_master"
+FRAME = MASTER_BASE
+NODE_NAME = HAPTIC_MASTER
 SCRIPT_STRIDE = 8  # t, Δx, Δy, Δz, Δqx, Δqy, Δqz, Δqw
 MAX_CATCH_UP = 0.05  # s of simulated time run in one tick at most; beyond that the clock is let go
 DEVICE = MasterParameters()
@@ -104,10 +107,12 @@ SPECS = [
                   "operator_goal), regrasp (the goal operator yielding to the cue onto an admissible grasp of "
                   "regrasp_object) or none (scripted: tracks script_waypoints)",
                   choices=("passive", "goal", "regrasp", "none")),
-    ParameterSpec("rate", 1000.0, "integration rate of the device model (Hz)", range=(250.0, 5000.0), read_only=True),
-    ParameterSpec("publish_rate", 1000.0, "rate of the device loop and of /master/pose, /master/twist (Hz)",
+    ParameterSpec("rate", MASTER_RATE_HZ, "integration rate of the device model (Hz)", range=(250.0, 5000.0),
+                  read_only=True),
+    ParameterSpec("publish_rate", MASTER_RATE_HZ, f"rate of the device loop and of {MASTER_POSE}, {MASTER_TWIST} (Hz)",
                   range=(10.0, 5000.0), read_only=True),
-    ParameterSpec("wrench_rate", 250.0, "rate of /operator/wrench (Hz; publish_rate divided by a whole number)",
+    ParameterSpec("wrench_rate", OPERATOR_WRENCH_RATE_HZ,
+                  f"rate of {OPERATOR_WRENCH} (Hz; publish_rate divided by a whole number)",
                   range=(1.0, 5000.0), read_only=True),
     ParameterSpec("cue_timeout", 0.1, "a cue received longer ago than this is ignored (s)", range=(0.001, 10.0)),
     ParameterSpec("mass", DEVICE.mass, "device mass m (kg)", range=(0.01, 100.0), read_only=True),
@@ -249,10 +254,10 @@ class HapticMasterNode(Node):
         self._pose_message = StampedTemplate(PoseStamped, FRAME, 7)
         self._twist_message = StampedTemplate(TwistStamped, FRAME, 6)
         self._wrench_message = StampedTemplate(WrenchStamped, FRAME, 6)
-        self.pose_publisher = self.create_publisher(PoseStamped, "/master/pose", 10)
-        self.twist_publisher = self.create_publisher(TwistStamped, "/master/twist", 10)
-        self.wrench_publisher = self.create_publisher(WrenchStamped, "/operator/wrench", 10)
-        self.create_subscription(WrenchStamped, "/master/cue_wrench", self._on_cue, 10, raw=True)
+        self.pose_publisher = self.create_publisher(PoseStamped, MASTER_POSE, offered(MASTER_POSE))
+        self.twist_publisher = self.create_publisher(TwistStamped, MASTER_TWIST, offered(MASTER_TWIST))
+        self.wrench_publisher = self.create_publisher(WrenchStamped, OPERATOR_WRENCH, offered(OPERATOR_WRENCH))
+        self.create_subscription(WrenchStamped, CUE_WRENCH, self._on_cue, offered(CUE_WRENCH), raw=True)
         self.diagnostics = Diagnostics(self, "device", self._report)
         self.loop = DeviceLoop(self, 1.0 / values["publish_rate"], self._tick, NODE_NAME)
         self.loop.start()
@@ -283,7 +288,7 @@ class HapticMasterNode(Node):
             except ValueError as error:
                 with self._lock:
                     self._cue_received = None
-                self.get_logger().warn(f"/master/cue_wrench ignored: {error}", throttle_duration_sec=1.0)
+                self.get_logger().warn(f"{CUE_WRENCH} ignored: {error}", throttle_duration_sec=1.0)
                 return
         received = self.get_clock().now().nanoseconds
         with self._lock:

@@ -13,18 +13,20 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
 
+from ..contract import OBJECT_PATH, OBJECT_POSE, OBJECT_POSE_RATE_HZ, PATH_PROVIDER, WORLD
 from ..conversions import matrix_to_pose_stamped, object_path_to_path
 from ..errors import InputError
 from ..path import load_path
 from .diagnostics import OK, Diagnostics
 from .params import ParameterError, ParameterSpec, Parameters, run_node
-from .tov_cue import LATCHED, OBJECT_PATH, OBJECT_POSE, OUTPUT, WORLD
+from .qos import offered
 
-NODE_NAME = "path_provider"
+NODE_NAME = PATH_PROVIDER
 
 SPECS = (
     ParameterSpec("path", "t2", "object path: a YAML file or t1|t2|t3", read_only=True),
-    ParameterSpec("pose_rate", 50.0, "/object/pose rate [Hz] (5 poses per default stale_timeout of the cue)",
+    ParameterSpec("pose_rate", OBJECT_POSE_RATE_HZ,
+                  f"{OBJECT_POSE} rate [Hz] (5 poses per default stale_timeout of the cue)",
                   range=(10.0, 1000.0), read_only=True),
 )
 
@@ -41,8 +43,8 @@ class PathProviderNode(Node):
             raise ParameterError("path", f"{path.source}: frame_id: {path.frame_id!r}, expected {WORLD!r}")
         self.path = path
         self.start = path.pose(0.0)
-        self.path_publisher = self.create_publisher(Path, OBJECT_PATH, LATCHED)
-        self.pose_publisher = self.create_publisher(PoseStamped, OBJECT_POSE, OUTPUT)
+        self.path_publisher = self.create_publisher(Path, OBJECT_PATH, offered(OBJECT_PATH))
+        self.pose_publisher = self.create_publisher(PoseStamped, OBJECT_POSE, offered(OBJECT_POSE))
         self.path_publisher.publish(object_path_to_path(path, self.get_clock().now().to_msg()))
         self.create_timer(1.0 / self.params["pose_rate"], self._publish_pose)
         self.diagnostics = Diagnostics(self, "object", lambda: (OK, f"path {self.params['path']}", {
@@ -54,4 +56,4 @@ class PathProviderNode(Node):
 
 
 def main(args=None) -> int:
-    return run_node(PathProviderNode, args, "path_provider", realtime_role="path_provider")
+    return run_node(PathProviderNode, args, "path_provider", realtime_role=NODE_NAME)

@@ -40,10 +40,11 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from nav_msgs.msg import Path
 from rclpy.context import Context
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
+from ..contract import (GRIPPER_POSE, JOINT_STATES, MASTER_BASE, MASTER_TWIST, OBJECT_PATH, ROBOT_DESCRIPTION,
+                        SLAVE_ARM, SLAVE_RATE_HZ, SLAVE_STATUS, WORLD)
 from ..conversions import checked_quaternion, nanoseconds_to_time, path_to_object_path, twist_stamped_to_numpy
 from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..redundant import NullSpaceObjective, RedundantTOVProblem
@@ -53,18 +54,15 @@ from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
 from .device_loop import DeviceLoop
 from .diagnostics import Diagnostics
 from .messaging import JointStateTemplate, StampedTemplate, decode_stamped, deserialize
+from .qos import offered
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      named_problem, run_node, urdf_file)
 
-NODE_NAME = "slave_arm"
-WORLD = "world"
-MASTER_BASE = "master_base"
+NODE_NAME = SLAVE_ARM
 STATUS_PERIOD = 0.1  # s
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MAX_STEP = 0.02  # s: a longer gap (a stall) is not integrated in one step
 NULLSPACE_PERIOD = 0.05  # s between two null-space gradients (each takes milliseconds)
 NULLSPACE_SAMPLES = 50
-OBJECT_PATH = "/object/path"
 DEFAULTS = SlaveSettings()
 LEVELS = {SlaveStatus.OK: DiagnosticStatus.OK, SlaveStatus.STALE_COMMAND: DiagnosticStatus.WARN,
           SlaveStatus.NEAR_SINGULARITY: DiagnosticStatus.WARN, SlaveStatus.VELOCITY_LIMITED: DiagnosticStatus.OK,
@@ -77,7 +75,7 @@ SPECS = [
     ParameterSpec("tip_frame", DEFAULT_TIP, "tool frame the master commands", read_only=True),
     ParameterSpec("initial_joint_positions", [float(v) for v in TOP_GRASP_Q],
                   "start configuration (rad, URDF joint order)", read_only=True),
-    ParameterSpec("rate", 500.0, "integration and publishing rate (Hz)", range=(250.0, 2000.0), read_only=True),
+    ParameterSpec("rate", SLAVE_RATE_HZ, "integration and publishing rate (Hz)", range=(250.0, 2000.0), read_only=True),
     ParameterSpec("linear_scale", DEFAULTS.linear_scale, "Λ, translation: gripper m/s per master m/s",
                   range=(1e-3, 100.0)),
     ParameterSpec("angular_scale", DEFAULTS.angular_scale, "Λ, rotation: gripper rad/s per master rad/s",
@@ -135,16 +133,16 @@ class SlaveArmNode(Node):
         self._lock = threading.Lock()  # the arm, shared by the device loop and the command callback
         self._joint_message = JointStateTemplate(JointState, robot.joint_names)
         self._pose_message = StampedTemplate(PoseStamped, WORLD, 7)
-        self.joint_state_publisher = self.create_publisher(JointState, "/slave/joint_states", 10)
-        self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
-        self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
-        self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10, raw=True)
+        self.joint_state_publisher = self.create_publisher(JointState, JOINT_STATES, offered(JOINT_STATES))
+        self.pose_publisher = self.create_publisher(PoseStamped, GRIPPER_POSE, offered(GRIPPER_POSE))
+        self.status_publisher = self.create_publisher(DiagnosticArray, SLAVE_STATUS, offered(SLAVE_STATUS))
+        self.create_subscription(TwistStamped, MASTER_TWIST, self._on_twist, offered(MASTER_TWIST), raw=True)
         self._objective: NullSpaceObjective | None = None
         self._pending: Future | None = None
         self._worker: ThreadPoolExecutor | None = None
         if robot.nq > 6:
             self._worker = ThreadPoolExecutor(max_workers=1)
-            self.create_subscription(Path, OBJECT_PATH, self._on_path, LATCHED)
+            self.create_subscription(Path, OBJECT_PATH, self._on_path, offered(OBJECT_PATH))
             self.create_timer(NULLSPACE_PERIOD, self._update_null_space)
         self.description_publisher = publish_robot_description(self, values["urdf"])
         self.diagnostics = Diagnostics(self, "arm", lambda: arm_report(self.arm, self.last_step))
@@ -199,7 +197,7 @@ class SlaveArmNode(Node):
                     raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
                 twist = twist_stamped_to_numpy(message, "twist")
             except ValueError as error:
-                self.get_logger().warn(f"/master/twist ignored: {error}", throttle_duration_sec=1.0)
+                self.get_logger().warn(f"{MASTER_TWIST} ignored: {error}", throttle_duration_sec=1.0)
                 return
         now = self.get_clock().now().nanoseconds * 1e-9
         with self._lock:
@@ -277,7 +275,7 @@ def status_array(arm: SlaveArm, step: SlaveStep, stamp, q=None, extra: dict[str,
 
 def publish_robot_description(node: Node, urdf: str):
     """Offer the URDF text of the ``urdf`` parameter on ``/robot_description`` (latched); the publisher."""
-    publisher = node.create_publisher(String, "/robot_description", LATCHED)
+    publisher = node.create_publisher(String, ROBOT_DESCRIPTION, offered(ROBOT_DESCRIPTION))
     publisher.publish(String(data=urdf_file(urdf).read_text()))
     return publisher
 

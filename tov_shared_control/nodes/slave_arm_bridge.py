@@ -34,12 +34,14 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from ..contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATUS, WORLD
 from ..conversions import (joint_state_to_q, matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped,
                            q_to_joint_state, time_to_nanoseconds)
 from ..slave import SlaveArm, SlaveStatus
 from .diagnostics import ERROR, Diagnostics
+from .qos import offered
 from .params import ParameterError, ParameterSpec, Parameters, load_robot, run_node
-from .slave_arm import (MAX_STEP, NODE_NAME, SPECS as SIMULATOR_SPECS, STATUS_PERIOD, WORLD, _cross_check,
+from .slave_arm import (MAX_STEP, NODE_NAME, SPECS as SIMULATOR_SPECS, STATUS_PERIOD, _cross_check,
                         arm_report, command_from_twist, publish_robot_description, slave_settings, status_array)
 
 OUTPUTS = ("ros2_control", "servo")
@@ -85,9 +87,9 @@ class SlaveArmBridgeNode(Node):
         self._measured: tuple[int, int] | None = None  # (stamp ns or 0, arrival ns) of the latest joint state
         self._last_time: int | None = None
         self._last_status: tuple[str, int] | None = None
-        self.joint_state_publisher = self.create_publisher(JointState, "/slave/joint_states", 10)
-        self.pose_publisher = self.create_publisher(PoseStamped, "/slave/gripper_pose", 10)
-        self.status_publisher = self.create_publisher(DiagnosticArray, "/slave/status", 10)
+        self.joint_state_publisher = self.create_publisher(JointState, JOINT_STATES, offered(JOINT_STATES))
+        self.pose_publisher = self.create_publisher(PoseStamped, GRIPPER_POSE, offered(GRIPPER_POSE))
+        self.status_publisher = self.create_publisher(DiagnosticArray, SLAVE_STATUS, offered(SLAVE_STATUS))
         self.description_publisher = publish_robot_description(self, values["urdf"])
         self._step = None
         self._stale: str | None = None  # why the command is zero, while the joint states are stale
@@ -97,7 +99,7 @@ class SlaveArmBridgeNode(Node):
         self.command_publisher = self.create_publisher(kind, topic, 10)
         self.joint_states_topic = values["joint_states_topic"]
         self.create_subscription(JointState, self.joint_states_topic, self._on_joint_states, 10)
-        self.create_subscription(TwistStamped, "/master/twist", self._on_twist, 10)
+        self.create_subscription(TwistStamped, MASTER_TWIST, self._on_twist, offered(MASTER_TWIST))
         self._period = 1.0 / values["rate"]
         self.create_timer(self._period, self._tick)
         self.get_logger().info(f"{self.robot.nq}-joint arm, joint states from {values['joint_states_topic']}, "
@@ -130,7 +132,7 @@ class SlaveArmBridgeNode(Node):
             return  # no joint state yet: the command would have no arm to act on
         problem = command_from_twist(self, self.arm, message)
         if problem is not None:
-            self.get_logger().warn(f"/master/twist ignored: {problem}", throttle_duration_sec=1.0)
+            self.get_logger().warn(f"{MASTER_TWIST} ignored: {problem}", throttle_duration_sec=1.0)
 
     def joint_states_age(self, now: int) -> float | None:
         """Age (s) of the latest joint state: by its stamp, by its arrival if unstamped; None if none."""

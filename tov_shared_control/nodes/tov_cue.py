@@ -88,13 +88,15 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PoseStamped, Vector3, WrenchStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .. import cue
+from .. import contract, cue
 from ..collision import DEFAULT_D_SAFE, CollisionResult, CollisionSettings, CollisionTerm
+from ..contract import (COST, CUE_RATE_HZ, CUE_WRENCH, DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, GRIPPER_POSE,
+                        JOINT_STATES, LATEST, MARKER_RATE_HZ, MARKERS, MASTER_BASE, OBJECT_PATH, OBJECT_POSE,
+                        SUGGESTION, WORLD)
 from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
                            path_to_object_path, pose_stamped_to_matrix, time_to_nanoseconds)
 from ..costs import Cost, CostResult, CostSpec, term_names
@@ -109,18 +111,13 @@ from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..shaping import CONSTRAINTS, SOURCE_GRADIENT, SUGGEST, CueShaping
 from ..suggestion import BackgroundSuggestion, SearchSetup
-from .diagnostics import PERIOD_S, TOPIC as DIAGNOSTICS
 from .messaging import StampedTemplate, decode_joint_state, decode_stamped, deserialize
+from .qos import offered, profile
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      run_node, urdf_file)
 
 NODE_NAME = "tov_cue"
-WORLD = "world"
-MASTER_BASE = "master_base"
-GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES = (
-    "/slave/gripper_pose", "/object/pose", "/object/path", "/slave/joint_states")
 TIMED_INPUTS = (GRIPPER_POSE, OBJECT_POSE, JOINT_STATES)
-DIAGNOSTICS_PERIOD = PERIOD_S  # and on every change of state
 PATH_MARKER_POINTS = 50
 ELLIPSOID_COUNT = 5
 ELLIPSOID_SCALE = 0.1  # marker metres per (m/s per rad/s) of ellipsoid semi-axis
@@ -132,12 +129,8 @@ OBSTACLE_MARKERS = {"box": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Mar
 EARLY = 0.75  # a gripper pose starts a cycle once this many cue periods passed since the last one
 LATE = 1.5  # the timer runs a cycle when none ran for this many periods
 
-ERROR_STATES = {cue.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
+ERROR_STATES = {contract.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
 
-LATEST = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-OUTPUT = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 
 DEFAULT_CUE = cue.CueSettings()
@@ -197,8 +190,8 @@ SPECS = (
                   range=(0.0, 1e6), read_only=True),
     ParameterSpec("d_safe", DEFAULT_D_SAFE, "clearance below which a pair costs [m]", range=(0.001, 1.0),
                   read_only=True),
-    ParameterSpec("rate", 250.0, "cue cycle rate [Hz]", range=(10.0, 1000.0), read_only=True),
-    ParameterSpec("marker_rate", 5.0, "/tov/markers rate [Hz]", range=(0.1, 30.0), read_only=True),
+    ParameterSpec("rate", CUE_RATE_HZ, "cue cycle rate [Hz]", range=(10.0, 1000.0), read_only=True),
+    ParameterSpec("marker_rate", MARKER_RATE_HZ, f"{MARKERS} rate [Hz]", range=(0.1, 30.0), read_only=True),
 )
 SHAPING_PARAMETERS = tuple(field.name for field in fields(CueShaping))
 CUE_PARAMETERS = {"gain_force", "gain_torque", "max_force", "max_torque", "max_force_rate",
@@ -258,18 +251,19 @@ class TOVCueNode(Node):
         self._window_compute_max = 0.0
 
         self._wrench_message = StampedTemplate(WrenchStamped, MASTER_BASE, 6)
-        self.wrench_publisher = self.create_publisher(WrenchStamped, "/master/cue_wrench", OUTPUT)
-        self.cost_publisher = self.create_publisher(Float64, "/tov/cost", OUTPUT)
-        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, OUTPUT)
-        self.marker_publisher = self.create_publisher(MarkerArray, "/tov/markers", OUTPUT)
+        self.wrench_publisher = self.create_publisher(WrenchStamped, CUE_WRENCH, offered(CUE_WRENCH))
+        self.cost_publisher = self.create_publisher(Float64, COST, offered(COST))
+        self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, offered(DIAGNOSTICS))
+        self.marker_publisher = self.create_publisher(MarkerArray, MARKERS, offered(MARKERS))
         self._joint_index: tuple[tuple[str, ...], list[int] | None] = ((), None)
-        self.create_subscription(PoseStamped, GRIPPER_POSE, self._on_gripper_pose, LATEST, raw=True)
-        self.create_subscription(PoseStamped, OBJECT_POSE, self._on_object_pose, LATEST, raw=True)
-        self.create_subscription(Path, OBJECT_PATH, self._on_path, LATCHED)
-        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, LATEST, raw=True)
+        latest = profile(LATEST)
+        self.create_subscription(PoseStamped, GRIPPER_POSE, self._on_gripper_pose, latest, raw=True)
+        self.create_subscription(PoseStamped, OBJECT_POSE, self._on_object_pose, latest, raw=True)
+        self.create_subscription(Path, OBJECT_PATH, self._on_path, offered(OBJECT_PATH))
+        self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, latest, raw=True)
         self.create_timer(1.0 / self.params["rate"], self._on_timer)
         self.create_timer(1.0 / self.params["marker_rate"], self._publish_markers)
-        self.suggestion_publisher = (self.create_publisher(PoseStamped, "/tov/suggestion", OUTPUT)
+        self.suggestion_publisher = (self.create_publisher(PoseStamped, SUGGESTION, offered(SUGGESTION))
                                      if self.suggestion is not None else None)
 
     # -- parameters -------------------------------------------------------------------------
@@ -423,16 +417,16 @@ class TOVCueNode(Node):
         """``(gradient, rRg, state, message, result)`` of this cycle."""
         for entry in self._inputs.values():
             if entry.fault is not None:
-                return None, None, cue.INVALID_INPUT, entry.fault, None
+                return None, None, contract.INVALID_INPUT, entry.fault, None
         timeout = self.params["stale_timeout"]
         for topic in TIMED_INPUTS:
             age = now - self._inputs[topic].received
             if not math.isfinite(age):
-                return None, None, cue.STALE, f"waiting for {topic}", None
+                return None, None, contract.STALE, f"waiting for {topic}", None
             if age > timeout:
-                return None, None, cue.STALE, f"no {topic} for {age:.3f} s (stale_timeout {timeout:g} s)", None
+                return None, None, contract.STALE, f"no {topic} for {age:.3f} s (stale_timeout {timeout:g} s)", None
         if self._cost is None:
-            return None, None, cue.STALE, f"waiting for {OBJECT_PATH}", None
+            return None, None, contract.STALE, f"waiting for {OBJECT_PATH}", None
         gripper = self._inputs[GRIPPER_POSE].value
         grasp = inverse(self._inputs[OBJECT_POSE].value) @ gripper
         try:
@@ -440,7 +434,7 @@ class TOVCueNode(Node):
                                             gradient=self.params["gradient"], warm_start=self._previous)
         except ValueError as error:
             self._previous = None
-            return None, None, cue.INVALID_INPUT, str(error), None
+            return None, None, contract.INVALID_INPUT, str(error), None
         self._previous = result if math.isfinite(result.H) else None
         message = result.message or ("H = %.4g" % result.H)
         gradient = cue.descent_gradient(result, self.params["limit_gain"])
@@ -478,7 +472,7 @@ class TOVCueNode(Node):
             self._previous = None
         if not self.params["guidance"]:  # the one place that decides: nothing is rendered, whatever the state
             gradient, message = None, f"guidance off ({message})"
-            state = cue.GUIDANCE_OFF if state == cue.OK else state
+            state = contract.GUIDANCE_OFF if state == contract.OK else state
         output = self.shaper.update(gradient, rotation, dt, state)
         compute_ms = 1e3 * (time.perf_counter() - start)
         self._cycle = _Cycle(output.state, message, result, output, compute_ms)
@@ -490,7 +484,7 @@ class TOVCueNode(Node):
             self.cost_publisher.publish(Float64(data=result.H))
         self._window_cycles += 1
         self._window_compute_max = max(self._window_compute_max, compute_ms)
-        if output.state != self._reported_state or now - self._last_diagnostics >= DIAGNOSTICS_PERIOD:
+        if output.state != self._reported_state or now - self._last_diagnostics >= DIAGNOSTICS_PERIOD_S:
             self._publish_diagnostics(now, self.get_clock().now().to_msg())
 
     # -- diagnostics and markers ---------------------------------------------------------------
@@ -498,7 +492,7 @@ class TOVCueNode(Node):
         cycle = self._cycle
         result = cycle.result
         elapsed = now - self._window_start
-        level = (DiagnosticStatus.OK if cycle.state == cue.OK
+        level = (DiagnosticStatus.OK if cycle.state == contract.OK
                  else DiagnosticStatus.ERROR if cycle.state in ERROR_STATES else DiagnosticStatus.WARN)
         values = {
             "state": cycle.state,

@@ -18,6 +18,8 @@ from typing import Any
 
 import numpy as np
 
+from ..contract import (COST, CUE_WRENCH, DIAGNOSTICS_TOPICS, GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, OBJECT_PATH,
+                        OBJECT_POSE, TOV_CUE)
 from ..conversions import (joint_state_to_q, path_to_object_path, pose_stamped_to_matrix,
                            time_to_nanoseconds, twist_stamped_to_numpy, wrench_stamped_to_numpy)
 from ..kinematics import RobotModel
@@ -25,7 +27,7 @@ from ..lie import inverse, matrix_to_quaternion
 from ..path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
 from ..tov import TOVProblem, TOVResult
-from .bag import DIAGNOSTICS_TOPICS, node_status, read_messages
+from .bag import node_status, read_messages
 
 NANOSECONDS = 1_000_000_000
 DEFAULT_SAMPLES = 100
@@ -77,8 +79,8 @@ class SessionData:
         return (len(topic_t) - 1) / float(topic_t[-1] - topic_t[0])
 
 
-ANALYSED_TOPICS = ("/object/path", "/object/pose", "/slave/gripper_pose", "/slave/joint_states",
-                   "/tov/cost", "/master/cue_wrench", "/master/twist", *DIAGNOSTICS_TOPICS)
+ANALYSED_TOPICS = (OBJECT_PATH, OBJECT_POSE, GRIPPER_POSE, JOINT_STATES,
+                   COST, CUE_WRENCH, MASTER_TWIST, *DIAGNOSTICS_TOPICS)
 CUE_DIAGNOSTICS = DIAGNOSTICS_TOPICS[0]
 
 
@@ -88,27 +90,27 @@ def load_session(bag_dir: str | Path) -> SessionData:
     times: dict[str, list[int]] = {topic: [] for topic in ANALYSED_TOPICS}
     data = SessionData()
     first, last = None, 0
-    stamps: dict[str, list[int]] = {"/slave/gripper_pose": [], "/master/cue_wrench": []}
+    stamps: dict[str, list[int]] = {GRIPPER_POSE: [], CUE_WRENCH: []}
     for topic, t_ns, message in read_messages(bag_dir, ANALYSED_TOPICS):
         first = t_ns if first is None else min(first, t_ns)
         last = max(last, t_ns)
-        if topic == "/object/path":
+        if topic == OBJECT_PATH:
             times[topic].append(t_ns)
             try:
                 data.path = path_to_object_path(message)
             except ValueError:
                 pass
             continue
-        if topic in ("/object/pose", "/slave/gripper_pose"):
+        if topic in (OBJECT_POSE, GRIPPER_POSE):
             value: Any = pose_stamped_to_matrix(message, topic)
-        elif topic == "/tov/cost":
+        elif topic == COST:
             value = float(message.data)
-        elif topic == "/master/cue_wrench":
+        elif topic == CUE_WRENCH:
             value = wrench_stamped_to_numpy(message, topic)
-        elif topic == "/master/twist":
+        elif topic == MASTER_TWIST:
             value = twist_stamped_to_numpy(message, topic)
         elif topic in DIAGNOSTICS_TOPICS:
-            status = node_status(message, "tov_cue")
+            status = node_status(message, TOV_CUE)
             if status is None:
                 continue
             topic = CUE_DIAGNOSTICS  # one series, whichever topic the bag has
@@ -132,15 +134,15 @@ def load_session(bag_dir: str | Path) -> SessionData:
     def stack(topic: str, shape: tuple[int, ...]) -> np.ndarray:
         return np.array(series[topic]).reshape((-1, *shape)) if series[topic] else np.zeros((0, *shape))
 
-    data.object_t, data.object_poses = t("/object/pose"), stack("/object/pose", (4, 4))
-    data.gripper_t, data.gripper_poses = t("/slave/gripper_pose"), stack("/slave/gripper_pose", (4, 4))
-    data.joint_t, data.joint_states = t("/slave/joint_states"), series["/slave/joint_states"]
-    data.cost_t, data.cost = t("/tov/cost"), np.asarray(series["/tov/cost"], dtype=float)
-    data.cue_t, data.cue = t("/master/cue_wrench"), stack("/master/cue_wrench", (6,))
-    data.gripper_stamp_ns = np.asarray(stamps["/slave/gripper_pose"], dtype=np.int64)
-    data.cue_stamp_ns = np.asarray(stamps["/master/cue_wrench"], dtype=np.int64)
-    data.cue_receipt_ns = np.asarray(times["/master/cue_wrench"], dtype=np.int64)
-    data.master_twist_t, data.master_twist = t("/master/twist"), stack("/master/twist", (6,))
+    data.object_t, data.object_poses = t(OBJECT_POSE), stack(OBJECT_POSE, (4, 4))
+    data.gripper_t, data.gripper_poses = t(GRIPPER_POSE), stack(GRIPPER_POSE, (4, 4))
+    data.joint_t, data.joint_states = t(JOINT_STATES), series[JOINT_STATES]
+    data.cost_t, data.cost = t(COST), np.asarray(series[COST], dtype=float)
+    data.cue_t, data.cue = t(CUE_WRENCH), stack(CUE_WRENCH, (6,))
+    data.gripper_stamp_ns = np.asarray(stamps[GRIPPER_POSE], dtype=np.int64)
+    data.cue_stamp_ns = np.asarray(stamps[CUE_WRENCH], dtype=np.int64)
+    data.cue_receipt_ns = np.asarray(times[CUE_WRENCH], dtype=np.int64)
+    data.master_twist_t, data.master_twist = t(MASTER_TWIST), stack(MASTER_TWIST, (6,))
     data.diagnostics_t, data.diagnostics = t(CUE_DIAGNOSTICS), series[CUE_DIAGNOSTICS]
     data.counts = {topic: len(values) for topic, values in times.items()}
     return data
@@ -283,9 +285,9 @@ def session_summary(data: SessionData, robot: RobotModel, *, trajectory: str, op
 
 def topic_rates(data: SessionData) -> dict[str, float]:
     """Mean receive rate (Hz) of the analysed high-rate topics."""
-    return {"/slave/gripper_pose": data.rate(data.gripper_t), "/slave/joint_states": data.rate(data.joint_t),
-            "/master/twist": data.rate(data.master_twist_t), "/master/cue_wrench": data.rate(data.cue_t),
-            "/tov/cost": data.rate(data.cost_t), "/object/pose": data.rate(data.object_t)}
+    return {GRIPPER_POSE: data.rate(data.gripper_t), JOINT_STATES: data.rate(data.joint_t),
+            MASTER_TWIST: data.rate(data.master_twist_t), CUE_WRENCH: data.rate(data.cue_t),
+            COST: data.rate(data.cost_t), OBJECT_POSE: data.rate(data.object_t)}
 
 
 def cue_latency(data: SessionData) -> dict[str, dict[str, float] | int]:

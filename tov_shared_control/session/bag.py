@@ -34,37 +34,12 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
+from ..contract import LATCHED_TOPICS, RECORDED_TYPES
+
 METADATA_FILE = "metadata.yaml"
 SUMMARY_FILE = "summary.json"
 BAG_VERSION = 9
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-# The topic contract (docs/design.md §4): every topic a session records, and its type.
-TOPIC_TYPES: dict[str, str] = {
-    "/robot_description": "std_msgs/msg/String",
-    "/object/path": "nav_msgs/msg/Path",
-    "/object/pose": "geometry_msgs/msg/PoseStamped",
-    "/slave/joint_states": "sensor_msgs/msg/JointState",
-    "/slave/gripper_pose": "geometry_msgs/msg/PoseStamped",
-    "/master/pose": "geometry_msgs/msg/PoseStamped",
-    "/master/twist": "geometry_msgs/msg/TwistStamped",
-    "/master/cue_wrench": "geometry_msgs/msg/WrenchStamped",
-    "/operator/wrench": "geometry_msgs/msg/WrenchStamped",
-    "/tov/cost": "std_msgs/msg/Float64",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-    "/tov/markers": "visualization_msgs/msg/MarkerArray",
-}
-# Topics the session derives from the recorded ones and writes into the bag (session/transforms.py):
-# the transform tree. tf2_msgs may have no Python package here: these go through rosbags' typestore.
-DERIVED_TOPIC_TYPES: dict[str, str] = {
-    "/tf": "tf2_msgs/msg/TFMessage",
-    "/tf_static": "tf2_msgs/msg/TFMessage",
-}
-LATCHED_TOPICS = frozenset({"/object/path", "/robot_description", "/tf_static"})
-
-# The cue node's diagnostics: on /diagnostics with hardware_id "tov_cue" (one status per node);
-# bags recorded before /diagnostics have them alone on /tov/diagnostics.
-DIAGNOSTICS_TOPICS = ("/diagnostics", "/tov/diagnostics")
 
 
 def node_status(message: Any, node: str) -> Any | None:
@@ -386,7 +361,7 @@ def read_raw(bag_dir: str | Path, topics: Iterable[str] | None = None) -> Iterat
     wanted = set(topics) if topics is not None else None
     for path in files:
         for schema, channel, message in _iter_file(path, wanted):
-            type_name = schema.name if schema is not None else TOPIC_TYPES.get(channel.topic, "")
+            type_name = schema.name if schema is not None else RECORDED_TYPES.get(channel.topic, "")
             yield channel.topic, type_name, message.log_time, message.data
 
 
@@ -420,7 +395,7 @@ def bag_info(bag_dir: str | Path) -> BagInfo:
         for schema, channel, message in _iter_file(path, None):
             info = topics.get(channel.topic)
             if info is None:
-                type_name = schema.name if schema is not None else TOPIC_TYPES.get(channel.topic, "")
+                type_name = schema.name if schema is not None else RECORDED_TYPES.get(channel.topic, "")
                 info = topics[channel.topic] = TopicInfo(
                     type_name, 0, _load_qos(channel.metadata.get("offered_qos_profiles", "")))
             info.count += 1

@@ -18,19 +18,17 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 import yaml
 
-from .bag import (DIAGNOSTICS_TOPICS, METADATA_FILE, TOPIC_TYPES, IncompleteBagWarning, message_class,
-                  node_status, read_raw)
+from ..contract import (CUE_WRENCH, DIAGNOSTICS_TOPICS, GRIPPER_POSE, JOINT_STATES, MASTER_POSE, MASTER_TWIST,
+                        OPERATOR_WRENCH, RATE_PARAMETERS, RECORDED_TYPES, TOV_CUE)
+from .bag import METADATA_FILE, IncompleteBagWarning, message_class, node_status, read_raw
 
 GAP_LIMIT_S = 1.0            # largest receive gap of a high-rate topic in a complete bag
 COMPUTE = "compute_ms"       # the cue's compute time among its diagnostics values
 # Topic -> (node, parameter) of its nominal rate.
-DEADLINE_TOPICS: dict[str, tuple[str, str]] = {
-    "/master/cue_wrench": ("tov_cue", "rate"),
-    "/master/twist": ("haptic_master", "publish_rate"),
-    "/slave/joint_states": ("slave_arm", "rate"),
-}
-GAP_TOPICS = ("/slave/joint_states", "/slave/gripper_pose", "/master/twist", "/master/pose",
-              "/operator/wrench", "/master/cue_wrench")
+DEADLINE_TOPICS: dict[str, tuple[str, str]] = {topic: RATE_PARAMETERS[topic]
+                                               for topic in (CUE_WRENCH, MASTER_TWIST, JOINT_STATES)}
+GAP_TOPICS = (JOINT_STATES, GRIPPER_POSE, MASTER_TWIST, MASTER_POSE,
+              OPERATOR_WRENCH, CUE_WRENCH)
 
 
 @dataclass
@@ -82,8 +80,8 @@ def scan_bag(bag: Path) -> BagScan:
                 receive[topic].append(t_ns)
             if topic in stamps:
                 stamps[topic].append(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec)
-            elif topic in DIAGNOSTICS_TOPICS and node_status(message, "tov_cue") is not None:
-                values = {kv.key: kv.value for kv in node_status(message, "tov_cue").values}
+            elif topic in DIAGNOSTICS_TOPICS and node_status(message, TOV_CUE) is not None:
+                values = {kv.key: kv.value for kv in node_status(message, TOV_CUE).values}
                 try:
                     sample = [float(values[COMPUTE]), float(values.get(f"{COMPUTE}_max", values[COMPUTE]))]
                 except (KeyError, ValueError):
@@ -105,7 +103,7 @@ def max_gap(times_s: Sequence[float]) -> float | None:
     return float(np.diff(t).max()) if len(t) >= 2 else None
 
 
-def bag_completeness(scan: BagScan, topics: Iterable[str] = tuple(TOPIC_TYPES)) -> dict[str, Any]:
+def bag_completeness(scan: BagScan, topics: Iterable[str] = tuple(RECORDED_TYPES)) -> dict[str, Any]:
     """Criterion 3 on a scanned bag (module docstring)."""
     topics = list(topics)
     missing = [topic for topic in topics if scan.counts.get(topic, 0) == 0]

@@ -47,10 +47,12 @@ from typing import Any, Callable, Iterable
 import numpy as np
 import yaml
 
+from ..contract import (COST, CUE_WRENCH, GRIPPER_POSE, HAPTIC_MASTER, MASTER_TWIST, OBJECT_POSE, PATH_PROVIDER,
+                        RECORDED_TYPES, SLAVE_ARM, SLAVE_STATUS, TF, TF_STATIC, TOPICS, TOV_CUE)
 from .. import realtime
 from ..errors import InputError, read_yaml
 from ..path import PAPER_TRAJECTORIES, load_path
-from .bag import TOPIC_TYPES, BagWriter
+from .bag import BagWriter
 from ..realtime import process_grant
 from .domain import claim_domain
 from .processes import cpu_seconds
@@ -74,28 +76,19 @@ class NodeSpec:
 # the operator never moves the arm before the cue exists, and the arm holds still until then
 # (the slave halts without master commands).
 NODES: tuple[NodeSpec, ...] = (
-    NodeSpec("path_provider", "path_provider", "path_provider", 0),
-    NodeSpec("slave_arm", "slave_arm_sim", "slave_arm", 0),
-    NodeSpec("tov_cue", "tov_cue_node", "tov_cue", 0),
-    NodeSpec("haptic_master", "haptic_master_sim", "haptic_master", 1),
+    NodeSpec(PATH_PROVIDER, "path_provider", "path_provider", 0),
+    NodeSpec(SLAVE_ARM, "slave_arm_sim", "slave_arm", 0),
+    NodeSpec(TOV_CUE, "tov_cue_node", "tov_cue", 0),
+    NodeSpec(HAPTIC_MASTER, "haptic_master_sim", "haptic_master", 1),
 )
 NODE_NAMES = tuple(spec.name for spec in NODES)
 
 # Which node publishes each topic of the contract (docs/design.md §4), for start-up errors.
-PUBLISHER_OF: dict[str, str] = {
-    "/robot_description": "slave_arm", "/object/path": "path_provider", "/object/pose": "path_provider",
-    "/slave/joint_states": "slave_arm", "/slave/gripper_pose": "slave_arm",
-    "/master/pose": "haptic_master", "/master/twist": "haptic_master",
-    "/operator/wrench": "haptic_master", "/master/cue_wrench": "tov_cue",
-    "/tov/cost": "tov_cue", "/diagnostics": "tov_cue", "/tov/markers": "tov_cue",
-}
-
-# The slave's own status (not recorded): before the release, it must say the slave is commanded.
-SLAVE_STATUS = "/slave/status"
+PUBLISHER_OF: dict[str, str] = {topic: TOPICS[topic].publisher for topic in RECORDED_TYPES}
 
 # Topics that must deliver before the session starts. /tov/cost is published only while a
 # joint path exists for the current grasp, so it may be legitimately silent.
-REQUIRED_TOPICS = tuple(topic for topic in TOPIC_TYPES if topic != "/tov/cost")
+REQUIRED_TOPICS = tuple(topic for topic in RECORDED_TYPES if topic != COST)
 
 # Session options -> (node, parameter).
 OPTION_PARAMETERS: dict[str, tuple[str, str]] = {
@@ -555,7 +548,7 @@ class Session:
             # discovery announcements find it at once (no wait for the periodic re-announcement).
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
             node = rclpy.create_node("tov_session_recorder", context=context)
-            recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
+            recorder = Recorder(node, writer, RECORDED_TYPES, self.settings.flush_period_s)
             commanded = self._watch_slave_commands(node)
             clients = self._parameter_clients(node)
             # Not the EventsExecutor: it does not pick up the subscriptions the recorder creates
@@ -621,7 +614,7 @@ class Session:
         except (ValueError, OSError) as error:  # a bag without its tree is still a bag
             self._log(f"no /tf in the bag: {error}")
             return
-        self._log(f"/tf, /tf_static: {added} messages derived from the recorded joint states and object poses")
+        self._log(f"{TF}, {TF_STATIC}: {added} messages derived from the recorded joint states and object poses")
 
     # -- phases ----------------------------------------------------------------------------------
     def _died(self, processes: list[NodeProcess], when: str) -> tuple[str | None, str]:
@@ -671,14 +664,17 @@ class Session:
         ``stale_command``: while held, the master's zero twists count)."""
         from diagnostic_msgs.msg import DiagnosticArray
 
+        from ..nodes.qos import offered
+        from ..slave import SlaveStatus
+
         commanded = threading.Event()
 
         def on_status(message) -> None:
             for status in message.status:
-                if any(kv.key == "status" and kv.value != "stale_command" for kv in status.values):
+                if any(kv.key == "status" and kv.value != SlaveStatus.STALE_COMMAND.value for kv in status.values):
                     commanded.set()
 
-        node.create_subscription(DiagnosticArray, SLAVE_STATUS, on_status, 10)
+        node.create_subscription(DiagnosticArray, SLAVE_STATUS, on_status, offered(SLAVE_STATUS))
         return commanded
 
     def _wait_until_commanded(self, commanded: threading.Event, processes: list[NodeProcess],
@@ -691,7 +687,7 @@ class Session:
             if commanded.wait(0.05):
                 return None, ""
             if time.monotonic() > deadline:
-                return "slave_arm", (f"node slave_arm received no /master/twist within {self.settings.startup_timeout_s:g} s "
+                return SLAVE_ARM, (f"node {SLAVE_ARM} received no {MASTER_TWIST} within {self.settings.startup_timeout_s:g} s "
                                      f"(its {SLAVE_STATUS} says stale_command): the master and the slave did not match")
         return None, ""
 
@@ -749,7 +745,7 @@ class Session:
             if elapsed >= self.options.duration:
                 self._reason = "duration"
                 return None, ""
-            twist = recorder.latest("/master/twist")
+            twist = recorder.latest(MASTER_TWIST)
             if twist is not None:
                 linear = twist[1].twist.linear
                 angular = twist[1].twist.angular
@@ -782,10 +778,10 @@ class Session:
     def _status(recorder, elapsed: float) -> Status:
         from ..conversions import pose_stamped_to_matrix
 
-        cost = recorder.latest("/tov/cost")
-        cue = recorder.latest("/master/cue_wrench")
-        gripper = recorder.latest("/slave/gripper_pose")
-        target = recorder.latest("/object/pose")
+        cost = recorder.latest(COST)
+        cue = recorder.latest(CUE_WRENCH)
+        gripper = recorder.latest(GRIPPER_POSE)
+        target = recorder.latest(OBJECT_POSE)
         force = None
         if cue is not None:
             f = cue[1].wrench.force

@@ -21,7 +21,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
-from .bag import TOPIC_TYPES, BagWriter, QosProfile, message_class
+from ..contract import RECORDED_TYPES
+from .bag import BagWriter, QosProfile, message_class
 
 DISCOVERY_PERIOD_S = 0.05
 SUBSCRIPTION_DEPTH = 100
@@ -50,7 +51,7 @@ def adapted_qos(offers: list[QosProfile]) -> QoSProfile:
 class Recorder:
     """Records ``topics`` (name -> type) of ``node``'s graph into ``writer``."""
 
-    def __init__(self, node: Node, writer: BagWriter, topics: Mapping[str, str] = TOPIC_TYPES,
+    def __init__(self, node: Node, writer: BagWriter, topics: Mapping[str, str] = RECORDED_TYPES,
                  flush_period: float = 0.5, clock: Callable[[], int] = time.time_ns):
         """``clock()``: the receive time (ns) written into the bag; the wall clock by default."""
         if flush_period <= 0.0 or flush_period > 1.0:

@@ -39,7 +39,8 @@ import warnings
 from pathlib import Path
 from typing import Callable
 
-from .bag import LATCHED_TOPICS, IncompleteBagWarning, bag_info, message_class, read_raw
+from ..contract import CLOCK, LATCHED_TOPICS, TOPICS
+from .bag import IncompleteBagWarning, bag_info, message_class, read_raw
 
 PROGRAM = "tov_replay"
 EXIT_OK = 0
@@ -48,7 +49,7 @@ EXIT_FAILED = 1
 NANOSECONDS = 1_000_000_000
 DISCOVERY_WAIT_S = 0.5  # before the first message, so that subscribers have matched
 LATCHED_HOLD_S = 1.0  # after the last message, so that late subscribers get the latched ones
-CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+CLOCK_TYPE = TOPICS[CLOCK].type
 
 
 def parser() -> argparse.ArgumentParser:
@@ -58,7 +59,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--topics", nargs="+", default=None, help="republish only these topics")
     p.add_argument("--keep-stamps", action="store_true", help="do not shift header stamps to the replay time")
     p.add_argument("--clock", action="store_true",
-                   help="publish /clock from the recorded times (stamps kept), for nodes with use_sim_time")
+                   help=f"publish {CLOCK} from the recorded times (stamps kept), for nodes with use_sim_time")
     p.add_argument("--rerun-cue", action="store_true",
                    help="re-run a fresh tov_cue_node on the recorded cue inputs, record its outputs into --out NEWBAG "
                         "and compare them with the recorded ones")
@@ -73,12 +74,6 @@ def parser() -> argparse.ArgumentParser:
 
 
 # -- republishing ---------------------------------------------------------------------------------
-def _clock_qos():
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
-
-    return QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # what rclpy's TimeSource asks
-
-
 def _qos(topic: str, offered):
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -125,6 +120,8 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
     from rclpy.context import Context
     from rclpy.signals import SignalHandlerOptions
 
+    from ..nodes.qos import offered
+
     if not rate > 0:
         raise ValueError(f"--rate: expected a positive factor, got {rate}")
     stop = stop or threading.Event()
@@ -146,7 +143,7 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
     try:
         publishers = {t: node.create_publisher(message_class(info.topics[t].type_name), t,
                                                _qos(t, info.topics[t].qos)) for t in wanted}
-        clock_publisher = node.create_publisher(message_class(CLOCK_TYPE), "/clock", _clock_qos()) if clock else None
+        clock_publisher = node.create_publisher(message_class(CLOCK_TYPE), CLOCK, offered(CLOCK)) if clock else None
         stop.wait(DISCOVERY_WAIT_S)
         first_ns = start_wall = None
         for topic, type_name, t_ns, data in read_raw(bag, wanted):

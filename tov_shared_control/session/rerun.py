@@ -32,10 +32,12 @@ from typing import Any
 import numpy as np
 import yaml
 
-from .bag import TOPIC_TYPES, BagWriter, IncompleteBagWarning, read_messages, read_summary
+from ..contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, JOINT_STATES, MARKERS, OBJECT_PATH, OBJECT_POSE,
+                        RECORDED_TYPES)
+from .bag import BagWriter, IncompleteBagWarning, read_messages, read_summary
 
-CUE_INPUTS = ("/object/path", "/object/pose", "/slave/joint_states", "/slave/gripper_pose")
-CUE_OUTPUTS = ("/master/cue_wrench", "/tov/cost", "/diagnostics", "/tov/markers")
+CUE_INPUTS = (OBJECT_PATH, OBJECT_POSE, JOINT_STATES, GRIPPER_POSE)
+CUE_OUTPUTS = (CUE_WRENCH, COST, DIAGNOSTICS, MARKERS)
 MATCH_WINDOW_NS = 20_000_000
 FORCE_FLOOR_N = 1e-3
 STARTUP_TIMEOUT_S = 60.0
@@ -96,7 +98,7 @@ def rerun_cue(bag: Path, out: Path, overrides: list[str] | None = None, rate: fl
     try:
         rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("tov_rerun_recorder", context=context)
-        recorder = Recorder(node, writer, {t: TOPIC_TYPES[t] for t in CUE_OUTPUTS}, clock=lambda: sim_time[0])
+        recorder = Recorder(node, writer, {t: RECORDED_TYPES[t] for t in CUE_OUTPUTS}, clock=lambda: sim_time[0])
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
         spinner = threading.Thread(target=executor.spin, daemon=True)
@@ -172,7 +174,7 @@ def compare(recorded: Path, rerun: Path) -> dict[str, Any]:
     for topic in CUE_OUTPUTS:
         series[topic] = (_series(recorded, topic), _series(rerun, topic))
         counts[topic] = {"recorded": len(series[topic][0][1]), "rerun": len(series[topic][1][1])}
-    (cost_t, cost), (new_t, new_cost) = series["/tov/cost"]
+    (cost_t, cost), (new_t, new_cost) = series[COST]
     cost_values = np.array([m.data for m in cost])
     new_values = np.array([m.data for m in new_cost])
     index, matched = _nearest(cost_t, new_t)
@@ -182,7 +184,7 @@ def compare(recorded: Path, rerun: Path) -> dict[str, Any]:
                    "median_rel": float(np.median(relative)) if relative.size else None,
                    "max_rel": float(np.max(relative)) if relative.size else None}
 
-    (wrench_t, wrench), (new_wt, new_wrench) = series["/master/cue_wrench"]
+    (wrench_t, wrench), (new_wt, new_wrench) = series[CUE_WRENCH]
     forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for m in wrench]).reshape(-1, 3)
     new_forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
                            for m in new_wrench]).reshape(-1, 3)
@@ -213,12 +215,12 @@ def format_comparison(comparison: dict[str, Any]) -> str:
     lines = ["topic counts (recorded / re-run): " + ", ".join(
         f"{t} {c['recorded']}/{c['rerun']}" for t, c in comparison["counts"].items())]
     cost = comparison["cost"]
-    lines.append(f"/tov/cost: {cost['compared']} re-run samples matched; " + (
+    lines.append(f"{COST}: {cost['compared']} re-run samples matched; " + (
         "none comparable" if cost["median_rel"] is None else
         f"relative difference median {cost['median_rel']:.3g}, max {cost['max_rel']:.3g}"))
     force = comparison["cue_force"]
     where = "in the run phase" if force["run_phase_only"] else "over the whole bag"
-    lines.append(f"/master/cue_wrench force: {force['compared']} pairs {where}; " + (
+    lines.append(f"{CUE_WRENCH} force: {force['compared']} pairs {where}; " + (
         "none comparable" if force["cosine_median"] is None else
         f"cosine median {force['cosine_median']:.4f}, min {force['cosine_min']:.4f}"))
     return "\n".join(lines)

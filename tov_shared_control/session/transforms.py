@@ -23,16 +23,15 @@ from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
+from ..contract import (DERIVED_TYPES, JOINT_STATES, MASTER_BASE, OBJECT, OBJECT_POSE, RECORDED_TYPES,
+                        ROBOT_DESCRIPTION, TF, TF_STATIC, WORLD)
 from ..conversions import checked_quaternion, pose_stamped_to_matrix, time_to_nanoseconds
 from ..lie import make_transform, matrices_to_quaternions, quaternion_to_matrix
 from ..link_tree import LinkTree
-from .bag import DERIVED_TOPIC_TYPES, TOPIC_TYPES, _typestore, message_class
+from .bag import _typestore, message_class
 
-WORLD = "world"
-MASTER_BASE = "master_base"
-OBJECT = "object"
-TF_TYPE = DERIVED_TOPIC_TYPES["/tf"]
-INPUT_TOPICS = ("/robot_description", "/slave/joint_states", "/object/pose")
+TF_TYPE = DERIVED_TYPES[TF]
+INPUT_TOPICS = (ROBOT_DESCRIPTION, JOINT_STATES, OBJECT_POSE)
 
 
 @dataclass(frozen=True)
@@ -117,20 +116,20 @@ def derive_tf(records: Iterable[tuple[str, str, int, bytes]], master_base_rotati
     for topic, _, t_ns, data in records:
         if topic not in INPUT_TOPICS:
             continue
-        message = deserialize_message(data, message_class(TOPIC_TYPES[topic]))
-        if topic == "/robot_description" and tree is None:
+        message = deserialize_message(data, message_class(RECORDED_TYPES[topic]))
+        if topic == ROBOT_DESCRIPTION and tree is None:
             tree = LinkTree.from_urdf_text(message.data)
-            yield "/tf_static", t_ns, encoder.encode(static_transforms(tree, master_base_rotation, t_ns))
-        elif topic == "/slave/joint_states" and len(message.name) == len(message.position):
+            yield TF_STATIC, t_ns, encoder.encode(static_transforms(tree, master_base_rotation, t_ns))
+        elif topic == JOINT_STATES and len(message.name) == len(message.position):
             states.append((t_ns, time_to_nanoseconds(message.header.stamp), tuple(message.name),
                            list(message.position)))
-        elif topic == "/object/pose":
+        elif topic == OBJECT_POSE:
             try:
                 pose = pose_stamped_to_matrix(message)
             except ValueError:
                 continue
             stamp = time_to_nanoseconds(message.header.stamp)
-            yield "/tf", t_ns, encoder.encode([Transform(message.header.frame_id or WORLD, OBJECT, pose, stamp)])
+            yield TF, t_ns, encoder.encode([Transform(message.header.frame_id or WORLD, OBJECT, pose, stamp)])
     if tree is None:
         return
     yield from _joint_messages(tree, states, encoder)
@@ -153,7 +152,7 @@ def _joint_messages(tree: LinkTree, states, encoder: TfEncoder) -> Iterator[tupl
             matrices = np.stack([m for _, m in moving], axis=1)  # (N, joints, 4, 4)
             translations, quaternions = matrices[..., :3, 3], matrices_to_quaternions(matrices[..., :3, :3])
             for k, (t_ns, stamp, _, _) in enumerate(run):
-                yield "/tf", t_ns, encoder.encode_arrays(edges, translations[k], quaternions[k], stamp)
+                yield TF, t_ns, encoder.encode_arrays(edges, translations[k], quaternions[k], stamp)
         start = end
 
 
@@ -169,7 +168,7 @@ def add_tf_to_bag(writer, master_base_rotation: Sequence[float]) -> int:
         warnings.simplefilter("ignore", IncompleteBagWarning)  # still open: no metadata yet
         derived = list(derive_tf(read_raw(writer.path, INPUT_TOPICS), master_base_rotation))
     for topic in sorted({topic for topic, _, _ in derived}):
-        writer.add_topic(topic, DERIVED_TOPIC_TYPES[topic], [default_qos(topic)])
+        writer.add_topic(topic, DERIVED_TYPES[topic], [default_qos(topic)])
     for topic, t_ns, data in derived:
         writer.write(topic, t_ns, data)
     return len(derived)
