@@ -231,7 +231,7 @@ def test_progress_bar_lines():
 def test_session_command_sets_the_trial_through_the_session_parameters(tmp_path):
     """The session backend's command line, parsed by tov_session itself, puts the arm at the
     start grasp and the goal operator's master goal where the gripper reaches the intended grasp."""
-    orchestrator = pytest.importorskip("tov_shared_control.session.orchestrator")
+    config = pytest.importorskip("tov_shared_control.session.config")
     from tov_shared_control.experiments import runner, simulation
     from tov_shared_control.lie import make_transform, quaternion_to_matrix
     from tov_shared_control.resources import config_file
@@ -245,11 +245,11 @@ def test_session_command_sets_the_trial_through_the_session_parameters(tmp_path)
     command = runner.session_command(trial, "t3", q0, tmp_path / "bag")
     assert command[1:3] == ["-m", "tov_shared_control.session.cli"]
     args = session_parser().parse_args(command[3:])
-    options = orchestrator.SessionOptions(trajectory=args.trajectory, operator=args.operator, guidance=args.guidance,
-                                          duration=args.duration, bag=args.bag, overrides=args.overrides,
-                                          seed=args.seed)
-    parameters, _, effective = orchestrator.session_parameters(
-        orchestrator.load_config(config_file("session.yaml")), options, "session.yaml")
+    options = config.SessionOptions(trajectory=args.trajectory, operator=args.operator, guidance=args.guidance,
+                                    duration=args.duration, bag=args.bag, overrides=args.overrides,
+                                    seed=args.seed)
+    parameters, _, effective = config.session_parameters(
+        config.load_config(config_file("session.yaml")), options, "session.yaml")
     assert effective["operator"] == "goal" and effective["guidance"] == "off" and args.duration == 12.0
     slave = parameters["slave_arm"]["ros__parameters"]
     assert np.allclose(slave["initial_joint_positions"], q0)
@@ -373,7 +373,7 @@ def test_exp3_compare_by_hand():
 
 
 def test_exp3_session_command_sets_the_cue_of_each_condition(tmp_path):
-    orchestrator = pytest.importorskip("tov_shared_control.session.orchestrator")
+    config = pytest.importorskip("tov_shared_control.session.config")
     from tov_shared_control.experiments import simulation
     from tov_shared_control.session.cli import parser as session_parser
 
@@ -385,11 +385,11 @@ def test_exp3_session_command_sets_the_cue_of_each_condition(tmp_path):
         command = runner.session_command(trials.trial(approach, 10.0, True, "exact", shaping), "t2", q0,
                                          tmp_path / name, suggestion_workers=2)
         args = session_parser().parse_args(command[3:])
-        options = orchestrator.SessionOptions(trajectory=args.trajectory, operator=args.operator,
-                                              guidance=args.guidance, duration=args.duration, bag=args.bag,
-                                              overrides=args.overrides, seed=args.seed)
-        parameters, _, effective = orchestrator.session_parameters(
-            orchestrator.load_config(config_file("session.yaml")), options, "session.yaml")
+        options = config.SessionOptions(trajectory=args.trajectory, operator=args.operator,
+                                        guidance=args.guidance, duration=args.duration, bag=args.bag,
+                                        overrides=args.overrides, seed=args.seed)
+        parameters, _, effective = config.session_parameters(
+            config.load_config(config_file("session.yaml")), options, "session.yaml")
         assert effective["guidance"] == "on"
         cue_parameters[name] = parameters["tov_cue"]["ros__parameters"]
     assert "constraint" not in cue_parameters["paper_cue"] and "suggest" not in cue_parameters["paper_cue"]

@@ -142,7 +142,7 @@ def test_session_coupling_predicts_where_the_slave_takes_the_gripper():
     from tov_shared_control.nodes.haptic_master import SPECS, _cross_check, make_operator
     from tov_shared_control.resources import robot_file
     from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
-    from tov_shared_control.session.orchestrator import regrasp_coupling
+    from tov_shared_control.session.config import regrasp_coupling
     from tov_shared_control.slave import SlaveArm, SlaveSettings
 
     half = np.sqrt(0.5)

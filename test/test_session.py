@@ -249,7 +249,7 @@ def test_operator_goal_brings_the_simulated_slave_to_the_goal_grasp():
     from tov_shared_control.lie import log3, make_transform, quaternion_to_matrix
     from tov_shared_control.resources import robot_file
     from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
-    from tov_shared_control.session.orchestrator import operator_goal
+    from tov_shared_control.session.config import operator_goal
     from tov_shared_control.slave import SlaveArm, SlaveSettings
 
     half = np.sqrt(0.5)
@@ -303,19 +303,20 @@ def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
     from rclpy.executors import SingleThreadedExecutor
 
-    from tov_shared_control.session.orchestrator import Session, SessionOptions, SessionSettings
+    from tov_shared_control.session.config import SessionSettings
+    from tov_shared_control.session.supervisor import Supervisor, watch_slave_commands
 
-    session = Session(SessionOptions(), {}, SessionSettings(startup_timeout_s=0.3))
+    supervisor = Supervisor(SessionSettings(startup_timeout_s=0.3), 30.0, threading.Event(), print)
     never = threading.Event()
     started = time.monotonic()
-    failed, message = session._wait_until_commanded(never, [], started + 0.3)
+    failed, message = supervisor.wait_until_commanded(never, [], started + 0.3)
     assert failed == "slave_arm" and MASTER_TWIST in message and time.monotonic() - started < 2.0
 
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=ros_domain.domain_id)
     try:
         node = rclpy.create_node("watcher", context=context)
-        commanded = Session._watch_slave_commands(node)
+        commanded = watch_slave_commands(node)
         publisher = node.create_publisher(DiagnosticArray, SLAVE_STATUS, 10)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -331,7 +332,7 @@ def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
         assert not commanded.is_set()
         publish("joint_limit")  # commanded, whatever else limits it
         assert commanded.is_set()
-        assert session._wait_until_commanded(commanded, [], time.monotonic() + 0.3) == (None, "")
+        assert supervisor.wait_until_commanded(commanded, [], time.monotonic() + 0.3) == (None, "")
         executor.shutdown()
         node.destroy_node()
     finally:

@@ -60,7 +60,7 @@ from ..contract import CUE_WRENCH, RECORDED_TYPES
 from ..errors import InputError
 from ..session.bag import METADATA_FILE
 from ..session.bag_check import COMPUTE, DEADLINE_TOPICS, GAP_LIMIT_S, bag_completeness, scan_bag
-from ..session.orchestrator import EXIT_BAD_INPUT, NODES, SessionOptions, load_config, session_parameters
+from ..session.config import EXIT_BAD_INPUT, NODES, SessionOptions, load_config, session_parameters
 from ..session.processes import Samples
 from ..session.trends import (DRIFT_SIGNIFICANCE, LATE_DRIFT_LIMIT, LATE_FACTOR, MEMORY_GROWTH_LIMIT,
                               RATE_DRIFT_LIMIT, compute_trend, cpu_percent, deadline_trend, memory_growth, windows)

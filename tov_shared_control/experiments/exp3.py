@@ -52,7 +52,7 @@ COLUMNS = ("trajectory", "cue", "trial", *MEASURES,
 
 def settle_thresholds() -> tuple[float, float]:
     """``(settle_speed [m/s], settle_angular_speed [rad/s])`` of the session config."""
-    from ..session.orchestrator import SETTINGS_SECTION, SessionSettings, load_config
+    from ..session.config import SETTINGS_SECTION, SessionSettings, load_config
 
     file = config_file("session.yaml")
     section = load_config(file).get(SETTINGS_SECTION, {}).get("ros__parameters", {})

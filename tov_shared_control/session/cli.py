@@ -27,8 +27,9 @@ from pathlib import Path
 from ..errors import InputError
 from ..resources import config_file
 from .bag import METADATA_FILE, SUMMARY_FILE, write_summary
-from .orchestrator import (EXIT_BAD_INPUT, OPERATORS, Session, SessionOptions, Status, load_config,
-                           session_parameters)
+from .config import EXIT_BAD_INPUT, OPERATORS, SessionOptions, load_config, session_parameters
+from .orchestrator import Session
+from .supervisor import Status
 
 PROGRAM = "tov_session"
 

@@ -54,7 +54,7 @@ class RerunResult:
 
 def cue_parameters(bag: Path, overrides: list[str]) -> dict[str, Any]:
     """The bag's ``tov_cue`` parameters with ``NAME=VALUE`` overrides and ``use_sim_time``."""
-    from .orchestrator import parse_override
+    from .config import parse_override
 
     try:
         recorded = yaml.safe_load((bag / "session.yaml").read_text()) or {}
@@ -76,8 +76,9 @@ def rerun_cue(bag: Path, out: Path, overrides: list[str] | None = None, rate: fl
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from .config import NODES
     from .domain import claim_domain
-    from .orchestrator import NODES, NodeProcess, stop_processes
+    from .launch import NodeProcess, stop_processes
     from .recorder import Recorder
     from .replay import replay
 
