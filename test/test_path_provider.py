@@ -44,7 +44,7 @@ def test_publishes_the_latched_path_and_its_start_pose(ros_domain, tmp_path):
     context = Context()
     rclpy.init(context=context, domain_id=ros_domain.domain_id)
     provider = PathProviderNode(context=context, parameter_overrides=[Parameter("path", value=str(file)),
-                                                                      Parameter("pose_rate", value=50)])
+                                                                      Parameter("pose_rate", value=50.0)])
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(provider)
     # publish a while before anyone listens: the path must still arrive (transient local)

@@ -414,7 +414,7 @@ def test_path_beyond_the_joint_limits_is_cued_back_to_feasibility(bench, viper):
     ("gain_force", math.nan, "gain_force"),
     ("master_base_rotation", [0.0, 0.0, 0.0, 0.0], "zero quaternion"),
     ("rate", 300.0, "read-only"),
-    ("stale_timeout", "soon", "stale_timeout"),
+    ("stale_timeout", "soon", "Wrong parameter type"),  # rclpy refuses another type itself
 ])
 def test_bad_run_time_parameter_is_refused(bench, name, value, reason):
     before = bench.cue.get_parameter(name).value

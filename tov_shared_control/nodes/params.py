@@ -3,14 +3,24 @@
 Every node lists its parameters as :class:`ParameterSpec` rows (name, default, description,
 accepted range or choices, read-only) and builds a :class:`Parameters` from them. It then
 
-- declares each one with a ``ParameterDescriptor`` (description, ``FloatingPointRange`` /
-  ``IntegerRange``, read-only flag), so the ranges are visible to parameter tools;
-- validates the start-up values: a bad one raises :class:`ParameterError`, a ``ValueError``
-  whose one-line message is ``"parameter <name>: <problem and accepted range>"``;
-  :func:`run_node` prints it as ``"<exe>: parameter <name>: ..."`` and returns exit code 2;
-- validates every run-time change the same way in an ``on_set_parameters`` callback and
-  refuses a bad one (``SetParametersResult(successful=False, reason=...)``); accepted
-  changes are handed to the node's ``on_change`` hook after they are set.
+- declares each one with a ``ParameterDescriptor`` of its real type (double, integer, bool,
+  string, double array: the type of its default), its ``FloatingPointRange`` /
+  ``IntegerRange``, description and read-only flag, so that rclpy itself refuses a value of
+  another type or out of range, at start-up and at run time, and parameter tools see both;
+- checks what a descriptor cannot express (:meth:`ParameterSpec.problem`): the choices of a
+  string, the length and finiteness of a list, the finiteness of an unbounded number, and a
+  spec's own ``check`` (a file must exist, a quaternion must be unit);
+- reports a bad start-up value as :class:`ParameterError`, a ``ValueError`` whose one-line
+  message is ``"parameter <name>: <problem and accepted range>"``; :func:`run_node` prints it
+  as ``"<exe>: parameter <name>: ..."`` and returns exit code 2;
+- refuses a bad run-time change (``SetParametersResult(successful=False, reason=...)``: rclpy's
+  reason for a type or range, ours for the rest, in an ``on_set_parameters`` callback);
+  accepted changes are handed to the node's ``on_change`` hook after they are set.
+
+A number parameter is a double: an integer value (``rate: 250``) is refused as of the wrong
+type, as every typed ROS 2 parameter does; ``tov_session`` writes the integers of its config
+and ``--set`` options as doubles where the node's parameter is one
+(:func:`..session.config.session_parameters`).
 
 :func:`load_robot` turns the usual ``urdf``/``tip_frame`` parameters into a ``RobotModel``
 (same error style); :func:`run_node` is the body of every node's ``main()``: it spins the node
@@ -28,7 +38,7 @@ from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
 import rclpy
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
                                 SetParametersResult)
 from rclpy.context import Context
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
@@ -51,6 +61,10 @@ EXIT_OK = 0
 EXIT_BAD_PARAMETER = 2
 
 Check = Callable[[Any], "str | None"]
+# The ROS parameter type of each spec kind (the type of its default).
+PARAMETER_TYPES = {float: ParameterType.PARAMETER_DOUBLE, int: ParameterType.PARAMETER_INTEGER,
+                   bool: ParameterType.PARAMETER_BOOL, str: ParameterType.PARAMETER_STRING,
+                   list: ParameterType.PARAMETER_DOUBLE_ARRAY}
 
 
 class ParameterError(ValueError):
@@ -102,10 +116,8 @@ class ParameterSpec:
         return f"{noun} in [{_number(low)}, {_number(high)}]"
 
     def descriptor(self) -> ParameterDescriptor:
-        # Floats are dynamically typed so that an integer (``rate: 250``) is accepted too;
-        # ``problem`` then checks the type and range of every value.
-        descriptor = ParameterDescriptor(name=self.name, read_only=self.read_only,
-                                         dynamic_typing=self.kind is float,
+        """The statically typed descriptor: rclpy checks the type and the range of every value."""
+        descriptor = ParameterDescriptor(name=self.name, type=PARAMETER_TYPES[self.kind], read_only=self.read_only,
                                          description=f"{self.description} ({self.accepted()})")
         if self.range is not None and self.kind is float:
             descriptor.floating_point_range = [FloatingPointRange(
@@ -118,44 +130,23 @@ class ParameterSpec:
         return descriptor
 
     def normalised(self, value: Any) -> Any:
-        """An accepted value as the spec's type (``float`` for an integer, ``list`` for an array)."""
-        if self.kind is float:
-            return float(value)
+        """An accepted value as the spec's type (``list`` for rclpy's array of a double array)."""
         if self.kind is list:
             return [float(v) for v in value]
         return value
 
     def problem(self, value: Any) -> str | None:
-        """Why ``value`` is not accepted, or ``None``."""
+        """Why ``value``, of the spec's type and in its range (rclpy checked both), is not
+        accepted, or ``None``."""
         accepted = self.accepted()
-        if self.kind is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                return f"expected {accepted}, got {value!r}"
-            if not math.isfinite(value):
-                return f"expected {accepted}, got {value!r}"
-            if self.range is not None and not self.range[0] <= value <= self.range[1]:
-                return f"{value!r} is out of range: expected {accepted}"
-        elif self.kind is int:
-            if isinstance(value, bool) or not isinstance(value, int):
-                return f"expected {accepted}, got {value!r}"
-            if self.range is not None and not self.range[0] <= value <= self.range[1]:
-                return f"{value!r} is out of range: expected {accepted}"
-        elif self.kind is bool:
-            if not isinstance(value, bool):
-                return f"expected {accepted}, got {value!r}"
-        elif self.kind is str:
-            if not isinstance(value, str):
-                return f"expected {accepted}, got {value!r}"
-            if self.choices is not None and value not in self.choices:
-                return f"unknown value {value!r}: expected {accepted}"
-        elif self.kind is list:
-            try:
-                numbers = [float(v) for v in value]
-            except (TypeError, ValueError):
-                return f"expected {accepted}, got {value!r}"
-            if self.length is not None and len(numbers) != self.length:
-                return f"expected {accepted}, got {len(numbers)}"
-            if not all(math.isfinite(v) for v in numbers):
+        if self.kind is float and self.range is None and not math.isfinite(value):
+            return f"expected {accepted}, got {value!r}"  # a range refuses NaN and what lies beyond it
+        if self.kind is str and self.choices is not None and value not in self.choices:
+            return f"unknown value {value!r}: expected {accepted}"
+        if self.kind is list:
+            if self.length is not None and len(value) != self.length:
+                return f"expected {accepted}, got {len(value)}"
+            if not all(math.isfinite(v) for v in value):
                 return f"expected {accepted}, got a non-finite value"
         if self.check is not None:
             return self.check(value)

@@ -189,13 +189,32 @@ def resolve_trajectory(spec: str) -> str:
     return spec if spec in PAPER_TRAJECTORIES else str(Path(spec).resolve())
 
 
-def node_default(module: str, name: str) -> Any:
-    """The default of parameter ``name`` of a node module (its ``SPECS`` table): what the node
-    runs with when the session's parameters leave it out."""
+def node_spec(module: str, name: str) -> Any:
+    """The ``ParameterSpec`` of parameter ``name`` of a node module (its ``SPECS`` table), or None."""
     import importlib
 
     specs = importlib.import_module(f"{PACKAGE}.nodes.{module}").SPECS
-    return next(spec.default for spec in specs if spec.name == name)
+    return next((spec for spec in specs if spec.name == name), None)
+
+
+def node_default(module: str, name: str) -> Any:
+    """The default of parameter ``name`` of a node module: what the node runs with when the
+    session's parameters leave it out."""
+    return node_spec(module, name).default
+
+
+def as_node_types(sections: dict[str, Any]) -> None:
+    """The integers of the node sections written as doubles where the node's parameter is a
+    double (in place): the nodes' parameters are typed and refuse ``rate: 250`` for a double,
+    which YAML and ``--set`` write whenever a number has no decimal point."""
+    module = {spec.name: spec.module for spec in NODES}
+    for name in NODE_NAMES:
+        section = sections[name]["ros__parameters"]
+        for key, value in section.items():
+            if isinstance(value, int) and not isinstance(value, bool):
+                spec = node_spec(module[name], key)
+                if spec is not None and spec.kind is float:
+                    section[key] = float(value)
 
 
 def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[float]:
@@ -282,6 +301,7 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
         else:
             merged[node]["ros__parameters"][parameter] = value
     settings = SessionSettings.from_section(settings_section, source)
+    as_node_types(merged)
     provider = merged[PATH_PROVIDER]["ros__parameters"]
     if not isinstance(provider["path"], str):
         raise InputError(source, "path_provider.ros__parameters.path", f"expected a string, got {provider['path']!r}")
