@@ -203,18 +203,24 @@ def node_default(module: str, name: str) -> Any:
     return node_spec(module, name).default
 
 
+def as_parameter_type(module: str, name: str, value: Any) -> Any:
+    """``value`` as a double if it is an integer and parameter ``name`` of the node module a
+    double: the nodes' parameters are typed and refuse ``rate: 250`` for a double, which YAML
+    and ``--set`` write whenever a number has no decimal point."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        spec = node_spec(module, name)
+        if spec is not None and spec.kind is float:
+            return float(value)
+    return value
+
+
 def as_node_types(sections: dict[str, Any]) -> None:
-    """The integers of the node sections written as doubles where the node's parameter is a
-    double (in place): the nodes' parameters are typed and refuse ``rate: 250`` for a double,
-    which YAML and ``--set`` write whenever a number has no decimal point."""
+    """:func:`as_parameter_type` on every value of the node sections, in place."""
     module = {spec.name: spec.module for spec in NODES}
     for name in NODE_NAMES:
         section = sections[name]["ros__parameters"]
         for key, value in section.items():
-            if isinstance(value, int) and not isinstance(value, bool):
-                spec = node_spec(module[name], key)
-                if spec is not None and spec.kind is float:
-                    section[key] = float(value)
+            section[key] = as_parameter_type(module[name], key, value)
 
 
 def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[float]:

@@ -54,7 +54,7 @@ class RerunResult:
 
 def cue_parameters(bag: Path, overrides: list[str]) -> dict[str, Any]:
     """The bag's ``tov_cue`` parameters with ``NAME=VALUE`` overrides and ``use_sim_time``."""
-    from .config import parse_override
+    from .config import as_parameter_type, parse_override
 
     try:
         recorded = yaml.safe_load((bag / "session.yaml").read_text()) or {}
@@ -64,6 +64,7 @@ def cue_parameters(bag: Path, overrides: list[str]) -> dict[str, Any]:
     for text in overrides:
         _, name, value = parse_override(f"tov_cue.{text}")
         parameters[name] = value
+    parameters = {name: as_parameter_type("tov_cue", name, value) for name, value in parameters.items()}
     parameters["use_sim_time"] = True
     return parameters
 
