@@ -82,11 +82,11 @@ def watch_slave_commands(node) -> threading.Event:
 
 
 def parameter_clients(node, parameters: dict[str, Any]) -> dict[str, Any]:
-    """A ``SetParameters`` client per node whose parameters :meth:`Supervisor.release` sets."""
-    from rcl_interfaces.srv import SetParameters
+    """A parameter client per node whose parameters :meth:`Supervisor.release` sets, made
+    before the recorder's executor spins (it does not pick up clients made from another thread)."""
+    from rclpy.parameter_client import AsyncParameterClient
 
-    return {target: node.create_client(SetParameters, f"/{target}/set_parameters")
-            for target in released_parameters(parameters)}
+    return {target: AsyncParameterClient(node, f"/{target}") for target in released_parameters(parameters)}
 
 
 def died(processes: list[NodeProcess], when: str) -> tuple[str | None, str]:
@@ -161,24 +161,22 @@ class Supervisor:
 
     def release(self, clients: dict[str, Any], parameters: dict[str, Any]) -> tuple[str | None, str]:
         """Set the held parameters to the session's own values (parameter services)."""
-        from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
         for target, values in released_parameters(parameters).items():
             client = clients[target]
-            if not client.wait_for_service(timeout_sec=RELEASE_TIMEOUT_S):
-                return target, f"node {target} offers no parameter service: cannot start the session"
-            request = SetParameters.Request(
-                parameters=[Parameter(name, value=value).to_parameter_msg() for name, value in values.items()])
-            future = client.call_async(request)
+            if not client.wait_for_services(timeout_sec=RELEASE_TIMEOUT_S):
+                return target, f"node {target} offers no parameter services: cannot start the session"
+            future = client.set_parameters([Parameter(name, value=value) for name, value in values.items()])
             deadline = time.monotonic() + RELEASE_TIMEOUT_S
             while not future.done() and time.monotonic() < deadline:
                 time.sleep(0.01)
             if not future.done():
                 return target, f"node {target} did not answer the parameter change that starts the session"
-            refused = [r.reason for r in future.result().results if not r.successful]
+            # One result per parameter, in the order of the request.
+            refused = [(name, r.reason) for name, r in zip(values, future.result().results) if not r.successful]
             if refused:
-                return target, f"node {target} refused the session's parameters: {refused[0]}"
+                return target, f"node {target} refused the session's parameter {refused[0][0]}: {refused[0][1]}"
         return None, ""
 
     def supervise(self, recorder, processes: list[NodeProcess]) -> tuple[str | None, str]:
