@@ -72,14 +72,14 @@ def test_twist_and_wrench_orders():
         c.twist_to_numpy(Twist(angular=Vector3(y=float("inf"))))
 
 
-def test_time_conversions():
+def test_time_conversions_agree_with_rclpy_time():
+    from rclpy.time import Time as RclpyTime
+
     stamp = Time(sec=12, nanosec=500_000_001)
-    assert c.time_to_nanoseconds(stamp) == 12_500_000_001
-    assert c.time_to_seconds(stamp) == pytest.approx(12.500000001, abs=1e-12)
-    back = c.seconds_to_time(12.25)
-    assert (back.sec, back.nanosec) == (12, 250_000_000)
+    assert c.time_to_nanoseconds(stamp) == 12_500_000_001 == RclpyTime.from_msg(stamp).nanoseconds
     back = c.nanoseconds_to_time(3_000_000_004)
     assert (back.sec, back.nanosec) == (3, 4)
+    assert back == RclpyTime(nanoseconds=3_000_000_004).to_msg()
 
 
 def test_path_round_trip_and_validation():

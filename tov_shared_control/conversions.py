@@ -127,22 +127,16 @@ def numpy_to_wrench_stamped(values: np.ndarray, frame_id: str, stamp: Time) -> W
 
 
 # -- time -------------------------------------------------------------------------------------
+# rclpy.time.Time.from_msg(stamp).nanoseconds and Time(nanoseconds=n).to_msg() compute the same
+# (tested), but build a clock-typed C object per call: two to six times the cost of this arithmetic on
+# every message of the device-rate topics, and an rclpy import for the offline tools.
 def time_to_nanoseconds(stamp: Time) -> int:
     return int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)
-
-
-def time_to_seconds(stamp: Time) -> float:
-    return time_to_nanoseconds(stamp) / NANOSECONDS
 
 
 def nanoseconds_to_time(nanoseconds: int) -> Time:
     sec, nanosec = divmod(int(nanoseconds), NANOSECONDS)
     return Time(sec=sec, nanosec=nanosec)
-
-
-def seconds_to_time(seconds: float) -> Time:
-    seconds = float(_finite([seconds], "time")[0])
-    return nanoseconds_to_time(round(seconds * NANOSECONDS))
 
 
 # -- paths and joint states -------------------------------------------------------------------

@@ -41,6 +41,7 @@ import yaml
 
 from ..contract import (CUE_WRENCH, GRIPPER_POSE, JOINT_STATES, MASTER_POSE, MASTER_TWIST, OBJECT_POSE, OPERATOR_WRENCH,
                         RATE_PARAMETERS)
+from ..conversions import time_to_nanoseconds
 from ..errors import InputError
 from ..lie import quaternion_to_matrix
 from ..session.bag import read_messages
@@ -86,10 +87,6 @@ def percentiles(values_ms: np.ndarray) -> dict[str, float | None]:
             "max": float(values_ms.max())}
 
 
-def _stamp_ns(message) -> int:
-    return int(message.header.stamp.sec) * 1_000_000_000 + int(message.header.stamp.nanosec)
-
-
 def _position(message) -> np.ndarray:
     p = message.pose.position
     return np.array([p.x, p.y, p.z])
@@ -120,7 +117,7 @@ def analyse(bag: Path) -> dict[str, Any]:
     receipts: dict[str, list[int]] = {topic: [] for topic in RATE_TOPICS}
     positions: dict[str, list[np.ndarray]] = {MASTER_POSE: [], GRIPPER_POSE: []}
     for topic, t_ns, message in read_messages(bag, tuple(RATE_TOPICS)):
-        stamp = _stamp_ns(message)
+        stamp = time_to_nanoseconds(message.header.stamp)
         if not start_ns <= stamp <= end_ns:
             continue
         stamps[topic].append(stamp)
