@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from kinematics_reference import pinocchio_tip_pose
 from tov_shared_control.contract import (CUE_WRENCH, GRIPPER_POSE, MASTER_POSE, MASTER_TWIST, OBJECT_POSE,
                                          RECORDED_TYPES)
 from tov_shared_control.cli.bench import STEP_ROTATION, STEP_TRANSLATION, STEPS_PER_SWEEP, grasp_cycle
@@ -82,7 +83,7 @@ def test_timed_cycle_moves_the_grasp_by_one_step_and_keeps_q_start_on_it(viper):
         assert np.linalg.norm(step[:3]) == pytest.approx(STEP_TRANSLATION, rel=1e-6)
         assert np.linalg.norm(step[3:]) == pytest.approx(STEP_ROTATION, rel=1e-6)
         # q_start is the arm holding the new grasp at s = 0 (Pinocchio forward kinematics).
-        np.testing.assert_allclose(viper.pinocchio_tip_pose(q), OBJECT_START @ grasp, atol=1e-10)
+        np.testing.assert_allclose(pinocchio_tip_pose(viper, q), OBJECT_START @ grasp, atol=1e-10)
         previous = grasp
     # Out and back: the grasp stays near the start and returns to it.
     offsets = [np.linalg.norm(g[:3, 3] - TOP_GRASP[:3, 3]) for g in grasps]

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
+from kinematics_reference import pinocchio_jacobian
 from tov_shared_control.cli.eval import main
 from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.resources import config_file, robot_file
@@ -266,7 +267,7 @@ def test_redundant_arm_gives_the_exact_and_the_null_space_gradient(capsys):
     panda = RobotModel.from_urdf(robot_file("panda"), "gripper")
     null = np.array(exact["gradient_nullspace"])
     assert null.shape == (7,) and np.linalg.norm(null) > 0
-    assert np.linalg.norm(panda.pinocchio_jacobian(np.array(exact["q0"])) @ null) < 1e-9 * np.linalg.norm(null)
+    assert np.linalg.norm(pinocchio_jacobian(panda, np.array(exact["q0"])) @ null) < 1e-9 * np.linalg.norm(null)
 
 # -- the effort cost ------------------------------------------------------------------------------
 def test_effort_cost_matches_an_independent_rnea_reference_on_an_arm_of_its_own(capsys, tmp_path):

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from kinematics_reference import pinocchio_jacobian, pinocchio_tip_pose
 from tov_shared_control.ik import IKSettings, PathIK, refined_inverse
 from tov_shared_control.lie import inverse, log6
 from tov_shared_control.scene import TOP_GRASP_Q
@@ -21,8 +22,8 @@ def joint_line(robot, q_a: np.ndarray, q_b: np.ndarray):
     """Gripper path ``FK(q_a + s (q_b − q_a))`` with its tool twist ``J (q_b − q_a)``."""
     def at(s: np.ndarray):
         q = q_a + s[:, None] * (q_b - q_a)
-        poses = np.array([robot.pinocchio_tip_pose(x) for x in q])
-        twists = np.array([robot.pinocchio_jacobian(x) @ (q_b - q_a) for x in q])
+        poses = np.array([pinocchio_tip_pose(robot, x) for x in q])
+        twists = np.array([pinocchio_jacobian(robot, x) @ (q_b - q_a) for x in q])
         return poses, twists
     return at
 
@@ -33,7 +34,7 @@ def line_q(q_a, q_b, s=ROWS):
 
 def residual(robot, q: np.ndarray, targets: np.ndarray) -> np.ndarray:
     """``|log(T(q)⁻¹ T*)|∞`` per row, with Pinocchio's forward kinematics."""
-    return np.array([np.max(np.abs(log6(inverse(robot.pinocchio_tip_pose(x)) @ t)))
+    return np.array([np.max(np.abs(log6(inverse(pinocchio_tip_pose(robot, x)) @ t)))
                      for x, t in zip(q, targets)])
 
 
@@ -68,7 +69,7 @@ def test_other_branch_start_stays_on_its_branch(viper, ik):
     """Starting on the flipped wrist (q4 − π, −q5, q6 − π, same pose) follows that branch."""
     flip = np.array([0, 0, 0, -np.pi, 0, -np.pi])
     q_a = TOP_GRASP_Q * [1, 1, 1, 1, -1, 1] + flip
-    np.testing.assert_allclose(viper.pinocchio_tip_pose(q_a), viper.pinocchio_tip_pose(TOP_GRASP_Q), atol=1e-12)
+    np.testing.assert_allclose(pinocchio_tip_pose(viper, q_a), pinocchio_tip_pose(viper, TOP_GRASP_Q), atol=1e-12)
     q_b = TOP_GRASP_Q + np.array([0.2, -0.1, 0.2, 0.3, 0.2, 0.1])
     result = ik.solve(ROWS, joint_line(viper, TOP_GRASP_Q, q_b), q_a)
     assert result.ok
@@ -94,7 +95,7 @@ def test_near_singular_but_regular_path_is_kept(viper, ik):
 
 def test_path_out_of_reach_is_reported(viper, ik):
     """The gripper is pulled far out of the workspace at the end of the path."""
-    start = viper.pinocchio_tip_pose(TOP_GRASP_Q)
+    start = pinocchio_tip_pose(viper, TOP_GRASP_Q)
     def out_of_reach(s):
         poses = np.repeat(start[None], len(s), axis=0)
         poses[:, 0, 3] += 2.0 * s
@@ -139,7 +140,7 @@ def test_joint_limits_are_reported(viper, ik):
 
 
 def test_unreachable_start(viper, ik):
-    start = viper.pinocchio_tip_pose(TOP_GRASP_Q)
+    start = pinocchio_tip_pose(viper, TOP_GRASP_Q)
     def far(s):
         poses = np.repeat(start[None], len(s), axis=0)
         poses[:, :3, 3] = [2.0, 0.0, 0.5]
@@ -165,7 +166,7 @@ def test_warm_start_equals_cold_result(viper, ik):
 def test_newton_batch_converges_and_reports(viper, ik):
     rng = np.random.default_rng(8)
     q_true = TOP_GRASP_Q + 0.3 * rng.standard_normal((5, 6))
-    targets = np.array([viper.pinocchio_tip_pose(q) for q in q_true])
+    targets = np.array([pinocchio_tip_pose(viper, q) for q in q_true])
     q, state, jacobian, inv, converged, iterations = ik.newton(q_true + 0.05, targets)
     assert converged.all() and 0 < iterations <= ik.settings.max_iterations
     np.testing.assert_allclose(q, q_true, atol=1e-10)
@@ -203,8 +204,8 @@ def test_planar_position_task(planar):
     q_a, q_b = np.array([0.3, 1.0]), np.array([1.2, 0.4])
     def at(s):
         q = line_q(q_a, q_b, s)
-        poses = np.array([planar.pinocchio_tip_pose(x) for x in q])
-        velocities = np.array([planar.pinocchio_tip_pose(x)[:3, :3] @ planar.pinocchio_jacobian(x)[:3] @ (q_b - q_a)
+        poses = np.array([pinocchio_tip_pose(planar, x) for x in q])
+        velocities = np.array([pinocchio_tip_pose(planar, x)[:3, :3] @ pinocchio_jacobian(planar, x)[:3] @ (q_b - q_a)
                                for x in q])
         return poses, velocities[:, :2]
     result = ik.solve(ROWS, at, q_a)
@@ -225,7 +226,7 @@ def test_random_joint_lines(viper, seed):
     else:  # only a line through (or very near) a singularity may fail, and it must say so
         assert result.status in ("singular", "branch_jump", "ik_failed")
         line = line_q(q_a, q_b)
-        condition = [np.linalg.cond(viper.pinocchio_jacobian(q)) for q in line]
+        condition = [np.linalg.cond(pinocchio_jacobian(viper, q)) for q in line]
         assert max(condition) > 1e3
 
 
@@ -261,8 +262,8 @@ def test_verified_path_accepts_only_nearby_solutions(viper, ik):
         q[:, 3] = TOP_GRASP_Q[3] + np.sin(6 * s)
         rate = np.tile(q_b - TOP_GRASP_Q, (len(s), 1))
         rate[:, 3] = 6 * np.cos(6 * s)
-        return (np.array([viper.pinocchio_tip_pose(x) for x in q]),
-                np.array([viper.pinocchio_jacobian(x) @ r for x, r in zip(q, rate)]))
+        return (np.array([pinocchio_tip_pose(viper, x) for x in q]),
+                np.array([pinocchio_jacobian(viper, x) @ r for x, r in zip(q, rate)]))
     exact = line_q(TOP_GRASP_Q, q_b, rows)
     exact[:, 3] = TOP_GRASP_Q[3] + np.sin(6 * rows)
     targets, twists = curved(rows)

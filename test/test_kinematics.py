@@ -7,8 +7,9 @@ import pinocchio as pin
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from kinematics_reference import jacobian_derivative, pinocchio_jacobian, pinocchio_joint_hessian, pinocchio_tip_pose, viper_dh_wrist_and_approach
 from tov_shared_control.errors import InputError
-from tov_shared_control.kinematics import RobotModel, viper_dh_wrist_and_approach
+from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.lie import exp3, log6, inverse
 from tov_shared_control.resources import robot_file
 
@@ -146,7 +147,7 @@ def test_viper_urdf_matches_closed_form_and_dh(viper, rng):
         np.testing.assert_allclose(flange[:3, 2], approach, atol=1e-12)
         np.testing.assert_allclose(pose[:3, :3], flange[:3, :3], atol=1e-12)
         np.testing.assert_allclose(pose[:3, 3], flange[:3, 3] + TOOL_LENGTH * flange[:3, 2], atol=1e-12)
-        np.testing.assert_allclose(viper.pinocchio_tip_pose(qi), pose, atol=1e-12)
+        np.testing.assert_allclose(pinocchio_tip_pose(viper, qi), pose, atol=1e-12)
 
 
 def test_dh_model_is_not_trivially_consistent():
@@ -175,19 +176,19 @@ def fd_jacobian_derivative(robot: RobotModel, q: np.ndarray, step: float = 1e-6)
     for k in range(robot.nq):
         dq = np.zeros(robot.nq)
         dq[k] = step
-        out[k] = (robot.pinocchio_jacobian(q + dq) - robot.pinocchio_jacobian(q - dq)) / (2 * step)
+        out[k] = (pinocchio_jacobian(robot, q + dq) - pinocchio_jacobian(robot, q - dq)) / (2 * step)
     return out
 
 
 def fd_tip_jacobian(robot: RobotModel, q: np.ndarray, step: float = 1e-6) -> np.ndarray:
     """LOCAL Jacobian from central differences of the Pinocchio tip pose: log(T⁻¹ T(q ± ε))."""
-    pose = robot.pinocchio_tip_pose(q)
+    pose = pinocchio_tip_pose(robot, q)
     columns = []
     for k in range(robot.nq):
         dq = np.zeros(robot.nq)
         dq[k] = step
-        plus = log6(inverse(pose) @ robot.pinocchio_tip_pose(q + dq))
-        minus = log6(inverse(pose) @ robot.pinocchio_tip_pose(q - dq))
+        plus = log6(inverse(pose) @ pinocchio_tip_pose(robot, q + dq))
+        minus = log6(inverse(pose) @ pinocchio_tip_pose(robot, q - dq))
         columns.append((plus - minus) / (2 * step))
     return np.array(columns).T
 
@@ -199,8 +200,8 @@ def test_forward_and_jacobian_match_pinocchio(name, viper, planar, random_arm, r
     state = robot.forward(q)
     assert state.jacobian.shape == (20, 6, robot.nq)
     for k in range(len(q)):
-        np.testing.assert_allclose(state.tip_pose[k], robot.pinocchio_tip_pose(q[k]), atol=1e-12)
-        np.testing.assert_allclose(state.jacobian[k], robot.pinocchio_jacobian(q[k]), atol=1e-12)
+        np.testing.assert_allclose(state.tip_pose[k], pinocchio_tip_pose(robot, q[k]), atol=1e-12)
+        np.testing.assert_allclose(state.jacobian[k], pinocchio_jacobian(robot, q[k]), atol=1e-12)
     np.testing.assert_allclose(state.jacobian[3], fd_tip_jacobian(robot, q[3]), atol=1e-7)
     np.testing.assert_allclose(robot.tip_pose(q[0]), state.tip_pose[0], atol=1e-15)
     joint_ids = [robot.model.getJointId(name) for name in robot.joint_names]
@@ -221,7 +222,7 @@ def test_pinocchio_hessian_layout_checked_numerically(viper, rng):
     """The reference's axis order is checked by finite differences, not taken from docs."""
     q = random_viper_q(rng, 1)[0]
     wrist_robot = RobotModel(viper.model, "link_6")  # frame of joint 6 itself
-    hessian = wrist_robot.pinocchio_joint_hessian(q, 5)  # [i, j, l] = ∂J_ij/∂q_l
+    hessian = pinocchio_joint_hessian(wrist_robot, q, 5)  # [i, j, l] = ∂J_ij/∂q_l
     fd = fd_jacobian_derivative(wrist_robot, q)  # [l, i, j]
     np.testing.assert_allclose(hessian, np.transpose(fd, (1, 2, 0)), atol=1e-7)
     raw = np.asarray(pin.getJointKinematicHessian(wrist_robot.model, wrist_robot.data,
@@ -234,7 +235,7 @@ def test_jacobian_derivative_matches_pinocchio_hessian_and_fd(name, viper, plana
     robot = _robots(viper, planar, random_arm)[name]
     q = random_q(robot, rng, 4)
     jacobian = robot.forward(q).jacobian
-    derivative = RobotModel.jacobian_derivative(jacobian)
+    derivative = jacobian_derivative(jacobian)
     assert derivative.shape == (4, robot.nq, 6, robot.nq)
     # The tool frame is rigidly attached to the last joint: J_g = Ad_{M⁻¹} J_n, so ∂J_g = Ad_{M⁻¹} ∂J_n.
     last = robot.model.getJointId(robot.joint_names[-1])
@@ -242,7 +243,7 @@ def test_jacobian_derivative_matches_pinocchio_hessian_and_fd(name, viper, plana
     assert robot.model.frames[robot.tip_frame_id].parentJoint == last
     adjoint = np.array(placement.inverse().action)
     for k in range(len(q)):
-        reference = np.einsum("ab,bjl->laj", adjoint, robot.pinocchio_joint_hessian(q[k], robot.nq - 1))
+        reference = np.einsum("ab,bjl->laj", adjoint, pinocchio_joint_hessian(robot, q[k], robot.nq - 1))
         np.testing.assert_allclose(derivative[k], reference, atol=1e-10)
         np.testing.assert_allclose(derivative[k], fd_jacobian_derivative(robot, q[k]), atol=2e-7)
 
@@ -257,7 +258,7 @@ def test_hessian_contraction_matches_tensor(name, viper, planar, random_arm, rng
     contraction = RobotModel.hessian_contraction(jacobian, w, z)
     assert contraction.shape == (7, robot.nq)
     np.testing.assert_allclose(contraction[2], np.einsum("a,laj,j->l", w[2], derivative, z[2]), atol=1e-6)
-    tensor = RobotModel.jacobian_derivative(jacobian)
+    tensor = jacobian_derivative(jacobian)
     np.testing.assert_allclose(contraction, np.einsum("na,nlaj,nj->nl", w, tensor, z), atol=1e-12)
 
 
@@ -278,7 +279,7 @@ def test_finger_tip_chain(tmp_path):
     assert finger.joint_names == ["joint_0", "joint_1", "joint_2", "joint_3", "joint_4", "finger_joint"]
     q = random_q(finger, np.random.default_rng(1), 3)
     for qi, jacobian in zip(q, finger.forward(q).jacobian):
-        np.testing.assert_allclose(jacobian, finger.pinocchio_jacobian(qi), atol=1e-12)
+        np.testing.assert_allclose(jacobian, pinocchio_jacobian(finger, qi), atol=1e-12)
 
 
 @settings(max_examples=15, deadline=None)
@@ -288,9 +289,9 @@ def test_random_arms_property(tmp_path_factory, seed):
     q = random_q(robot, np.random.default_rng(seed), 3)
     state = robot.forward(q)
     for k in range(3):
-        np.testing.assert_allclose(state.tip_pose[k], robot.pinocchio_tip_pose(q[k]), atol=1e-11)
-        np.testing.assert_allclose(state.jacobian[k], robot.pinocchio_jacobian(q[k]), atol=1e-11)
-    np.testing.assert_allclose(RobotModel.jacobian_derivative(state.jacobian)[0],
+        np.testing.assert_allclose(state.tip_pose[k], pinocchio_tip_pose(robot, q[k]), atol=1e-11)
+        np.testing.assert_allclose(state.jacobian[k], pinocchio_jacobian(robot, q[k]), atol=1e-11)
+    np.testing.assert_allclose(jacobian_derivative(state.jacobian)[0],
                                fd_jacobian_derivative(robot, q[0]), atol=5e-7)
 
 
@@ -303,7 +304,7 @@ def test_base_pose_moves_the_tip_not_the_local_jacobian(rng):
     q = random_viper_q(rng, 5)
     np.testing.assert_allclose(moved.tip_pose(q), base @ plain.tip_pose(q), atol=1e-12)
     np.testing.assert_allclose(moved.forward(q).jacobian, plain.forward(q).jacobian, atol=1e-12)
-    np.testing.assert_allclose(moved.pinocchio_tip_pose(q[0]), base @ plain.tip_pose(q[0]), atol=1e-12)
+    np.testing.assert_allclose(pinocchio_tip_pose(moved, q[0]), base @ plain.tip_pose(q[0]), atol=1e-12)
 
 
 # -- validation ------------------------------------------------------------------------------

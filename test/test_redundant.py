@@ -8,6 +8,7 @@ import yaml
 from hypothesis import given, settings, strategies as st
 from scipy.integrate import solve_ivp
 
+from kinematics_reference import pinocchio_jacobian
 from tov_shared_control.errors import InputError
 from tov_shared_control.ik import IKSettings
 from tov_shared_control.kinematics import RobotModel
@@ -57,7 +58,7 @@ def test_panda_urdf_matches_the_published_dh_table_and_pinocchio(panda, rng):
     for _ in range(5):
         q = rng.uniform(panda.lower, panda.upper)
         assert np.allclose(panda.tip_pose(q), modified_dh_tip(q), atol=1e-12)
-        assert np.allclose(panda.forward(q[None]).jacobian[0], panda.pinocchio_jacobian(q), atol=1e-12)
+        assert np.allclose(panda.forward(q[None]).jacobian[0], pinocchio_jacobian(panda, q), atol=1e-12)
 
 
 def test_top_grasp_configuration_holds_the_object_from_above(panda, top_q):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 
+from kinematics_reference import pinocchio_jacobian
 from tov_shared_control.errors import InputError
 from tov_shared_control.experiments import scene_scan
 from tov_shared_control.experiments.runner import viper
@@ -120,7 +121,7 @@ def independent_top_path(scene: Scene, name: str) -> tuple[np.ndarray, np.ndarra
     for s, q in zip(problem.s, result.joint_path.q[1:]):
         before, after = (scene.path(name).pose(s + d) @ TOP_GRASP for d in (-step, step))
         u = log6(inverse(before) @ after) / (2 * step)  # gripper twist along s, gripper frame
-        jacobian = robot.pinocchio_jacobian(q)
+        jacobian = pinocchio_jacobian(robot, q)
         h.append(float(np.sum(np.linalg.solve(jacobian, u / np.linalg.norm(u)) ** 2)))
         cond.append(float(np.linalg.cond(jacobian)))
     h = np.array(h)

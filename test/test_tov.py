@@ -15,6 +15,7 @@ from hypothesis import assume, given, settings, strategies as st
 
 from test_kinematics import random_serial_urdf
 from test_path import random_path
+from kinematics_reference import pinocchio_jacobian, pinocchio_joint_hessian, pinocchio_tip_pose
 from tov_shared_control.ik import IKSettings
 from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.lie import exp3, exp6, inverse, log6, make_transform
@@ -51,10 +52,10 @@ def slow_h(robot: RobotModel, path: ObjectPath, grasp: np.ndarray, s: np.ndarray
     h = []
     for s_k, q_k in zip(s, q):
         target = path.pose(s_k) @ grasp
-        assert np.max(np.abs(log6(inverse(robot.pinocchio_tip_pose(q_k)) @ target))) < 1e-10
+        assert np.max(np.abs(log6(inverse(pinocchio_tip_pose(robot, q_k)) @ target))) < 1e-10
         u = tool_twist(grasp, path.body_twist(s_k))
         unit = u / np.linalg.norm(u)
-        jacobian = robot.pinocchio_jacobian(q_k)
+        jacobian = pinocchio_jacobian(robot, q_k)
         h.append(unit @ np.linalg.solve(jacobian @ jacobian.T, unit))
     return np.array(h)
 
@@ -117,7 +118,7 @@ def random_scene(robot: RobotModel, seed: int):
     q_start = rng.uniform(-2.0, 2.0, robot.nq)
     q_start = np.clip(q_start, robot.lower + 0.1, robot.upper - 0.1)
     grasp = make_transform(exp3(rng.uniform(-1, 1, 3)), rng.uniform(-0.05, 0.05, 3))
-    object_start = robot.pinocchio_tip_pose(q_start) @ inverse(grasp)
+    object_start = pinocchio_tip_pose(robot, q_start) @ inverse(grasp)
     local = random_path(rng, 3)
     moves = inverse(local.pose(0.0)) @ local.waypoint_poses()
     moves[:, :3, 3] *= 0.15  # a few centimetres
@@ -240,7 +241,7 @@ def test_radius_lies_on_the_ellipsoid(problems):
     for k in range(0, 100, 11):
         u = tool_twist(grasp, problem.path.body_twist(result.s[k]))
         point = result.a[k] * u / np.linalg.norm(u)
-        jacobian = problem.robot.pinocchio_jacobian(result.joint_path.q[k + 1])
+        jacobian = pinocchio_jacobian(problem.robot, result.joint_path.q[k + 1])
         np.testing.assert_allclose(point @ np.linalg.solve(jacobian @ jacobian.T, point), 1.0, rtol=1e-10)
         # and it is reached by a unit joint velocity
         np.testing.assert_allclose(np.linalg.norm(np.linalg.solve(jacobian, point)), 1.0, rtol=1e-10)
@@ -284,8 +285,8 @@ def slow_joint_term_difference(problem: TOVProblem, grasp: np.ndarray, result) -
     for s_k, q_k in zip(result.s, result.joint_path.q[1:]):
         u = tool_twist(grasp, problem.path.body_twist(s_k))
         unit = u / np.linalg.norm(u)
-        jacobian = problem.robot.pinocchio_jacobian(q_k)
-        hessian = problem.robot.pinocchio_joint_hessian(q_k, 5)  # the tool frame is on joint 6
+        jacobian = pinocchio_jacobian(problem.robot, q_k)
+        hessian = pinocchio_joint_hessian(problem.robot, q_k, 5)  # the tool frame is on joint 6
         adjoint = np.array(problem.robot.model.frames[problem.robot.tip_frame_id].placement.inverse().action)
         derivative = np.einsum("ab,bjl->ajl", adjoint, hessian)  # ∂J_aj/∂q_l of the tool frame
         z = np.linalg.solve(jacobian, unit)

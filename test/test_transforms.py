@@ -7,6 +7,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from rclpy.serialization import serialize_message
 
+from kinematics_reference import pinocchio_tip_pose
 from tov_shared_control.contract import JOINT_STATES, OBJECT_POSE, ROBOT_DESCRIPTION, TF, TF_STATIC
 from tov_shared_control.conversions import matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state
 from tov_shared_control.errors import InputError
@@ -58,7 +59,7 @@ def test_viper_tree_has_every_link_and_its_joints():
 @given(st.lists(angles, min_size=6, max_size=6))
 def test_tree_chain_equals_pinocchio_forward_kinematics(viper, q):
     positions = dict(zip(viper.joint_names, q))
-    np.testing.assert_allclose(VIPER_TREE.pose("gripper", positions), viper.pinocchio_tip_pose(np.array(q)),
+    np.testing.assert_allclose(VIPER_TREE.pose("gripper", positions), pinocchio_tip_pose(viper, np.array(q)),
                                atol=1e-12)
 
 
@@ -78,7 +79,7 @@ def test_prismatic_and_rotated_origins_against_pinocchio(tmp_path):
     robot = RobotModel.from_urdf(urdf, "tool")
     tree = LinkTree.from_urdf_text(urdf.read_text())
     for q in ([0.0, 0.0], [0.7, -0.3], [-2.0, 0.9]):
-        np.testing.assert_allclose(tree.pose("tool", {"r": q[0], "p": q[1]}), robot.pinocchio_tip_pose(np.array(q)),
+        np.testing.assert_allclose(tree.pose("tool", {"r": q[0], "p": q[1]}), pinocchio_tip_pose(robot, np.array(q)),
                                    atol=1e-12)
 
 

@@ -1,6 +1,6 @@
 """Serial arms from a URDF, on Pinocchio, with batched kinematics for the TOV hot path.
 
-Pinocchio parses the URDF and is the reference implementation; :class:`RobotModel` keeps
+Pinocchio parses the URDF and is the reference the tests check against; :class:`RobotModel` keeps
 the chain from the base to the tool frame as constant arrays so that forward kinematics,
 the tool-frame (LOCAL) Jacobian and its derivatives are evaluated for *all* path samples
 at once with numpy, instead of one Pinocchio call per sample.
@@ -29,7 +29,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import InputError
-from .lie import ad, coadjoint_matrix, cross, skew
+from .lie import coadjoint_matrix, cross, skew
 
 _AXIS_TOLERANCE = 1e-9
 
@@ -186,17 +186,6 @@ class RobotModel:
         return self.base_pose @ self.data.oMf[self.tip_frame_id].homogeneous, jacobian
 
     @staticmethod
-    def jacobian_derivative(jacobian: np.ndarray) -> np.ndarray:
-        """``∂J/∂q`` as (N, n, 6, n): ``out[:, l, :, j] = ∂J_j/∂q_l`` (module docstring)."""
-        columns = np.swapaxes(jacobian, -1, -2)  # (N, n, 6)
-        n = columns.shape[1]
-        out = np.zeros(columns.shape[:1] + (n, 6, n))
-        brackets = np.einsum("njab,nlb->nlaj", ad(columns), columns)  # ad_{J_j} J_l
-        later = np.triu(np.ones((n, n), dtype=bool), k=1)  # later[j, l]: l > j
-        out[:] = np.where(later.T[None, :, None, :], brackets, 0.0)
-        return out
-
-    @staticmethod
     def hessian_contraction(jacobian: np.ndarray, w: np.ndarray, z: np.ndarray) -> np.ndarray:
         """``g[l] = wᵀ (∂J/∂q_l) z`` for every sample, (N, n), without forming the tensor.
 
@@ -207,34 +196,6 @@ class RobotModel:
         """
         partial = (jacobian * z[:, None, :]) @ _strict_upper_ones(jacobian.shape[-1])  # A_l
         return -np.einsum("nal,nal->nl", coadjoint_matrix(w) @ jacobian, partial)
-
-    # -- Pinocchio reference (tests, cross-checks) ----------------------------------------
-    def pinocchio_tip_pose(self, q: np.ndarray) -> np.ndarray:
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        return self.base_pose @ self.data.oMf[self.tip_frame_id].homogeneous
-
-    def pinocchio_jacobian(self, q: np.ndarray) -> np.ndarray:
-        """Tool-frame (LOCAL) Jacobian by Pinocchio; a base pose does not change it."""
-        q = np.asarray(q, dtype=float)
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        return np.array(pin.getFrameJacobian(self.model, self.data, self.tip_frame_id, pin.LOCAL))
-
-    def pinocchio_joint_hessian(self, q: np.ndarray, joint_index: int) -> np.ndarray:
-        """``∂J_ij/∂q_l`` of joint ``joint_index``'s LOCAL Jacobian, axes (i, j, l).
-
-        Pinocchio's Python binding returns the column-major C++ tensor (6, nv, nv) as a
-        row-major array of that shape: its memory read in order is the tensor with its axes
-        reversed, (nv, nv, 6). For nv = 6 that is a plain axis reversal; for other nv the
-        returned shape is not the memory layout, so the memory is reshaped explicitly.
-        """
-        q = np.asarray(q, dtype=float)
-        joint_id = self.model.getJointId(self.joint_names[joint_index])
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.computeJointKinematicHessians(self.model, self.data, q)
-        raw = np.ascontiguousarray(pin.getJointKinematicHessian(self.model, self.data, joint_id, pin.LOCAL))
-        nv = self.model.nv
-        return np.transpose(raw.reshape(nv, nv, 6), (2, 1, 0))
 
 
 @lru_cache(maxsize=None)
@@ -281,25 +242,3 @@ def _joint_screws(model: pin.Model, chain: list[int], source: str) -> np.ndarray
             raise InputError(source, f"joint {name}", "is neither revolute nor prismatic")
         screws.append(screw)
     return np.array(screws)
-
-
-def viper_dh_wrist_and_approach(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form wrist centre and approach axis of the Viper s850 (docs/design.md §5).
-
-    Independent of the URDF: used by the tests to check it.
-    """
-    a1, d1, a2, a3, d4 = 0.075, 0.335, 0.365, 0.090, 0.405
-    c1, s1 = np.cos(q[0]), np.sin(q[0])
-    c2, s2 = np.cos(q[1]), np.sin(q[1])
-    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
-    c4, s4 = np.cos(q[3]), np.sin(q[3])
-    c5, s5 = np.cos(q[4]), np.sin(q[4])
-    reach = -c23 * a3 + s23 * d4 + a1 + a2 * c2
-    wrist = np.array([c1 * reach, s1 * reach, s23 * a3 + c23 * d4 - a2 * s2 + d1])
-    approach = np.array([
-        c1 * (c23 * c4 * s5 + s23 * c5) - s1 * s4 * s5,
-        s1 * (c23 * c4 * s5 + s23 * c5) + c1 * s4 * s5,
-        -s23 * c4 * s5 + c23 * c5,
-    ])
-    return wrist, approach
-
