@@ -7,7 +7,8 @@ import pinocchio as pin
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from kinematics_reference import jacobian_derivative, pinocchio_jacobian, pinocchio_joint_hessian, pinocchio_tip_pose, viper_dh_wrist_and_approach
+from kinematics_reference import (jacobian_derivative, pinocchio_jacobian, pinocchio_joint_hessian, pinocchio_tip_pose,
+                                  viper_dh_wrist_and_approach)
 from tov_shared_control.errors import InputError
 from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.lie import exp3, log6, inverse

@@ -155,8 +155,9 @@ class Supervisor:
             if commanded.wait(0.05):
                 return None, ""
             if time.monotonic() > deadline:
-                return SLAVE_ARM, (f"node {SLAVE_ARM} received no {MASTER_TWIST} within {self.settings.startup_timeout_s:g} s "
-                                   f"(its {SLAVE_STATUS} says stale_command): the master and the slave did not match")
+                return SLAVE_ARM, (f"node {SLAVE_ARM} received no {MASTER_TWIST} within "
+                                   f"{self.settings.startup_timeout_s:g} s (its {SLAVE_STATUS} says stale_command): "
+                                   "the master and the slave did not match")
         return None, ""
 
     def release(self, clients: dict[str, Any], parameters: dict[str, Any]) -> tuple[str | None, str]:
