@@ -58,12 +58,16 @@ class Harness:
                 next_call = time.monotonic() + period
             self.executor.spin_once(timeout_sec=0.002)
 
-    def spin_until(self, condition: Callable[[], bool], timeout: float) -> bool:
-        end = time.monotonic() + timeout
+    def spin_until(self, condition: Callable[[], bool], timeout: float,
+                   every: Callable[[], None] | None = None, period: float = 0.01) -> bool:
+        end, next_call = time.monotonic() + timeout, 0.0
         while time.monotonic() < end:
             if condition():
                 return True
-            self.executor.spin_once(timeout_sec=0.01)
+            if every is not None and time.monotonic() >= next_call:
+                every()
+                next_call = time.monotonic() + period
+            self.executor.spin_once(timeout_sec=0.002 if every is not None else 0.01)
         return condition()
 
     def close(self):

@@ -52,8 +52,10 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
     def command():  # stamped with the time of the reading, as a master does: the slave dates it so
         return numpy_to_twist_stamped([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], "master_base", node.get_clock().now().to_msg())
 
+    # The status comes from the device-loop thread: wait for it rather than for a fixed time.
     harness.spin_for(0.6, every=lambda: publisher.publish(command()), period=0.01)
-    assert latest_status(statuses) == "ok"
+    assert harness.spin_until(lambda: latest_status(statuses) == "ok", timeout=2.0,
+                              every=lambda: publisher.publish(command()))
     moved = pose_stamped_to_matrix(poses[-1][1])
     displacement = moved[:3, 3] - start[:3, 3]
     assert np.linalg.norm(displacement) > 0.01  # 0.04 m/s for up to 0.6 s
@@ -61,8 +63,8 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
     np.testing.assert_allclose(moved[:3, :3], start[:3, :3], atol=1e-4)  # Euler drift of the joint integration
 
     # No more commands: after command_timeout the arm stops where it is.
-    harness.spin_for(0.45)
-    assert latest_status(statuses) == "stale_command"
+    assert harness.spin_until(lambda: latest_status(statuses) == "stale_command", timeout=3.0)
+    harness.spin_for(0.05)  # the pose published after the halt
     halted = pose_stamped_to_matrix(poses[-1][1])
     harness.spin_for(0.2)
     np.testing.assert_array_equal(pose_stamped_to_matrix(poses[-1][1]), halted)
