@@ -90,6 +90,7 @@ def test_passive_operator_follows_the_cue_and_h_decreases(ros_domain):
     non_increasing = np.mean(steps <= RELATIVE_TOLERANCE * h[:-1][following])
     drop = 1.0 - h[-1] / h[0]
     rises = steps / h[:-1][following]
-    assert non_increasing >= 0.95, (f"{non_increasing:.3f} of the steps non-increasing (largest rise {rises.max():.2e}, 90th pct {np.percentile(rises, 90):.2e}, n {len(rises)}); "
-                                    f"H {h[0]:.4g} -> {h[-1]:.4g}; states {dict(reasons)}")
+    assert non_increasing >= 0.95, (f"{non_increasing:.3f} of the steps non-increasing "
+                                    f"(largest rise {rises.max():.2e}, 90th pct {np.percentile(rises, 90):.2e}, "
+                                    f"n {len(rises)}); H {h[0]:.4g} -> {h[-1]:.4g}; states {dict(reasons)}")
     assert drop >= 0.30, f"H fell by {100 * drop:.1f} % only ({h[0]:.4g} -> {h[-1]:.4g})"

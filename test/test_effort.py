@@ -92,7 +92,8 @@ def test_effort_matches_a_fine_time_grid_with_pinocchio_rnea(viper, viper_proble
     grasp = TOP_GRASP @ exp6(OFFSETS[1])
     q_start = start_configuration(tov, grasp, TOP_GRASP_Q)
     result = EffortProblem(viper, tov.path, BOX, 2.0, 200).evaluate(grasp, q_start, gradient=False)
-    assert result.E == pytest.approx(reference_effort(viper, tov.path, BOX, grasp, q_start, 2.0, result.joint_path), rel=1e-5)
+    assert result.E == pytest.approx(reference_effort(viper, tov.path, BOX, grasp, q_start, 2.0, result.joint_path),
+                                     rel=1e-5)
 
 
 def urdf_with_inertials(rng: np.random.Generator, prismatic: int) -> str:
@@ -129,7 +130,8 @@ def test_random_arms_gradient_and_time_grid_reference(tmp_path, arm_seed, scene_
     assert result.joint_path.status == "ok"
     assert max(np.linalg.cond(j) for j in result.joint_path.state.jacobian) < 100
     assert relative_error(result.gradient, problem.finite_difference_gradient(grasp, q_start)) < 1e-6
-    assert result.E == pytest.approx(reference_effort(robot, path, payload, grasp, q_start, 1.5, result.joint_path), rel=1e-4)
+    assert result.E == pytest.approx(reference_effort(robot, path, payload, grasp, q_start, 1.5, result.joint_path),
+                                     rel=1e-4)
 
 
 def test_drift_is_pinocchios_frame_acceleration(viper, rng):
@@ -148,8 +150,10 @@ def test_timing_law_is_the_quintic_rest_to_rest():
     np.testing.assert_allclose(first, [0.0, 1.875, 0.0], atol=1e-15)
     np.testing.assert_allclose(second, [0.0, 0.0, 0.0], atol=1e-15)
     rho, h = np.linspace(0.05, 0.95, 7), 1e-6
-    np.testing.assert_allclose(timing_law(rho)[1], (timing_law(rho + h)[0] - timing_law(rho - h)[0]) / (2 * h), atol=1e-8)
-    np.testing.assert_allclose(timing_law(rho)[2], (timing_law(rho + h)[1] - timing_law(rho - h)[1]) / (2 * h), atol=1e-7)
+    np.testing.assert_allclose(timing_law(rho)[1], (timing_law(rho + h)[0] - timing_law(rho - h)[0]) / (2 * h),
+                               atol=1e-8)
+    np.testing.assert_allclose(timing_law(rho)[2], (timing_law(rho + h)[1] - timing_law(rho - h)[1]) / (2 * h),
+                               atol=1e-7)
     single = Timing.midpoints(4.0, 8, 1)
     r = single.t / 4.0
     np.testing.assert_allclose(single.s, 10 * r ** 3 - 15 * r ** 4 + 6 * r ** 5, atol=1e-15)

@@ -54,8 +54,8 @@ def test_compare_by_hand():
 def test_the_combined_conditions_reach_the_cue_node_as_its_parameters(tmp_path):
     approach = trials.variation(0, 0)
     trial = trials.trial(approach, 10.0, True, "exact", collision.CONDITIONS["combined_suggestion"])
-    q0 = simulation.start_configuration(runner.viper(), runner.problem_of(Scene.original(), "t1").path.pose(0.0), trial.start_grasp,
-                                        TOP_GRASP_Q)
+    q0 = simulation.start_configuration(runner.viper(), runner.problem_of(Scene.original(), "t1").path.pose(0.0),
+                                        trial.start_grasp, TOP_GRASP_Q)
     command = runner.session_command(trial, "t1", q0, tmp_path / "bag")
     settings = [command[i + 1] for i, item in enumerate(command) if item == "--set"]
     for expected in ('tov_cue.obstacles="shelf"', 'tov_cue.cost="tov+collision"', "tov_cue.collision_weight=10.0",

@@ -24,8 +24,8 @@ LINKS = (0.50, 0.40)  # planar_2link.urdf
 @pytest.fixture(scope="module")
 def reduced_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("experiments")
-    code = cli.main(["all", "--out", str(out), "--backend", "simulation", "--points", "9", "--grasps", "3", "--trials", "1",
-                     "--duration", "4", "--exp1-duration", "3", "--trajectories", "t1"])
+    code = cli.main(["all", "--out", str(out), "--backend", "simulation", "--points", "9", "--grasps", "3",
+                     "--trials", "1", "--duration", "4", "--exp1-duration", "3", "--trajectories", "t1"])
     assert code == 0
     return out
 
@@ -360,7 +360,8 @@ def test_exp3_compare_by_hand():
                                  ("admissible", 1.0, 0.0, 3.0), ("admissible", 1.5, 0.0, 3.0),
                                  ("admissible", 2.0, 0.0, 3.0))]
     result = {(c["cue"], c["measure"]): c for c in exp3.compare(rows)}
-    assert result[("paper_cue", "H")]["mean"] == pytest.approx(4.0) and result[("paper_cue", "H")]["sd"] == pytest.approx(1.0)
+    assert (result[("paper_cue", "H")]["mean"] == pytest.approx(4.0)
+            and result[("paper_cue", "H")]["sd"] == pytest.approx(1.0))
     # Welch by hand: t = (1.5 − 4) / √(0.25/3 + 1/3), ν = (5/12)² / ((1/12)²/2 + (1/3)²/2)
     t = -2.5 / np.sqrt(0.25 / 3 + 1 / 3)
     dof = (5 / 12) ** 2 / ((1 / 12) ** 2 / 2 + (1 / 3) ** 2 / 2)
@@ -378,8 +379,8 @@ def test_exp3_session_command_sets_the_cue_of_each_condition(tmp_path):
     from tov_shared_control.session.cli import parser as session_parser
 
     approach = trials.variation(1, 0)
-    q0 = simulation.start_configuration(runner.viper(), runner.problem_of(Scene.original(), "t2").path.pose(0.0), approach.start_grasp,
-                                        TOP_GRASP_Q)
+    q0 = simulation.start_configuration(runner.viper(), runner.problem_of(Scene.original(), "t2").path.pose(0.0),
+                                        approach.start_grasp, TOP_GRASP_Q)
     cue_parameters = {}
     for name, shaping in exp3.CUES.items():
         command = runner.session_command(trials.trial(approach, 10.0, True, "exact", shaping), "t2", q0,

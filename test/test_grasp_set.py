@@ -269,7 +269,8 @@ def test_admissible_cue_settles_at_a_bound_where_the_exact_cone_chatters():
     rotation = TOP_GRASP[:3, :3] @ rotation_exp(np.array([0.0, 0.0, -math.atan2(0.075381441732591023,
                                                                                  0.99715477145843112)]))
     approach = trials.OperatorVariation(
-        start_grasp=make_transform(rotation, np.array([0.031797785031902170, -0.0039953047771368062, 0.10546966117788267])),
+        start_grasp=make_transform(rotation, np.array([0.031797785031902170, -0.0039953047771368062,
+                                                       0.10546966117788267])),
         goal_grasp=make_transform(rotation, np.array([0.0090227292211575404, 0.0096291979482127556, 0.03])),
         stiffness_scale=1.2967721727791566, seed=2017000)
     tail_speeds = {}

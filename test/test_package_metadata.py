@@ -11,7 +11,8 @@ import tov_shared_control
 REPO = Path(__file__).resolve().parent.parent
 MANIFEST = ElementTree.parse(REPO / "package.xml").getroot()
 # third-party modules the tests import -> their rosdep keys
-TEST_MODULES = {"pytest": "python3-pytest", "hypothesis": "python3-hypothesis", "mcap_ros2": "python3-mcap-ros2-support"}
+TEST_MODULES = {"pytest": "python3-pytest", "hypothesis": "python3-hypothesis",
+                "mcap_ros2": "python3-mcap-ros2-support"}
 
 
 def test_the_version_is_written_once_in_package_xml():

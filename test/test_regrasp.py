@@ -155,7 +155,8 @@ def test_session_coupling_predicts_where_the_slave_takes_the_gripper():
 
     robot = RobotModel.from_urdf(robot_file("viper_s850"), "gripper")
     arm = SlaveArm(robot, np.array(TOP_GRASP_Q), SlaveSettings(
-        linear_scale=2.0, angular_scale=1.0, master_base_rotation=quaternion_to_matrix(np.array([0.0, 0.0, half, half]))))
+        linear_scale=2.0, angular_scale=1.0,
+        master_base_rotation=quaternion_to_matrix(np.array([0.0, 0.0, half, half]))))
     twist = np.array([0.01, -0.005, 0.004, 0.05, -0.04, 0.08])  # master_base, for 2 s
     duration, dt = 2.0, 0.002
     for k in range(int(round(duration / dt))):

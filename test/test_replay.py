@@ -207,7 +207,8 @@ def test_rerun_cue_refuses_bad_options(tmp_path, capsys):
     assert main([str(SAMPLE), "--rerun-cue"]) == 2
     assert main([str(SAMPLE), "--param", "guidance=false"]) == 2
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 3 and "stale_timeout" in err[0] and "--out NEWBAG" in err[1] and "only with --rerun-cue" in err[2]
+    assert (len(err) == 3 and "stale_timeout" in err[0] and "--out NEWBAG" in err[1]
+            and "only with --rerun-cue" in err[2])
     assert not (tmp_path / "x").exists()
 
 

@@ -258,7 +258,8 @@ def test_operator_goal_brings_the_simulated_slave_to_the_goal_grasp():
 
     robot = RobotModel.from_urdf(robot_file("viper_s850"), "gripper")
     arm = SlaveArm(robot, np.array(TOP_GRASP_Q), SlaveSettings(
-        linear_scale=2.0, angular_scale=0.5, master_base_rotation=quaternion_to_matrix(np.array([0.0, 0.0, half, half]))))
+        linear_scale=2.0, angular_scale=0.5,
+        master_base_rotation=quaternion_to_matrix(np.array([0.0, 0.0, half, half]))))
     duration, dt = 2.0, 0.002
     twist = np.concatenate([np.array(displacement[:3]) / duration,
                             log3(quaternion_to_matrix(np.array(displacement[3:]))) / duration])

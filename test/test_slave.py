@@ -71,7 +71,8 @@ def test_joint_limit_stops_on_the_margin(viper):
         arm.command(base_axis_turn, time)
         statuses.append(arm.step(time, 0.002).status)
     assert SlaveStatus.JOINT_LIMIT in statuses
-    assert np.any(np.isclose(arm.q, viper.upper - margin, atol=1e-12) | np.isclose(arm.q, viper.lower + margin, atol=1e-12))
+    assert np.any(np.isclose(arm.q, viper.upper - margin, atol=1e-12)
+                  | np.isclose(arm.q, viper.lower + margin, atol=1e-12))
 
 
 def test_stale_command_halts(viper):

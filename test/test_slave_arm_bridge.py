@@ -149,7 +149,8 @@ def test_servo_output_is_the_guarded_twist_in_the_tool_frame(harness, viper):
 
 
 @pytest.mark.parametrize("joints, problem", [("joint_1 joint_2", "each chain joint once"),
-                                             ("joint_1 joint_2 joint_3 joint_4 joint_5 elbow", "unknown joint 'elbow'")])
+                                             ("joint_1 joint_2 joint_3 joint_4 joint_5 elbow",
+                                              "unknown joint 'elbow'")])
 def test_bad_controller_joints_are_named(harness, joints, problem):
     with pytest.raises(ParameterError, match=f"parameter controller_joints: .*{problem}"):
         bridge(harness, controller_joints=joints)

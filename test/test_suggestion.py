@@ -121,7 +121,8 @@ def test_parallel_search_gives_the_sequential_result():
 
 
 def test_tov_eval_best_reports_an_admissible_grasp_better_than_the_top_grasp(capsys):
-    code, out, err = run_eval(capsys, "--best", "--object", "box", "--samples", str(SAMPLES), "--workers", "1", "--json")
+    code, out, err = run_eval(capsys, "--best", "--object", "box", "--samples", str(SAMPLES), "--workers", "1",
+                              "--json")
     assert code == 0, err
     report = json.loads(out)
     best, runners_up = report["best"], report["runners_up"]

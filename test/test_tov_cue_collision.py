@@ -56,7 +56,8 @@ def test_the_cue_renders_the_combined_gradient_and_reports_the_collision(shelf_b
     assert clearance < 0 and float(values["min_clearance"]) == pytest.approx(clearance, abs=1e-6)
     assert bench.costs[-1] == pytest.approx(result.H, rel=1e-6)  # /tov/cost stays H
     assert bench.last_status().level == DiagnosticStatus.OK
-    assert bench.spin_until(lambda: bool(bench.markers) and any(m.ns == "closest_points" for m in bench.markers[-1].markers))
+    assert bench.spin_until(lambda: bool(bench.markers)
+                            and any(m.ns == "closest_points" for m in bench.markers[-1].markers))
     markers = bench.markers[-1].markers
     assert sorted(m.id for m in markers if m.ns == "obstacles" and m.type == Marker.CUBE) == [0, 1, 2]
     line = next(m for m in markers if m.ns == "closest_points" and m.type == Marker.LINE_LIST)

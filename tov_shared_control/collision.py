@@ -38,8 +38,8 @@ for any sphere ``(c, r)`` containing the part of the arm geometry nearest to the
 sphere per geometry (about its origin), ``ℓ = σ(c_g) − r_g``. Fine, only for the geometries
 whose coarse bound is below ``d_safe``: the geometry is covered by small spheres (a grid of
 pieces of its bounding box, edges ≤ ``COVER_EDGE``; radius the piece's half-diagonal), the
-nearest point lies in one of them, so ``ℓ = max(ℓ_coarse, min_pieces (σ(c) − r))``. coal is called only for pairs with ``ℓ < d_safe`` (the
-others have ``φ = 0`` and no gradient) and, for the minimum clearance, for the remaining
+nearest point lies in one of them, so ``ℓ = max(ℓ_coarse, min_pieces (σ(c) − r))``. coal is called only for pairs
+with ``ℓ < d_safe`` (the others have ``φ = 0`` and no gradient) and, for the minimum clearance, for the remaining
 pairs in increasing ``ℓ`` until ``ℓ`` exceeds the smallest distance found.
 """
 from __future__ import annotations
@@ -103,7 +103,8 @@ class ArmCollisionModel:
         covers = [covering_spheres(g.shape) for g in geometries]
         # every piece's centre in its joint frame, and which geometry it belongs to
         self.piece_geometry = np.concatenate([np.full(len(c), i) for i, (c, _) in enumerate(covers)])
-        centres = np.concatenate([c @ g.placement[:3, :3].T + g.placement[:3, 3] for g, (c, _) in zip(geometries, covers)])
+        centres = np.concatenate([c @ g.placement[:3, :3].T + g.placement[:3, 3]
+                                  for g, (c, _) in zip(geometries, covers)])
         self.piece_centres = np.concatenate([centres, np.ones((len(centres), 1))], axis=1).T  # (4, P)
         self.piece_frame = self.joints[self.piece_geometry] + 1  # index into frames()
         self.piece_radii = np.concatenate([r for _, r in covers])
@@ -118,7 +119,8 @@ class ArmCollisionModel:
         try:
             model = pin.buildGeomFromUrdf(robot.model, source, pin.GeometryType.COLLISION)
         except (RuntimeError, ValueError) as error:
-            raise InputError(source, "collision", f"cannot read the collision model ({str(error).strip()[:80]})") from None
+            raise InputError(source, "collision",
+                             f"cannot read the collision model ({str(error).strip()[:80]})") from None
         chain_index = {robot.model.getJointId(name): i for i, name in enumerate(robot.joint_names)}
         geometries = []
         for item in model.geometryObjects:

@@ -151,7 +151,8 @@ class CostSpec:
             raise ValueError(f"{source}: a sum has no normalisers (its weights carry the units)")
         weights = dict(weights or {})
         if set(weights) - set(terms):
-            raise ValueError(f"{source}: weights name terms that are not in {kind!r}: {sorted(set(weights) - set(terms))}")
+            raise ValueError(f"{source}: weights name terms that are not in {kind!r}: "
+                             f"{sorted(set(weights) - set(terms))}")
         full = {name: float(weights.get(name, 1.0)) for name in terms}
         for name, weight in full.items():
             if not (np.isfinite(weight) and weight >= 0.0):

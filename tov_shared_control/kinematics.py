@@ -111,7 +111,8 @@ class RobotModel:
         except (TypeError, ValueError):
             raise ValueError(f"{name}: expected {self.nq} numbers") from None
         if array.shape != (self.nq,):
-            raise ValueError(f"{name}: expected {self.nq} joint values ({', '.join(self.joint_names)}), got {array.size}")
+            raise ValueError(f"{name}: expected {self.nq} joint values ({', '.join(self.joint_names)}), "
+                             f"got {array.size}")
         if not np.all(np.isfinite(array)):
             raise ValueError(f"{name}: non-finite joint value")
         return array

@@ -209,7 +209,8 @@ class HapticMaster:
         below, above = position < self._lower, position > self._upper
         if below.any() or above.any():
             position = np.clip(position, self._lower, self._upper)
-            twist[:3] = np.where(below, np.maximum(twist[:3], 0.0), np.where(above, np.minimum(twist[:3], 0.0), twist[:3]))
+            twist[:3] = np.where(below, np.maximum(twist[:3], 0.0),
+                                 np.where(above, np.minimum(twist[:3], 0.0), twist[:3]))
         if _angle(rotation) > p.max_angle:
             rotation_vector = log3(rotation)
             angle = float(np.linalg.norm(rotation_vector))

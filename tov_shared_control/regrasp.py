@@ -7,8 +7,8 @@ object (§V-B, Fig. 8). :class:`RegraspOperator` models that, on top of the goal
 * **Aim.** It aims at a master pose ``x_a``, first the intuitive grasp's ``x_goal``, and pulls
   the master towards it with the goal operator's bounded impedance,
   ``τ_h = sat(K_h (x_a ⊖ x) − D_h ẋ)``. It never knows H: all it feels is the cue ``f``.
-* **Yield.** Every ``update_period`` s, while it feels the cue (``|f| > force_threshold`` or ``|τ| > torque_threshold``),
-  its aim gives in: it drifts towards where the cue pushes its hand,
+* **Yield.** Every ``update_period`` s, while it feels the cue (``|f| > force_threshold`` or
+  ``|τ| > torque_threshold``), its aim gives in: it drifts towards where the cue pushes its hand,
   ``ẋ_a = sat(K_h⁻¹ f / yield_time)`` (translation bounded by ``max_intent_speed``, rotation
   by ``max_intent_rate``; ``x_a ← (p_a + dt·v, exp(dt·ω) R_a)``).
 * **It sees the object.** The aim stays within ``max_offset`` of the object's admissible grasps

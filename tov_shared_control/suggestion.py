@@ -183,7 +183,8 @@ class GraspSearch:
         return None if self.problem.robot.limit_violations(q).any() else q
 
     def evaluate(self, chart: Chart, p: np.ndarray, seed: np.ndarray | None = None,
-                 warm_start: CostResult | None = None) -> tuple[CostResult | None, np.ndarray | None, np.ndarray | None]:
+                 warm_start: CostResult | None = None
+                 ) -> tuple[CostResult | None, np.ndarray | None, np.ndarray | None]:
         """``(result, dH/dp, q_start)`` of ``X(p)``; ``(None, None, None)`` without an IK solution."""
         grasp = self.model.pose(chart, p)
         q = self.configuration(grasp, seed)

@@ -481,7 +481,8 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
         lines.append(f"gradient ({setup.gradient})          none (no joint path)")
     else:
         translation, rotation = np.array(gradient[:3]), np.array(gradient[3:])
-        lines.append(f"gradient translation     {format_vector(translation)}  |{np.linalg.norm(translation):.4g}| per m")
+        lines.append(f"gradient translation     {format_vector(translation)}  "
+                     f"|{np.linalg.norm(translation):.4g}| per m")
         lines.append(f"gradient rotation        {format_vector(rotation)}  |{np.linalg.norm(rotation):.4g}| per rad")
         what = "dH/dξ" if setup.cost == TOV else f"d({setup.cost})/dξ"
         method = setup.gradient if setup.cost in (TOV, "tov+collision") else "exact"  # H's is --gradient
@@ -494,7 +495,8 @@ def _result_text(record: dict[str, Any], setup: Setup) -> str:
 def _ranking_text(records: list[dict[str, Any]], setup: Setup) -> str:
     width = max(len("name"), *(len(record["name"]) for record in records))
     lines = [f"robot {Path(setup.urdf).name} (tip {setup.tip}), path {setup.path}, "
-             f"{setup.samples} samples, {setup.gradient} gradient; ranked by {'H' if setup.cost == 'tov' else setup.cost}",
+             f"{setup.samples} samples, {setup.gradient} gradient; "
+             f"ranked by {'H' if setup.cost == 'tov' else setup.cost}",
              f"{'rank':>4}  {'name':<{width}}  {'H':>10}  {'cost':>10}  {'a_min':>8}  {'|grad|':>9}  status"]
 
     def number(value: float | None) -> str:

@@ -182,7 +182,8 @@ def table(figures: dict[str, Any]) -> str:
              f"{'topic':<21} {'nominal':>8} {'rate':>8} {'of nominal':>10} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}"]
     for topic, t in figures["topics"].items():
         latency = t["latency_ms"]
-        lines.append(f"{topic:<21} {t['nominal_hz']:>5.0f} Hz {t['rate_hz']:>5.0f} Hz {100 * t['rate_fraction']:>9.1f}% "
+        lines.append(f"{topic:<21} {t['nominal_hz']:>5.0f} Hz {t['rate_hz']:>5.0f} Hz "
+                     f"{100 * t['rate_fraction']:>9.1f}% "
                      f"{_number(latency['p50'], '8.2f')} {_number(latency['p99'], '8.2f')} "
                      f"{_number(latency['max'], '8.2f')}")
     cue = figures["cue_latency"]

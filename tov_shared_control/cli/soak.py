@@ -182,7 +182,8 @@ def soak(minutes: float, bag: Path, interval_s: float) -> dict[str, Any]:
     load_before = os.getloadavg()
     code, stderr, samples, wall = run_session(60.0 * minutes, bag, interval_s)
     if code == EXIT_BAD_INPUT:  # tov_session refused its input (e.g. the bag directory): its one line
-        raise InputError("tov_session", "", (stderr.splitlines() or ["refused its input"])[-1].removeprefix("tov_session: "))
+        raise InputError("tov_session", "",
+                         (stderr.splitlines() or ["refused its input"])[-1].removeprefix("tov_session: "))
     phase = run_phase(samples)
     start, end = phase if phase is not None else (0.0, 0.0)
     processes = {}
@@ -238,7 +239,8 @@ def table(figures: dict[str, Any]) -> str:
     lines += ["", f"{'deadlines':<20} {'nominal':>8} {'rate mean':>10} {'slope':>12} {'p':>6} {'late mean':>10} "
                   f"{'late slope':>12} {'p':>6}"]
     for topic, d in figures["deadlines"].items():
-        late = (f"{_number(d['late_fraction_mean'], '.4f'):>10} {_number(d['late_fraction_slope_per_min'], '+.5f'):>8} /min "
+        late = (f"{_number(d['late_fraction_mean'], '.4f'):>10} "
+                f"{_number(d['late_fraction_slope_per_min'], '+.5f'):>8} /min "
                 f"{_number(d.get('late_fraction_slope_p'), '.3f'):>6}")
         if topic == COMPUTE:
             lines.append(f"{'cue compute_ms':<20} {'':>8} {_number(d['median_ms_mean'], '7.3f'):>7} ms "

@@ -88,7 +88,8 @@ def _check(args: argparse.Namespace) -> None:
             raise InputError("--" + name.replace("_", "-"), "", f"must be > 0, got {getattr(args, name)}")
     names = tuple(t.strip() for t in args.trajectories.split(",") if t.strip())
     if not names or any(t not in ("t1", "t2", "t3") for t in names):
-        raise InputError("--trajectories", "", f"expected a comma-separated subset of t1,t2,t3, got {args.trajectories!r}")
+        raise InputError("--trajectories", "",
+                         f"expected a comma-separated subset of t1,t2,t3, got {args.trajectories!r}")
     args.trajectories = names
     if args.experiment == "redundant" and args.backend not in (None, "simulation"):
         raise InputError("--backend", "", "redundant runs on the simulation backend only")

@@ -203,7 +203,8 @@ def section(out: Path, rows: list[dict], setup: dict, fmt) -> str:
              "|---|---|---|---|---|---|"]
     for condition in conditions:
         c = comparison[(condition, "min_clearance")]
-        lines.append(f"| {NAMES[condition]} | {cell(condition, 'min_clearance', 1e3)} | {c['collisions']} of {c['n']} | "
+        lines.append(f"| {NAMES[condition]} | {cell(condition, 'min_clearance', 1e3)} | "
+                     f"{c['collisions']} of {c['n']} | "
                      f"{cell(condition, 'collision_cost')} | {cell(condition, 'H')} | "
                      f"{cell(condition, 'joint_velocity_integral')} |")
     others = [c for c in conditions if c != REFERENCE]

@@ -163,7 +163,8 @@ def recomputation_errors(rows: list[dict], scene: dict) -> list[float]:
 def grasp_of(r: dict) -> np.ndarray:
     """A row's grasp ``oTg``."""
     quaternion = np.array([r["grasp_qx"], r["grasp_qy"], r["grasp_qz"], r["grasp_qw"]], dtype=float)
-    return make_transform(quaternion_to_matrix(quaternion), np.array([r["grasp_x"], r["grasp_y"], r["grasp_z"]], dtype=float))
+    return make_transform(quaternion_to_matrix(quaternion),
+                          np.array([r["grasp_x"], r["grasp_y"], r["grasp_z"]], dtype=float))
 
 
 def _mean(x: np.ndarray) -> float:

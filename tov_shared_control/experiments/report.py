@@ -160,7 +160,8 @@ def _two_link(out: Path, rows: list[dict], path_rows: list[dict], setup: dict) -
         f"| range of ∫\\|dq/ds\\| ds [rad] | — | {_fmt(np.min(j))} … {_fmt(np.max(j[np.isfinite(j)]))} |",
         "",
         "Verdict: *yes* = the optima are at most one grid step apart; *approximately* = ∫|dq/ds| at the max-a "
-        f"grasp is within {100 * NEAR_OPTIMUM:.0f} % of its minimum; else *no*. Note that `mean a` and `∫|dq/ds| = ∫|u|/a ds` are different "
+        f"grasp is within {100 * NEAR_OPTIMUM:.0f} % of its minimum; else *no*. Note that `mean a` and "
+        "`∫|dq/ds| = ∫|u|/a ds` are different "
         "functionals (the grasp point's speed |u| depends on the offset when the object turns), so their "
         f"optima agree only approximately in general; here they are {claim['gap'] * 1000:.1f} mm apart.",
         "",
@@ -174,7 +175,8 @@ def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict, session: bool) 
              f"Start grasp poor for T2, passive operator (τ_h = 0), guidance on, "
              f"{_fmt(setup.get('duration_s'))} s. The paper: *H decreases monotonically* as the user follows the cues, "
              "and the joint velocity integral reaches a minimum.", "",
-             "| gradient | non-increasing H steps | steps raising H by > 1 % | H start | H end | drop | largest single increase | ∫\\|dq/ds\\| start → end [rad] |",
+             "| gradient | non-increasing H steps | steps raising H by > 1 % | H start | H end | drop | "
+             "largest single increase | ∫\\|dq/ds\\| start → end [rad] |",
              "|---|---|---|---|---|---|---|---|"]
     for gradient, rows in tables.items():
         m = exp1.monotonicity(column(rows, "H"))
@@ -191,7 +193,8 @@ def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict, session: bool) 
             return ("H decreases monotonically up to cycle-to-cycle jitter below 1 % "
                     f"({_percent(m['non_increasing'])} of the steps strictly non-increasing)")
         return (f"H is not monotonic: {m['noticeable_rises']} steps raise it by more than 1 % "
-                f"(largest +{_fmt(m['largest_increase'])}), although it falls by {_percent(m['relative_drop'])} overall")
+                f"(largest +{_fmt(m['largest_increase'])}), "
+                f"although it falls by {_percent(m['relative_drop'])} overall")
 
     lines += ["",
               f"Paper: monotonic decrease. Ours, exact gradient: {verdict(exact)}. Paper's gradient form: "
@@ -276,7 +279,8 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
         c = by.get((t, "regrasp", "H"))
         if on and c is not None:
             out.append(f"- **{t.upper()}, re-grasping operator:** H {_fmt(c['mean_off'])} → {_fmt(c['mean_on'])} "
-                       f"({_percent(c['reduction'])}, paper {'~0 %' if t == 't3' else _percent(c['paper_reduction'])}); "
+                       f"({_percent(c['reduction'])}, "
+                       f"paper {'~0 %' if t == 't3' else _percent(c['paper_reduction'])}); "
                        f"{moved} of {len(on)} guided trials ended on another face than the top one.")
     lost = [float(r["lost_motion"]) for r in rows if np.isfinite(float(r["lost_motion"]))]
     if lost and np.median(lost) > 0.002:
@@ -295,7 +299,8 @@ def _exp2_arms(rows: list[dict]) -> list[str]:
     out = []
     arms = dict.fromkeys((r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows)
     for trajectory, operator, guidance in arms:
-        arm = [r for r in rows if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == (trajectory, operator, guidance)]
+        arm = [r for r in rows
+               if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == (trajectory, operator, guidance)]
         statuses = dict.fromkeys(str(r["status"]) for r in arm)
         counts = ", ".join(f"{s} {sum(1 for r in arm if str(r['status']) == s)}" for s in statuses)
         faces = [model.nearest(exp2.grasp_of(r)).face for r in arm if np.isfinite(float(r["grasp_x"]))]
@@ -319,8 +324,9 @@ def _exp2_checks(rows: list[dict], scene: dict | None) -> list[str]:
                      f"{len(errors)} rows, largest relative difference {_fmt(max(errors, default=float('nan')))}, "
                      f"{bad} beyond {_percent(exp2.RECOMPUTATION_TOLERANCE)}.")
     lost = {(r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows}
-    high = [k for k in lost if np.nanmedian([float(r["lost_motion"]) for r in rows
-                                             if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == k]) > 0.002]
+    high = [k for k in lost
+            if np.nanmedian([float(r["lost_motion"]) for r in rows
+                             if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == k]) > 0.002]
     lines.append("- Arms whose median lost motion exceeds 2 mm: "
                  + (", ".join(f"{t.upper()} {o} {g}" for t, o, g in sorted(high)) or "none") + ".")
     return lines
@@ -361,19 +367,21 @@ def _accuracy(out: Path, rows: list[dict], setup: dict) -> str:
              f"{len(rows)} random grasps around the top grasp (±{setup.get('translation_m', '?')} m, "
              f"±{setup.get('rotation_rad', '?')} rad per axis), relative error |g − g_fd|/|g_fd| "
              "(central differences, step 1e-6).", "",
-             "| trajectory | grasps | exact: median | exact: max | paper: median | paper: max | paper·fd cosine: median | min |",
+             "| trajectory | grasps | exact: median | exact: max | paper: median | paper: max | "
+             "paper·fd cosine: median | min |",
              "|---|---|---|---|---|---|---|---|"]
     names = list(dict.fromkeys(r["trajectory"] for r in rows)) + ["all"]
     for name in names:
         picked = rows if name == "all" else [r for r in rows if r["trajectory"] == name]
         e, p, c = column(picked, "error_exact"), column(picked, "error_paper"), column(picked, "cosine_paper")
-        lines.append(f"| {name.upper() if name != 'all' else 'all'} | {len(picked)} | {np.median(e):.2g} | {np.max(e):.2g} | "
+        lines.append(f"| {name.upper() if name != 'all' else 'all'} | {len(picked)} | "
+                     f"{np.median(e):.2g} | {np.max(e):.2g} | "
                      f"{np.median(p):.2g} | {np.max(p):.2g} | {np.median(c):.2f} | {np.min(c):.2f} |")
     cosine = column(rows, "cosine_paper")
     lines += ["", f"The exact gradient agrees with central differences to the differences' own accuracy; the paper's "
               f"form (block pseudo-inverses, quaternion chart) is a different vector: it points downhill "
-              f"(cosine > 0) for {_percent(float(np.mean(cosine > 0)))} of the grasps. Its effect on experiment 1 is in "
-              "the table above (row *paper*).", "", f"![gradient accuracy]({figure.name})"]
+              f"(cosine > 0) for {_percent(float(np.mean(cosine > 0)))} of the grasps. Its effect on experiment 1 is "
+              "in the table above (row *paper*).", "", f"![gradient accuracy]({figure.name})"]
     return "\n".join(lines)
 
 
@@ -393,7 +401,8 @@ def _exp3(out: Path, rows: list[dict], setup: dict) -> str:
              "a spring towards the globally best admissible grasp (`suggest: global`; until the node's search "
              "is done, the admissible cue" + (", which the simulation skips: its suggestion is known from the start"
                                              if backend == "simulation" else "") + ").", "",
-             "| trajectory | cue | final H | joint velocity integral [rad] | distance from the set [mm] | settle time [s] |",
+             "| trajectory | cue | final H | joint velocity integral [rad] | distance from the set [mm] | "
+             "settle time [s] |",
              "|---|---|---|---|---|---|"]
 
     def cell(c: dict, scale: float = 1.0, settled: bool = False) -> str:
@@ -427,7 +436,8 @@ def _exp3(out: Path, rows: list[dict], setup: dict) -> str:
                     cells.append("—")
                     continue
                 scale = 1e3 if measure == "distance_to_set" else 1.0
-                cells.append(f"{_fmt(scale * c['mean'])} vs {_fmt(scale * reference['mean'])}: p = {_fmt(c['welch_p'], 2)}")
+                cells.append(f"{_fmt(scale * c['mean'])} vs {_fmt(scale * reference['mean'])}: "
+                             f"p = {_fmt(c['welch_p'], 2)}")
         lines.append(f"| {name.upper()} | " + " | ".join(cells) + " |")
     started = setup.get("suggestion_started_s", {})
     if started and backend == "session":

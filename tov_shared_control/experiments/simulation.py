@@ -211,5 +211,6 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
             slave.step(time, dt_slave)
     trace.max_cue_force = max(trace.force_norm, default=0.0)
     trace.q_final = slave.q.copy()
-    trace.lost_motion = float(np.linalg.norm((master.pose[:3, 3] - master_start) - (slave.tip_pose[:3, 3] - gripper_start)))
+    trace.lost_motion = float(np.linalg.norm((master.pose[:3, 3] - master_start)
+                                             - (slave.tip_pose[:3, 3] - gripper_start)))
     return trace

@@ -9,8 +9,9 @@ run their cycle here instead, on a thread of their own,
 so a late cycle does not delay the following ones; a lag beyond :data:`MAX_LAG_S` (the process was
 suspended or starved) restarts the schedule from now instead of running the missed cycles back
 to back. The thread inherits the scheduling of the node's process (real-time where the system
-allows it, :mod:`..realtime`, asked by ``run_node``) and reports it as :attr:`DeviceLoop.grant`. The node's subscriptions and parameter services stay on
-the executor's thread: what they share with the step is handed over under the node's lock.
+allows it, :mod:`..realtime`, asked by ``run_node``) and reports it as :attr:`DeviceLoop.grant`. The node's
+subscriptions and parameter services stay on the executor's thread: what they share with the step is handed over
+under the node's lock.
 
 An exception in ``step`` stops the loop and is raised again on the executor's thread (a
 :data:`CHECK_PERIOD_S` timer), so the node ends as it did when the cycle ran in a timer.

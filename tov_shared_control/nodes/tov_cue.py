@@ -154,14 +154,15 @@ SPECS = (
     ParameterSpec("max_force", DEFAULT_CUE.max_force, "cue force norm limit [N]", range=(0.01, 50.0)),
     ParameterSpec("max_torque", DEFAULT_CUE.max_torque, "cue torque norm limit [N m]", range=(0.001, 5.0)),
     ParameterSpec("max_force_rate", DEFAULT_CUE.max_force_rate, "cue force rate limit [N/s]", range=(0.1, 10000.0)),
-    ParameterSpec("max_torque_rate", DEFAULT_CUE.max_torque_rate, "cue torque rate limit [N m/s]", range=(0.01, 1000.0)),
+    ParameterSpec("max_torque_rate", DEFAULT_CUE.max_torque_rate, "cue torque rate limit [N m/s]",
+                  range=(0.01, 1000.0)),
     ParameterSpec("stale_timeout", 0.1, "inputs older than this are stale [s]", range=(0.005, 10.0)),
     ParameterSpec("master_base_rotation", [0.0, 0.0, 0.0, 1.0],
                   "orientation of master_base in world, quaternion x y z w", length=4,
                   check=check_quaternion),
     ParameterSpec("guidance", True, "render the cue (false: zero wrench in every state, H still published)"),
-    ParameterSpec("limit_gain", cue.DEFAULT_LIMIT_GAIN, "cue gain on the gradient of the joint-limit violation of a path that "
-                  "leaves the limits [units of grad H per rad^2]", range=(0.0, 1e6)),
+    ParameterSpec("limit_gain", cue.DEFAULT_LIMIT_GAIN, "cue gain on the gradient of the joint-limit violation of a "
+                  "path that leaves the limits [units of grad H per rad^2]", range=(0.0, 1e6)),
     ParameterSpec("constraint", SHAPING.constraint, "none: the paper's cue; admissible: projected onto the "
                   "object's admissible grasps, with a pull back to them", choices=CONSTRAINTS),
     ParameterSpec("suggest", SHAPING.suggest, "off; global: a spring towards the best admissible grasp, searched "

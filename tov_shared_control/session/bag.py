@@ -434,7 +434,8 @@ def write_summary(bag_dir: str | Path, summary: dict[str, Any]) -> Path:
     """Save ``summary`` (exactly :data:`SUMMARY_KEYS`) as ``<bag_dir>/summary.json``."""
     keys = set(summary)
     if keys != set(SUMMARY_KEYS):
-        raise ValueError(f"summary: missing {sorted(set(SUMMARY_KEYS) - keys)}, unknown {sorted(keys - set(SUMMARY_KEYS))}")
+        raise ValueError(f"summary: missing {sorted(set(SUMMARY_KEYS) - keys)}, "
+                         f"unknown {sorted(keys - set(SUMMARY_KEYS))}")
     path = Path(bag_dir) / SUMMARY_FILE
     path.parent.mkdir(parents=True, exist_ok=True)
     ordered = {key: summary[key] for key in SUMMARY_KEYS}

@@ -7,7 +7,8 @@
 Writes ``DIR/`` (rosbag2 bag, MCAP storage: ``metadata.yaml``, ``DIR_0.mcap``), ``DIR/summary.json``
 (schema: :data:`.bag.SUMMARY_KEYS`), ``DIR/session.yaml`` (the parameters of the run),
 ``DIR/logs/`` (each node's stdout and stderr; ``run.json``: the run phase's
-system-clock span, the CPU use per process and the real-time scheduling each was granted) and ``DIR.png`` (H and |f| over time).
+system-clock span, the CPU use per process and the real-time scheduling each was granted) and ``DIR.png``
+(H and |f| over time).
 An existing ``DIR`` is replaced if it is a bag (or empty), refused otherwise.
 
 Exit codes: 0 the session ran (to ``--duration``, until the master settled, or until

@@ -21,7 +21,8 @@ outputs go into NEWBAG, and the comparison with the recorded outputs is printed 
 (:mod:`.analysis`), compares it with the recorded ``/tov/cost`` (max and median difference),
 prints the session summary and the topic rates, and writes ``DIR/<bag>_cost.png`` (H and the
 joint velocity integral over time, as the paper's Fig. 5) and ``DIR/<bag>_gripper_path.png``
-(3D and projections) and ``DIR/<bag>_analysis.json`` (summary, differences, rates). DIR defaults to the bag's parent directory.
+(3D and projections) and ``DIR/<bag>_analysis.json`` (summary, differences, rates). DIR defaults to the bag's
+parent directory.
 
 A bag whose writer was killed is read up to its last complete chunk (with a warning).
 Exit codes: 0 done (or stopped by SIGINT/SIGTERM), 1 the re-run cue node failed (its last

@@ -119,7 +119,8 @@ def compute_trend(stamps_s: Sequence[float], compute_ms: Sequence[float], comput
 def _trend(edges: np.ndarray, series: dict[str, list[float]], nominal_hz: float | None) -> dict[str, Any]:
     centres = 0.5 * (edges[:-1] + edges[1:])
     span_min = float(edges[-1] - edges[0]) / 60.0 if len(edges) > 1 else 0.0
-    result: dict[str, Any] = {"windows": len(centres), "window_s": float(edges[1] - edges[0]) if len(edges) > 1 else 0.0,
+    result: dict[str, Any] = {"windows": len(centres),
+                              "window_s": float(edges[1] - edges[0]) if len(edges) > 1 else 0.0,
                               "first_window_s": float(edges[0]) if len(edges) else None}
     passed = len(centres) >= 2
     limits = {"rate_hz": (-1.0, RATE_DRIFT_LIMIT * (nominal_hz or 0.0)), "late_fraction": (1.0, LATE_DRIFT_LIMIT)}
