@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # Every run and test gets its own DDS domain, heard only on this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test bench experiments venv clean
+.PHONY: demo test lint bench experiments venv clean
 
 venv: $(STAMP)
 
@@ -25,7 +25,11 @@ demo: $(STAMP)
 	$(BIN)/tov_session --trajectory t2 --operator goal --guidance on --duration 45 --bag bags/demo
 
 test: $(STAMP)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
 
 bench: $(STAMP)
 	$(BIN)/tov_bench
