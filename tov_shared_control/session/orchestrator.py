@@ -134,19 +134,22 @@ class SessionSettings:
         known = {f.name: f for f in fields(cls)}
         values: dict[str, Any] = {}
         for key, value in section.items():
+            name = f"{SETTINGS_SECTION}.ros__parameters.{key}"
             if key not in known:
-                raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"unknown key (known: {', '.join(known)})")
+                raise InputError(source, name, f"unknown key (known: {', '.join(known)})")
             if key == "goal_grasp":
-                _check_pose(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", value)
+                _check_pose(source, name, value)
             elif known[key].type == "str" or isinstance(known[key].default, str):
                 if not isinstance(value, str):
-                    raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"expected a string, got {value!r}")
-            elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"expected a number ≥ 0, got {value!r}")
+                    raise InputError(source, name, f"expected a string, got {value!r}")
+            elif (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+                  or value < 0):
+                raise InputError(source, name, f"expected a number ≥ 0, got {value!r}")
             values[key] = value
         settings = cls(**values)
         if not 0 < settings.flush_period_s <= 1.0:
-            raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.flush_period_s", "expected a value in (0, 1] s")
+            raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.flush_period_s",
+                             "expected a value in (0, 1] s")
         return settings
 
 
@@ -691,8 +694,9 @@ class Session:
             if commanded.wait(0.05):
                 return None, ""
             if time.monotonic() > deadline:
-                return "slave_arm", (f"node slave_arm received no /master/twist within {self.settings.startup_timeout_s:g} s "
-                                     f"(its {SLAVE_STATUS} says stale_command): the master and the slave did not match")
+                return "slave_arm", (f"node slave_arm received no /master/twist within "
+                                     f"{self.settings.startup_timeout_s:g} s (its {SLAVE_STATUS} says stale_command): "
+                                     "the master and the slave did not match")
         return None, ""
 
     def _wait_until_up(self, node, recorder, processes: list[NodeProcess], specs: list[NodeSpec],
@@ -714,7 +718,8 @@ class Session:
                 details = []
                 for name in down:
                     quiet = [t for t in silent if PUBLISHER_OF[t] == name]
-                    details.append(f"{name} ({'not in the ROS graph' if name not in names else 'no messages on ' + ', '.join(quiet)})")
+                    why = "not in the ROS graph" if name not in names else "no messages on " + ", ".join(quiet)
+                    details.append(f"{name} ({why})")
                 return first, (f"node {first} did not come up within {self.settings.startup_timeout_s:g} s: "
                                + "; ".join(details))
             time.sleep(0.05)
@@ -754,7 +759,8 @@ class Session:
                 linear = twist[1].twist.linear
                 angular = twist[1].twist.angular
                 at_rest = (math.sqrt(linear.x ** 2 + linear.y ** 2 + linear.z ** 2) < settings.settle_speed
-                           and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2) < settings.settle_angular_speed)
+                           and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2)
+                           < settings.settle_angular_speed)
                 rest_since = (rest_since or now) if at_rest else None
                 if rest_since is not None and elapsed >= settings.min_time_s \
                         and now - rest_since >= settings.settle_time_s:
