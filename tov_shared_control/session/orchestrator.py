@@ -527,8 +527,8 @@ class Session:
     def run(self) -> SessionOutcome:
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
 
+        from ..nodes.params import events_executor
         from .recorder import Recorder
 
         bag = self.options.bag
@@ -561,9 +561,9 @@ class Session:
             recorder = Recorder(node, writer, TOPIC_TYPES, self.settings.flush_period_s)
             commanded = self._watch_slave_commands(node)
             clients = self._parameter_clients(node)
-            # Not the EventsExecutor: it does not pick up the subscriptions the recorder creates
-            # as publishers appear, nor clients created from another thread.
-            executor = SingleThreadedExecutor(context=context)
+            # The EventsExecutor: the recorder takes every message of the session, and the
+            # single-threaded executor's wait-set rebuild per message cost it half a core.
+            executor = events_executor(context)
             executor.add_node(node)
             spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording, self._log),
                                        name="recorder", daemon=True)
