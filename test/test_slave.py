@@ -39,6 +39,22 @@ def test_dls_gives_the_commanded_twist_far_from_singularities(viper, master):
     np.testing.assert_allclose(achieved, expected, atol=5e-3 * np.linalg.norm(expected) + 1e-9)
 
 
+@given(offset=st.lists(st.floats(-0.8, 0.8), min_size=6, max_size=6).map(np.array), world=twists,
+       damping=st.sampled_from([0.0, 0.01, 0.1]))
+@settings(max_examples=40, deadline=None)
+def test_dls_and_condition_equal_their_formulas(viper, offset, world, damping):
+    """The SVD the step uses gives ``Jᵀ(JJᵀ + λ²I)⁻¹u`` and ``np.linalg.cond(J)``."""
+    q = np.clip(np.asarray(TOP_GRASP_Q) + offset, viper.lower + 0.05, viper.upper - 0.05)
+    arm = SlaveArm(viper, q, SlaveSettings(dls_damping=damping))
+    jacobian = viper.tip_pose_and_jacobian(q)[1]
+    rotation_t = viper.tip_pose(q)[:3, :3].T
+    u = np.concatenate([rotation_t @ world[:3], rotation_t @ world[3:]])
+    expected = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping**2 * np.eye(6), u)
+    assume(np.isfinite(expected).all() and np.linalg.cond(jacobian) < 1e8)
+    np.testing.assert_allclose(arm.dls_velocity(world), expected, rtol=1e-8, atol=1e-10 * np.linalg.norm(expected))
+    assert arm.condition == pytest.approx(np.linalg.cond(jacobian), rel=1e-9)
+
+
 @given(commands=st.lists(twists, min_size=5, max_size=12), start=st.sampled_from(["grasp", "near_limits"]))
 @settings(max_examples=15, deadline=None)
 def test_limits_are_never_crossed_and_joint_speed_is_bounded(viper, commands, start):

@@ -208,24 +208,28 @@ def quaternion_to_matrix(quaternion_xyzw: np.ndarray) -> np.ndarray:
 
 
 def matrix_to_quaternion(rotation: np.ndarray) -> np.ndarray:
-    """Unit quaternion ``(x, y, z, w)`` with ``w ≥ 0`` of one rotation matrix."""
-    r = np.asarray(rotation, dtype=float)
-    trace = np.trace(r)
+    """Unit quaternion ``(x, y, z, w)`` with ``w ≥ 0`` of one rotation matrix.
+
+    Scalar arithmetic on the nine entries: the haptic loops call it on every published pose,
+    where numpy's per-call overhead on a 3 × 3 matrix cost ten times the arithmetic."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = np.asarray(rotation, dtype=float).tolist()
+    trace = r00 + r11 + r22
     if trace > 0.0:
-        s = 2.0 * np.sqrt(trace + 1.0)
-        q = [(r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s, 0.25 * s]
+        s = 2.0 * math.sqrt(trace + 1.0)
+        q = [(r21 - r12) / s, (r02 - r20) / s, (r10 - r01) / s, 0.25 * s]
     else:
-        i = int(np.argmax(np.diag(r)))
+        r = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
+        i = 0 if r00 >= r11 and r00 >= r22 else (1 if r11 >= r22 else 2)  # np.argmax's first maximum
         j, k = (i + 1) % 3, (i + 2) % 3
-        s = 2.0 * np.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-300))
+        s = 2.0 * math.sqrt(max(1.0 + r[i][i] - r[j][j] - r[k][k], 1e-300))
         q = [0.0] * 4
         q[i] = 0.25 * s
-        q[j] = (r[j, i] + r[i, j]) / s
-        q[k] = (r[k, i] + r[i, k]) / s
-        q[3] = (r[k, j] - r[j, k]) / s
-    q = np.array(q)
-    q /= np.linalg.norm(q)
-    return -q if q[3] < 0 else q
+        q[j] = (r[j][i] + r[i][j]) / s
+        q[k] = (r[k][i] + r[i][k]) / s
+        q[3] = (r[k][j] - r[j][k]) / s
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    sign = -1.0 if q[3] < 0 else 1.0
+    return np.array([sign * v / norm for v in q])
 
 
 def matrices_to_quaternions(rotations: np.ndarray) -> np.ndarray:

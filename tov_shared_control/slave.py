@@ -44,6 +44,8 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field
 
+import math
+
 import numpy as np
 
 from .checks import is_rotation, non_negative, positive
@@ -153,6 +155,8 @@ class SlaveArm:
     def _set_state(self, q: np.ndarray) -> None:
         self.q = q
         self.tip_pose, self.jacobian = self.robot.tip_pose_and_jacobian(q)
+        # One SVD J = U S Vᵀ per state serves both cond(J) and the damped least squares.
+        self._svd = np.linalg.svd(self.jacobian, full_matrices=False)
 
     def observe(self, q: np.ndarray) -> None:
         """A measured configuration (a real arm's joint states): the next step starts from it, so
@@ -195,20 +199,28 @@ class SlaveArm:
         rotated = np.concatenate([self._rotation @ master_twist[:3], self._rotation @ master_twist[3:]])
         return self._scaling * rotated
 
+    @property
+    def condition(self) -> float:
+        """``cond(J) = σ_max / σ_min`` at the current configuration (inf when singular)."""
+        singular_values = self._svd[1]
+        return float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0.0 else math.inf
+
     def dls_velocity(self, world_twist: np.ndarray) -> np.ndarray:
-        """``q̇ = Jᵀ(JJᵀ + λ²I)⁻¹u`` with ``u`` the world twist in the gripper frame."""
+        """``q̇ = Jᵀ(JJᵀ + λ²I)⁻¹u`` with ``u`` the world twist in the gripper frame.
+
+        Computed as ``V diag(σ / (σ² + λ²)) Uᵀ u`` from ``J = U S Vᵀ``: the same vector (tested
+        against the formula), from the decomposition the condition number needs anyway."""
         rotation_t = self.tip_pose[:3, :3].T
         u = np.concatenate([rotation_t @ world_twist[:3], rotation_t @ world_twist[3:]])
-        jacobian = self.jacobian
-        damped = jacobian @ jacobian.T + self.settings.dls_damping**2 * np.eye(6)
-        return jacobian.T @ np.linalg.solve(damped, u)
+        left, singular_values, right_t = self._svd
+        return right_t.T @ (singular_values / (singular_values**2 + self.settings.dls_damping**2) * (left.T @ u))
 
     def step(self, time: float, dt: float) -> SlaveStep:
         """Move for ``dt`` under the latest command (stale after ``command_timeout`` at ``time``)."""
         settings = self.settings
         if not dt > 0.0:
             raise ValueError(f"dt: must be positive, got {dt}")
-        condition = float(np.linalg.cond(self.jacobian))
+        condition = self.condition
         if self._command_time is None or time - self._command_time > settings.command_timeout:
             self.joint_velocity = np.zeros(self.robot.nq)
             age = "no command yet" if self._command_time is None else \
