@@ -239,14 +239,19 @@ def test_a_script_set_at_run_time_starts_when_it_is_set(harness):
     node = harness.add(HapticMasterNode(context=harness.context))
     poses = harness.record(PoseStamped, "/master/pose")
     assert harness.spin_until(lambda: node.master.time > 0.5, timeout=10.0)
-    set_at = node.master.time
+    before = node.master.time
     script = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
               1.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0]  # 5 cm up in the script's first second
     assert all(r.successful for r in node.set_parameters([Parameter("script_waypoints", value=script),
                                                           Parameter("operator", value="none")]))
+    # The device loop runs on while the parameters are set: the script starts at the model time
+    # of the change, which is after `before` and before now.
+    set_at = float(node.operator.times[0])
+    assert before <= set_at <= node.master.time
     harness.spin_until(lambda: node.master.time > set_at + 0.5, timeout=10.0)
-    reference, _ = node.operator.reference(node.master.time)
-    assert reference[2, 3] == pytest.approx(0.05 * (node.master.time - set_at), abs=2e-3)
+    now = node.master.time
+    reference, _ = node.operator.reference(now)
+    assert reference[2, 3] == pytest.approx(0.05 * min(now - set_at, 1.0), abs=1e-9)
     harness.spin_until(lambda: node.master.time > set_at + 2.5, timeout=10.0)
     harness.spin_for(0.05)
     assert poses[-1][1].pose.position.z == pytest.approx(0.05, abs=1e-3)

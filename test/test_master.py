@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from tov_shared_control.lie import exp3, log3, make_transform
@@ -160,3 +160,28 @@ def test_parameters_the_explicit_step_cannot_integrate_are_refused():
     with pytest.raises(ValueError, match="^operator_damping_linear:"):
         Impedance(damping_linear=400.0).check_stable(DEFAULT)  # dt·d/m = 0.8
     Impedance().check_stable(DEFAULT)
+
+
+def _no_coriolis(pose: np.ndarray, twist: np.ndarray) -> np.ndarray:
+    """A zero Coriolis model: it adds nothing but sends every step through the general form."""
+    return np.zeros((6, 6))
+
+
+@given(position=st.lists(st.floats(-0.15, 0.15), min_size=3, max_size=3).map(np.array),
+       rotation=st.lists(st.floats(-0.7, 0.7), min_size=3, max_size=3).map(np.array),
+       twist=st.lists(st.floats(-2.0, 2.0), min_size=6, max_size=6).map(np.array),
+       wrench=st.lists(st.floats(-20.0, 20.0), min_size=6, max_size=6).map(np.array))
+@settings(max_examples=60, deadline=None)
+def test_the_scalar_free_step_equals_the_general_step(position, rotation, twist, wrench):
+    """Inside the walls the scalar step runs; near and in them the general one. Both must give the
+    same motion as the general form alone, over steps that cross the wall zones."""
+    assume(np.linalg.norm(rotation) <= DEFAULT.max_angle)
+    start = make_transform(exp3(rotation), position)
+    fast, general = HapticMaster(DEFAULT, start), HapticMaster(DEFAULT, start, coriolis=_no_coriolis)
+    fast.twist, general.twist = twist.copy(), twist.copy()
+    for _ in range(40):
+        fast.step(wrench[:3].tolist() + [0.1 * w for w in wrench[3:]], np.full(6, 0.5))
+        general.step(wrench[:3].tolist() + [0.1 * w for w in wrench[3:]], np.full(6, 0.5))
+        np.testing.assert_allclose(fast.pose, general.pose, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(fast.twist, general.twist, rtol=1e-12, atol=1e-12)
+    assert fast.time == general.time

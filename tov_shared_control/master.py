@@ -153,6 +153,8 @@ class HapticMaster:
         self._damping_diagonal = np.diag(parameters.damping_matrix).copy()
         self._lower = np.asarray(parameters.workspace_lower, dtype=float)
         self._upper = np.asarray(parameters.workspace_upper, dtype=float)
+        self._lower_list, self._upper_list = self._lower.tolist(), self._upper.tolist()
+        self._inertia_list, self._damping_list = self._inertia_diagonal.tolist(), self._damping_diagonal.tolist()
         pose = np.eye(4) if initial_pose is None else np.array(initial_pose, dtype=float)
         if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
             raise ValueError("initial_pose: expected a finite 4x4 transform")
@@ -185,6 +187,8 @@ class HapticMaster:
         dt = p.dt
         cue = np.asarray(cue, dtype=float)
         human = np.zeros(6) if human is None else np.asarray(human, dtype=float)
+        if self.coriolis is None and self._free_step(cue, human):
+            return
         depth = self._wall_depth()
         angle_depth = _angle(self.pose[:3, :3]) - (p.max_angle - p.wall_width_angular)
         spring = np.zeros(6)
@@ -220,6 +224,39 @@ class HapticMaster:
         self.pose = make_transform(rotation, position)
         self.twist = twist
         self.time += dt
+
+
+    def _free_step(self, cue: np.ndarray, human: np.ndarray) -> bool:
+        """The step of :meth:`step` away from every wall and stop, in scalar arithmetic (the
+        device loop runs it every millisecond; numpy's per-call overhead on 3- and 6-vectors cost
+        three times as much). Nothing is changed and ``False`` returned where a wall, an end stop
+        or the angle limit is involved: :meth:`step` then runs its general form.
+
+        There ``spring = 0`` and ``B = B_m``, so eq. 22 integrates per axis as
+        ``v⁺ = (M v + dt (f + τ_h)) / (M + dt B_m)``, ``p⁺ = p + dt v⁺``, ``R⁺ = exp(dt ω⁺) R``."""
+        p = self.parameters
+        dt, width = p.dt, p.wall_width
+        pose = self.pose
+        position = pose[:3, 3].tolist()
+        lower, upper = self._lower_list, self._upper_list
+        if any(not (lo + width <= x <= hi - width) for x, lo, hi in zip(position, lower, upper)):
+            return False
+        rotation = pose[:3, :3]
+        if _angle(rotation) > p.max_angle - p.wall_width_angular:
+            return False
+        drive = [f + h for f, h in zip(cue.tolist(), human.tolist())]
+        twist = [(m * v + dt * d) / (m + dt * b) for m, v, d, b in
+                 zip(self._inertia_list, self.twist.tolist(), drive, self._damping_list)]
+        moved = [x + dt * v for x, v in zip(position, twist[:3])]
+        if any(not (lo <= x <= hi) for x, lo, hi in zip(moved, lower, upper)):
+            return False
+        turned = exp3(np.array(twist[3:]) * dt) @ rotation
+        if _angle(turned) > p.max_angle:
+            return False
+        self.pose = make_transform(turned, np.array(moved))
+        self.twist = np.array(twist)
+        self.time += dt
+        return True
 
 
 class Operator(Protocol):
