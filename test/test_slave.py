@@ -223,3 +223,30 @@ def test_master_displacement_drives_the_coupling_to_the_goal(values, linear_scal
         orientation = exp3(angular_scale * r_rm @ w_master) @ orientation
     assert np.allclose(position, goal[:3, 3], atol=1e-9)
     assert np.allclose(orientation, goal[:3, :3], atol=1e-6)
+
+
+def test_advance_catches_up_a_stall_in_steps_that_each_keep_every_guard(viper):
+    """A 60 ms gap in one call moves the arm as the 4 ms steps it is made of, not one clipped step,
+    and a command goes stale inside the span at its own time."""
+    command = np.array([0.02, -0.01, 0.015, 0.0, 0.05, 0.0])
+    caught_up, stepped = SlaveArm(viper, TOP_GRASP_Q), SlaveArm(viper, TOP_GRASP_Q)
+    for arm in (caught_up, stepped):
+        arm.command(command, 0.0)
+    outcome = caught_up.advance(0.06, 0.06, 0.004)
+    for k in range(1, 16):
+        expected = stepped.step(0.004 * k, 0.004)
+    np.testing.assert_allclose(caught_up.q, stepped.q, rtol=0, atol=1e-12)
+    assert outcome.status is expected.status is SlaveStatus.OK
+    moved = caught_up.tip_pose[:3, 3] - viper.tip_pose(TOP_GRASP_Q)[:3, 3]
+    assert np.linalg.norm(moved) == pytest.approx(0.06 * np.linalg.norm(command[:3]), rel=0.02)
+    # The command (sent at 0) is stale after command_timeout = 0.1 s: a span to 0.3 s moves
+    # only until then.
+    late = SlaveArm(viper, TOP_GRASP_Q)
+    late.command(command, 0.0)
+    assert late.advance(0.3, 0.3, 0.004).status is SlaveStatus.STALE_COMMAND
+    on_time = SlaveArm(viper, TOP_GRASP_Q)
+    on_time.command(command, 0.0)
+    on_time.advance(0.1, 0.1, 0.004)
+    np.testing.assert_allclose(late.q, on_time.q, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="^max_step"):
+        late.advance(0.3, 0.1, 0.0)

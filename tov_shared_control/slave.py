@@ -258,6 +258,24 @@ class SlaveArm:
         self._set_state(q_next)
         return SlaveStep(status, qdot, condition, message)
 
+    def advance(self, time: float, span: float, max_step: float) -> SlaveStep:
+        """Integrate the ``span`` s that end at ``time`` in equal steps of at most ``max_step``;
+        the outcome of the last one.
+
+        A loop starved for several periods catches up on the motion commanded meanwhile instead
+        of losing it (the velocity coupling has no position feedback: what is not integrated is
+        lost for good); each sub-step is a full :meth:`step`, with every guard, dated at its own
+        time, so a command goes stale inside the span as it would have on time."""
+        if not max_step > 0.0:
+            raise ValueError(f"max_step: must be positive, got {max_step}")
+        if not span > 0.0:
+            raise ValueError(f"span: must be positive, got {span}")
+        count = max(1, math.ceil(span / max_step - 1e-9))
+        size = span / count
+        for k in range(1, count + 1):
+            outcome = self.step(time - span + k * size, size)
+        return outcome
+
     def _singularity_scale(self, qdot: np.ndarray, condition: float) -> float:
         settings = self.settings
         speed = float(np.linalg.norm(qdot))

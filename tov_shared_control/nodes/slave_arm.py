@@ -23,9 +23,10 @@ samples); the arm then moves its elbow down that gradient without moving the too
 A twist in another frame or with non-finite numbers is dropped (the arm halts when no valid
 command arrived for ``command_timeout``). The step runs on the node's device loop
 (:mod:`.device_loop`, real-time scheduling where allowed) and uses the node-clock time since
-the last step (at most ``MAX_STEP``); a twist is dated by its arrival on the node's clock
-(:func:`command_from_twist` says why not by its stamp); the hot messages are pre-built CDR
-(:mod:`.messaging`). ``/diagnostics``: the status at 1 Hz and on every change
+the last step, in steps of at most ``CATCH_UP_STEPS`` periods and for at most
+``command_timeout`` (a starved loop catches up on the commanded motion); a twist is dated by
+its arrival on the node's clock (:func:`command_from_twist` says why not by its stamp); the
+hot messages are pre-built CDR (:mod:`.messaging`). ``/diagnostics``: the status at 1 Hz and on every change
 (:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
 """
@@ -61,7 +62,7 @@ WORLD = "world"
 MASTER_BASE = "master_base"
 STATUS_PERIOD = 0.1  # s
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-MAX_STEP = 0.02  # s: a longer gap (a stall) is not integrated in one step
+CATCH_UP_STEPS = 2  # a late tick integrates its gap in steps of at most this many periods
 NULLSPACE_PERIOD = 0.05  # s between two null-space gradients (each takes milliseconds)
 NULLSPACE_SAMPLES = 50
 OBJECT_PATH = "/object/path"
@@ -206,10 +207,13 @@ class SlaveArmNode(Node):
             self.arm.command(twist, now)
 
     def _tick(self, now: int) -> None:
-        dt = self._period if self._last_time is None else min(MAX_STEP, max(1e-6, (now - self._last_time) * 1e-9))
+        gap = self._period if self._last_time is None else max(1e-6, (now - self._last_time) * 1e-9)
         self._last_time = now
         with self._lock:
-            step = self.arm.step(now * 1e-9, dt)
+            # A stall is caught up in short steps, for at most command_timeout: an arm that had
+            # run on time would have halted by then without a newer command.
+            span = min(gap, self.arm.settings.command_timeout)
+            step = self.arm.advance(now * 1e-9, span, CATCH_UP_STEPS * self._period)
             q, pose = self.arm.q.copy(), self.arm.tip_pose
         self.joint_state_publisher.publish(self._joint_message.fill(now, q, step.joint_velocity))
         self.pose_publisher.publish(self._pose_message.fill(now, (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))))
