@@ -225,7 +225,6 @@ class HapticMaster:
         self.twist = twist
         self.time += dt
 
-
     def _free_step(self, cue: np.ndarray, human: np.ndarray) -> bool:
         """The step of :meth:`step` away from every wall and stop, in scalar arithmetic (the
         device loop runs it every millisecond; numpy's per-call overhead on 3- and 6-vectors cost

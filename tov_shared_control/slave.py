@@ -42,9 +42,8 @@ the step's guarded ``q̇`` to the robot instead of trusting the integration.
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
-
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 

@@ -26,8 +26,8 @@ command arrived for ``command_timeout``). The step runs on the node's device loo
 the last step, in steps of at most ``CATCH_UP_STEPS`` periods and for at most
 ``command_timeout`` (a starved loop catches up on the commanded motion); a twist is dated by
 its arrival on the node's clock (:func:`command_from_twist` says why not by its stamp); the
-hot messages are pre-built CDR (:mod:`.messaging`). ``/diagnostics``: the status at 1 Hz and on every change
-(:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
+hot messages are pre-built CDR (:mod:`.messaging`). ``/diagnostics``: the status at 1 Hz and
+on every change (:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
 """
 from __future__ import annotations
