@@ -39,6 +39,22 @@ def test_dls_gives_the_commanded_twist_far_from_singularities(viper, master):
     np.testing.assert_allclose(achieved, expected, atol=5e-3 * np.linalg.norm(expected) + 1e-9)
 
 
+@given(offset=st.lists(st.floats(-0.8, 0.8), min_size=6, max_size=6).map(np.array), world=twists,
+       damping=st.sampled_from([0.0, 0.01, 0.1]))
+@settings(max_examples=40, deadline=None)
+def test_dls_and_condition_equal_their_formulas(viper, offset, world, damping):
+    """The SVD the step uses gives ``Jᵀ(JJᵀ + λ²I)⁻¹u`` and ``np.linalg.cond(J)``."""
+    q = np.clip(np.asarray(TOP_GRASP_Q) + offset, viper.lower + 0.05, viper.upper - 0.05)
+    arm = SlaveArm(viper, q, SlaveSettings(dls_damping=damping))
+    jacobian = viper.tip_pose_and_jacobian(q)[1]
+    rotation_t = viper.tip_pose(q)[:3, :3].T
+    u = np.concatenate([rotation_t @ world[:3], rotation_t @ world[3:]])
+    expected = jacobian.T @ np.linalg.solve(jacobian @ jacobian.T + damping**2 * np.eye(6), u)
+    assume(np.isfinite(expected).all() and np.linalg.cond(jacobian) < 1e8)
+    np.testing.assert_allclose(arm.dls_velocity(world), expected, rtol=1e-8, atol=1e-10 * np.linalg.norm(expected))
+    assert arm.condition == pytest.approx(np.linalg.cond(jacobian), rel=1e-9)
+
+
 @given(commands=st.lists(twists, min_size=5, max_size=12), start=st.sampled_from(["grasp", "near_limits"]))
 @settings(max_examples=15, deadline=None)
 def test_limits_are_never_crossed_and_joint_speed_is_bounded(viper, commands, start):
@@ -71,7 +87,8 @@ def test_joint_limit_stops_on_the_margin(viper):
         arm.command(base_axis_turn, time)
         statuses.append(arm.step(time, 0.002).status)
     assert SlaveStatus.JOINT_LIMIT in statuses
-    assert np.any(np.isclose(arm.q, viper.upper - margin, atol=1e-12) | np.isclose(arm.q, viper.lower + margin, atol=1e-12))
+    assert np.any(np.isclose(arm.q, viper.upper - margin, atol=1e-12)
+                  | np.isclose(arm.q, viper.lower + margin, atol=1e-12))
 
 
 def test_stale_command_halts(viper):
@@ -206,3 +223,30 @@ def test_master_displacement_drives_the_coupling_to_the_goal(values, linear_scal
         orientation = exp3(angular_scale * r_rm @ w_master) @ orientation
     assert np.allclose(position, goal[:3, 3], atol=1e-9)
     assert np.allclose(orientation, goal[:3, :3], atol=1e-6)
+
+
+def test_advance_catches_up_a_stall_in_steps_that_each_keep_every_guard(viper):
+    """A 60 ms gap in one call moves the arm as the 4 ms steps it is made of, not one clipped step,
+    and a command goes stale inside the span at its own time."""
+    command = np.array([0.02, -0.01, 0.015, 0.0, 0.05, 0.0])
+    caught_up, stepped = SlaveArm(viper, TOP_GRASP_Q), SlaveArm(viper, TOP_GRASP_Q)
+    for arm in (caught_up, stepped):
+        arm.command(command, 0.0)
+    outcome = caught_up.advance(0.06, 0.06, 0.004)
+    for k in range(1, 16):
+        expected = stepped.step(0.004 * k, 0.004)
+    np.testing.assert_allclose(caught_up.q, stepped.q, rtol=0, atol=1e-12)
+    assert outcome.status is expected.status is SlaveStatus.OK
+    moved = caught_up.tip_pose[:3, 3] - viper.tip_pose(TOP_GRASP_Q)[:3, 3]
+    assert np.linalg.norm(moved) == pytest.approx(0.06 * np.linalg.norm(command[:3]), rel=0.02)
+    # The command (sent at 0) is stale after command_timeout = 0.1 s: a span to 0.3 s moves
+    # only until then.
+    late = SlaveArm(viper, TOP_GRASP_Q)
+    late.command(command, 0.0)
+    assert late.advance(0.3, 0.3, 0.004).status is SlaveStatus.STALE_COMMAND
+    on_time = SlaveArm(viper, TOP_GRASP_Q)
+    on_time.command(command, 0.0)
+    on_time.advance(0.1, 0.1, 0.004)
+    np.testing.assert_allclose(late.q, on_time.q, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="^max_step"):
+        late.advance(0.3, 0.1, 0.0)

@@ -42,6 +42,7 @@ the step's guarded ``q̇`` to the robot instead of trusting the integration.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -153,6 +154,8 @@ class SlaveArm:
     def _set_state(self, q: np.ndarray) -> None:
         self.q = q
         self.tip_pose, self.jacobian = self.robot.tip_pose_and_jacobian(q)
+        # One SVD J = U S Vᵀ per state serves both cond(J) and the damped least squares.
+        self._svd = np.linalg.svd(self.jacobian, full_matrices=False)
 
     def observe(self, q: np.ndarray) -> None:
         """A measured configuration (a real arm's joint states): the next step starts from it, so
@@ -195,20 +198,28 @@ class SlaveArm:
         rotated = np.concatenate([self._rotation @ master_twist[:3], self._rotation @ master_twist[3:]])
         return self._scaling * rotated
 
+    @property
+    def condition(self) -> float:
+        """``cond(J) = σ_max / σ_min`` at the current configuration (inf when singular)."""
+        singular_values = self._svd[1]
+        return float(singular_values[0] / singular_values[-1]) if singular_values[-1] > 0.0 else math.inf
+
     def dls_velocity(self, world_twist: np.ndarray) -> np.ndarray:
-        """``q̇ = Jᵀ(JJᵀ + λ²I)⁻¹u`` with ``u`` the world twist in the gripper frame."""
+        """``q̇ = Jᵀ(JJᵀ + λ²I)⁻¹u`` with ``u`` the world twist in the gripper frame.
+
+        Computed as ``V diag(σ / (σ² + λ²)) Uᵀ u`` from ``J = U S Vᵀ``: the same vector (tested
+        against the formula), from the decomposition the condition number needs anyway."""
         rotation_t = self.tip_pose[:3, :3].T
         u = np.concatenate([rotation_t @ world_twist[:3], rotation_t @ world_twist[3:]])
-        jacobian = self.jacobian
-        damped = jacobian @ jacobian.T + self.settings.dls_damping**2 * np.eye(6)
-        return jacobian.T @ np.linalg.solve(damped, u)
+        left, singular_values, right_t = self._svd
+        return right_t.T @ (singular_values / (singular_values**2 + self.settings.dls_damping**2) * (left.T @ u))
 
     def step(self, time: float, dt: float) -> SlaveStep:
         """Move for ``dt`` under the latest command (stale after ``command_timeout`` at ``time``)."""
         settings = self.settings
         if not dt > 0.0:
             raise ValueError(f"dt: must be positive, got {dt}")
-        condition = float(np.linalg.cond(self.jacobian))
+        condition = self.condition
         if self._command_time is None or time - self._command_time > settings.command_timeout:
             self.joint_velocity = np.zeros(self.robot.nq)
             age = "no command yet" if self._command_time is None else \
@@ -245,6 +256,24 @@ class SlaveArm:
         self.joint_velocity = qdot
         self._set_state(q_next)
         return SlaveStep(status, qdot, condition, message)
+
+    def advance(self, time: float, span: float, max_step: float) -> SlaveStep:
+        """Integrate the ``span`` s that end at ``time`` in equal steps of at most ``max_step``;
+        the outcome of the last one.
+
+        A loop starved for several periods catches up on the motion commanded meanwhile instead
+        of losing it (the velocity coupling has no position feedback: what is not integrated is
+        lost for good); each sub-step is a full :meth:`step`, with every guard, dated at its own
+        time, so a command goes stale inside the span as it would have on time."""
+        if not max_step > 0.0:
+            raise ValueError(f"max_step: must be positive, got {max_step}")
+        if not span > 0.0:
+            raise ValueError(f"span: must be positive, got {span}")
+        count = max(1, math.ceil(span / max_step - 1e-9))
+        size = span / count
+        for k in range(1, count + 1):
+            outcome = self.step(time - span + k * size, size)
+        return outcome
 
     def _singularity_scale(self, qdot: np.ndarray, condition: float) -> float:
         settings = self.settings

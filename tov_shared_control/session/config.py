@@ -87,19 +87,22 @@ class SessionSettings:
         known = {f.name: f for f in fields(cls)}
         values: dict[str, Any] = {}
         for key, value in section.items():
+            name = f"{SETTINGS_SECTION}.ros__parameters.{key}"
             if key not in known:
-                raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"unknown key (known: {', '.join(known)})")
+                raise InputError(source, name, f"unknown key (known: {', '.join(known)})")
             if key == "goal_grasp":
-                _check_pose(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", value)
+                _check_pose(source, name, value)
             elif known[key].type == "str" or isinstance(known[key].default, str):
                 if not isinstance(value, str):
-                    raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"expected a string, got {value!r}")
-            elif isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
-                raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.{key}", f"expected a number ≥ 0, got {value!r}")
+                    raise InputError(source, name, f"expected a string, got {value!r}")
+            elif (isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value)
+                  or value < 0):
+                raise InputError(source, name, f"expected a number ≥ 0, got {value!r}")
             values[key] = value
         settings = cls(**values)
         if not 0 < settings.flush_period_s <= 1.0:
-            raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.flush_period_s", "expected a value in (0, 1] s")
+            raise InputError(source, f"{SETTINGS_SECTION}.ros__parameters.flush_period_s",
+                             "expected a value in (0, 1] s")
         return settings
 
 

@@ -139,7 +139,8 @@ class Supervisor:
                 details = []
                 for name in down:
                     quiet = [t for t in silent if PUBLISHER_OF[t] == name]
-                    details.append(f"{name} ({'not in the ROS graph' if name not in names else 'no messages on ' + ', '.join(quiet)})")
+                    why = "not in the ROS graph" if name not in names else "no messages on " + ", ".join(quiet)
+                    details.append(f"{name} ({why})")
                 return first, (f"node {first} did not come up within {self.settings.startup_timeout_s:g} s: "
                                + "; ".join(details))
             time.sleep(0.05)
@@ -215,7 +216,8 @@ class Supervisor:
                 linear = twist[1].twist.linear
                 angular = twist[1].twist.angular
                 at_rest = (math.sqrt(linear.x ** 2 + linear.y ** 2 + linear.z ** 2) < settings.settle_speed
-                           and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2) < settings.settle_angular_speed)
+                           and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2)
+                           < settings.settle_angular_speed)
                 rest_since = (rest_since or now) if at_rest else None
                 if rest_since is not None and elapsed >= settings.min_time_s \
                         and now - rest_since >= settings.settle_time_s:
