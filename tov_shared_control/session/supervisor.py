@@ -82,8 +82,8 @@ def watch_slave_commands(node) -> threading.Event:
 
 
 def parameter_clients(node, parameters: dict[str, Any]) -> dict[str, Any]:
-    """A parameter client per node whose parameters :meth:`Supervisor.release` sets, made
-    before the recorder's executor spins (it does not pick up clients made from another thread)."""
+    """A parameter client per node whose parameters :meth:`Supervisor.release` sets, made on the
+    recorder's node before its executor spins."""
     from rclpy.parameter_client import AsyncParameterClient
 
     return {target: AsyncParameterClient(node, f"/{target}") for target in released_parameters(parameters)}
