@@ -41,13 +41,16 @@ from ..slave import SlaveArm, SlaveStatus
 from .diagnostics import ERROR, Diagnostics
 from .qos import offered
 from .params import ParameterError, ParameterSpec, Parameters, load_robot, run_node
-from .slave_arm import (MAX_STEP, NODE_NAME, SPECS as SIMULATOR_SPECS, STATUS_PERIOD, _cross_check,
+from .slave_arm import (NODE_NAME, SPECS as SIMULATOR_SPECS, STATUS_PERIOD, _cross_check,
                         arm_report, command_from_twist, publish_robot_description, slave_settings, status_array)
 
 OUTPUTS = ("ros2_control", "servo")
 DEFAULT_COMMAND_TOPICS = {"ros2_control": "/forward_velocity_controller/commands",
                           "servo": "/servo_node/delta_twist_cmds"}
 STALE_JOINT_STATES = "stale_joint_states"
+# s: the longest step of the guards' prediction q + dt·q̇. The real arm moves itself: a stall is
+# not caught up here, the next step starts from the measured joint states.
+MAX_STEP = 0.02
 
 SPECS = [spec for spec in SIMULATOR_SPECS if spec.name not in ("initial_joint_positions", "rate")] + [
     ParameterSpec("rate", 250.0, "command rate (Hz)", range=(10.0, 2000.0), read_only=True),
