@@ -19,7 +19,8 @@ after its first :data:`WARMUP_S`:
 - lost motion: the velocity coupling (eq. 23) moves the gripper by ``Λ·rRm·Δp_m`` when the
   master moves by ``Δp_m``; the difference to the gripper's recorded displacement over the run
   phase, ``|Λ rRm Δp_m − Δp_g|`` (mm), is the motion the slave missed (halted on a stale
-  command, a step cut at ``MAX_STEP``), with the master's displacement and path length beside it.
+  command, a stall longer than ``command_timeout``), with the master's displacement and path
+  length beside it.
   The slave's own limits (joint limits, singularity slow-down) also count here;
 - real-time scheduling granted to each process (read from ``/proc`` by ``tov_session``).
 
