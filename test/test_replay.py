@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tov_shared_control.contract import COST, GRIPPER_POSE, OBJECT_PATH
+from tov_shared_control.contract import (COST, DIAGNOSTICS, GRIPPER_POSE, OBJECT_PATH, ROBOT_DESCRIPTION, TF,
+                                         TF_STATIC)
 from tov_shared_control.session.bag import BagWriter, read_messages, read_summary
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
@@ -116,6 +117,19 @@ def test_analyze_the_shipped_session(tmp_path, capsys):
     assert summary["H_start"] == recorded["H_start"] and summary["H_end"] == recorded["H_end"]
     assert np.allclose(summary["final_grasp"]["position"], recorded["final_grasp"]["position"])
     assert report["rates"][GRIPPER_POSE] >= 200.0
+
+
+def test_the_shipped_session_carries_the_robot_its_transforms_and_standard_diagnostics():
+    """What Foxglove needs to show the robot and the nodes' health, in the bag users open first."""
+    from test_session import _assert_tf_chain_is_the_gripper_pose
+
+    urdf = [m.data for _, _, m in read_messages(SAMPLE, [ROBOT_DESCRIPTION])]
+    assert len(urdf) == 1 and "<robot" in urdf[0]
+    assert sum(1 for _ in read_messages(SAMPLE, [TF_STATIC])) == 1
+    _assert_tf_chain_is_the_gripper_pose(SAMPLE)
+    statuses = [status for _, _, m in read_messages(SAMPLE, [DIAGNOSTICS]) for status in m.status]
+    assert {status.hardware_id for status in statuses} == {"path_provider", "slave_arm", "tov_cue", "haptic_master"}
+    assert sum(1 for _ in read_messages(SAMPLE, [TF])) > 1000
 
 
 def test_analyze_a_bag_whose_writer_was_killed(tmp_path, capsys):

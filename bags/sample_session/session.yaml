@@ -1,7 +1,7 @@
 path_provider:
   ros__parameters:
     path: t2
-    pose_rate: 20.0
+    pose_rate: 50.0
 slave_arm:
   ros__parameters:
     urdf: viper_s850
@@ -27,6 +27,7 @@ slave_arm:
     velocity_scale: 0.5
     singularity_decelerate: 17.0
     singularity_hard_stop: 30.0
+    nullspace_gain: 0.0
 tov_cue:
   ros__parameters:
     urdf: viper_s850
@@ -46,12 +47,14 @@ tov_cue:
     - 0.0
     - 1.0
     guidance: true
+    limit_gain: 1000.0
     rate: 250.0
     marker_rate: 5.0
 haptic_master:
   ros__parameters:
     rate: 1000.0
-    publish_rate: 500.0
+    publish_rate: 1000.0
+    wrench_rate: 250.0
     cue_timeout: 0.1
     mass: 0.5
     inertia: 0.005
@@ -96,10 +99,10 @@ haptic_master:
     - 1.2029669077540106e-07
     - -0.014999864648769096
     - -0.0039999495587604295
-    - 0.2588167513907039
-    - -1.9446779549104153e-07
-    - 1.2720622265631977e-07
-    - 0.9659264408843505
+    - 0.25881675139070387
+    - -1.944677954910415e-07
+    - 1.2720622265631974e-07
+    - 0.9659264408843504
 tov_session:
   ros__parameters:
     startup_timeout_s: 30.0
