@@ -179,6 +179,19 @@ def test_compare_by_hand():
     assert np.isnan(result["joint_velocity_integral"]["welch_p"])
 
 
+def test_lost_motion_of_each_arm_by_hand():
+    def row(trajectory, operator, guidance, lost):
+        return {"trajectory": trajectory, "operator": operator, "guidance": guidance, "lost_motion": lost,
+                "max_cue_force": 0.0}
+
+    rows = [row("t1", "goal", "off", 0.001), row("t1", "goal", "off", 0.004), row("t1", "goal", "off", 0.0045),
+            row("t1", "goal", "on", 0.001), row("t1", "goal", "on", float("nan")), row("t2", "goal", "on", 0.0021)]
+    assert report._lost_motion_by_arm(rows) == {("t1", "goal", "off"): 0.004, ("t1", "goal", "on"): 0.001,
+                                                ("t2", "goal", "on"): 0.0021}
+    checks = report._exp2_checks(rows, None)
+    assert checks[-1] == "- Arms whose median lost motion exceeds 2 mm: T1 goal off, T2 goal on."
+
+
 def test_paired_tests_by_hand():
     """Paired t from its formula, the exact Wilcoxon p of 6 same-sign differences (2/2⁶), Welch's
     t from its formula; a pair with a grasp that is not ok leaves the test."""

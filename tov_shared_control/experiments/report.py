@@ -17,6 +17,7 @@ from .tables import column, read_csv
 
 SETUP_FILE = "setup.json"
 REPORT_FILE = "report.md"
+LOST_MOTION_BOUND = 0.002  # m: the median lost motion an arm may have (experiment 2's issue)
 CSV = {"two_link": "two_link.csv", "two_link_path": "two_link_path.csv", "exp1": "exp1.csv",
        "exp1_paper": "exp1_paper.csv", "exp2": "exp2.csv", "accuracy": "accuracy.csv", "exp3": "exp3.csv",
        "collision": "collision.csv", "scene": "scene.csv"}
@@ -269,8 +270,9 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
         out.append("- **The two unguided arms are the same operator** (the re-grasping operator with a zero cue is "
                    "the goal operator, same seed, same start, same intent); their H still differs by a median of "
                    + ", ".join(f"{t.upper()} {_percent(v)}" for t, v in off.items())
-                   + " per trial: the node system's timing under load (lost motion, below) moves the final grasp, and "
-                   "near T2's singularity H changes fast with the grasp.")
+                   + " per trial: the node system is not deterministic (message timing and scheduling vary from run to "
+                   "run, and with them the lost motion, below), which moves the final grasp, and near T2's "
+                   "singularity H changes fast with the grasp.")
     for t in names:
         on = [r for r in rows if r["trajectory"] == t and r.get("operator") == "regrasp" and r["guidance"] == "on"
               and np.isfinite(float(r["grasp_x"]))]
@@ -282,13 +284,21 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                        f"({_percent(c['reduction'])}, "
                        f"paper {'~0 %' if t == 't3' else _percent(c['paper_reduction'])}); "
                        f"{moved} of {len(on)} guided trials ended on another face than the top one.")
-    lost = [float(r["lost_motion"]) for r in rows if np.isfinite(float(r["lost_motion"]))]
-    if lost and np.median(lost) > 0.002:
-        out.append(f"- **Lost motion.** The median over all trials is {1000 * np.median(lost):.0f} mm (2 mm is the "
-                   "bound the issue sets): the gripper did not follow the master. In the in-process simulation of the "
-                   "same trials it is below 1 mm, so the loss is the node system's: the slave integrates the master "
-                   "twists it receives, and a loaded machine starves it (the real-time behaviour of the nodes is its "
-                   "own issue). Every number above carries it.")
+    arms = _lost_motion_by_arm(rows)
+    high = {arm: lost for arm, lost in arms.items() if lost > LOST_MOTION_BOUND}
+    if high:
+        worst = max(high, key=high.get)
+        every = [float(r["lost_motion"]) for r in rows if np.isfinite(float(r["lost_motion"]))]
+        out.append(f"- **Lost motion.** {len(high)} of {len(arms)} arms have a median above "
+                   f"{1000 * LOST_MOTION_BOUND:.0f} mm (the bound the issue sets), the largest "
+                   f"{1000 * high[worst]:.1f} mm ({' '.join(worst).upper()}); the median over all trials is "
+                   f"{1000 * np.median(every):.1f} mm. In the in-process simulation of the same trials it is below "
+                   "1 mm. Two causes, both the node system's: the slave integrates the master twists it receives, so "
+                   "when a node process stalls for longer than the slave's command_timeout (the session fills both "
+                   "cores of a 2-core machine) the motion of the stall is lost for good (the velocity coupling has "
+                   "no position feedback; the real-time behaviour of the nodes is its own issue); and where the "
+                   "slave's guards slow or stop the arm (near a singularity, at a joint speed limit: its "
+                   "/diagnostics say which) the master moves on without it. The numbers above carry it.")
     return out
 
 
@@ -323,13 +333,18 @@ def _exp2_checks(rows: list[dict], scene: dict | None) -> list[str]:
         lines.append(f"- H of every ok row recomputed from its `q_final` and `setup.json`'s scene alone: "
                      f"{len(errors)} rows, largest relative difference {_fmt(max(errors, default=float('nan')))}, "
                      f"{bad} beyond {_percent(exp2.RECOMPUTATION_TOLERANCE)}.")
-    lost = {(r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows}
-    high = [k for k in lost
-            if np.nanmedian([float(r["lost_motion"]) for r in rows
-                             if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == k]) > 0.002]
-    lines.append("- Arms whose median lost motion exceeds 2 mm: "
+    high = [arm for arm, lost in _lost_motion_by_arm(rows).items() if lost > LOST_MOTION_BOUND]
+    lines.append(f"- Arms whose median lost motion exceeds {1000 * LOST_MOTION_BOUND:.0f} mm: "
                  + (", ".join(f"{t.upper()} {o} {g}" for t, o, g in sorted(high)) or "none") + ".")
     return lines
+
+
+def _lost_motion_by_arm(rows: list[dict]) -> dict[tuple[str, str, str], float]:
+    """The median lost motion (m) of each arm ``(trajectory, operator, guidance)``."""
+    arms = dict.fromkeys((r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows)
+    return {arm: float(np.nanmedian([float(r["lost_motion"]) for r in rows
+                                     if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == arm]))
+            for arm in arms}
 
 
 def _scene(rows: list[dict]) -> str:
