@@ -288,17 +288,19 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
     high = {arm: lost for arm, lost in arms.items() if lost > LOST_MOTION_BOUND}
     if high:
         worst = max(high, key=high.get)
+        trajectory, operator, guidance = worst
         every = [float(r["lost_motion"]) for r in rows if np.isfinite(float(r["lost_motion"]))]
-        out.append(f"- **Lost motion.** {len(high)} of {len(arms)} arms have a median above "
-                   f"{1000 * LOST_MOTION_BOUND:.0f} mm (the bound the issue sets), the largest "
-                   f"{1000 * high[worst]:.1f} mm ({' '.join(worst).upper()}); the median over all trials is "
-                   f"{1000 * np.median(every):.1f} mm. In the in-process simulation of the same trials it is below "
-                   "1 mm. Two causes, both the node system's: the slave integrates the master twists it receives, so "
-                   "when a node process stalls for longer than the slave's command_timeout (the session fills both "
-                   "cores of a 2-core machine) the motion of the stall is lost for good (the velocity coupling has "
-                   "no position feedback; the real-time behaviour of the nodes is its own issue); and where the "
-                   "slave's guards slow or stop the arm (near a singularity, at a joint speed limit: its "
-                   "/diagnostics say which) the master moves on without it. The numbers above carry it.")
+        out.append(
+            f"- **Lost motion.** {len(high)} of {len(arms)} arms have a median above "
+            f"{1000 * LOST_MOTION_BOUND:.0f} mm (the bound the issue sets), the largest {1000 * high[worst]:.1f} mm "
+            f"({trajectory.upper()} {operator} {guidance}); the median over all trials is "
+            f"{1000 * np.median(every):.1f} mm. In the in-process simulation of the same trials it is below 1 mm. "
+            "The bags show two causes: the slave integrates the master twists it receives, so when a node "
+            "process stalls for longer than the slave's command_timeout (the session fills both cores of a 2-core "
+            "machine) the motion of the stall is lost for good (the velocity coupling has no position feedback; the "
+            "real-time behaviour of the nodes is its own issue); and where the slave's guards slow or stop the arm "
+            "(near a singularity, at a joint speed limit: its /diagnostics say which) the master moves on without "
+            "it. The numbers above carry it.")
     return out
 
 
