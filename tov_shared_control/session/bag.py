@@ -34,7 +34,7 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from ..contract import LATCHED_TOPICS, RECORDED_TYPES
+from ..contract import RECORDED_TYPES, TOPICS
 
 METADATA_FILE = "metadata.yaml"
 SUMMARY_FILE = "summary.json"
@@ -130,10 +130,11 @@ class QosProfile:
 
 
 def default_qos(topic: str) -> QosProfile:
-    """The QoS of the contract: latched topics reliable + transient-local depth 1."""
-    if topic in LATCHED_TOPICS:
-        return QosProfile(durability="transient_local", depth=1)
-    return QosProfile()
+    """What the contract's publisher of ``topic`` offers (rclpy's default for a topic outside it)."""
+    spec = TOPICS.get(topic)
+    if spec is None:
+        return QosProfile()
+    return QosProfile(reliability=spec.qos.reliability, durability=spec.qos.durability, depth=spec.qos.depth)
 
 
 def _dump_qos(profiles: Iterable[QosProfile]) -> str:
