@@ -22,6 +22,9 @@ slave_arm:
     velocity_scale: 0.5       # fraction of the URDF joint speed limits, 0.01..1
     singularity_decelerate: 17.0   # cond(J): slow down towards a singularity above, 1..1e4
     singularity_hard_stop: 30.0    # cond(J): stop towards a singularity at, 1..1e4
+    drift_gain: 10.0          # 1/s, 0..100: make up motion a stall kept from the arm (0 = plain velocity coupling)
+    max_drift: 0.05           # m, 1e-4..1: the largest translation deficit made up
+    max_drift_angle: 0.5      # rad, 1e-4..3.14: the largest rotation deficit made up
     nullspace_gain: 0.0       # redundant arm: self-motion -k N grad_N H lowering H of the grasp held, 0..100 (0 = off)
 
 haptic_master:

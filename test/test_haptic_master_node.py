@@ -18,7 +18,8 @@ from rclpy.parameter import Parameter
 from rclpy.time import Time
 
 from tov_shared_control.contract import CUE_WRENCH, MASTER_POSE, MASTER_TWIST, OPERATOR_WRENCH
-from tov_shared_control.conversions import numpy_to_wrench_stamped
+from tov_shared_control.conversions import numpy_to_wrench_stamped, pose_stamped_to_matrix
+from tov_shared_control.master import pose_error
 from tov_shared_control.nodes.haptic_master import HapticMasterNode
 from tov_shared_control.nodes.params import ParameterError
 
@@ -256,3 +257,33 @@ def test_a_script_set_at_run_time_starts_when_it_is_set(harness):
     harness.spin_until(lambda: node.master.time > set_at + 2.5, timeout=10.0)
     harness.spin_for(0.05)
     assert poses[-1][1].pose.position.z == pytest.approx(0.05, abs=1e-3)
+
+
+def test_twists_integrate_over_their_stamp_intervals_to_the_motion_made(harness):
+    """Each twist is the mean velocity since the previous one and both are stamped with the model
+    time: ``pose_k ⊖ pose_{k−1} = Δt_k · twist_k``. With the model at twice the publish rate every
+    cycle runs two steps, where the model's last velocity would miss the accelerating goal
+    operator's motion by about 1e-7 m per cycle."""
+    harness.add(HapticMasterNode(context=harness.context, parameter_overrides=[
+        Parameter("rate", value=2000.0), Parameter("publish_rate", value=1000.0),
+        Parameter("operator", value="goal"),
+        Parameter("operator_goal", value=[0.04, -0.03, 0.02, 0.0, 0.0, 0.0, 1.0])]))
+    poses, twists = {}, []
+    harness.probe.create_subscription(PoseStamped, MASTER_POSE,
+                                      lambda m: poses.__setitem__(Time.from_msg(m.header.stamp).nanoseconds, m), 5000)
+    harness.probe.create_subscription(TwistStamped, MASTER_TWIST, twists.append, 5000)
+    assert harness.spin_until(lambda: len(twists) > 600, timeout=15.0), f"{len(twists)} twists"
+    checked = matched = 0
+    for previous, current in zip(twists, twists[1:]):
+        t0, t1 = (Time.from_msg(m.header.stamp).nanoseconds for m in (previous, current))
+        if t0 not in poses or t1 not in poses:
+            continue
+        before, after = (pose_stamped_to_matrix(poses[t], MASTER_POSE) for t in (t0, t1))
+        expected = pose_error(after, before)
+        twist = current.twist
+        integrated = (t1 - t0) * 1e-9 * np.array([twist.linear.x, twist.linear.y, twist.linear.z,
+                                                   twist.angular.x, twist.angular.y, twist.angular.z])
+        checked += 1
+        matched += bool(np.allclose(integrated, expected, rtol=0.0, atol=1e-10))
+        assert (t1 - t0) % 500_000 == 0 or t1 - t0 > 50_000_000  # whole model steps, unless a stall was let go
+    assert checked > 500 and matched >= 0.95 * checked, f"{matched} of {checked} intervals integrate to the motion"

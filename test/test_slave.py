@@ -7,6 +7,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from tov_shared_control.lie import exp3, log3, make_transform
+from tov_shared_control.master import mean_twist
 from tov_shared_control.scene import TOP_GRASP_Q
 from tov_shared_control.slave import SlaveArm, SlaveSettings, SlaveStatus, master_displacement
 
@@ -250,3 +251,144 @@ def test_advance_catches_up_a_stall_in_steps_that_each_keep_every_guard(viper):
     np.testing.assert_allclose(late.q, on_time.q, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="^max_step"):
         late.advance(0.3, 0.1, 0.0)
+
+
+def _rigid_step(pose: np.ndarray, world_twist: np.ndarray, dt: float) -> np.ndarray:
+    """``(p + dt v, exp(dt ω) R)``: where a world twist held for ``dt`` carries a pose."""
+    return make_transform(exp3(dt * world_twist[3:]) @ pose[:3, :3], pose[:3, 3] + dt * world_twist[:3])
+
+
+def _drive(arm: SlaveArm, velocities: np.ndarray, master_stalls: set[int], slave_stalls: set[int],
+           settle: float = 0.8) -> np.ndarray:
+    """Run a 1 kHz master with the per-millisecond ``velocities`` (master_base) through ``arm``,
+    stepped every 2 ms as the node steps it; the gripper pose the master's motion commands,
+    integrated independently. In the millisecond indices of ``master_stalls`` the master
+    publishes nothing, then one twist: the mean since the previous one (as the node does). In
+    those of ``slave_stalls`` the slave's process is frozen: it neither steps nor receives; it
+    then catches up on the gap (as the node's tick does) before the twists queued meanwhile are
+    handed over (the node's subscription keeps ``TWIST_QUEUE_DEPTH`` of them, more than a stall
+    shorter than command_timeout holds). The master rests for ``settle`` s at the end."""
+    settings = arm.settings
+    mapped = np.concatenate([settings.master_base_rotation @ velocities[:, :3].T,
+                             settings.master_base_rotation @ velocities[:, 3:].T]).T * settings.scaling
+    expected, master = arm.tip_pose.copy(), np.eye(4)
+    arm.command(np.zeros(6), 0.0, 0.0)  # the master rests at first
+    published, published_at, queue, last_step = np.eye(4), 0.0, [], 0.0
+    statuses = set()
+    for k in range(1, len(velocities) + int(settle * 1000) + 1):
+        time = k * 1e-3
+        if k <= len(velocities):
+            expected = _rigid_step(expected, mapped[k - 1], 1e-3)
+            master = _rigid_step(master, velocities[k - 1], 1e-3)
+        if k not in master_stalls:
+            queue.append((mean_twist(published, master, time - published_at), time))
+            published, published_at = master.copy(), time
+        if k in slave_stalls:
+            continue
+        if k % 2 == 0 or k - 1 in slave_stalls:
+            span = min(time - last_step, settings.command_timeout)
+            statuses.add(arm.advance(time, span, 4e-3).status)
+            last_step = time
+        for twist, stamp in queue:
+            arm.command(twist, time, stamp)
+        queue.clear()
+    assert statuses == {SlaveStatus.OK}, statuses  # no guard acted: every bit of motion is owed
+    return expected
+
+
+def _ramps(corners: np.ndarray, count: int = 500) -> np.ndarray:
+    """Per-millisecond velocities, linear from corner to corner over ``count`` ms."""
+    s = np.linspace(0.0, len(corners) - 1.0, count)[:, None]
+    index = np.minimum(s.astype(int), len(corners) - 2)
+    return corners[index[:, 0]] + (s - index) * (corners[index[:, 0] + 1] - corners[index[:, 0]])
+
+
+def _stalls(starts: list[int], lengths: list[int]) -> set[int]:
+    return {start + j for start, length in zip(starts, lengths) for j in range(length)}
+
+
+@given(corners=st.lists(st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6), min_size=3, max_size=3),
+       master_start=st.integers(20, 150), slave_start=st.integers(260, 400),
+       lengths=st.lists(st.integers(3, 90), min_size=2, max_size=2), turn=st.floats(-np.pi, np.pi),
+       linear_scale=st.floats(0.5, 2.0))
+@settings(max_examples=15, deadline=None)
+def test_drift_correction_makes_up_the_motion_of_stalls(
+        viper, corners, master_start, slave_start, lengths, turn, linear_scale):
+    """Whatever stall the master and then the slave go through (each shorter than
+    command_timeout), the gripper ends where the master's motion commands, to 0.05 mm and 5e-4 rad."""
+    # |v| ≤ 0.04 m/s, |ω| ≤ 0.15 rad/s per axis
+    velocities = _ramps(np.array(corners) * np.array([0.04, 0.04, 0.04, 0.15, 0.15, 0.15]))
+    arm = SlaveArm(viper, TOP_GRASP_Q, SlaveSettings(master_base_rotation=exp3(np.array([0.0, 0.0, turn])),
+                                                     linear_scale=linear_scale))
+    expected = _drive(arm, velocities, _stalls([master_start], lengths[:1]), _stalls([slave_start], lengths[1:]))
+    assert np.linalg.norm(arm.tip_pose[:3, 3] - expected[:3, 3]) < 5e-5
+    assert np.linalg.norm(log3(arm.tip_pose[:3, :3] @ expected[:3, :3].T)) < 5e-4
+    assert arm.drift[0] < 1e-5
+
+
+def test_a_slave_stall_in_an_acceleration_is_lost_without_the_correction(viper):
+    """The stalls the session's bags show: the slave's process frozen for 90 ms twice while the
+    operator speeds up. The plain coupling catches up with the velocity it had
+    before each stall and loses more than a millimetre; the corrected one loses nothing."""
+    corners = np.array([[0.0] * 6, [0.08, -0.04, 0.0, 0.0, 0.0, 0.0], [0.0] * 6])
+    stalls = _stalls([40, 140], [90, 90])  # both while the operator speeds up
+    errors = {}
+    for gain in (0.0, SlaveSettings().drift_gain):
+        arm = SlaveArm(viper, TOP_GRASP_Q, SlaveSettings(drift_gain=gain))
+        expected = _drive(arm, _ramps(corners), set(), stalls)
+        errors[gain] = float(np.linalg.norm(arm.tip_pose[:3, 3] - expected[:3, 3]))
+    assert errors[0.0] > 1e-3 and errors[SlaveSettings().drift_gain] < 5e-5, errors
+
+
+def test_what_a_singular_stop_refused_is_not_made_up_later(viper):
+    """With thresholds that put the start past the hard stop, motion towards the singularity is
+    refused; once the thresholds are back to normal and the master rests, the arm stays put."""
+    strict = SlaveSettings(singularity_decelerate=1.0, singularity_hard_stop=1.5)
+    arm = SlaveArm(viper, TOP_GRASP_Q, strict)
+    towards = None
+    for candidate in np.vstack([np.eye(3), -np.eye(3)]):
+        probe = SlaveArm(viper, TOP_GRASP_Q, strict)
+        probe.command(np.concatenate([0.05 * candidate, np.zeros(3)]), 0.0, 0.0)
+        if probe.step(0.0, 2e-3).status is SlaveStatus.SINGULAR_STOP:
+            towards = np.concatenate([0.05 * candidate, np.zeros(3)])
+            break
+    assert towards is not None, "no translation approaches a singularity from the start"
+    start = arm.tip_pose.copy()
+    for k in range(1, 201):  # 0.2 s of refused motion: 1 cm
+        arm.command(towards, k * 1e-3, k * 1e-3)
+        if k % 2 == 0:
+            assert arm.step(k * 1e-3, 2e-3).status is SlaveStatus.SINGULAR_STOP
+    arm.configure(SlaveSettings())
+    for k in range(201, 1001):
+        arm.command(np.zeros(6), k * 1e-3, k * 1e-3)
+        if k % 2 == 0:
+            arm.step(k * 1e-3, 2e-3)
+    assert np.linalg.norm(arm.tip_pose[:3, 3] - start[:3, 3]) < 1e-6
+
+
+def test_the_deficit_is_bounded_and_a_halt_is_not_replayed(viper):
+    """A master far faster than the joint speed limits: the arm owes at most ``max_drift`` and,
+    once the master rests, moves at most that much further. A twist after a gap longer than
+    ``command_timeout`` (the arm halted) moves the reference by nothing."""
+    settings_ = SlaveSettings(velocity_scale=0.02, max_drift=0.01)
+    arm = SlaveArm(viper, TOP_GRASP_Q, settings_)
+    fast = np.array([0.2, 0.0, 0.0, 0.0, 0.0, 0.0])
+    for k in range(1, 501):
+        arm.command(fast, k * 1e-3, k * 1e-3)
+        if k % 2 == 0:
+            arm.step(k * 1e-3, 2e-3)
+            assert arm.drift[0] <= settings_.max_drift + 1e-12
+    assert arm.drift[0] == pytest.approx(settings_.max_drift)
+    resting = arm.tip_pose[:3, 3].copy()
+    for k in range(501, 3001):
+        arm.command(np.zeros(6), k * 1e-3, k * 1e-3)
+        if k % 2 == 0:
+            arm.step(k * 1e-3, 2e-3)
+    assert np.linalg.norm(arm.tip_pose[:3, 3] - resting) <= settings_.max_drift + 1e-6
+    assert arm.drift[0] < 1e-4
+
+    halted = SlaveArm(viper, TOP_GRASP_Q)
+    halted.command(np.zeros(6), 0.0, 0.0)
+    assert halted.step(0.3, 2e-3).status is SlaveStatus.STALE_COMMAND
+    halted.command(fast, 0.3, 0.3)  # 0.3 s after the last stamp: 6 cm if it were integrated
+    assert halted.drift[0] == 0.0

@@ -8,6 +8,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.parameter import Parameter
+from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from test_haptic_master_node import Harness, assert_rate, console_script
 
@@ -120,3 +121,34 @@ def test_run_time_changes_are_validated_and_applied(harness):
     assert not refused.successful and "singularity" in refused.reason
     assert node.set_parameters([Parameter("linear_scale", value=3.0)])[0].successful
     assert node.arm.settings.linear_scale == 3.0
+
+
+def test_the_arm_makes_up_the_motion_its_twists_stamp_intervals_carry(harness):
+    """Twists sent every 10 ms but stamped 20 ms apart carry twice the motion their holding moves
+    the arm by: the drift correction makes it up (the gripper ends where ``Σ Δt_k v_k`` says, not
+    at half of it), and the status reports the deficit once it has been made up."""
+    node = harness.add(SlaveArmNode(context=harness.context))
+    poses = harness.record(PoseStamped, GRIPPER_POSE)
+    statuses = harness.record(DiagnosticArray, SLAVE_STATUS)
+    publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
+    assert harness.spin_until(lambda: poses and publisher.get_subscription_count() > 0, timeout=10.0)
+    start = pose_stamped_to_matrix(poses[-1][1])[:3, 3]
+    origin = node.get_clock().now().nanoseconds
+    sent: list[tuple[int, float]] = []  # (stamp ns, v_x)
+
+    def command(speed: float, spacing_ns: int):
+        def publish():
+            stamp = sent[-1][0] + spacing_ns if sent else origin
+            sent.append((stamp, speed))
+            publisher.publish(numpy_to_twist_stamped([speed, 0.0, 0.0, 0.0, 0.0, 0.0], "master_base",
+                                                     Time(nanoseconds=stamp).to_msg()))
+        return publish
+
+    harness.spin_for(0.4, every=command(0.02, 20_000_000), period=0.01)
+    harness.spin_for(1.0, every=command(0.0, 10_000_000), period=0.01)
+    commanded = sum((b[0] - a[0]) * 1e-9 * b[1] for a, b in zip(sent, sent[1:]))
+    moved = pose_stamped_to_matrix(poses[-1][1])[:3, 3] - start
+    assert commanded > 0.01
+    assert abs(moved[0] - commanded) < 5e-4 and np.linalg.norm(moved[1:]) < 5e-4, (moved, commanded)
+    drift = {kv.key: kv.value for kv in statuses[-1][1].status[0].values}["drift_m"]
+    assert float(drift) < 1e-4

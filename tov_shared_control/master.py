@@ -75,6 +75,20 @@ def pose_error(target: np.ndarray, pose: np.ndarray) -> np.ndarray:
     return np.concatenate([target[:3, 3] - pose[:3, 3], log3(target[:3, :3] @ pose[:3, :3].T)])
 
 
+def mean_twist(before: np.ndarray, after: np.ndarray, duration: float) -> np.ndarray:
+    """``(after ⊖ before) / duration``: the constant base-frame twist that carries ``before`` to
+    ``after`` in ``duration`` s (``p_a = p_b + T v``, ``R_a = exp(T ω) R_b``).
+
+    What a device's velocity estimate is over its sample interval, and what the master
+    publishes: the slave integrates each twist over the interval between stamps (its drift
+    correction), so a cycle that ran several model steps, or let a stall go, still hands on
+    exactly the motion made. Over one step of :meth:`HapticMaster.step` away from the end
+    stops it is the model's own twist."""
+    if not duration > 0.0:
+        raise ValueError(f"duration: must be positive, got {duration}")
+    return pose_error(after, before) / duration
+
+
 def _angle(rotation: np.ndarray) -> float:
     """Rotation angle ``|log R|`` from the trace (cheap; only used for comparisons)."""
     return math.acos(min(1.0, max(-1.0, 0.5 * (rotation[0, 0] + rotation[1, 1] + rotation[2, 2] - 1.0))))

@@ -19,6 +19,24 @@ Then, as MoveIt Servo does, in this order:
    is shortened to land on the bound and the velocity into the limit is zeroed;
 4. a command older than ``command_timeout`` (or none yet) halts the arm.
 
+Drift correction. Velocity coupling alone has no memory: a twist the arm did not integrate (a
+stalled process, a master that published one twist for several model steps) is motion lost for
+good. The arm therefore also keeps a *reference* gripper pose ``X_r``: an anchor that every twist
+moves by what it commands over the interval it covers (``Δt_k``, the difference of consecutive
+twist stamps: the master's clock, and the master's twist is the mean over that interval),
+
+    p_a ← p_a + Δt_k v_g,k ,      R_a ← exp(Δt_k ω_g,k) R_a ,
+
+then moved on by the latest twist held since it arrived (``τ``, as the feed-forward moves the
+arm between two twists), ``X_r = (p_a + τ v_g, exp(τ ω_g) R_a)``. The arm commands
+``(v_g, ω_g) + K_d (X_r ⊖ X)`` with ``X_r ⊖ X = (p_r − p, log(R_r Rᵀ))`` (world) and
+``K_d`` = ``drift_gain``. The guards act on the sum. What a guard refuses on purpose is not made
+up later: a singular stop, a joint at its limit margin or a stale command set ``X_r ← X``; an
+interval longer than ``command_timeout`` (the arm halted meanwhile) is not integrated; and the
+deficit is bounded by ``max_drift`` (m) and ``max_drift_angle`` (rad), so the arm never runs
+after a master that moved far while it was slowed. ``drift_gain = 0``, or twists without a
+stamp, give the plain coupling.
+
 :func:`master_displacement` inverts the coupling for a straight motion: the master
 displacement that brings the gripper from one pose to another (how a goal grasp becomes a goal
 operator's target, in the session and in the simulation alike).
@@ -49,10 +67,16 @@ import numpy as np
 
 from .checks import is_rotation, non_negative, positive
 from .kinematics import RobotModel
-from .lie import exp3, log3
+from .lie import exp3, log3, make_transform
+from .master import pose_error
 
 _LOOK_AHEAD = 1e-3
 """Joint-space step (rad) used to tell whether a motion approaches a singularity."""
+
+
+def _moved(pose: np.ndarray, displacement: np.ndarray) -> np.ndarray:
+    """``(p + Δp, exp(Δθ) R)``: ``pose`` (world) moved by a world displacement ``(Δp, Δθ)``."""
+    return make_transform(exp3(displacement[3:]) @ pose[:3, :3], pose[:3, 3] + displacement[:3])
 
 
 def master_displacement(gripper_start: np.ndarray, gripper_goal: np.ndarray,
@@ -83,6 +107,12 @@ class SlaveStatus(str, enum.Enum):
     VELOCITY_LIMITED = "velocity_limited"
 
 
+GUARD_REFUSALS = frozenset({SlaveStatus.SINGULAR_STOP, SlaveStatus.JOINT_LIMIT})
+"""Steps in which a guard refused motion on purpose (what experiments count as refused time)."""
+_REFUSALS = GUARD_REFUSALS | {SlaveStatus.STALE_COMMAND}
+"""Steps whose refused motion the drift correction does not make up later: the guards' and a halt's."""
+
+
 @dataclass(frozen=True)
 class SlaveSettings:
     linear_scale: float = 1.0
@@ -98,11 +128,19 @@ class SlaveSettings:
     singularity_hard_stop: float = 30.0
     nullspace_gain: float = 0.0
     """``k`` of the self-motion ``−k N ∇_N H`` (rad/s per unit of ∇_N H); 0 = off."""
+    drift_gain: float = 10.0
+    """``K_d`` (1/s) of the drift correction: a deficit decays with a time constant of 0.1 s, slow
+    beside the 2 ms loop (``K_d·dt = 0.02``) and fast beside a person's corrections (~1 s); 0 = off."""
+    max_drift: float = 0.05
+    """Largest translation deficit (m) the arm makes up: a stall of 0.5 s at 0.1 m/s."""
+    max_drift_angle: float = 0.5
+    """Largest rotation deficit (rad) the arm makes up (0.5 s at 1 rad/s)."""
 
     def __post_init__(self):
-        for name in ("linear_scale", "angular_scale", "command_timeout", "velocity_scale"):
+        for name in ("linear_scale", "angular_scale", "command_timeout", "velocity_scale", "max_drift",
+                     "max_drift_angle"):
             positive(name, getattr(self, name))
-        for name in ("dls_damping", "joint_limit_margin", "nullspace_gain"):
+        for name in ("dls_damping", "joint_limit_margin", "nullspace_gain", "drift_gain"):
             non_negative(name, getattr(self, name))
         if not is_rotation(self.master_base_rotation):
             raise ValueError("master_base_rotation: not a rotation")
@@ -138,7 +176,11 @@ class SlaveArm:
         self.configure(settings)
         self._command = np.zeros(6)
         self._command_time: float | None = None
+        self._command_stamp: float | None = None
+        self._tracking = False  # the command is stamped: the reference integrates the twists
         self._set_state(q0)
+        self._anchor = self.tip_pose.copy()  # X_r before the held command (module docstring)
+        self._clock = 0.0  # time of the latest step or command
         self.joint_velocity = np.zeros(robot.nq)
         self._null_space_gradient: np.ndarray | None = None
 
@@ -162,13 +204,68 @@ class SlaveArm:
         that every guard acts on where the arm is, not where the integration predicted it."""
         self._set_state(self.robot.check_configuration(q, "joint_states"))
 
-    def command(self, master_twist: np.ndarray, time: float) -> None:
-        """A new master twist (``master_base``), received at ``time`` (s)."""
+    def command(self, master_twist: np.ndarray, time: float, stamp: float | None = None) -> None:
+        """A new master twist (``master_base``), received at ``time`` (s) and stamped ``stamp`` (s,
+        the master's clock: the twist covers the interval since the previous stamp, which moves
+        the reference pose of the drift correction; ``None``: a twist with no usable stamp)."""
         master_twist = np.asarray(master_twist, dtype=float)
         if master_twist.shape != (6,) or not np.all(np.isfinite(master_twist)):
             raise ValueError("master twist: expected 6 finite numbers")
+        if stamp is not None and not math.isfinite(stamp):
+            raise ValueError(f"master twist stamp: expected a finite time, got {stamp}")
+        interval = None if stamp is None or self._command_stamp is None else stamp - self._command_stamp
+        integrate = interval is not None and 0.0 < interval <= self.settings.command_timeout
+        if integrate:
+            self._anchor = _moved(self._anchor, interval * self.gripper_twist(master_twist))
+        self._command_stamp = stamp
+        self._tracking = stamp is not None
         self._command = master_twist
-        self._command_time = float(time)
+        self._command_time = self._clock = float(time)
+        if not integrate:  # no interval to integrate (unstamped, the first twist, after a halt): nothing is owed
+            self._aim_at(self.tip_pose, time)
+
+    @property
+    def drift(self) -> tuple[float, float]:
+        """``(|p_r − p|, |log(R_r Rᵀ)|)`` at the latest step or command: the motion the master
+        commanded that the arm still owes (m, rad)."""
+        error = self._drift_error(self._clock)
+        return math.hypot(*error[:3]), math.hypot(*error[3:])
+
+    def _held(self, time: float) -> np.ndarray:
+        """The world displacement (twist × s) of the latest command held from its arrival to ``time``."""
+        if self._command_time is None:
+            return np.zeros(6)
+        elapsed = min(max(time - self._command_time, 0.0), self.settings.command_timeout)
+        return elapsed * self.gripper_twist(self._command)
+
+    def _target(self, time: float) -> np.ndarray:
+        """``X_r`` at ``time``: the anchor (where the stamped twists so far lead) moved on by the
+        held command, as the feed-forward moves the arm between two twists."""
+        return _moved(self._anchor, self._held(time))
+
+    def _aim_at(self, target: np.ndarray, time: float) -> None:
+        """Set the anchor so that ``X_r`` at ``time`` is ``target``."""
+        self._anchor = _moved(target, -self._held(time))
+
+    def _drift_error(self, time: float) -> np.ndarray:
+        """``X_r ⊖ X`` at ``time`` (world twist: translation, rotation vector)."""
+        return pose_error(self._target(time), self.tip_pose)
+
+    def _settle_drift(self, status: "SlaveStatus", time: float) -> None:
+        """After a step: forget what a guard refused on purpose, bound the rest (module docstring)."""
+        self._clock = time
+        pose = self.tip_pose
+        if not self._tracking or status in _REFUSALS or self.settings.drift_gain == 0.0:
+            self._aim_at(pose, time)
+            return
+        error = self._drift_error(time)
+        linear, angular = math.hypot(*error[:3]), math.hypot(*error[3:])
+        settings = self.settings
+        if linear > settings.max_drift or angular > settings.max_drift_angle:
+            shrink_p = min(1.0, settings.max_drift / linear) if linear > 0.0 else 1.0
+            shrink_r = min(1.0, settings.max_drift_angle / angular) if angular > 0.0 else 1.0
+            self._aim_at(make_transform(exp3(shrink_r * error[3:]) @ pose[:3, :3], pose[:3, 3] + shrink_p * error[:3]),
+                         time)
 
     def set_null_space_gradient(self, gradient: np.ndarray | None) -> None:
         """``∇_N H`` (n,) at about the current configuration, or ``None`` (no self-motion)."""
@@ -224,8 +321,12 @@ class SlaveArm:
             self.joint_velocity = np.zeros(self.robot.nq)
             age = "no command yet" if self._command_time is None else \
                 f"last command {time - self._command_time:.3f} s old (timeout {settings.command_timeout} s)"
+            self._settle_drift(SlaveStatus.STALE_COMMAND, time)
             return SlaveStep(SlaveStatus.STALE_COMMAND, self.joint_velocity, condition, f"halted: {age}")
-        qdot = self.dls_velocity(self.gripper_twist(self._command))
+        world_twist = self.gripper_twist(self._command)
+        if settings.drift_gain > 0.0 and self._tracking:
+            world_twist = world_twist + settings.drift_gain * self._drift_error(time)
+        qdot = self.dls_velocity(world_twist)
         status, message = SlaveStatus.OK, "ok"
 
         scale = self._singularity_scale(qdot, condition)
@@ -255,6 +356,7 @@ class SlaveArm:
 
         self.joint_velocity = qdot
         self._set_state(q_next)
+        self._settle_drift(status, time)
         return SlaveStep(status, qdot, condition, message)
 
     def advance(self, time: float, span: float, max_step: float) -> SlaveStep:

@@ -7,7 +7,7 @@ The loop is the node system's data flow, at the node rates, without DDS:
   :class:`~..regrasp.RegraspOperator`, who feels the cue) and the latest cue wrench held
   between cue cycles;
 * ``slave_arm``: :class:`~..slave.SlaveArm` (eq. 23) at ``SLAVE_RATE``, commanded by the
-  latest master twist;
+  master twist of every master step (its interval moves the drift correction's reference);
 * ``tov_cue``: at ``CUE_RATE``, the grasp ``oTg = rTo(0)⁻¹ rTg`` of the current gripper pose,
   :meth:`~..tov.TOVProblem.evaluate` with the arm's configuration as the start of the joint
   path (warm-started from the previous cycle) and :class:`~..cue.CueShaper` (eq. 21);
@@ -207,8 +207,8 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
             break
         human = operator.wrench(master.time, master.pose, master.twist, wrench)
         master.step(wrench, human)
+        slave.command(master.twist, time, master.time)  # every master step, as the node publishes
         if (k + 1) % slave_every == 0:
-            slave.command(master.twist, time)
             slave.step(time, dt_slave)
     trace.max_cue_force = max(trace.force_norm, default=0.0)
     trace.q_final = slave.q.copy()

@@ -3,8 +3,11 @@
 Integrates :class:`~tov_shared_control.master.HapticMaster` (eq. 22) at ``rate`` (1 kHz),
 kept in step with the node clock: every cycle of its device loop (:mod:`.device_loop`, at
 ``publish_rate``, 1 kHz as real device drivers publish) runs as many ``1/rate`` steps as the
-clock advanced, then publishes the pose and the twist; the operator wrench, which no control
-loop uses, every ``publish_rate / wrench_rate`` cycles. Messages go out as pre-built CDR
+clock advanced, then publishes the pose and the twist, stamped with the model time of that
+state; the twist is the mean over the interval since the previous one
+(:func:`~tov_shared_control.master.mean_twist`), so that the twists integrate to the motion
+made even when a late cycle ran several steps. The operator wrench, which no control loop
+uses, goes out every ``publish_rate / wrench_rate`` cycles. Messages go out as pre-built CDR
 (:mod:`.messaging`); the loop asks for real-time scheduling (priority order in docs/design.md §7).
 
 - subscribes ``/master/cue_wrench`` (WrenchStamped, frame ``master_base``): the cue ``f``.
@@ -53,7 +56,7 @@ from ..conversions import checked_quaternion, wrench_stamped_to_numpy
 from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..grasp_set import ObjectModel
 from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
-                      PassiveOperator, ScriptedOperator, advance, displaced)
+                      PassiveOperator, ScriptedOperator, advance, displaced, mean_twist)
 from .device_loop import DeviceLoop
 from .diagnostics import OK, WARN, Diagnostics
 from .messaging import StampedTemplate, decode_stamped, deserialize
@@ -249,6 +252,7 @@ class HapticMasterNode(Node):
         self._cue_received: int | None = None  # node-clock nanoseconds of the cue's arrival
         self._cue_state = "no cue"
         self._clock_origin: int | None = None
+        self._last_stamp: int | None = None  # of the last /master/twist
         self._wrench_every = max(1, round(values["publish_rate"] / values["wrench_rate"]))
         self._cycles = 0
         self._pose_message = StampedTemplate(PoseStamped, FRAME, 7)
@@ -311,17 +315,23 @@ class HapticMasterNode(Node):
         steps = int(behind / self._dt + 1e-9)
         if steps == 0:
             return
+        before = self.master.pose
         with self._lock:
             self.human = advance(self.master, self.operator, self.current_cue(now), steps)
         self.diagnostics.tick()
-        pose, twist = self.master.pose, self.master.twist
+        # Stamped with the model time of the state (origin + simulated time): the time of the reading.
+        stamp = self._clock_origin + int(round(self.master.time * 1e9))
+        pose = self.master.pose
+        twist = self.master.twist if self._last_stamp is None else \
+            mean_twist(before, pose, (stamp - self._last_stamp) * 1e-9)
+        self._last_stamp = stamp
         values = (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))
         if not all(map(math.isfinite, values)) or not all(map(math.isfinite, twist)):
-            raise ValueError(f"master state is not finite: pose {values}, twist {twist.tolist()}")
-        self.pose_publisher.publish(self._pose_message.fill(now, values))
-        self.twist_publisher.publish(self._twist_message.fill(now, twist))
+            raise ValueError(f"master state is not finite: pose {values}, twist {list(twist)}")
+        self.pose_publisher.publish(self._pose_message.fill(stamp, values))
+        self.twist_publisher.publish(self._twist_message.fill(stamp, twist))
         if self._cycles % self._wrench_every == 0:
-            self.wrench_publisher.publish(self._wrench_message.fill(now, self.human))
+            self.wrench_publisher.publish(self._wrench_message.fill(stamp, self.human))
         self._cycles += 1
 
     def _report(self) -> tuple[int, str, dict[str, str]]:

@@ -1,6 +1,7 @@
 """The contract's QoS descriptions (:class:`..contract.Qos`) as rclpy profiles."""
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -21,3 +22,10 @@ def profile(qos: Qos) -> QoSProfile:
 def offered(topic: str) -> QoSProfile:
     """The profile the contract's publisher of ``topic`` offers (docs/design.md §4)."""
     return profile(TOPICS[topic].qos)
+
+
+def deeper(topic: str, depth: int) -> QoSProfile:
+    """The offered profile of ``topic`` with a subscriber's own history ``depth``: depth is not
+    matched between publisher and subscriber, and a deeper queue keeps what arrived while the
+    subscriber's process was not scheduled."""
+    return profile(replace(TOPICS[topic].qos, depth=depth))

@@ -25,7 +25,10 @@ command arrived for ``command_timeout``). The step runs on the node's device loo
 (:mod:`.device_loop`, real-time scheduling where allowed) and uses the node-clock time since
 the last step, in steps of at most ``CATCH_UP_STEPS`` periods and for at most
 ``command_timeout`` (a starved loop catches up on the commanded motion); a twist is dated by
-its arrival on the node's clock (:func:`command_from_twist` says why not by its stamp); the
+its arrival on the node's clock (:func:`command_from_twist` says why not by its stamp), and its
+stamp interval to the previous twist moves the drift correction's reference
+(``drift_gain``, :mod:`~tov_shared_control.slave`: motion the arm did not integrate is made up,
+what a guard refused is not; ``/slave/status`` reports the deficit as ``drift_m``); the
 hot messages are pre-built CDR (:mod:`.messaging`). ``/diagnostics``: the status at 1 Hz and
 on every change (:mod:`.diagnostics`). Scaling, frames, limits and thresholds may change at run time;
 the robot and its start configuration are fixed at start-up.
@@ -46,7 +49,8 @@ from std_msgs.msg import String
 
 from ..contract import (GRIPPER_POSE, JOINT_STATES, MASTER_BASE, MASTER_TWIST, OBJECT_PATH, ROBOT_DESCRIPTION,
                         SLAVE_ARM, SLAVE_RATE_HZ, SLAVE_STATUS, WORLD)
-from ..conversions import checked_quaternion, nanoseconds_to_time, path_to_object_path, twist_stamped_to_numpy
+from ..conversions import (checked_quaternion, nanoseconds_to_time, path_to_object_path, time_to_nanoseconds,
+                           twist_stamped_to_numpy)
 from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..redundant import NullSpaceObjective, RedundantTOVProblem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
@@ -55,13 +59,14 @@ from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
 from .device_loop import DeviceLoop
 from .diagnostics import Diagnostics
 from .messaging import JointStateTemplate, StampedTemplate, decode_stamped, deserialize
-from .qos import offered
+from .qos import deeper, offered
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      named_problem, run_node, urdf_file)
 
 NODE_NAME = SLAVE_ARM
 STATUS_PERIOD = 0.1  # s
 CATCH_UP_STEPS = 2  # a late tick integrates its gap in steps of at most this many periods
+TWIST_QUEUE_DEPTH = 200  # twists kept while the process is not scheduled: 0.2 s at 1 kHz, > command_timeout
 NULLSPACE_PERIOD = 0.05  # s between two null-space gradients (each takes milliseconds)
 NULLSPACE_SAMPLES = 50
 DEFAULTS = SlaveSettings()
@@ -94,6 +99,13 @@ SPECS = [
                   "cond(J) above which motion towards a singularity slows down", range=(1.0, 1e4)),
     ParameterSpec("singularity_hard_stop", DEFAULTS.singularity_hard_stop,
                   "cond(J) at which motion towards a singularity stops", range=(1.0, 1e4)),
+    ParameterSpec("drift_gain", DEFAULTS.drift_gain,
+                  "drift correction K_d: the arm makes up motion it did not integrate (stalls, dropped twists) "
+                  "at this rate (1/s; 0 = plain velocity coupling)", range=(0.0, 100.0)),
+    ParameterSpec("max_drift", DEFAULTS.max_drift, "largest translation deficit the drift correction makes up (m)",
+                  range=(1e-4, 1.0)),
+    ParameterSpec("max_drift_angle", DEFAULTS.max_drift_angle,
+                  "largest rotation deficit the drift correction makes up (rad)", range=(1e-4, 3.14)),
     ParameterSpec("nullspace_gain", DEFAULTS.nullspace_gain,
                   "redundant arm: gain k of the self-motion -k N grad_N H that lowers H of the grasp held "
                   "along /object/path without moving the tool (rad/s per unit; 0 = off)", range=(0.0, 100.0)),
@@ -107,7 +119,8 @@ def slave_settings(values: Mapping[str, Any]) -> SlaveSettings:
         command_timeout=values["command_timeout"], dls_damping=values["dls_damping"],
         joint_limit_margin=values["joint_limit_margin"], velocity_scale=values["velocity_scale"],
         singularity_decelerate=values["singularity_decelerate"],
-        singularity_hard_stop=values["singularity_hard_stop"], nullspace_gain=values["nullspace_gain"])
+        singularity_hard_stop=values["singularity_hard_stop"], nullspace_gain=values["nullspace_gain"],
+        drift_gain=values["drift_gain"], max_drift=values["max_drift"], max_drift_angle=values["max_drift_angle"])
 
 
 def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
@@ -137,7 +150,8 @@ class SlaveArmNode(Node):
         self.joint_state_publisher = self.create_publisher(JointState, JOINT_STATES, offered(JOINT_STATES))
         self.pose_publisher = self.create_publisher(PoseStamped, GRIPPER_POSE, offered(GRIPPER_POSE))
         self.status_publisher = self.create_publisher(DiagnosticArray, SLAVE_STATUS, offered(SLAVE_STATUS))
-        self.create_subscription(TwistStamped, MASTER_TWIST, self._on_twist, offered(MASTER_TWIST), raw=True)
+        self.create_subscription(TwistStamped, MASTER_TWIST, self._on_twist, deeper(MASTER_TWIST, TWIST_QUEUE_DEPTH),
+                                 raw=True)
         self._objective: NullSpaceObjective | None = None
         self._pending: Future | None = None
         self._worker: ThreadPoolExecutor | None = None
@@ -146,7 +160,7 @@ class SlaveArmNode(Node):
             self.create_subscription(Path, OBJECT_PATH, self._on_path, offered(OBJECT_PATH))
             self.create_timer(NULLSPACE_PERIOD, self._update_null_space)
         self.description_publisher = publish_robot_description(self, values["urdf"])
-        self.diagnostics = Diagnostics(self, "arm", lambda: arm_report(self.arm, self.last_step))
+        self.diagnostics = Diagnostics(self, "arm", self._report)
         self._period = 1.0 / values["rate"]
         self.loop = DeviceLoop(self, self._period, self._tick, NODE_NAME)
         self.loop.start()
@@ -190,7 +204,7 @@ class SlaveArmNode(Node):
     def _on_twist(self, data: bytes) -> None:
         decoded = decode_stamped(data, 6)
         if decoded is not None and decoded[1] == MASTER_BASE:
-            twist = decoded[2]
+            stamp, twist = decoded[0], decoded[2]
         else:  # the message-object path says what is wrong
             message = deserialize(data, TwistStamped)
             try:
@@ -200,9 +214,10 @@ class SlaveArmNode(Node):
             except ValueError as error:
                 self.get_logger().warn(f"{MASTER_TWIST} ignored: {error}", throttle_duration_sec=1.0)
                 return
+            stamp = time_to_nanoseconds(message.header.stamp)
         now = self.get_clock().now().nanoseconds * 1e-9
         with self._lock:
-            self.arm.command(twist, now)
+            self.arm.command(twist, now, stamp * 1e-9 if stamp > 0 else None)
 
     def _tick(self, now: int) -> None:
         gap = self._period if self._last_time is None else max(1e-6, (now - self._last_time) * 1e-9)
@@ -226,8 +241,14 @@ class SlaveArmNode(Node):
         self.diagnostics.changed(step.status.value)
         if changed or now - self._last_status_time >= STATUS_PERIOD * 1e9:
             self._last_status_time = now
+            with self._lock:
+                drift = self.arm.drift[0]
             self.status_publisher.publish(status_array(self.arm, step, nanoseconds_to_time(now), q,
-                                                       {"realtime": self._realtime()}))
+                                                       {"realtime": self._realtime(), "drift_m": f"{drift:.5f}"}))
+
+    def _report(self) -> tuple[int, str, dict[str, str]]:
+        with self._lock:  # from the device loop and the executor's diagnostics timer
+            return arm_report(self.arm, self.last_step)
 
     def _realtime(self) -> str:
         grant = self.loop.grant
@@ -248,18 +269,21 @@ def command_from_twist(node: Node, arm: SlaveArm, message: TwistStamped) -> str 
     try:
         if message.header.frame_id != MASTER_BASE:
             raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
-        arm.command(twist_stamped_to_numpy(message, "twist"), node.get_clock().now().nanoseconds * 1e-9)
+        stamp = time_to_nanoseconds(message.header.stamp)
+        arm.command(twist_stamped_to_numpy(message, "twist"), node.get_clock().now().nanoseconds * 1e-9,
+                    stamp * 1e-9 if stamp > 0 else None)
     except ValueError as error:
         return str(error)
     return None
 
 
 def arm_report(arm: SlaveArm | None, step: SlaveStep | None) -> tuple[int, str, dict[str, str]]:
-    """``/diagnostics`` of the slave: the step's status and why, cond(J)."""
+    """``/diagnostics`` of the slave: the step's status and why, cond(J), the drift correction's deficit."""
     if arm is None or step is None:
         return DiagnosticStatus.WARN, "no step yet", {}
     return LEVELS[step.status], f"{step.status.value}: {step.message}", {
-        "status": step.status.value, "condition_number": f"{step.condition:.3f}", "robot": arm.robot.model.name}
+        "status": step.status.value, "condition_number": f"{step.condition:.3f}", "robot": arm.robot.model.name,
+        "drift_m": f"{arm.drift[0]:.5f}"}
 
 
 def status_array(arm: SlaveArm, step: SlaveStep, stamp, q=None, extra: dict[str, str] | None = None) -> DiagnosticArray:

@@ -17,7 +17,8 @@ it reads the robot's own ``sensor_msgs/JointState`` (``joint_states_topic``, def
 configuration (:meth:`~tov_shared_control.slave.SlaveArm.observe`) and takes one step, so every
 guard of the simulator applies (eq. 23 coupling, damped least squares, slow-down and stop near
 singularities, joint speed limits, joint-limit margins, halt on a twist older than
-``command_timeout``). Besides, the command is zero while the joint states are older than
+``command_timeout``; the drift correction only if ``drift_gain`` is set, off by default here).
+Besides, the command is zero while the joint states are older than
 ``joint_states_timeout``: judged from their header stamp against the node's clock (so it
 works with ``use_sim_time``), or from their arrival time when the robot leaves the stamp at
 zero (a stamp that cannot be trusted).
@@ -39,9 +40,9 @@ from ..conversions import (joint_state_to_q, matrix_to_pose_stamped, nanoseconds
                            q_to_joint_state, time_to_nanoseconds)
 from ..slave import SlaveArm, SlaveStatus
 from .diagnostics import ERROR, Diagnostics
-from .qos import offered
+from .qos import deeper, offered
 from .params import ParameterError, ParameterSpec, Parameters, load_robot, run_node
-from .slave_arm import (NODE_NAME, SPECS as SIMULATOR_SPECS, STATUS_PERIOD, _cross_check,
+from .slave_arm import (NODE_NAME, SPECS as SIMULATOR_SPECS, STATUS_PERIOD, TWIST_QUEUE_DEPTH, _cross_check,
                         arm_report, command_from_twist, publish_robot_description, slave_settings, status_array)
 
 OUTPUTS = ("ros2_control", "servo")
@@ -52,8 +53,12 @@ STALE_JOINT_STATES = "stale_joint_states"
 # not caught up here, the next step starts from the measured joint states.
 MAX_STEP = 0.02
 
-SPECS = [spec for spec in SIMULATOR_SPECS if spec.name not in ("initial_joint_positions", "rate")] + [
+SPECS = [spec for spec in SIMULATOR_SPECS if spec.name not in ("initial_joint_positions", "rate", "drift_gain")] + [
     ParameterSpec("rate", 250.0, "command rate (Hz)", range=(10.0, 2000.0), read_only=True),
+    # Off on a real arm: its deficit would include the robot controller's own tracking error and
+    # an arm held by its driver (a protective stop) would lurch towards the master when released.
+    ParameterSpec("drift_gain", 0.0, "drift correction K_d on the measured pose (1/s; 0 = off, the default on a "
+                  "real arm: tune it with the robot's controller first)", range=(0.0, 100.0)),
     ParameterSpec("joint_states_topic", "/joint_states", "the robot's sensor_msgs/JointState", read_only=True),
     ParameterSpec("output", "ros2_control", "what to command: a forward velocity controller or MoveIt Servo",
                   choices=OUTPUTS, read_only=True),
@@ -102,7 +107,7 @@ class SlaveArmBridgeNode(Node):
         self.command_publisher = self.create_publisher(kind, topic, 10)
         self.joint_states_topic = values["joint_states_topic"]
         self.create_subscription(JointState, self.joint_states_topic, self._on_joint_states, 10)
-        self.create_subscription(TwistStamped, MASTER_TWIST, self._on_twist, offered(MASTER_TWIST))
+        self.create_subscription(TwistStamped, MASTER_TWIST, self._on_twist, deeper(MASTER_TWIST, TWIST_QUEUE_DEPTH))
         self._period = 1.0 / values["rate"]
         self.create_timer(self._period, self._tick)
         self.get_logger().info(f"{self.robot.nq}-joint arm, joint states from {values['joint_states_topic']}, "
