@@ -38,7 +38,7 @@ def test_csv_columns_figures_and_report(reduced_run):
         "exp1_paper.csv": ["t", "H", "joint_velocity_integral", "force_norm"],
         "exp2.csv": ["trajectory", "guidance", "trial", "operator", "H", "joint_velocity_integral", "grasp_x",
                      "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw", "max_cue_force", "status",
-                     "distance_to_admissible", "lost_motion", "q_final"],
+                     "distance_to_admissible", "lost_motion", "q_final", "refused_time", "halted_time"],
     }
     for name, columns in expected.items():
         assert (out / name).read_text().splitlines()[0].split(",") == columns
@@ -190,6 +190,52 @@ def test_lost_motion_of_each_arm_by_hand():
                                                 ("t2", "goal", "on"): 0.0021}
     checks = report._exp2_checks(rows, None)
     assert checks[-1] == "- Arms whose median lost motion exceeds 2 mm: T1 goal off, T2 goal on."
+
+
+def test_slave_status_time_from_its_diagnostics_by_hand(monkeypatch):
+    """A status holds until the next report; only the asked statuses count, and only between the
+    release (0.5 s) and the end (2.8 s): singular stop 1.0–1.5 s and joint limit 2.0–2.8 s."""
+    from types import SimpleNamespace
+
+    from tov_shared_control.session import bag as session_bag
+    from tov_shared_control.slave import GUARD_REFUSALS, SlaveStatus
+
+    def diagnostics(value, node="slave_arm"):
+        status = SimpleNamespace(hardware_id=node, values=[SimpleNamespace(key="status", value=value)])
+        return SimpleNamespace(status=[status])
+
+    reports = [(0.0, diagnostics("ok")), (0.2, diagnostics("stale_command")), (0.7, diagnostics("ok")),
+               (1.0, diagnostics("singular_stop")), (1.2, diagnostics("ok", node="tov_cue")),
+               (1.5, diagnostics("velocity_limited")), (2.0, diagnostics("joint_limit")),
+               (2.9, diagnostics("stale_command"))]
+    monkeypatch.setattr(session_bag, "read_messages", lambda bag, topics: [
+        ("/diagnostics", int(1e9 * (10.0 + t)), m) for t, m in reports])
+    data = SimpleNamespace(start_ns=int(10e9), end_ns=int(13e9))
+    assert runner.status_time_from_bag(None, data, GUARD_REFUSALS, 0.5, 2.8) == pytest.approx(1.3)
+    assert runner.status_time_from_bag(None, data, GUARD_REFUSALS, None, None) == pytest.approx(0.5 + 0.9)
+    halted = (SlaveStatus.STALE_COMMAND,)
+    assert runner.status_time_from_bag(None, data, halted, 0.5, 2.8) == pytest.approx(0.2)
+    assert runner.status_time_from_bag(None, data, halted, None, None) == pytest.approx(0.5 + 0.1)
+
+
+def test_lost_motion_discussion_tells_the_guards_and_halts_from_stalls():
+    def row(lost, refused, halted=0.0):
+        return {"trajectory": "t2", "operator": "goal", "guidance": "on", "lost_motion": lost,
+                "refused_time": refused, "halted_time": halted}
+
+    rows = [row(0.050, 1.2), row(0.030, 0.4, 0.2), row(0.004, 0.0, 0.3), row(0.0002, 0.0), row(0.0004, 0.0),
+            row(0.0001, 0.0)]
+    (text,) = report._lost_motion_discussion(rows)
+    assert "median over all trials is 2.2 mm" in text  # of 50, 30, 4, 0.2, 0.4 and 0.1 mm
+    assert "1 of 1 arms have a median above 2 mm" in text
+    assert "In 2 trials the slave's guards refused motion" in text and "median 40.0 mm, at most 50.0 mm" in text
+    assert "In 1 trials the slave halted on a stale command" in text and "median 4.0 mm, at most 4.0 mm" in text
+    assert "In the 3 others the gripper followed the master to a median of 0.20 mm and at most 0.40 mm" in text
+    assert "its drift correction makes up" in text
+    rows[3]["lost_motion"] = 0.003  # a stall loss beyond the bound is said as such
+    assert "motion is still lost to stalls" in report._lost_motion_discussion(rows)[0]
+    del rows[0]["halted_time"]  # an older run: the causes cannot be told apart
+    assert "cannot be told" in report._lost_motion_discussion(rows)[0]
 
 
 def test_paired_tests_by_hand():

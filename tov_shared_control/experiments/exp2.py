@@ -7,7 +7,11 @@ variation, :func:`.trials.variation`), each run once without and once with the c
 (``COLUMNS``) is where the approach ended: the grasp ``oTg``, its ``H`` (the cue node's last
 ``/tov/cost``) and joint velocity integral, the status of its joint path from the slave's
 final joint values ``q_final``, the largest cue force of the trial, the grasp's distance from
-the box's admissible set and the master motion the slave lost.
+the box's admissible set, the master motion the slave lost and how long the slave's guards
+refused motion on purpose (``refused_time``: singular stop or joint limit) and how long it
+stood halted on a stale command (``halted_time``: the twists stalled for longer than
+command_timeout). Motion lost to either is lost by design; motion a shorter stall kept from the
+arm is made up by its drift correction.
 
 Only rows with status ``ok`` are successes: a grasp whose path leaves the joint limits (or has
 no joint path) is reported with its status and left out of the means and the tests. Trials
@@ -37,7 +41,8 @@ from .trials import trial, variation
 OPERATORS = ("goal", "regrasp")
 COLUMNS = ("trajectory", "guidance", "trial", "operator", "H", "joint_velocity_integral",
            "grasp_x", "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw",
-           "max_cue_force", "status", "distance_to_admissible", "lost_motion", "q_final")
+           "max_cue_force", "status", "distance_to_admissible", "lost_motion", "q_final", "refused_time",
+           "halted_time")
 MEASURES = ("H", "joint_velocity_integral")
 PAPER_REDUCTION = {  # §V-B: reduction with guidance w.r.t. without (fraction); t3 "similar"
     "t1": {"H": 0.40, "joint_velocity_integral": 0.25},
@@ -74,6 +79,7 @@ def row(trajectory: str, guidance: bool, number: int, operator: str, trace, mode
              "operator": operator, "H": trace.final_H,
              "joint_velocity_integral": trace.final_joint_velocity_integral,
              "max_cue_force": trace.max_cue_force, "status": trace.status, "lost_motion": trace.lost_motion,
+             "refused_time": trace.refused_time, "halted_time": trace.halted_time,
              "q_final": "" if trace.q_final is None else " ".join(repr(float(x)) for x in trace.q_final)}
     if grasp is None:
         entry.update({key: float("nan") for key in COLUMNS if key.startswith("grasp_")},

@@ -235,7 +235,8 @@ def _exp2(out: Path, rows: list[dict], setup: dict, node_system: dict) -> str:
                      f"{_fmt(c['mann_whitney_p'], 2)} |")
     lines += ["", f"![experiment 2]({figure.name})", "", "### Per arm", "",
               "| trajectory | operator | guidance | statuses | max \\|f\\| [N] | median distance to admissible [mm] | "
-              "median lost motion [mm] | final faces |", "|---|---|---|---|---|---|---|---|"]
+              "median lost motion [mm] | trials with a guard refusing / the slave halted | final faces |",
+              "|---|---|---|---|---|---|---|---|---|"]
     lines += _exp2_arms(rows)
     lines += ["", "### Checks", ""]
     lines += _exp2_checks(rows, node_system.get("scene"))
@@ -284,24 +285,70 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                        f"({_percent(c['reduction'])}, "
                        f"paper {'~0 %' if t == 't3' else _percent(c['paper_reduction'])}); "
                        f"{moved} of {len(on)} guided trials ended on another face than the top one.")
+    out += _lost_motion_discussion(rows)
+    return out
+
+
+def _lost_motion_discussion(rows: list[dict]) -> list[str]:
+    """Which arms lose motion, and whether the slave's guards, its halts or stalls lost it."""
     arms = _lost_motion_by_arm(rows)
     high = {arm: lost for arm, lost in arms.items() if lost > LOST_MOTION_BOUND}
+    every = _millimetres(rows)
+    if not every:
+        return []
+    text = (f"- **Lost motion.** The median over all trials is {np.median(every):.1f} mm; "
+            f"{len(high)} of {len(arms)} arms have a median above {1000 * LOST_MOTION_BOUND:.0f} mm (the bound the "
+            "issue sets)")
     if high:
         worst = max(high, key=high.get)
         trajectory, operator, guidance = worst
-        every = [float(r["lost_motion"]) for r in rows if np.isfinite(float(r["lost_motion"]))]
-        out.append(
-            f"- **Lost motion.** {len(high)} of {len(arms)} arms have a median above "
-            f"{1000 * LOST_MOTION_BOUND:.0f} mm (the bound the issue sets), the largest {1000 * high[worst]:.1f} mm "
-            f"({trajectory.upper()} {operator} {guidance}); the median over all trials is "
-            f"{1000 * np.median(every):.1f} mm. In the in-process simulation of the same trials it is below 1 mm. "
-            "The bags show two causes: the slave integrates the master twists it receives, so when a node "
-            "process stalls for longer than the slave's command_timeout (the session fills both cores of a 2-core "
-            "machine) the motion of the stall is lost for good (the velocity coupling has no position feedback; the "
-            "real-time behaviour of the nodes is its own issue); and where the slave's guards slow or stop the arm "
-            "(near a singularity, at a joint speed limit: its /diagnostics say which) the master moves on without "
-            "it. The numbers above carry it.")
-    return out
+        text += f", the largest {1000 * high[worst]:.1f} mm ({trajectory.upper()} {operator} {guidance})"
+    text += ". "
+    if not _has_slave_times(rows):
+        return [text + "This run did not record when the slave's guards refused motion or the slave halted "
+                "(`refused_time`, `halted_time`), so the loss to stalls cannot be told from the loss to the guards."]
+    refusing = _refusing(rows)
+    halting = [r for r in _halting(rows) if r not in refusing]
+    for group, what in ((refusing, "the slave's guards refused motion on purpose (a singular stop or a joint at its "
+                                   "limit margin: `refused_time` > 0)"),
+                        (halting, "the slave halted on a stale command (the twists stalled for longer than "
+                                  "command_timeout: `halted_time` > 0), whose motion is not made up, by design")):
+        lost = _millimetres(group)
+        if lost:
+            text += (f"In {len(group)} trials {what}: median {np.median(lost):.1f} mm, at most {max(lost):.1f} mm. ")
+    free = _millimetres([r for r in rows if r not in refusing and r not in halting])
+    if free:
+        text += (f"In the {len(free)} others the gripper followed the master to a median of {np.median(free):.2f} mm "
+                 f"and at most {max(free):.2f} mm")
+        text += (": what shorter stalls keep from the slave, its drift correction makes up."
+                 if max(free) <= 1000 * LOST_MOTION_BOUND
+                 else f", above {1000 * LOST_MOTION_BOUND:.0f} mm: motion is still lost to stalls.")
+    return [text.rstrip()]
+
+
+def _millimetres(rows: list[dict]) -> list[float]:
+    return [1000 * float(r["lost_motion"]) for r in rows if np.isfinite(float(r["lost_motion"]))]
+
+
+def _has_slave_times(rows: list[dict]) -> bool:
+    return all(np.isfinite(_seconds(r, "refused_time")) and np.isfinite(_seconds(r, "halted_time")) for r in rows)
+
+
+def _seconds(row: dict, key: str) -> float:
+    try:
+        return float(row.get(key, "nan"))
+    except ValueError:
+        return float("nan")
+
+
+def _refusing(rows: list[dict]) -> list[dict]:
+    """The rows in which the slave's guards refused motion."""
+    return [r for r in rows if _seconds(r, "refused_time") > 0.0]
+
+
+def _halting(rows: list[dict]) -> list[dict]:
+    """The rows in which the slave halted on a stale command after the release."""
+    return [r for r in rows if _seconds(r, "halted_time") > 0.0]
 
 
 def _exp2_arms(rows: list[dict]) -> list[str]:
@@ -320,8 +367,10 @@ def _exp2_arms(rows: list[dict]) -> list[str]:
         force = max(float(r["max_cue_force"]) for r in arm)
         distance = np.median([1000 * float(r["distance_to_admissible"]) for r in arm])
         lost = np.nanmedian([1000 * float(r["lost_motion"]) for r in arm])
+        refused = (f"{len(_refusing(arm))} / {len(_halting(arm))} of {len(arm)}" if _has_slave_times(arm)
+                   else "not recorded")
         out.append(f"| {trajectory.upper()} | {operator} | {guidance} | {counts} | {_fmt(force)} | {_fmt(distance)} | "
-                   f"{_fmt(lost)} | {face_counts} |")
+                   f"{_fmt(lost)} | {refused} | {face_counts} |")
     return out
 
 

@@ -39,16 +39,18 @@ import subprocess
 import sys
 from functools import lru_cache
 from pathlib import Path
+from typing import Iterable
 
 import numpy as np
 
-from ..contract import MASTER_POSE
+from ..contract import DIAGNOSTICS_TOPICS, MASTER_POSE, SLAVE_ARM
 from ..grasp_set import ObjectModel
 from ..kinematics import RobotModel
 from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
 from ..resources import robot_file
 from ..conversions import joint_state_to_q, pose_stamped_to_matrix
 from ..scene import ORIGINAL, Scene
+from ..slave import GUARD_REFUSALS, SlaveStatus
 from ..suggestion import Descent, SearchSetup, suggest
 from ..tov import TOVProblem
 from . import simulation
@@ -219,7 +221,10 @@ def trace_from_bag(bag: Path, problem: TOVProblem, history: bool = True) -> simu
     trace.max_cue_force = float(np.max(np.linalg.norm(data.cue[:, :3], axis=-1))) if len(data.cue) else 0.0
     if data.joint_states:
         trace.q_final = joint_state_to_q(data.joint_states[-1], viper())
-    trace.lost_motion = lost_motion_from_bag(bag, data, summary.get("released_s"))
+    trace.lost_motion = lost_motion_from_bag(bag, data)
+    window = summary.get("released_s"), summary.get("ended_s")
+    trace.refused_time = status_time_from_bag(bag, data, GUARD_REFUSALS, *window)
+    trace.halted_time = status_time_from_bag(bag, data, (SlaveStatus.STALE_COMMAND,), *window)
     if trace.final_grasp is None or trace.q_final is None:
         trace.status = "no_grasp"
         trace.final_H = float(summary["H_end"]) if summary.get("H_end") is not None else float("inf")
@@ -254,15 +259,39 @@ def _history(trace: simulation.Trace, data, recomputed, summary: dict) -> None:
                                if values.get("cue") == "suggestion"), None)
 
 
-def lost_motion_from_bag(bag: Path, data, released_s: float | None) -> float:
-    """``|Δp_M − Δp_g|`` [m] from the release (else the first master pose) to the end."""
+def status_time_from_bag(bag: Path, data, statuses: Iterable[SlaveStatus], released_s: float | None,
+                         ended_s: float | None) -> float:
+    """Time (s) between the release and the end of the run in which the slave's ``/diagnostics``
+    status was one of ``statuses``: it reports on every change of status, so a status holds
+    until its next report."""
+    from ..session.bag import node_status, read_messages
+
+    start = data.start_ns + int(1e9 * (released_s or 0.0))
+    end = data.start_ns + int(1e9 * ended_s) if ended_s is not None else data.end_ns
+    wanted = {status.value for status in statuses}
+    changes = []
+    for _, t, message in read_messages(bag, DIAGNOSTICS_TOPICS):
+        status = node_status(message, SLAVE_ARM)
+        if status is not None:
+            changes.append((t, next((kv.value for kv in status.values if kv.key == "status"), "")))
+    total = 0
+    for (t, status), (t_next, _) in zip(changes, changes[1:] + [(end, "")]):
+        if status in wanted:
+            total += max(0, min(t_next, end) - max(t, start))
+    return total / 1e9
+
+
+def lost_motion_from_bag(bag: Path, data) -> float:
+    """``|Δp_M − Δp_g|`` [m] from the first master pose of the bag to the end.
+
+    Not from the release: the session holds both at rest until then, but the operator may start
+    before the release is recorded (the parameter reply comes back later), and the gripper a
+    loop latency behind the moving master would count as lost."""
     from ..session.bag import read_messages
 
-    start_ns = data.start_ns + int(1e9 * released_s) if released_s is not None else 0
-    master = [(t, pose_stamped_to_matrix(m, MASTER_POSE)[:3, 3])
-              for _, t, m in read_messages(bag, (MASTER_POSE,)) if t >= start_ns]
+    master = [(t, pose_stamped_to_matrix(m, MASTER_POSE)[:3, 3]) for _, t, m in read_messages(bag, (MASTER_POSE,))]
     gripper_t = data.start_ns + (np.asarray(data.gripper_t) * 1e9).astype(np.int64)
-    after = np.nonzero(gripper_t >= (master[0][0] if master else start_ns))[0]
+    after = np.nonzero(gripper_t >= master[0][0])[0] if master else np.zeros(0, dtype=int)
     if len(master) < 2 or len(after) < 2:
         return float("nan")
     moved_master = master[-1][1] - master[0][1]

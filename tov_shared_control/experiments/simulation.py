@@ -44,7 +44,7 @@ from ..path import ObjectPath
 from ..redundant import MinimumNormPathIK
 from ..regrasp import RegraspOperator, RegraspSettings, coupling_for
 from ..shaping import CueShaping
-from ..slave import SlaveArm, SlaveSettings, master_displacement
+from ..slave import GUARD_REFUSALS, SlaveArm, SlaveSettings, SlaveStatus, master_displacement
 from ..tov import TOVProblem
 
 MASTER_RATE = 1000.0
@@ -121,6 +121,12 @@ class Trace:
     """The slave's joint values at the end."""
     lost_motion: float = float("nan")
     """``|Δp_M − Δp_g|`` over the trial (m): master motion the gripper did not follow (Λ = I, rRm = I)."""
+    refused_time: float = float("nan")
+    """Time (s) the slave's guards refused motion on purpose over the trial (singular stop, joint
+    limit): lost motion that is the guards' doing, not a stall's."""
+    halted_time: float = float("nan")
+    """Time (s) the slave stood halted on a stale command over the trial: a stall of the twists
+    longer than ``command_timeout``, whose motion the drift correction does not make up."""
     status: str = "no_grasp"
     """Status of the final grasp's joint path from ``q_final``."""
 
@@ -172,7 +178,7 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
     steps = int(round(trial.duration * MASTER_RATE))
     dt_slave, dt_cue = slave_every / MASTER_RATE, cue_every / MASTER_RATE
     object_inverse = inverse(object_start)
-    trace, previous, wrench = Trace(), None, np.zeros(6)
+    trace, previous, wrench, refused_steps, halted_steps = Trace(), None, np.zeros(6), 0, 0
     master_start, gripper_start = master.pose[:3, 3].copy(), slave.tip_pose[:3, 3].copy()
     if suggestion is not None:
         trace.suggestion_t = 0.0
@@ -209,7 +215,10 @@ def simulate(trial: Trial, robot: RobotModel, path: ObjectPath, q_seed: np.ndarr
         master.step(wrench, human)
         slave.command(master.twist, time, master.time)  # every master step, as the node publishes
         if (k + 1) % slave_every == 0:
-            slave.step(time, dt_slave)
+            status = slave.step(time, dt_slave).status
+            refused_steps += status in GUARD_REFUSALS
+            halted_steps += status is SlaveStatus.STALE_COMMAND
+    trace.refused_time, trace.halted_time = refused_steps * dt_slave, halted_steps * dt_slave
     trace.max_cue_force = max(trace.force_norm, default=0.0)
     trace.q_final = slave.q.copy()
     trace.lost_motion = float(np.linalg.norm((master.pose[:3, 3] - master_start)
