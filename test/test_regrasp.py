@@ -51,7 +51,7 @@ def test_without_a_cue_it_is_the_goal_operator(goal_xi, steps, seed):
         b = advance(second, reference, np.zeros(6))
         assert np.array_equal(a, b)
     assert np.array_equal(first.pose, second.pose) and np.array_equal(regrasp.aim, goal)
-    assert regrasp.yielded_at is None and not regrasp.committed
+    assert regrasp.yielded_at is None and not regrasp.committed and not regrasp.deciding
 
 
 @settings(max_examples=15, deadline=None)
@@ -97,9 +97,9 @@ def test_a_felt_torque_turns_the_aim_and_it_commits_on_an_admissible_grasp():
     master = HapticMaster()
     run(operator, master, np.array([0.0, 0.0, 0.0, 0.25, 0.0, 0.0]), 2.0)
     turned = np.linalg.norm(log3(operator.aimed_grasp[:3, :3] @ TOP_GRASP[:3, :3].T))
-    assert turned == pytest.approx(0.5, abs=0.01) and not operator.committed
+    assert turned == pytest.approx(0.5, abs=0.01) and not operator.committed and operator.deciding
     run(operator, master, np.zeros(6), 1.1 * s.settle_time)
-    assert operator.committed
+    assert operator.committed and not operator.deciding
     assert MODEL.nearest(operator.aimed_grasp).distance < 1e-9 and MODEL.nearest(operator.aimed_grasp).face == "+z"
     push = np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0])  # straight up, off the top face
     run(operator, master, push, 3.0)

@@ -295,6 +295,56 @@ def test_malformed_config_and_path_file_exit_2_naming_file_and_key(tmp_path):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
+def test_a_master_at_rest_does_not_end_the_run_while_its_operator_decides(ros_domain):
+    """The run phase calls a resting master settled only once the master's /diagnostics no
+    longer say its operator is deciding (a re-grasping operator that has not chosen its grasp)."""
+    import threading
+    from types import SimpleNamespace
+
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.executors import SingleThreadedExecutor
+
+    from tov_shared_control.contract import DIAGNOSTICS
+    from tov_shared_control.session.config import SessionSettings
+    from tov_shared_control.session.supervisor import Supervisor, watch_operator_decision
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    try:
+        node = rclpy.create_node("watcher", context=context)
+        deciding = watch_operator_decision(node)
+        publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+
+        def report(node_name: str, value: str) -> None:
+            publisher.publish(DiagnosticArray(status=[DiagnosticStatus(
+                hardware_id=node_name, values=[KeyValue(key="operator_deciding", value=value)])]))
+            for _ in range(20):
+                executor.spin_once(timeout_sec=0.02)
+
+        report("haptic_master", "true")
+        assert deciding.is_set()
+        report("tov_cue", "false")  # another node's status leaves it as it is
+        assert deciding.is_set()
+
+        rest = SimpleNamespace(twist=SimpleNamespace(linear=SimpleNamespace(x=0.0, y=0.0, z=0.0),
+                                                     angular=SimpleNamespace(x=0.0, y=0.0, z=0.0)))
+        recorder = SimpleNamespace(latest=lambda topic: (0, rest))
+        settings = SessionSettings(settle_time_s=0.2, min_time_s=0.0)
+        supervisor = Supervisor(settings, 1.5, threading.Event(), print)
+        started = time.monotonic()
+        threading.Timer(0.8, deciding.clear).start()  # the operator decides 0.8 s in
+        supervisor._run_phase(recorder, [], started, {}, deciding)
+        elapsed = time.monotonic() - started
+        assert supervisor.reason == "settled" and 0.8 + settings.settle_time_s <= elapsed < 1.5
+        report("haptic_master", "false")
+        assert not deciding.is_set()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
     """The release waits for /slave/status to leave stale_command, and names the slave when
     it never does (a velocity-coupled slave that misses the operator's first twists loses them)."""

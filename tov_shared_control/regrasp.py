@@ -136,6 +136,11 @@ class RegraspOperator:
         self._rng = np.random.default_rng(self.seed)
 
     @property
+    def deciding(self) -> bool:
+        """It has yielded to the cue and not yet committed: its grasp is not decided."""
+        return self.yielded_at is not None and not self.committed
+
+    @property
     def aimed_grasp(self) -> np.ndarray:
         """The grasp ``oTg`` the operator aims at now."""
         return self.coupling.grasp(self.aim)

@@ -15,7 +15,8 @@ uses, goes out every ``publish_rate / wrench_rate`` cycles. Messages go out as p
   one in another frame gives ``f = 0``;
 - publishes ``/master/pose`` (PoseStamped), ``/master/twist`` (TwistStamped) and
   ``/operator/wrench`` (WrenchStamped, the simulated human ``τ_h``), all in ``master_base``,
-  and ``/diagnostics`` (the operator and whether a cue is rendered, :mod:`.diagnostics`).
+  and ``/diagnostics`` (the operator, whether a cue is rendered and, as ``operator_deciding``,
+  whether a re-grasping operator has yielded and not yet decided; :mod:`.diagnostics`).
 
 The operator's goal (``operator_goal``) and script (``script_waypoints``) are displacements
 of the master from its start pose, in ``master_base``: ``p = p₀ + Δp``, ``R = ΔR·R₀``. A
@@ -302,8 +303,12 @@ class HapticMasterNode(Node):
         """The cue ``f`` at node-clock time ``now`` (ns): zero when none is fresh."""
         fresh = self._cue_received is not None and now - self._cue_received <= self.params["cue_timeout"] * 1e9
         self._cue_state = "cue rendered" if fresh else "no fresh cue"
-        self.diagnostics.changed(self._cue_state)
         return self._cue if fresh else np.zeros(6)
+
+    @property
+    def operator_deciding(self) -> bool:
+        """The operator has yielded to the cue and not yet decided on a grasp (a re-grasping one)."""
+        return bool(getattr(self.operator, "deciding", False))
 
     def _tick(self, now: int) -> None:
         if self._clock_origin is None:
@@ -318,7 +323,9 @@ class HapticMasterNode(Node):
         before = self.master.pose
         with self._lock:
             self.human = advance(self.master, self.operator, self.current_cue(now), steps)
+            deciding = self.operator_deciding
         self.diagnostics.tick()
+        self.diagnostics.changed(f"{self._cue_state}, {'deciding' if deciding else 'not deciding'}")
         # Stamped with the model time of the state (origin + simulated time): the time of the reading.
         stamp = self._clock_origin + int(round(self.master.time * 1e9))
         pose = self.master.pose
@@ -338,7 +345,8 @@ class HapticMasterNode(Node):
         level = OK if self._cue_state == "cue rendered" else WARN
         return level, f"operator {self.params['operator']}, {self._cue_state}", {
             "operator": self.params["operator"], "cue": self._cue_state,
-            "cue_force_n": f"{np.linalg.norm(self._cue[:3]):.4f}", "model_time_s": f"{self.master.time:.3f}"}
+            "cue_force_n": f"{np.linalg.norm(self._cue[:3]):.4f}", "model_time_s": f"{self.master.time:.3f}",
+            "operator_deciding": "true" if self.operator_deciding else "false"}
 
 
 def main(args: list[str] | None = None) -> int:

@@ -48,7 +48,7 @@ from .bag import BagWriter
 from .config import NODES, SETTINGS_SECTION, SessionOptions, SessionSettings, held_parameters, node_default
 from .domain import claim_domain
 from .launch import NodeProcess, stop_processes
-from .supervisor import Status, Supervisor, parameter_clients, watch_slave_commands
+from .supervisor import Status, Supervisor, parameter_clients, watch_operator_decision, watch_slave_commands
 
 EXIT_OK = 0
 EXIT_NODE_FAILED = 1
@@ -128,6 +128,7 @@ class Session:
             node = rclpy.create_node("tov_session_recorder", context=context)
             recorder = Recorder(node, writer, RECORDED_TYPES, self.settings.flush_period_s)
             commanded = watch_slave_commands(node)
+            deciding = watch_operator_decision(node)
             clients = parameter_clients(node, self.parameters)
             # The EventsExecutor: the recorder takes every message of the session, and the
             # single-threaded executor's wait-set rebuild per message cost it half a core.
@@ -154,7 +155,7 @@ class Session:
             if failed is None and not self._stop.is_set():
                 self._released_ns = time.time_ns()
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
-                failed, message = supervisor.supervise(recorder, processes)
+                failed, message = supervisor.supervise(recorder, processes, deciding)
                 self._ended_ns = time.time_ns()
             elif failed is not None:
                 supervisor.reason = "startup_failed"

@@ -13,7 +13,8 @@ phases of :mod:`.orchestrator`:
   through the nodes' parameter services;
 - the run (:meth:`Supervisor.supervise`), until one of the end reasons of
   :attr:`Supervisor.reason`: ``duration``, ``settled`` (the master's speed below
-  ``settle_speed`` and ``settle_angular_speed`` for ``settle_time_s`` after ``min_time_s``),
+  ``settle_speed`` and ``settle_angular_speed`` for ``settle_time_s`` after ``min_time_s``, and
+  its operator not deciding: :func:`watch_operator_decision`),
   ``stopped`` (a stop request) or ``node_died``; a :class:`Status` per second, and the CPU
   use and real-time grant of every process.
 
@@ -31,8 +32,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..contract import (COST, CUE_WRENCH, GRIPPER_POSE, MASTER_TWIST, OBJECT_POSE, RECORDED_TYPES, SLAVE_ARM,
-                        SLAVE_STATUS, TOPICS)
+from ..contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, HAPTIC_MASTER, MASTER_TWIST, OBJECT_POSE,
+                        RECORDED_TYPES, SLAVE_ARM, SLAVE_STATUS, TOPICS)
 from ..realtime import process_grant
 from .config import NodeSpec, SessionSettings, released_parameters
 from .launch import NodeProcess
@@ -79,6 +80,28 @@ def watch_slave_commands(node) -> threading.Event:
 
     node.create_subscription(DiagnosticArray, SLAVE_STATUS, on_status, offered(SLAVE_STATUS))
     return commanded
+
+
+def watch_operator_decision(node) -> threading.Event:
+    """An event set while the master's ``/diagnostics`` say its operator is deciding (a
+    re-grasping operator that has yielded to the cue and not yet committed to a grasp)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from ..nodes.qos import offered
+
+    deciding = threading.Event()
+
+    def on_diagnostics(message) -> None:
+        for status in message.status:
+            if status.hardware_id == HAPTIC_MASTER:
+                value = next((kv.value for kv in status.values if kv.key == "operator_deciding"), "false")
+                if value == "true":
+                    deciding.set()
+                else:
+                    deciding.clear()
+
+    node.create_subscription(DiagnosticArray, DIAGNOSTICS, on_diagnostics, offered(DIAGNOSTICS))
+    return deciding
 
 
 def parameter_clients(node, parameters: dict[str, Any]) -> dict[str, Any]:
@@ -181,8 +204,10 @@ class Supervisor:
                 return target, f"node {target} refused the session's parameter {refused[0][0]}: {refused[0][1]}"
         return None, ""
 
-    def supervise(self, recorder, processes: list[NodeProcess]) -> tuple[str | None, str]:
-        """The run phase: the grants of every process, then :meth:`_run_phase`."""
+    def supervise(self, recorder, processes: list[NodeProcess],
+                  deciding: threading.Event | None = None) -> tuple[str | None, str]:
+        """The run phase: the grants of every process, then :meth:`_run_phase` (which does not
+        call the run settled while ``deciding`` is set: the operator has not chosen its grasp)."""
         start = time.monotonic()
         cpu_start = self._cpu_sample(processes)
         self.realtime = {p.name: process_grant(p.pid) for p in processes}
@@ -190,10 +215,10 @@ class Supervisor:
         refused = [name for name, grant in self.realtime.items() if grant == "none"]
         self._log("real-time scheduling: " + ", ".join(f"{name} {grant}" for name, grant in self.realtime.items())
                   + (f" (not allowed for {', '.join(refused)}: normal priority)" if refused else ""))
-        return self._run_phase(recorder, processes, start, cpu_start)
+        return self._run_phase(recorder, processes, start, cpu_start, deciding or threading.Event())
 
     def _run_phase(self, recorder, processes: list[NodeProcess], start: float,
-                   cpu_start: dict[str, float | None]) -> tuple[str | None, str]:
+                   cpu_start: dict[str, float | None], deciding: threading.Event) -> tuple[str | None, str]:
         settings = self.settings
         next_status = start
         rest_since: float | None = None
@@ -218,7 +243,8 @@ class Supervisor:
                 at_rest = (math.sqrt(linear.x ** 2 + linear.y ** 2 + linear.z ** 2) < settings.settle_speed
                            and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2)
                            < settings.settle_angular_speed)
-                rest_since = (rest_since or now) if at_rest else None
+                # a master at rest while its operator still decides is not the end of the trial
+                rest_since = (rest_since or now) if at_rest and not deciding.is_set() else None
                 if rest_since is not None and elapsed >= settings.min_time_s \
                         and now - rest_since >= settings.settle_time_s:
                     self.reason = "settled"
