@@ -268,12 +268,15 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
         if common:
             off[t] = float(np.median([abs(goal[n] - regrasp[n]) / goal[n] for n in common]))
     if off:
-        out.append("- **The two unguided arms are the same operator** (the re-grasping operator with a zero cue is "
-                   "the goal operator, same seed, same start, same intent); their H still differs by a median of "
-                   + ", ".join(f"{t.upper()} {_percent(v)}" for t, v in off.items())
-                   + " per trial: the node system is not deterministic (message timing and scheduling vary from run to "
-                   "run, and with them the lost motion, below), which moves the final grasp, and near T2's "
-                   "singularity H changes fast with the grasp.")
+        spread = ", ".join(f"{t.upper()} {_percent(v)}" for t, v in off.items())
+        same = ("- **The two unguided arms are the same operator** (the re-grasping operator with a zero cue is "
+                "the goal operator, same seed, same start, same intent)")
+        if max(off.values()) < 0.005:
+            out.append(same + f": their H agrees per trial to a median of {spread}.")
+        else:
+            out.append(same + f"; their H still differs by a median of {spread} per trial: the node system is not "
+                       "deterministic (message timing and scheduling vary from run to run), which moves the final "
+                       "grasp, and near T2's singularity H changes fast with the grasp.")
     for t in names:
         on = [r for r in rows if r["trajectory"] == t and r.get("operator") == "regrasp" and r["guidance"] == "on"
               and np.isfinite(float(r["grasp_x"]))]
@@ -320,8 +323,7 @@ def _lost_motion_discussion(rows: list[dict]) -> list[str]:
     if free:
         text += (f"In the {len(free)} others the gripper followed the master to a median of {np.median(free):.2f} mm "
                  f"and at most {max(free):.2f} mm")
-        text += (": what shorter stalls keep from the slave, its drift correction makes up."
-                 if max(free) <= 1000 * LOST_MOTION_BOUND
+        text += (f", within the {1000 * LOST_MOTION_BOUND:.0f} mm bound." if max(free) <= 1000 * LOST_MOTION_BOUND
                  else f", above {1000 * LOST_MOTION_BOUND:.0f} mm: motion is still lost to stalls.")
     return [text.rstrip()]
 
