@@ -233,7 +233,7 @@ def test_lost_motion_discussion_tells_the_guards_and_halts_from_stalls():
     assert "In the 3 others the gripper followed the master to a median of 0.20 mm and at most 0.40 mm" in text
     assert "within the 2 mm bound" in text
     rows[3]["lost_motion"] = 0.003  # a stall loss beyond the bound is said as such
-    assert "motion is still lost to stalls" in report._lost_motion_discussion(rows)[0]
+    assert "1 of them lost more than 2 mm without a refusal or a halt" in report._lost_motion_discussion(rows)[0]
     del rows[0]["halted_time"]  # an older run: the causes cannot be told apart
     assert "cannot be told" in report._lost_motion_discussion(rows)[0]
 

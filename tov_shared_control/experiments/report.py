@@ -323,8 +323,10 @@ def _lost_motion_discussion(rows: list[dict]) -> list[str]:
     if free:
         text += (f"In the {len(free)} others the gripper followed the master to a median of {np.median(free):.2f} mm "
                  f"and at most {max(free):.2f} mm")
-        text += (f", within the {1000 * LOST_MOTION_BOUND:.0f} mm bound." if max(free) <= 1000 * LOST_MOTION_BOUND
-                 else f", above {1000 * LOST_MOTION_BOUND:.0f} mm: motion is still lost to stalls.")
+        beyond = [lost for lost in free if lost > 1000 * LOST_MOTION_BOUND]
+        text += (f", within the {1000 * LOST_MOTION_BOUND:.0f} mm bound." if not beyond
+                 else f"; {len(beyond)} of them lost more than {1000 * LOST_MOTION_BOUND:.0f} mm without a refusal "
+                      "or a halt (the slave slowed by its guards, or stalls beyond what it makes up).")
     return [text.rstrip()]
 
 
