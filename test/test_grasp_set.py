@@ -279,7 +279,9 @@ def test_admissible_cue_settles_at_a_bound_where_the_exact_cone_chatters():
         trace = runner.Runner("simulation")(trials.trial(approach, 12.0, True, "exact", shaping), "t1", "settle")
         t, speed = np.asarray(trace.speed_t), np.asarray(trace.linear_speed)
         tail_speeds[gain] = speed[t > t[-1] - 3.0].max()
-        assert MODEL.nearest(trace.final_grasp).distance < 2e-3  # on the object either way
+        # on the object either way: within 2 mm once settled, within the ±4 mm limit cycle across
+        # the edge (module docstring of grasp_set) while the exact cone chatters
+        assert MODEL.nearest(trace.final_grasp).distance < (2e-3 if gain else 5e-3)
     threshold = exp3.settle_thresholds()[0]
     assert tail_speeds[0.0] > 10 * threshold and tail_speeds[1000.0] < threshold, tail_speeds
 

@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 import warnings
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -295,29 +296,41 @@ def test_malformed_config_and_path_file_exit_2_naming_file_and_key(tmp_path):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
+@contextmanager
+def _watching(ros_domain, watch, topic: str):
+    """``(watched, publisher of topic, executor)``: ``watch(node)`` on a node of its own
+    context in the test's domain, torn down afterwards."""
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    try:
+        node = rclpy.create_node("watcher", context=context)
+        watched = watch(node)
+        publisher = node.create_publisher(DiagnosticArray, topic, 10)
+        executor = SingleThreadedExecutor(context=context)
+        executor.add_node(node)
+        yield watched, publisher, executor
+        executor.shutdown()
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
 def test_a_master_at_rest_does_not_end_the_run_while_its_operator_decides(ros_domain):
     """The run phase calls a resting master settled only once the master's /diagnostics no
     longer say its operator is deciding (a re-grasping operator that has not chosen its grasp)."""
     import threading
     from types import SimpleNamespace
 
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from rclpy.executors import SingleThreadedExecutor
 
-    from tov_shared_control.contract import DIAGNOSTICS
     from tov_shared_control.session.config import SessionSettings
     from tov_shared_control.session.supervisor import Supervisor, watch_operator_decision
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=ros_domain.domain_id)
-    try:
-        node = rclpy.create_node("watcher", context=context)
-        deciding = watch_operator_decision(node)
-        publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS, 10)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-
+    with _watching(ros_domain, watch_operator_decision, DIAGNOSTICS) as (deciding, publisher, executor):
         def report(node_name: str, value: str) -> None:
             publisher.publish(DiagnosticArray(status=[DiagnosticStatus(
                 hardware_id=node_name, values=[KeyValue(key="operator_deciding", value=value)])]))
@@ -341,8 +354,6 @@ def test_a_master_at_rest_does_not_end_the_run_while_its_operator_decides(ros_do
         assert supervisor.reason == "settled" and 0.8 + settings.settle_time_s <= elapsed < 1.5
         report("haptic_master", "false")
         assert not deciding.is_set()
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
@@ -350,9 +361,7 @@ def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
     it never does (a velocity-coupled slave that misses the operator's first twists loses them)."""
     import threading
 
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-    from rclpy.executors import SingleThreadedExecutor
 
     from tov_shared_control.session.config import SessionSettings
     from tov_shared_control.session.supervisor import Supervisor, watch_slave_commands
@@ -363,15 +372,7 @@ def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
     failed, message = supervisor.wait_until_commanded(never, [], started + 0.3)
     assert failed == "slave_arm" and MASTER_TWIST in message and time.monotonic() - started < 2.0
 
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=ros_domain.domain_id)
-    try:
-        node = rclpy.create_node("watcher", context=context)
-        commanded = watch_slave_commands(node)
-        publisher = node.create_publisher(DiagnosticArray, SLAVE_STATUS, 10)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-
+    with _watching(ros_domain, watch_slave_commands, SLAVE_STATUS) as (commanded, publisher, executor):
         def publish(status: str) -> None:
             publisher.publish(DiagnosticArray(status=[DiagnosticStatus(
                 name="slave_arm", values=[KeyValue(key="status", value=status)])]))
@@ -384,10 +385,6 @@ def test_start_up_waits_for_the_slave_to_be_commanded(ros_domain):
         publish("joint_limit")  # commanded, whatever else limits it
         assert commanded.is_set()
         assert supervisor.wait_until_commanded(commanded, [], time.monotonic() + 0.3) == (None, "")
-        executor.shutdown()
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=context)
 
 
 def test_the_slave_is_commanded_before_the_operator_starts(tmp_path):

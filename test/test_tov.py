@@ -167,7 +167,11 @@ def test_random_arms_property(tmp_path_factory, arm_seed, scene_seed):
     result = problem.evaluate(grasp, q_start, "exact")
     assert result.status in FAILED + ("ok",)
     assume(well_conditioned(result))
-    assert relative_error(result.gradient, fd_gradient(problem, grasp, q_start, result)) <= GRADIENT_TOLERANCE
+    # The reference is only as good as its own agreement at two steps: on some random arms the
+    # joint path's Newton tolerance leaves a few 1e-6 of noise in the differences.
+    reference = fd_gradient(problem, grasp, q_start, result)
+    reference_error = relative_error(reference, fd_gradient(problem, grasp, q_start, result, step=2e-6))
+    assert relative_error(result.gradient, reference) <= max(GRADIENT_TOLERANCE, 10 * reference_error)
 
 
 @pytest.mark.parametrize("name, q5", [("t3", 0.01), ("t2", 0.01), ("t2", 0.003)])
