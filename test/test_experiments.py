@@ -211,11 +211,14 @@ def test_slave_status_time_from_its_diagnostics_by_hand(monkeypatch):
     monkeypatch.setattr(session_bag, "read_messages", lambda bag, topics: [
         ("/diagnostics", int(1e9 * (10.0 + t)), m) for t, m in reports])
     data = SimpleNamespace(start_ns=int(10e9), end_ns=int(13e9))
-    assert runner.status_time_from_bag(None, data, GUARD_REFUSALS, 0.5, 2.8) == pytest.approx(1.3)
-    assert runner.status_time_from_bag(None, data, GUARD_REFUSALS, None, None) == pytest.approx(0.5 + 0.9)
+    changes = runner.slave_status_changes(None)
+    assert [status for _, status in changes] == ["ok", "stale_command", "ok", "singular_stop", "velocity_limited",
+                                                 "joint_limit", "stale_command"]
+    assert runner.status_time(changes, data, GUARD_REFUSALS, 0.5, 2.8) == pytest.approx(1.3)
+    assert runner.status_time(changes, data, GUARD_REFUSALS, None, None) == pytest.approx(0.5 + 0.9)
     halted = (SlaveStatus.STALE_COMMAND,)
-    assert runner.status_time_from_bag(None, data, halted, 0.5, 2.8) == pytest.approx(0.2)
-    assert runner.status_time_from_bag(None, data, halted, None, None) == pytest.approx(0.5 + 0.1)
+    assert runner.status_time(changes, data, halted, 0.5, 2.8) == pytest.approx(0.2)
+    assert runner.status_time(changes, data, halted, None, None) == pytest.approx(0.5 + 0.1)
 
 
 def test_lost_motion_discussion_tells_the_guards_and_halts_from_stalls():

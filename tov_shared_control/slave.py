@@ -176,8 +176,7 @@ class SlaveArm:
         self.configure(settings)
         self._command = np.zeros(6)
         self._command_time: float | None = None
-        self._command_stamp: float | None = None
-        self._tracking = False  # the command is stamped: the reference integrates the twists
+        self._command_stamp: float | None = None  # None: unstamped, the plain coupling
         self._set_state(q0)
         self._anchor = self.tip_pose.copy()  # X_r before the held command (module docstring)
         self._clock = 0.0  # time of the latest step or command
@@ -218,7 +217,6 @@ class SlaveArm:
         if integrate:
             self._anchor = _moved(self._anchor, interval * self.gripper_twist(master_twist))
         self._command_stamp = stamp
-        self._tracking = stamp is not None
         self._command = master_twist
         self._command_time = self._clock = float(time)
         if not integrate:  # no interval to integrate (unstamped, the first twist, after a halt): nothing is owed
@@ -255,7 +253,7 @@ class SlaveArm:
         """After a step: forget what a guard refused on purpose, bound the rest (module docstring)."""
         self._clock = time
         pose = self.tip_pose
-        if not self._tracking or status in _REFUSALS or self.settings.drift_gain == 0.0:
+        if self._command_stamp is None or status in _REFUSALS or self.settings.drift_gain == 0.0:
             self._aim_at(pose, time)
             return
         error = self._drift_error(time)
@@ -264,8 +262,7 @@ class SlaveArm:
         if linear > settings.max_drift or angular > settings.max_drift_angle:
             shrink_p = min(1.0, settings.max_drift / linear) if linear > 0.0 else 1.0
             shrink_r = min(1.0, settings.max_drift_angle / angular) if angular > 0.0 else 1.0
-            self._aim_at(make_transform(exp3(shrink_r * error[3:]) @ pose[:3, :3], pose[:3, 3] + shrink_p * error[:3]),
-                         time)
+            self._aim_at(_moved(pose, np.concatenate([shrink_p * error[:3], shrink_r * error[3:]])), time)
 
     def set_null_space_gradient(self, gradient: np.ndarray | None) -> None:
         """``∇_N H`` (n,) at about the current configuration, or ``None`` (no self-motion)."""
@@ -324,7 +321,7 @@ class SlaveArm:
             self._settle_drift(SlaveStatus.STALE_COMMAND, time)
             return SlaveStep(SlaveStatus.STALE_COMMAND, self.joint_velocity, condition, f"halted: {age}")
         world_twist = self.gripper_twist(self._command)
-        if settings.drift_gain > 0.0 and self._tracking:
+        if settings.drift_gain > 0.0 and self._command_stamp is not None:
             world_twist = world_twist + settings.drift_gain * self._drift_error(time)
         qdot = self.dls_velocity(world_twist)
         status, message = SlaveStatus.OK, "ok"

@@ -311,7 +311,7 @@ def _lost_motion_discussion(rows: list[dict]) -> list[str]:
         return [text + "This run did not record when the slave's guards refused motion or the slave halted "
                 "(`refused_time`, `halted_time`), so the loss to stalls cannot be told from the loss to the guards."]
     refusing = _refusing(rows)
-    halting = [r for r in _halting(rows) if r not in refusing]
+    halting = [r for r in _halting(rows) if _seconds(r, "refused_time") == 0.0]  # each trial counted once
     for group, what in ((refusing, "the slave's guards refused motion on purpose (a singular stop or a joint at its "
                                    "limit margin: `refused_time` > 0)"),
                         (halting, "the slave halted on a stale command (the twists stalled for longer than "
@@ -319,7 +319,7 @@ def _lost_motion_discussion(rows: list[dict]) -> list[str]:
         lost = _millimetres(group)
         if lost:
             text += (f"In {len(group)} trials {what}: median {np.median(lost):.1f} mm, at most {max(lost):.1f} mm. ")
-    free = _millimetres([r for r in rows if r not in refusing and r not in halting])
+    free = _millimetres([r for r in rows if _seconds(r, "refused_time") == 0.0 and _seconds(r, "halted_time") == 0.0])
     if free:
         text += (f"In the {len(free)} others the gripper followed the master to a median of {np.median(free):.2f} mm "
                  f"and at most {max(free):.2f} mm")

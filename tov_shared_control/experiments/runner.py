@@ -223,8 +223,9 @@ def trace_from_bag(bag: Path, problem: TOVProblem, history: bool = True) -> simu
         trace.q_final = joint_state_to_q(data.joint_states[-1], viper())
     trace.lost_motion = lost_motion_from_bag(bag, data)
     window = summary.get("released_s"), summary.get("ended_s")
-    trace.refused_time = status_time_from_bag(bag, data, GUARD_REFUSALS, *window)
-    trace.halted_time = status_time_from_bag(bag, data, (SlaveStatus.STALE_COMMAND,), *window)
+    changes = slave_status_changes(bag)  # one pass over the bag's diagnostics for both times
+    trace.refused_time = status_time(changes, data, GUARD_REFUSALS, *window)
+    trace.halted_time = status_time(changes, data, (SlaveStatus.STALE_COMMAND,), *window)
     if trace.final_grasp is None or trace.q_final is None:
         trace.status = "no_grasp"
         trace.final_H = float(summary["H_end"]) if summary.get("H_end") is not None else float("inf")
@@ -259,21 +260,26 @@ def _history(trace: simulation.Trace, data, recomputed, summary: dict) -> None:
                                if values.get("cue") == "suggestion"), None)
 
 
-def status_time_from_bag(bag: Path, data, statuses: Iterable[SlaveStatus], released_s: float | None,
-                         ended_s: float | None) -> float:
-    """Time (s) between the release and the end of the run in which the slave's ``/diagnostics``
-    status was one of ``statuses``: it reports on every change of status, so a status holds
-    until its next report."""
+def slave_status_changes(bag: Path) -> list[tuple[int, str]]:
+    """``(receive time ns, status)`` of every ``/diagnostics`` report of the slave in ``bag``."""
     from ..session.bag import node_status, read_messages
 
-    start = data.start_ns + int(1e9 * (released_s or 0.0))
-    end = data.start_ns + int(1e9 * ended_s) if ended_s is not None else data.end_ns
-    wanted = {status.value for status in statuses}
     changes = []
     for _, t, message in read_messages(bag, DIAGNOSTICS_TOPICS):
         status = node_status(message, SLAVE_ARM)
         if status is not None:
             changes.append((t, next((kv.value for kv in status.values if kv.key == "status"), "")))
+    return changes
+
+
+def status_time(changes: list[tuple[int, str]], data, statuses: Iterable[SlaveStatus], released_s: float | None,
+                ended_s: float | None) -> float:
+    """Time (s) between the release and the end of the run in which the slave's status (its
+    reports ``changes``, :func:`slave_status_changes`) was one of ``statuses``: it reports on
+    every change of status, so a status holds until its next report."""
+    start = data.start_ns + int(1e9 * (released_s or 0.0))
+    end = data.start_ns + int(1e9 * ended_s) if ended_s is not None else data.end_ns
+    wanted = {status.value for status in statuses}
     total = 0
     for (t, status), (t_next, _) in zip(changes, changes[1:] + [(end, "")]):
         if status in wanted:
