@@ -217,7 +217,7 @@ class SlaveArmNode(Node):
             stamp = time_to_nanoseconds(message.header.stamp)
         now = self.get_clock().now().nanoseconds * 1e-9
         with self._lock:
-            self.arm.command(twist, now, stamp * 1e-9 if stamp > 0 else None)
+            self.arm.command(twist, now, stamp_seconds(stamp))
 
     def _tick(self, now: int) -> None:
         gap = self._period if self._last_time is None else max(1e-6, (now - self._last_time) * 1e-9)
@@ -269,12 +269,16 @@ def command_from_twist(node: Node, arm: SlaveArm, message: TwistStamped) -> str 
     try:
         if message.header.frame_id != MASTER_BASE:
             raise ValueError(f"frame {message.header.frame_id!r}, expected {MASTER_BASE!r}")
-        stamp = time_to_nanoseconds(message.header.stamp)
         arm.command(twist_stamped_to_numpy(message, "twist"), node.get_clock().now().nanoseconds * 1e-9,
-                    stamp * 1e-9 if stamp > 0 else None)
+                    stamp_seconds(time_to_nanoseconds(message.header.stamp)))
     except ValueError as error:
         return str(error)
     return None
+
+
+def stamp_seconds(stamp_ns: int) -> float | None:
+    """A twist's stamp for the drift correction (s), or None for a zero stamp, which cannot be trusted."""
+    return stamp_ns * 1e-9 if stamp_ns > 0 else None
 
 
 def arm_report(arm: SlaveArm | None, step: SlaveStep | None) -> tuple[int, str, dict[str, str]]:
