@@ -157,9 +157,11 @@ def test_session_records_every_topic_and_stops_cleanly_on_a_signal(tmp_path, sto
     assert (summary["trajectory"], summary["operator"], summary["exit_code"], summary["failed_node"]) == \
         ("t1", "goal", 0, None)
     assert summary["duration_s"] > 1.0
-    # the run phase: released before the first status line, ended by the signal a second later
+    # the run phase: released before the first status line, ended by the signal a second later.
+    # The nodes are stopped right after the run ends, so the bag's last message may precede the
+    # end by a few ms (the CI saw 1 ms); 0.1 s still tells an end inside the recording.
     assert summary["end_reason"] == "stopped"
-    assert 0 < summary["released_s"] < summary["ended_s"] <= summary["duration_s"]
+    assert 0 < summary["released_s"] < summary["ended_s"] <= summary["duration_s"] + 0.1
     assert summary["ended_s"] - summary["released_s"] >= 1.0
     grasp = summary["final_grasp"]
     assert len(grasp["position"]) == 3 and abs(sum(v * v for v in grasp["orientation"]) - 1.0) < 1e-6
