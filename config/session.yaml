@@ -50,8 +50,8 @@ haptic_master:
     operator_stiffness_angular: 1.0    # N m/rad, >0..100
     operator_damping_linear: 10.0      # N s/m, 0..1000
     operator_damping_angular: 0.1      # N m s/rad, 0..10
-    operator_max_force: 5.0            # N, >0..100: the pull is bounded, a cue can win
-    operator_max_torque: 0.3           # N m, >0..10
+    operator_max_force: 5.0            # N, >0..100: bounded, above the cue's 3 N (the person decides)
+    operator_max_torque: 0.5           # N m, >0..10: 5 N at 0.1 m, above the cue's 0.3 N m
     operator_noise: 0.0                # N (standard deviation), 0..10
     seed: 0
 

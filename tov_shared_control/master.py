@@ -289,14 +289,22 @@ class PassiveOperator:
 
 @dataclass(frozen=True)
 class Impedance:
-    """The operator's arm: stiffness, damping and the bounds of its pull."""
+    """The operator's arm: stiffness, damping and the bounds of its pull.
+
+    The bounds keep the decision the person's (paper §V: "it is ultimately up to the user's
+    decision where to grasp"): a person can always overpower the cue, in rotation as in
+    translation. ``max_force`` 5 N is a comfortable steady push on a stylus, and the cue's
+    3 N (:class:`~.cue.CueSettings`) is 60 % of it; ``max_torque`` is the same bound at the
+    0.1 m/rad scale used for every rotation here (the tremor below, the object model's metric,
+    the cue's own 3 N / 0.3 N·m), 5 N × 0.1 m = 0.5 N·m, so the cue's 0.3 N·m is 60 % of it too.
+    """
 
     stiffness_linear: float = 100.0
     stiffness_angular: float = 1.0
     damping_linear: float = 10.0
     damping_angular: float = 0.1
     max_force: float = 5.0
-    max_torque: float = 0.3
+    max_torque: float = 0.5
     noise: float = 0.0
     """Standard deviation (N; N·m per 0.1 m for torques) of white force noise (tremor)."""
 
