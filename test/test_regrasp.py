@@ -8,6 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tov_shared_control.cue import CueSettings
 from tov_shared_control.grasp_set import ObjectModel
 from tov_shared_control.lie import exp3, exp6, log3, make_transform
 from tov_shared_control.master import GoalOperator, HapticMaster, Impedance, advance, pose_error
@@ -104,6 +105,30 @@ def test_a_felt_torque_turns_the_aim_and_it_commits_on_an_admissible_grasp():
     push = np.array([0.0, 0.0, 2.0, 0.0, 0.0, 0.0])  # straight up, off the top face
     run(operator, master, push, 3.0)
     assert np.linalg.norm(pose_error(operator.aim, master.pose)) < 1e-3
+
+
+@settings(max_examples=10, deadline=None)
+@given(direction=vectors.filter(lambda v: np.linalg.norm(v[:3]) > 0.1 and np.linalg.norm(v[3:]) > 0.1))
+def test_a_committed_operator_overpowers_the_strongest_default_cue(direction):
+    """The grasp stays the person's (paper §V): with the default bounds a committed operator brings
+    the master back to its decided grasp from 3 cm and 0.3 rad away, against the largest wrench
+    the default cue renders (3 N, 0.3 N·m) pushing it further off. A torque bound equal to the
+    cue's would leave the master where the cue took it."""
+    cue_settings = CueSettings()
+    operator = RegraspOperator(np.eye(4), MODEL, coupling_for(TOP_GRASP, np.eye(4), np.eye(4)), Impedance())
+    master = HapticMaster()
+    run(operator, master, np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.1]), 0.05)  # felt: it has yielded
+    run(operator, master, np.zeros(6), 1.1 * operator.settings.settle_time)
+    assert operator.committed
+    off = np.concatenate([0.03 * direction[:3] / np.linalg.norm(direction[:3]),
+                          0.3 * direction[3:] / np.linalg.norm(direction[3:])])
+    master.pose, master.twist = operator.aim @ exp6(off), np.zeros(6)
+    away = pose_error(master.pose, operator.aim)
+    cue = np.concatenate([cue_settings.max_force * away[:3] / np.linalg.norm(away[:3]),
+                          cue_settings.max_torque * away[3:] / np.linalg.norm(away[3:])])
+    run(operator, master, cue, 6.0)
+    error = pose_error(operator.aim, master.pose)
+    assert np.linalg.norm(error[:3]) < 1e-3 and np.linalg.norm(error[3:]) < 1e-2
 
 
 def test_an_aim_turned_towards_a_side_face_settles_on_that_face():
