@@ -14,10 +14,14 @@ import numpy as np
 from ..errors import InputError
 from . import accuracy, collision, exp1, exp2, exp3, figures, scene_scan, two_link
 from .tables import column, read_csv
+from .trials import REGRASP
 
 SETUP_FILE = "setup.json"
 REPORT_FILE = "report.md"
 LOST_MOTION_BOUND = 0.002  # m: the median lost motion an arm may have (experiment 2's issue)
+HOLDS_OBJECT = REGRASP.settle_distance
+"""m (0.1 m/rad): a final grasp this close to an admissible grasp holds the box; the re-grasping
+operator's own stillness tolerance, the finest distance it tells apart."""
 CSV = {"two_link": "two_link.csv", "two_link_path": "two_link_path.csv", "exp1": "exp1.csv",
        "exp1_paper": "exp1_paper.csv", "exp2": "exp2.csv", "accuracy": "accuracy.csv", "exp3": "exp3.csv",
        "collision": "collision.csv", "scene": "scene.csv"}
@@ -282,12 +286,17 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
               and np.isfinite(float(r["grasp_x"]))]
         faces = [model.nearest(exp2.grasp_of(r)).face for r in on]
         moved = sum(1 for f in faces if f != "+z")
+        holding = sum(1 for r in on if float(r["distance_to_admissible"]) <= HOLDS_OBJECT)
         c = by.get((t, "regrasp", "H"))
         if on and c is not None:
             out.append(f"- **{t.upper()}, re-grasping operator:** H {_fmt(c['mean_off'])} → {_fmt(c['mean_on'])} "
                        f"({_percent(c['reduction'])}, "
                        f"paper {'~0 %' if t == 't3' else _percent(c['paper_reduction'])}); "
-                       f"{moved} of {len(on)} guided trials ended on another face than the top one.")
+                       f"{moved} of {len(on)} guided trials ended on another face than the top one; "
+                       f"{holding} of {len(on)} on a grasp that holds the box (within "
+                       f"{1000 * HOLDS_OBJECT:.0f} mm of an admissible grasp)"
+                       + ("." if holding == len(on) else
+                          f"; the reduction above still counts the {len(on) - holding} that do not."))
     out += _lost_motion_discussion(rows)
     return out
 
