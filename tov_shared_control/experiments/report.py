@@ -287,6 +287,10 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
         faces = [model.nearest(exp2.grasp_of(r)).face for r in on]
         moved = sum(1 for f in faces if f != "+z")
         holding = sum(1 for r in on if float(r["distance_to_admissible"]) <= HOLDS_OBJECT)
+        unguided_ok = {r["trial"] for r in rows if r["trajectory"] == t and r.get("operator") == "regrasp"
+                       and r["guidance"] == "off" and r.get("status", "ok") == "ok"}
+        counted_loose = sum(1 for r in on if float(r["distance_to_admissible"]) > HOLDS_OBJECT
+                            and r.get("status", "ok") == "ok" and r["trial"] in unguided_ok)
         c = by.get((t, "regrasp", "H"))
         if on and c is not None:
             out.append(f"- **{t.upper()}, re-grasping operator:** H {_fmt(c['mean_off'])} → {_fmt(c['mean_on'])} "
@@ -295,8 +299,16 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                        f"{moved} of {len(on)} guided trials ended on another face than the top one; "
                        f"{holding} of {len(on)} on a grasp that holds the box (within "
                        f"{1000 * HOLDS_OBJECT:.0f} mm of an admissible grasp)"
-                       + ("." if holding == len(on) else
-                          f"; the reduction above still counts the {len(on) - holding} that do not."))
+                       + (f"; the reduction above counts {counted_loose} that do not (ok rows of ok pairs)."
+                          if counted_loose else "."))
+            unguided = [1000 * float(r["distance_to_admissible"]) for r in rows if r["trajectory"] == t
+                        and r.get("operator") == "regrasp" and r["guidance"] == "off"]
+            if c["reduction"] < 0 and unguided:
+                out.append(f"  H rose with guidance: its unguided intents, the top grasp shifted and tilted (the "
+                           f"trial spread), are a median {np.median(unguided):.1f} mm from an admissible grasp, and "
+                           "guided it commits to an admissible one and gives the tilt up: on this path its "
+                           "unguided grasps, off the admissible set, are better than the admissible ones the cue "
+                           "led it to.")
     out += _lost_motion_discussion(rows)
     return out
 
@@ -327,10 +339,11 @@ def _lost_motion_discussion(rows: list[dict]) -> list[str]:
                                   "command_timeout: `halted_time` > 0), whose motion is not made up, by design")):
         lost = _millimetres(group)
         if lost:
-            text += (f"In {len(group)} trials {what}: median {np.median(lost):.1f} mm, at most {max(lost):.1f} mm. ")
+            text += (f"In {len(group)} trial{'s' if len(group) > 1 else ''} {what}: median {np.median(lost):.1f} mm, at most {max(lost):.1f} mm. ")
     free = _millimetres([r for r in rows if _seconds(r, "refused_time") == 0.0 and _seconds(r, "halted_time") == 0.0])
     if free:
-        text += (f"In the {len(free)} others the gripper followed the master to a median of {np.median(free):.2f} mm "
+        which = f"the {len(free)} others" if len(free) < len(every) else f"all {len(free)} trials"
+        text += (f"In {which} the gripper followed the master to a median of {np.median(free):.2f} mm "
                  f"and at most {max(free):.2f} mm")
         beyond = [lost for lost in free if lost > 1000 * LOST_MOTION_BOUND]
         text += (f", within the {1000 * LOST_MOTION_BOUND:.0f} mm bound." if not beyond
