@@ -40,7 +40,9 @@ Parameters (:class:`RegraspSettings`), human-like and documented with why:
 * ``max_offset`` 0.08 m: how far from a grasp that holds the object the operator lets the cue
   take its aim (at the object model's 0.1 m/rad, a turn of 0.8 rad ≈ 46°: a person turns the
   wrist far enough to try the neighbouring face, whose grasps are 90° away, but does not let
-  the gripper wander off the object);
+  the gripper wander off the object). That holds for a pure turn: the distance also counts
+  translation, and a cue that moves the aim off the face while it turns it spends the budget
+  before the turn passes 45° (experiment 2's T2, README);
 * ``settle_distance`` 0.002 m, ``settle_time`` 1.0 s: an aim that stays within 2 mm (or
   0.02 rad at 0.1 m/rad) for a second is a decision; ``decision_time`` 6 s: a person does not
   follow a push for ever, they decide within a few seconds of feeling it;
