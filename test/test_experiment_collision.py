@@ -76,3 +76,14 @@ def test_collision_needs_the_session_backend_and_its_report_comes_from_the_csv(t
     assert "| TOV cue | -76.7 ± 25.2 | 3 of 3 |" in text and "| combined suggestion | 23.3 ± 15.3 | 0 of 3 |" in text
     assert "](collision.png)" in text and (tmp_path / "collision.png").read_bytes()[:4] == b"\x89PNG"
     assert read_csv(tmp_path / "collision.csv", collision.COLUMNS)[0]["condition"] == "tov_cue"
+
+
+def test_collision_runs_in_the_scene_its_shelf_stands_in(tmp_path, capsys):
+    """The shelf and the clearance are placed for the original scene's T1: its sessions run there
+    whatever the other experiments' default, and another scene is refused by name."""
+    assert cli.main(["collision", "--out", str(tmp_path), "--scene", "paper"]) == 2
+    assert "--scene" in capsys.readouterr().err
+    for experiment, scene in (("collision", "original"), ("exp3", "paper"), ("exp2", "paper")):
+        args = cli.parser().parse_args([experiment, "--out", str(tmp_path)])
+        cli._check(args)
+        assert args.scene == scene

@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ..scene import Scene
+from ..scene import ORIGINAL, Scene
 from . import (accuracy, collision, effort_cost, exp1, exp2, exp3, redundant, report, runner, scene_scan, trials,
                two_link)
 from .progress import ProgressBar
@@ -64,8 +64,9 @@ def parser() -> argparse.ArgumentParser:
                         "redundant and effort: simulation only; collision: session only)")
     p.add_argument("--suggestion-workers", type=int, default=1,
                    help="exp3, scene: processes of the global suggestion search (≥ 1)")
-    p.add_argument("--scene", default="paper",
-                   help="exp1/exp2/exp3: the scene (paper, original, or a scene YAML file; default paper)")
+    p.add_argument("--scene", default=None,
+                   help="exp1/exp2/exp3: the scene (paper, original, or a scene YAML file; default paper); "
+                        "collision runs in the original scene, where its shelf stands")
     p.add_argument("--resume", action="store_true",
                    help="session backend: read back the trials whose bag in DIR/bags already holds a finished "
                         "session instead of running them again")
@@ -96,6 +97,10 @@ def _check(args: argparse.Namespace) -> None:
     if args.experiment == "collision" and args.backend not in (None, "session") and not args.from_csv:
         raise InputError("--backend", "", "the collision experiment runs through the node system only (session)")
     args.backend = args.backend or ("simulation" if args.experiment == "redundant" else runner.BACKENDS[0])
+    if args.experiment == "collision" and args.scene not in (None, ORIGINAL):
+        raise InputError("--scene", "", f"the collision experiment's shelf stands at T1's end in the "
+                                        f"{ORIGINAL} scene; got {args.scene!r}")
+    args.scene = args.scene or (ORIGINAL if args.experiment == "collision" else "paper")
     operators = tuple(o.strip() for o in args.operators.split(",") if o.strip())
     if not operators or any(o not in exp2.OPERATORS for o in operators):
         raise InputError("--operators", "", f"expected a comma-separated subset of {','.join(exp2.OPERATORS)}, "
