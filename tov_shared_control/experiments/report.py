@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,9 @@ from ..errors import InputError
 from . import accuracy, collision, exp1, exp2, exp3, figures, scene_scan, two_link
 from .tables import column, read_csv
 from .trials import REGRASP
+
+if TYPE_CHECKING:
+    from ..grasp_set import ObjectModel
 
 SETUP_FILE = "setup.json"
 REPORT_FILE = "report.md"
@@ -282,34 +286,44 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                        "deterministic (message timing and scheduling vary from run to run), which moves the final "
                        "grasp, and near T2's singularity H changes fast with the grasp.")
     for t in names:
-        on = [r for r in rows if r["trajectory"] == t and r.get("operator") == "regrasp" and r["guidance"] == "on"
-              and np.isfinite(float(r["grasp_x"]))]
-        faces = [model.nearest(exp2.grasp_of(r)).face for r in on]
-        moved = sum(1 for f in faces if f != "+z")
-        holding = sum(1 for r in on if float(r["distance_to_admissible"]) <= HOLDS_OBJECT)
-        unguided_ok = {r["trial"] for r in rows if r["trajectory"] == t and r.get("operator") == "regrasp"
-                       and r["guidance"] == "off" and r.get("status", "ok") == "ok"}
-        counted_loose = sum(1 for r in on if float(r["distance_to_admissible"]) > HOLDS_OBJECT
-                            and r.get("status", "ok") == "ok" and r["trial"] in unguided_ok)
         c = by.get((t, "regrasp", "H"))
-        if on and c is not None:
-            out.append(f"- **{t.upper()}, re-grasping operator:** H {_fmt(c['mean_off'])} → {_fmt(c['mean_on'])} "
-                       f"({_percent(c['reduction'])}, "
-                       f"paper {'~0 %' if t == 't3' else _percent(c['paper_reduction'])}); "
-                       f"{moved} of {len(on)} guided trials ended on another face than the top one; "
-                       f"{holding} of {len(on)} on a grasp that holds the box (within "
-                       f"{1000 * HOLDS_OBJECT:.0f} mm of an admissible grasp)"
-                       + (f"; the reduction above counts {counted_loose} that do not (ok rows of ok pairs)."
-                          if counted_loose else "."))
-            unguided = [1000 * float(r["distance_to_admissible"]) for r in rows if r["trajectory"] == t
-                        and r.get("operator") == "regrasp" and r["guidance"] == "off"]
-            if c["reduction"] < 0 and unguided:
-                out.append(f"  H rose with guidance: its unguided intents, the top grasp shifted and tilted (the "
-                           f"trial spread), are a median {np.median(unguided):.1f} mm from an admissible grasp, and "
-                           "guided it commits to an admissible one and gives the tilt up: on this path its "
-                           "unguided grasps, off the admissible set, are better than the admissible ones the cue "
-                           "led it to.")
+        if c is not None:
+            out += _regrasp_discussion(t, rows, c, model)
     out += _lost_motion_discussion(rows)
+    return out
+
+
+def _arm(rows: list[dict], trajectory: str, operator: str, guidance: str) -> list[dict]:
+    """The rows of one arm ``(trajectory, operator, guidance)``."""
+    return [r for r in rows if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) ==
+            (trajectory, operator, guidance)]
+
+
+def _regrasp_discussion(trajectory: str, rows: list[dict], comparison: dict, model: ObjectModel) -> list[str]:
+    """Where the re-grasping operator's guided grasps ended (face, on the admissible set or not)
+    and, when H rose with guidance, why."""
+    on = [r for r in _arm(rows, trajectory, "regrasp", "on") if np.isfinite(float(r["grasp_x"]))]
+    off = _arm(rows, trajectory, "regrasp", "off")
+    if not on:
+        return []
+    moved = sum(1 for r in on if model.nearest(exp2.grasp_of(r)).face != "+z")
+    holding = sum(1 for r in on if float(r["distance_to_admissible"]) <= HOLDS_OBJECT)
+    paired = {r["trial"] for r in off if r.get("status", "ok") == "ok"}
+    counted_loose = sum(1 for r in on if float(r["distance_to_admissible"]) > HOLDS_OBJECT
+                        and r.get("status", "ok") == "ok" and r["trial"] in paired)
+    paper = "~0 %" if trajectory == "t3" else _percent(comparison["paper_reduction"])
+    out = [f"- **{trajectory.upper()}, re-grasping operator:** H {_fmt(comparison['mean_off'])} → "
+           f"{_fmt(comparison['mean_on'])} ({_percent(comparison['reduction'])}, paper {paper}); "
+           f"{moved} of {len(on)} guided trials ended on another face than the top one; {holding} of {len(on)} "
+           f"on a grasp that holds the box (within {1000 * HOLDS_OBJECT:.0f} mm of an admissible grasp)"
+           + (f"; the reduction above counts {counted_loose} that do not (ok rows of ok pairs)."
+              if counted_loose else ".")]
+    if comparison["reduction"] < 0 and off:
+        unguided = np.median([1000 * float(r["distance_to_admissible"]) for r in off])
+        out.append(f"  H rose with guidance: its unguided intents, the top grasp shifted and tilted (the trial "
+                   f"spread), are a median {unguided:.1f} mm from an admissible grasp, and guided it commits to an "
+                   "admissible one and gives the tilt up: on this path its unguided grasps, off the admissible "
+                   "set, are better than the admissible ones the cue led it to.")
     return out
 
 
@@ -339,7 +353,8 @@ def _lost_motion_discussion(rows: list[dict]) -> list[str]:
                                   "command_timeout: `halted_time` > 0), whose motion is not made up, by design")):
         lost = _millimetres(group)
         if lost:
-            text += (f"In {len(group)} trial{'s' if len(group) > 1 else ''} {what}: median {np.median(lost):.1f} mm, at most {max(lost):.1f} mm. ")
+            trials = f"{len(group)} trial{'s' if len(group) > 1 else ''}"
+            text += f"In {trials} {what}: median {np.median(lost):.1f} mm, at most {max(lost):.1f} mm. "
     free = _millimetres([r for r in rows if _seconds(r, "refused_time") == 0.0 and _seconds(r, "halted_time") == 0.0])
     if free:
         which = f"the {len(free)} others" if len(free) < len(every) else f"all {len(free)} trials"
@@ -384,8 +399,7 @@ def _exp2_arms(rows: list[dict]) -> list[str]:
     out = []
     arms = dict.fromkeys((r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows)
     for trajectory, operator, guidance in arms:
-        arm = [r for r in rows
-               if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == (trajectory, operator, guidance)]
+        arm = _arm(rows, trajectory, operator, guidance)
         statuses = dict.fromkeys(str(r["status"]) for r in arm)
         counts = ", ".join(f"{s} {sum(1 for r in arm if str(r['status']) == s)}" for s in statuses)
         faces = [model.nearest(exp2.grasp_of(r)).face for r in arm if np.isfinite(float(r["grasp_x"]))]
