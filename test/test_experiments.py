@@ -232,7 +232,7 @@ def test_lost_motion_discussion_tells_the_guards_and_halts_from_stalls():
     assert "median over all trials is 2.2 mm" in text  # of 50, 30, 4, 0.2, 0.4 and 0.1 mm
     assert "1 of 1 arms have a median above 2 mm" in text
     assert "In 2 trials the slave's guards refused motion" in text and "median 40.0 mm, at most 50.0 mm" in text
-    assert "In 1 trials the slave halted on a stale command" in text and "median 4.0 mm, at most 4.0 mm" in text
+    assert "In 1 trial the slave halted on a stale command" in text and "median 4.0 mm, at most 4.0 mm" in text
     assert "In the 3 others the gripper followed the master to a median of 0.20 mm and at most 0.40 mm" in text
     assert "within the 2 mm bound" in text
     rows[3]["lost_motion"] = 0.003  # a stall loss beyond the bound is said as such
