@@ -221,6 +221,28 @@ def test_slave_status_time_from_its_diagnostics_by_hand(monkeypatch):
     assert runner.status_time(changes, data, halted, None, None) == pytest.approx(0.5 + 0.1)
 
 
+def test_regrasp_discussion_counts_the_grasps_that_hold_the_box_and_says_why_H_rose():
+    """Guided grasps within the operator's 2 mm of the admissible set hold the box; a loose one
+    counts where it enters the numbers (status ok, its pair ok), a joint_limits one does not; a
+    negative reduction is explained by the unguided intents' distance from the set."""
+    def row(guidance, trial, distance, status="ok"):
+        return {"trajectory": "t2", "operator": "regrasp", "guidance": guidance, "trial": str(trial),
+                "status": status, "distance_to_admissible": distance, "grasp_x": 0.0, "grasp_y": 0.0,
+                "grasp_z": 0.03, "grasp_qx": 1.0, "grasp_qy": 0.0, "grasp_qz": 0.0, "grasp_qw": 0.0}
+
+    rows = [row("off", 0, 0.006), row("off", 1, 0.007), row("off", 2, 0.009, "joint_limits"),
+            row("on", 0, 0.0), row("on", 1, 0.04), row("on", 2, 0.05)]
+    comparison = {"mean_off": 18.0, "mean_on": 28.0, "reduction": -0.55, "paper_reduction": 0.87}
+    model = ObjectModel.load("box")
+    first, why = report._regrasp_discussion("t2", rows, comparison, model)
+    assert "(-55 %, paper 87 %)" in first and "0 of 3 guided trials ended on another face" in first
+    assert "1 of 3 on a grasp that holds the box (within 2 mm" in first
+    assert "counts 1 that do not" in first  # trial 1; trial 2's pair is not ok, so not counted
+    assert "H rose with guidance" in why and "a median 7.0 mm from an admissible grasp" in why
+    comparison["reduction"] = 0.2
+    assert len(report._regrasp_discussion("t2", rows, comparison, model)) == 1
+
+
 def test_lost_motion_discussion_tells_the_guards_and_halts_from_stalls():
     def row(lost, refused, halted=0.0):
         return {"trajectory": "t2", "operator": "goal", "guidance": "on", "lost_motion": lost,
@@ -234,6 +256,7 @@ def test_lost_motion_discussion_tells_the_guards_and_halts_from_stalls():
     assert "In 2 trials the slave's guards refused motion" in text and "median 40.0 mm, at most 50.0 mm" in text
     assert "In 1 trial the slave halted on a stale command" in text and "median 4.0 mm, at most 4.0 mm" in text
     assert "In the 3 others the gripper followed the master to a median of 0.20 mm and at most 0.40 mm" in text
+    assert "In all 3 trials the gripper followed" in report._lost_motion_discussion(rows[3:])[0]
     assert "within the 2 mm bound" in text
     rows[3]["lost_motion"] = 0.003  # a stall loss beyond the bound is said as such
     assert "1 of them lost more than 2 mm without a refusal or a halt" in report._lost_motion_discussion(rows)[0]
