@@ -269,9 +269,8 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                    "The paired t test has no such floor but assumes normal differences.")
     off = {}
     for t in names:
-        goal, regrasp = ({int(r["trial"]): float(r["H"]) for r in rows if r["trajectory"] == t and
-                          r.get("operator", "goal") == o and r["guidance"] == "off" and r.get("status", "ok") == "ok"}
-                         for o in ("goal", "regrasp"))
+        goal, regrasp = ({int(r["trial"]): float(r["H"]) for r in _arm(rows, t, o, "off")
+                          if r.get("status", "ok") == "ok"} for o in ("goal", "regrasp"))
         common = sorted(set(goal) & set(regrasp))
         if common:
             off[t] = float(np.median([abs(goal[n] - regrasp[n]) / goal[n] for n in common]))
@@ -293,10 +292,19 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
     return out
 
 
+def _arm_of(row: dict) -> tuple[str, str, str]:
+    """A row's arm ``(trajectory, operator, guidance)`` (``goal`` for rows of runs before the operator column)."""
+    return row["trajectory"], row.get("operator", "goal"), row["guidance"]
+
+
+def _arms(rows: list[dict]) -> list[tuple[str, str, str]]:
+    """The arms of ``rows`` in their order."""
+    return list(dict.fromkeys(map(_arm_of, rows)))
+
+
 def _arm(rows: list[dict], trajectory: str, operator: str, guidance: str) -> list[dict]:
     """The rows of one arm ``(trajectory, operator, guidance)``."""
-    return [r for r in rows if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) ==
-            (trajectory, operator, guidance)]
+    return [r for r in rows if _arm_of(r) == (trajectory, operator, guidance)]
 
 
 def _regrasp_discussion(trajectory: str, rows: list[dict], comparison: dict, model: ObjectModel) -> list[str]:
@@ -308,9 +316,8 @@ def _regrasp_discussion(trajectory: str, rows: list[dict], comparison: dict, mod
         return []
     moved = sum(1 for r in on if model.nearest(exp2.grasp_of(r)).face != "+z")
     holding = sum(1 for r in on if float(r["distance_to_admissible"]) <= HOLDS_OBJECT)
-    paired = {r["trial"] for r in off if r.get("status", "ok") == "ok"}
-    counted_loose = sum(1 for r in on if float(r["distance_to_admissible"]) > HOLDS_OBJECT
-                        and r.get("status", "ok") == "ok" and r["trial"] in paired)
+    _, paired_on = exp2.pairs(rows, trajectory, "regrasp", "distance_to_admissible")  # the ok pairs the numbers use
+    counted_loose = int(np.sum(paired_on > HOLDS_OBJECT))
     paper = "~0 %" if trajectory == "t3" else _percent(comparison["paper_reduction"])
     out = [f"- **{trajectory.upper()}, re-grasping operator:** H {_fmt(comparison['mean_off'])} → "
            f"{_fmt(comparison['mean_on'])} ({_percent(comparison['reduction'])}, paper {paper}); "
@@ -397,8 +404,7 @@ def _exp2_arms(rows: list[dict]) -> list[str]:
 
     model = ObjectModel.load(exp2.OBJECT)
     out = []
-    arms = dict.fromkeys((r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows)
-    for trajectory, operator, guidance in arms:
+    for trajectory, operator, guidance in _arms(rows):
         arm = _arm(rows, trajectory, operator, guidance)
         statuses = dict.fromkeys(str(r["status"]) for r in arm)
         counts = ", ".join(f"{s} {sum(1 for r in arm if str(r['status']) == s)}" for s in statuses)
@@ -432,10 +438,7 @@ def _exp2_checks(rows: list[dict], scene: dict | None) -> list[str]:
 
 def _lost_motion_by_arm(rows: list[dict]) -> dict[tuple[str, str, str], float]:
     """The median lost motion (m) of each arm ``(trajectory, operator, guidance)``."""
-    arms = dict.fromkeys((r["trajectory"], r.get("operator", "goal"), r["guidance"]) for r in rows)
-    return {arm: float(np.nanmedian([float(r["lost_motion"]) for r in rows
-                                     if (r["trajectory"], r.get("operator", "goal"), r["guidance"]) == arm]))
-            for arm in arms}
+    return {arm: float(np.nanmedian([float(r["lost_motion"]) for r in _arm(rows, *arm)])) for arm in _arms(rows)}
 
 
 def _scene(rows: list[dict]) -> str:
