@@ -47,6 +47,9 @@ CUE_RATE_HZ = 250.0              # the cue cycle: /master/cue_wrench at most at 
 OBJECT_POSE_RATE_HZ = 50.0       # /object/pose
 MARKER_RATE_HZ = 5.0             # /tov/markers
 DIAGNOSTICS_PERIOD_S = 1.0       # /diagnostics, and on every change of state
+OPERATOR_DECIDING = "operator_deciding"
+"""Key of the master's /diagnostics ("true"/"false") that the session reads: a re-grasping operator
+has yielded to the cue and not yet decided on a grasp, so a resting master is not the end."""
 
 # -- the cue's status words (its diagnostics' ``state``) -----------------------------------------
 OK = "ok"

@@ -15,7 +15,7 @@ publisher left the stamp at zero (a stamp that cannot be trusted).
 """
 from __future__ import annotations
 
-from typing import Callable, Mapping
+from typing import Callable, Hashable, Mapping
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
@@ -43,7 +43,7 @@ class Diagnostics:
         self._name = f"{node.get_name()}: {what}"
         self._report = report
         self._publisher = node.create_publisher(DiagnosticArray, DIAGNOSTICS, offered(DIAGNOSTICS))
-        self._state: str | None = None
+        self._state: Hashable | None = None
         self._ticks = 0
         self._window_start = node.get_clock().now().nanoseconds
         node.create_timer(period, self.publish)
@@ -52,8 +52,9 @@ class Diagnostics:
         """One cycle of the node (its rate is reported)."""
         self._ticks += 1
 
-    def changed(self, state: str) -> None:
-        """The node's state (a name, e.g. its status): published at once when it differs from the last."""
+    def changed(self, state: Hashable) -> None:
+        """The node's state (a name, e.g. its status, or a tuple of them): published at once when it
+        differs from the last."""
         if state != self._state:
             self._state = state
             self.publish()

@@ -52,7 +52,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 
 from ..contract import (CUE_WRENCH, HAPTIC_MASTER, MASTER_BASE, MASTER_POSE, MASTER_RATE_HZ, MASTER_TWIST,
-                        OPERATOR_WRENCH, OPERATOR_WRENCH_RATE_HZ)
+                        OPERATOR_DECIDING, OPERATOR_WRENCH, OPERATOR_WRENCH_RATE_HZ)
 from ..conversions import checked_quaternion, wrench_stamped_to_numpy
 from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..grasp_set import ObjectModel
@@ -325,7 +325,7 @@ class HapticMasterNode(Node):
             self.human = advance(self.master, self.operator, self.current_cue(now), steps)
             deciding = self.operator_deciding
         self.diagnostics.tick()
-        self.diagnostics.changed(f"{self._cue_state}, {'deciding' if deciding else 'not deciding'}")
+        self.diagnostics.changed((self._cue_state, deciding))  # no string built per device step
         # Stamped with the model time of the state (origin + simulated time): the time of the reading.
         stamp = self._clock_origin + int(round(self.master.time * 1e9))
         pose = self.master.pose
@@ -346,7 +346,7 @@ class HapticMasterNode(Node):
         return level, f"operator {self.params['operator']}, {self._cue_state}", {
             "operator": self.params["operator"], "cue": self._cue_state,
             "cue_force_n": f"{np.linalg.norm(self._cue[:3]):.4f}", "model_time_s": f"{self.master.time:.3f}",
-            "operator_deciding": "true" if self.operator_deciding else "false"}
+            OPERATOR_DECIDING: "true" if self.operator_deciding else "false"}
 
 
 def main(args: list[str] | None = None) -> int:

@@ -33,7 +33,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, HAPTIC_MASTER, MASTER_TWIST, OBJECT_POSE,
-                        RECORDED_TYPES, SLAVE_ARM, SLAVE_STATUS, TOPICS)
+                        OPERATOR_DECIDING, RECORDED_TYPES, SLAVE_ARM, SLAVE_STATUS, TOPICS)
 from ..realtime import process_grant
 from .config import NodeSpec, SessionSettings, released_parameters
 from .launch import NodeProcess
@@ -94,7 +94,7 @@ def watch_operator_decision(node) -> threading.Event:
     def on_diagnostics(message) -> None:
         for status in message.status:
             if status.hardware_id == HAPTIC_MASTER:
-                value = next((kv.value for kv in status.values if kv.key == "operator_deciding"), "false")
+                value = next((kv.value for kv in status.values if kv.key == OPERATOR_DECIDING), "false")
                 if value == "true":
                     deciding.set()
                 else:
