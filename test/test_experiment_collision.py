@@ -81,8 +81,10 @@ def test_collision_needs_the_session_backend_and_its_report_comes_from_the_csv(t
 def test_collision_runs_in_the_scene_its_shelf_stands_in(tmp_path, capsys):
     """The shelf and the clearance are placed for the original scene's T1: its sessions run there
     whatever the other experiments' default, and another scene is refused by name."""
-    assert cli.main(["collision", "--out", str(tmp_path), "--scene", "paper"]) == 2
-    assert "--scene" in capsys.readouterr().err
+    assert cli.main(["collision", "--out", str(tmp_path / "out"), "--scene", "paper"]) == 2
+    assert "--scene" in capsys.readouterr().err and not (tmp_path / "out").exists()
+    with pytest.raises(ValueError, match="--scene"):  # the library refuses it too
+        collision.run(1, 1.0, runner.Runner("session", tmp_path, scene=Scene.load("paper")))
     for experiment, scene in (("collision", "original"), ("exp3", "paper"), ("exp2", "paper")):
         args = cli.parser().parse_args([experiment, "--out", str(tmp_path)])
         cli._check(args)

@@ -97,10 +97,9 @@ def _check(args: argparse.Namespace) -> None:
     if args.experiment == "collision" and args.backend not in (None, "session") and not args.from_csv:
         raise InputError("--backend", "", "the collision experiment runs through the node system only (session)")
     args.backend = args.backend or ("simulation" if args.experiment == "redundant" else runner.BACKENDS[0])
-    if args.experiment == "collision" and args.scene not in (None, ORIGINAL):
-        raise InputError("--scene", "", f"the collision experiment's shelf stands at T1's end in the "
-                                        f"{ORIGINAL} scene; got {args.scene!r}")
     args.scene = args.scene or (ORIGINAL if args.experiment == "collision" else "paper")
+    if args.experiment == "collision":
+        collision.check_scene(args.scene)  # before any output is written
     operators = tuple(o.strip() for o in args.operators.split(",") if o.strip())
     if not operators or any(o not in exp2.OPERATORS for o in operators):
         raise InputError("--operators", "", f"expected a comma-separated subset of {','.join(exp2.OPERATORS)}, "

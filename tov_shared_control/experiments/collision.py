@@ -34,7 +34,7 @@ from scipy import stats
 from ..collision import ArmCollisionModel, CollisionProblem
 from ..lie import matrix_to_quaternion
 from ..obstacles import ObstacleScene
-from ..scene import Scene, TOP_GRASP_Q
+from ..scene import ORIGINAL, Scene, TOP_GRASP_Q
 from .exp3 import settle_thresholds, suggestion_start
 from .progress import ProgressBar
 from .runner import Runner, problem_of, viper
@@ -59,6 +59,14 @@ COLUMNS = ("condition", "trial", *MEASURES, "collides", "closest_link", "closest
            "grasp_x", "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 
 
+def check_scene(name: str) -> None:
+    """``ValueError`` unless ``name`` is the scene the shelf stands in: its sessions and the
+    clearance (:func:`clearance`) must see the same T1."""
+    if name != ORIGINAL:
+        raise ValueError(f"--scene: the collision experiment's shelf stands at T1's end in the {ORIGINAL} "
+                         f"scene; got {name!r}")
+
+
 def clearance(grasp: np.ndarray, collision: CollisionProblem) -> tuple[float, float, str, str]:
     """``(min clearance [m], C, closest link, closest obstacle)`` of the post-grasp motion of
     ``grasp`` on T1 (module docstring); ``(nan, nan, "", "")`` without a joint path."""
@@ -74,6 +82,7 @@ def clearance(grasp: np.ndarray, collision: CollisionProblem) -> tuple[float, fl
 def run(trials: int = 6, duration: float = 15.0, runner: Runner | None = None) -> tuple[list[dict], dict]:
     """The rows of :data:`COLUMNS` and the setup of the run."""
     runner = runner or Runner()
+    check_scene(runner.scene.name)
     collision = CollisionProblem(ArmCollisionModel.from_urdf(viper()), ObstacleScene.load(SCENE))
     bar = ProgressBar(trials * len(CONDITIONS), "collision")
     rows, retried, switched = [], [], {}
