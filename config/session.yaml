@@ -12,7 +12,8 @@ slave_arm:
     urdf: viper_s850          # a URDF file or a packaged robot
     tip_frame: gripper
     initial_joint_positions: [-0.463648, -1.208687, 3.943448, 0.0, 0.406832, 2.677945]   # rad (scene.TOP_GRASP_Q)
-    rate: 500.0               # Hz, 250..2000 (500 or more keeps the DLS steps small)
+    rate: 500.0               # Hz, 250..2000: the device loop (500 or more keeps the DLS steps small)
+    publish_rate: 250.0       # Hz, 10..rate: /slave/joint_states and /slave/gripper_pose (tov_cue's cycle)
     linear_scale: 1.0         # Λ translation, 0.001..100
     angular_scale: 1.0        # Λ rotation, 0.001..100
     master_base_rotation: [0.0, 0.0, 0.0, 1.0]   # master_base in world, x y z w
@@ -31,9 +32,10 @@ haptic_master:
   ros__parameters:
     # operator: passive|goal|none (none = scripted: script_waypoints); left out, tov_session
     # uses its --operator option (default goal) and the node alone its default, passive.
-    rate: 1000.0              # Hz model rate, 250..5000
-    publish_rate: 1000.0      # Hz, 10..rate: the device loop, /master/pose and /master/twist
-    wrench_rate: 250.0        # Hz, 1..publish_rate: /operator/wrench (recorded, no loop uses it)
+    rate: 1000.0              # Hz, 250..5000: the device loop (model, cue, damping, walls, operator)
+    twist_rate: 500.0         # Hz, 10..rate: /master/twist, the mean twist since the previous one (slave_arm's loop)
+    pose_rate: 100.0          # Hz, 1..rate: /master/pose (recording, display)
+    wrench_rate: 100.0        # Hz, 1..rate: /operator/wrench (recording, display; no loop uses it)
     cue_timeout: 0.1          # s, 0.001..10: older cues count as zero
     mass: 0.5                 # kg, 0.01..100
     inertia: 0.005            # kg m^2, 1e-4..10
@@ -71,7 +73,7 @@ tov_cue:
     master_base_rotation: [0.0, 0.0, 0.0, 1.0]   # master_base in world, x y z w
     guidance: true            # false: an exactly zero wrench in every state
     limit_gain: 1000.0        # cue on grad V (joint-limit violation) of a path leaving the limits, 0..1e6
-    rate: 250.0               # Hz, 10..1000
+    rate: 250.0               # Hz, 10..1000: cycles, /master/cue_wrench and /tov/cost (one per gripper pose at most)
     marker_rate: 5.0          # Hz, 0.1..30
 
 tov_session:                  # the orchestrator (not a node); `--set tov_session.KEY=VALUE` works too

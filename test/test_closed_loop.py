@@ -45,7 +45,8 @@ def test_passive_operator_follows_the_cue_and_h_decreases(ros_domain):
         TOVCueNode(context=context, parameter_overrides=[Parameter("stale_timeout", value=0.5)]),
         # One process, one thread: the lowest rates the nodes accept leave time for the cue.
         HapticMasterNode(context=context, parameter_overrides=[Parameter("operator", value="passive"),
-                                                               Parameter("publish_rate", value=250.0)]),
+                                                               Parameter("rate", value=250.0),
+                                                               Parameter("twist_rate", value=250.0)]),
         SlaveArmNode(context=context, parameter_overrides=[Parameter("rate", value=250.0)]),
     ]
     probe = Node("probe", context=context)

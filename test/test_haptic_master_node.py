@@ -209,7 +209,8 @@ def test_bad_parameter_exits_2_with_one_line(ros_domain, override, parameter):
 @pytest.mark.parametrize("name, value", [
     ("mass", -1.0), ("damping_angular", 0.0), ("workspace_upper", [0.1, 0.1]),
     ("workspace_upper", [0.1, 0.1, -0.2]), ("initial_pose", [0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]),
-    ("operator_goal", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0]), ("publish_rate", 2000.0),
+    ("operator_goal", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0]), ("twist_rate", 2000.0),
+    ("pose_rate", 1500.0), ("wrench_rate", 1001.0),
     ("script_waypoints", [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0] * 2),
     ("operator_stiffness_linear", 9000.0)])  # with mass 0.01 below: too stiff for the 1 ms step
 def test_bad_parameters_are_refused_naming_the_parameter(harness, name, value):
@@ -261,11 +262,11 @@ def test_a_script_set_at_run_time_starts_when_it_is_set(harness):
 
 def test_twists_integrate_over_their_stamp_intervals_to_the_motion_made(harness):
     """Each twist is the mean velocity since the previous one and both are stamped with the model
-    time: ``pose_k ⊖ pose_{k−1} = Δt_k · twist_k``. With the model at twice the publish rate every
-    cycle runs two steps, where the model's last velocity would miss the accelerating goal
-    operator's motion by about 1e-7 m per cycle."""
+    time: ``pose_k ⊖ pose_{k−1} = Δt_k · twist_k``. With the twist at half the model rate every
+    twist spans two steps, where the model's last velocity would miss the accelerating goal
+    operator's motion by about 1e-7 m per twist."""
     harness.add(HapticMasterNode(context=harness.context, parameter_overrides=[
-        Parameter("rate", value=2000.0), Parameter("publish_rate", value=1000.0),
+        Parameter("rate", value=2000.0), Parameter("twist_rate", value=1000.0), Parameter("pose_rate", value=1000.0),
         Parameter("operator", value="goal"),
         Parameter("operator_goal", value=[0.04, -0.03, 0.02, 0.0, 0.0, 0.0, 1.0])]))
     poses, twists = {}, []

@@ -89,7 +89,7 @@ def test_short_soak_figures_match_independent_readers(tmp_path):
     # Deadlines: one series per topic, and the joint-state rates recomputed from the stamps.
     assert set(figures["deadlines"]) == {*bag_check.DEADLINE_TOPICS, bag_check.COMPUTE}
     joint = figures["deadlines"][JOINT_STATES]
-    assert joint["nominal_hz"] == recorded["slave_arm"]["ros__parameters"]["rate"]
+    assert joint["nominal_hz"] == recorded["slave_arm"]["ros__parameters"]["publish_rate"]
     assert joint["windows"] >= trends.MIN_WINDOWS and len(joint["rate_hz"]) == joint["windows"]
     stamps = np.asarray(stamps)
     for k, rate in enumerate(joint["rate_hz"]):

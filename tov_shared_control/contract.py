@@ -21,8 +21,9 @@ What it holds:
 - the cue's status words (the ``state`` key of its diagnostics; the joint-path words of
   :mod:`.ik` — ``unreachable``, ``ik_failed``, ``branch_jump``, ``singular``,
   ``joint_limits`` — are states too); the slave's words are :class:`.slave.SlaveStatus`;
-- the nominal rates of the real-time loops (docs/design.md §7), the defaults of the nodes'
-  rate parameters.
+- the nominal rates (docs/design.md §7), the defaults of the nodes' rate parameters: the device
+  loops run fast inside their processes, and each stream between processes runs at the rate its
+  consumer needs (:data:`STREAM_RATES` says which consumer).
 """
 from __future__ import annotations
 
@@ -40,12 +41,18 @@ PATH_PROVIDER = "path_provider"
 TOV_CUE = "tov_cue"
 
 # -- nominal rates (docs/design.md §7) -----------------------------------------------------------
-MASTER_RATE_HZ = 1000.0          # the master's device loop: /master/pose and /master/twist
-OPERATOR_WRENCH_RATE_HZ = 250.0  # /operator/wrench, every publish_rate / wrench_rate cycles
-SLAVE_RATE_HZ = 500.0            # the slave's loop: /slave/joint_states and /slave/gripper_pose
-CUE_RATE_HZ = 250.0              # the cue cycle: /master/cue_wrench at most at this rate
-OBJECT_POSE_RATE_HZ = 50.0       # /object/pose
-MARKER_RATE_HZ = 5.0             # /tov/markers
+# One publication costs about 130 µs of CPU in rclpy with Fast DDS and one reception about 140 µs,
+# so the device loops stay inside their processes and each stream runs at what its consumer needs,
+# as real drivers do. Every rate is a node parameter: real-time cores may run the streams faster.
+MASTER_LOOP_RATE_HZ = 1000.0     # the master's device loop: model, cue, damping, walls, operator (internal)
+MASTER_TWIST_RATE_HZ = 500.0     # /master/twist, the mean twist since the previous one: the slave's loop
+MASTER_POSE_RATE_HZ = 100.0      # /master/pose: recording and display
+OPERATOR_WRENCH_RATE_HZ = 100.0  # /operator/wrench: recording and display
+SLAVE_LOOP_RATE_HZ = 500.0       # the slave's loop: guards, DLS step, drift correction (internal)
+SLAVE_STATE_RATE_HZ = 250.0      # /slave/joint_states and /slave/gripper_pose (same stamp): the cue's cycle
+CUE_RATE_HZ = 250.0              # the cue cycle, /master/cue_wrench and /tov/cost: the master's rendering
+OBJECT_POSE_RATE_HZ = 50.0       # /object/pose: the cue
+MARKER_RATE_HZ = 5.0             # /tov/markers: display
 DIAGNOSTICS_PERIOD_S = 1.0       # /diagnostics, and on every change of state
 OPERATOR_DECIDING = "operator_deciding"
 """Key of the master's /diagnostics ("true"/"false") that the session reads: a re-grasping operator
@@ -114,17 +121,19 @@ TOPICS: dict[str, TopicSpec] = {
     OBJECT_PATH: TopicSpec("nav_msgs/msg/Path", PATH_PROVIDER, LATCHED, WORLD),
     OBJECT_POSE: TopicSpec("geometry_msgs/msg/PoseStamped", PATH_PROVIDER, RELIABLE, WORLD,
                            OBJECT_POSE_RATE_HZ, "pose_rate"),
-    JOINT_STATES: TopicSpec("sensor_msgs/msg/JointState", SLAVE_ARM, RELIABLE, None, SLAVE_RATE_HZ, "rate"),
-    GRIPPER_POSE: TopicSpec("geometry_msgs/msg/PoseStamped", SLAVE_ARM, RELIABLE, WORLD, SLAVE_RATE_HZ, "rate"),
+    JOINT_STATES: TopicSpec("sensor_msgs/msg/JointState", SLAVE_ARM, RELIABLE, None, SLAVE_STATE_RATE_HZ,
+                            "publish_rate"),
+    GRIPPER_POSE: TopicSpec("geometry_msgs/msg/PoseStamped", SLAVE_ARM, RELIABLE, WORLD, SLAVE_STATE_RATE_HZ,
+                            "publish_rate"),
     SLAVE_STATUS: TopicSpec("diagnostic_msgs/msg/DiagnosticArray", SLAVE_ARM, recorded=False),
     MASTER_POSE: TopicSpec("geometry_msgs/msg/PoseStamped", HAPTIC_MASTER, RELIABLE, MASTER_BASE,
-                           MASTER_RATE_HZ, "publish_rate"),
+                           MASTER_POSE_RATE_HZ, "pose_rate"),
     MASTER_TWIST: TopicSpec("geometry_msgs/msg/TwistStamped", HAPTIC_MASTER, RELIABLE, MASTER_BASE,
-                            MASTER_RATE_HZ, "publish_rate"),
+                            MASTER_TWIST_RATE_HZ, "twist_rate"),
     CUE_WRENCH: TopicSpec("geometry_msgs/msg/WrenchStamped", TOV_CUE, RELIABLE, MASTER_BASE, CUE_RATE_HZ, "rate"),
     OPERATOR_WRENCH: TopicSpec("geometry_msgs/msg/WrenchStamped", HAPTIC_MASTER, RELIABLE, MASTER_BASE,
                                OPERATOR_WRENCH_RATE_HZ, "wrench_rate"),
-    COST: TopicSpec("std_msgs/msg/Float64", TOV_CUE),
+    COST: TopicSpec("std_msgs/msg/Float64", TOV_CUE, RELIABLE, None, CUE_RATE_HZ, "rate"),
     # Every node publishes its status here; the session waits for the cue's (the last to report).
     DIAGNOSTICS: TopicSpec("diagnostic_msgs/msg/DiagnosticArray", TOV_CUE),
     MARKERS: TopicSpec("visualization_msgs/msg/MarkerArray", TOV_CUE, RELIABLE, None, MARKER_RATE_HZ,
@@ -148,3 +157,19 @@ RATE_PARAMETERS: dict[str, tuple[str, str]] = {
     name: (spec.publisher, spec.rate_parameter) for name, spec in TOPICS.items()
     if spec.rate_parameter is not None and spec.recorded}
 """Recorded topic -> (node, parameter) of its nominal rate, read from a session's parameters."""
+LEGACY_RATE_PARAMETERS: dict[tuple[str, str], str] = {
+    (HAPTIC_MASTER, "twist_rate"): "publish_rate", (HAPTIC_MASTER, "pose_rate"): "publish_rate",
+    (SLAVE_ARM, "publish_rate"): "rate"}
+"""(node, rate parameter) -> the parameter that set that rate in sessions recorded before the streams
+had rates of their own (the master's pose and twist went out at ``publish_rate``, the slave's
+states at its loop ``rate``): how the nominal rates of an old bag are read."""
+STREAM_RATES: tuple[tuple[str, float, str], ...] = (
+    ("haptic_master device loop (model, cue, damping, walls, operator)", MASTER_LOOP_RATE_HZ, "internal"),
+    (MASTER_TWIST + " (mean twist since the previous one)", MASTER_TWIST_RATE_HZ, "slave_arm's loop"),
+    (f"{MASTER_POSE}, {OPERATOR_WRENCH}", MASTER_POSE_RATE_HZ, "recording, display"),
+    ("slave_arm loop (guards, DLS step, drift correction)", SLAVE_LOOP_RATE_HZ, "internal"),
+    (f"{GRIPPER_POSE}, {JOINT_STATES} (same stamp)", SLAVE_STATE_RATE_HZ, "tov_cue's cycle"),
+    (f"tov_cue cycle, {CUE_WRENCH}, {COST}", CUE_RATE_HZ, "haptic_master's force rendering"),
+    (OBJECT_POSE, OBJECT_POSE_RATE_HZ, "tov_cue"),
+)
+"""The rates table of docs/design.md §7: (what, nominal rate in Hz, its consumer)."""

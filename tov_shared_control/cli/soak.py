@@ -56,7 +56,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import yaml
 
-from ..contract import CUE_WRENCH, RECORDED_TYPES
+from ..contract import CUE_WRENCH, LEGACY_RATE_PARAMETERS, RECORDED_TYPES
 from ..errors import InputError
 from ..session.bag import METADATA_FILE
 from ..session.bag_check import COMPUTE, DEADLINE_TOPICS, GAP_LIMIT_S, bag_completeness, scan_bag
@@ -145,7 +145,9 @@ def run_session(duration_s: float, bag: Path, interval_s: float) -> tuple[int, s
 
 def nominal_rates(bag: Path, topics: Mapping[str, tuple[str, str]] = DEADLINE_TOPICS) -> dict[str, float]:
     """Nominal rate of each of ``topics`` (topic -> (node, rate parameter)): the bag's
-    ``session.yaml``, else the node default."""
+    ``session.yaml`` (in a session recorded before the streams had rates of their own, the
+    parameter that set the rate then, :data:`~..contract.LEGACY_RATE_PARAMETERS`), else the node
+    default."""
     import importlib
 
     try:
@@ -156,10 +158,14 @@ def nominal_rates(bag: Path, topics: Mapping[str, tuple[str, str]] = DEADLINE_TO
     rates = {}
     for topic, (node, parameter) in topics.items():
         section = (document.get(node) or {}).get("ros__parameters") or {}
-        if parameter not in section:
+        legacy = LEGACY_RATE_PARAMETERS.get((node, parameter))
+        if parameter in section:
+            rates[topic] = float(section[parameter])
+        elif legacy in section:
+            rates[topic] = float(section[legacy])
+        else:
             specs = importlib.import_module(f"tov_shared_control.nodes.{modules[node]}").SPECS
-            section = {parameter: next(spec.default for spec in specs if spec.name == parameter)}
-        rates[topic] = float(section[parameter])
+            rates[topic] = float(next(spec.default for spec in specs if spec.name == parameter))
     return rates
 
 

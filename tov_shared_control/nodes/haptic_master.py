@@ -1,14 +1,16 @@
 """``haptic_master_sim`` (node ``haptic_master``): a simulated haptic master and its operator.
 
-Integrates :class:`~tov_shared_control.master.HapticMaster` (eq. 22) at ``rate`` (1 kHz),
-kept in step with the node clock: every cycle of its device loop (:mod:`.device_loop`, at
-``publish_rate``, 1 kHz as real device drivers publish) runs as many ``1/rate`` steps as the
-clock advanced, then publishes the pose and the twist, stamped with the model time of that
-state; the twist is the mean over the interval since the previous one
-(:func:`~tov_shared_control.master.mean_twist`), so that the twists integrate to the motion
-made even when a late cycle ran several steps. The operator wrench, which no control loop
-uses, goes out every ``publish_rate / wrench_rate`` cycles. Messages go out as pre-built CDR
-(:mod:`.messaging`); the loop asks for real-time scheduling (priority order in docs/design.md §7).
+Its device loop (:mod:`.device_loop`) runs at ``rate`` (1 kHz), inside the process as a real
+device's does: every cycle integrates :class:`~tov_shared_control.master.HapticMaster` (eq. 22)
+with the operator and the latest cue, kept in step with the node clock (a late cycle runs as many
+``1/rate`` steps as the clock advanced). The streams leave at what their consumers need
+(docs/design.md §7, :mod:`..pacing`): ``/master/twist`` at ``twist_rate`` (500 Hz, the slave's
+loop), ``/master/pose`` at ``pose_rate`` and ``/operator/wrench`` at ``wrench_rate`` (100 Hz,
+recording and display), each stamped with the model time of its state. The twist is the mean
+over the interval since the previous twist (:func:`~tov_shared_control.master.mean_twist`), so
+the twists integrate to the motion made whatever the steps between them. Messages go out as
+pre-built CDR (:mod:`.messaging`); the loop asks for real-time scheduling (priority order in
+docs/design.md §7).
 
 - subscribes ``/master/cue_wrench`` (WrenchStamped, frame ``master_base``): the cue ``f``.
   A cue received more than ``cue_timeout`` ago (on the node's ROS clock), a non-finite one or
@@ -31,14 +33,15 @@ Replacing this simulator with a real device driver (same topics, nothing else ch
    base frame; ``world`` is reached through the nodes' ``master_base_rotation`` rRm).
 2. Publish the end-effector pose on ``/master/pose`` (PoseStamped) and its velocity
    ``(v, ω)`` — ω in the base frame, not the body frame — on ``/master/twist`` (TwistStamped)
-   at ≥ 250 Hz, stamped with the time of the reading; the slave halts after 0.1 s of silence.
+   at ≥ 250 Hz (500 Hz feeds the slave's loop; the mean velocity since the previous twist is
+   best), stamped with the time of the reading; the slave halts after 0.1 s of silence.
 3. Subscribe ``/master/cue_wrench`` (WrenchStamped) and render it as ``f`` in eq. 22 on top
    of the device's own gravity compensation and damping ``B_m``; drop cues older than
    ~0.1 s, non-finite or in another frame, and keep the device's own force limits.
 4. Publish the measured operator wrench on ``/operator/wrench`` (zeros if the device cannot
    measure it): the session waits for it at start-up and records it; no control loop uses it.
 5. Run the device loop at its own rate (≥ 1 kHz is usual); only the topics above at their
-   rates are the contract.
+   rates are the contract (a twist at 500 Hz or more keeps the slave's 500 Hz loop fed).
 """
 from __future__ import annotations
 
@@ -51,8 +54,9 @@ from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rclpy.context import Context
 from rclpy.node import Node
 
-from ..contract import (CUE_WRENCH, HAPTIC_MASTER, MASTER_BASE, MASTER_POSE, MASTER_RATE_HZ, MASTER_TWIST,
-                        OPERATOR_DECIDING, OPERATOR_WRENCH, OPERATOR_WRENCH_RATE_HZ)
+from ..contract import (CUE_WRENCH, HAPTIC_MASTER, MASTER_BASE, MASTER_LOOP_RATE_HZ, MASTER_POSE, MASTER_POSE_RATE_HZ,
+                        MASTER_TWIST, MASTER_TWIST_RATE_HZ, OPERATOR_DECIDING, OPERATOR_WRENCH,
+                        OPERATOR_WRENCH_RATE_HZ)
 from ..conversions import checked_quaternion, wrench_stamped_to_numpy
 from ..lie import matrix_to_quaternion, quaternion_to_matrix
 from ..grasp_set import ObjectModel
@@ -61,6 +65,7 @@ from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, O
 from .device_loop import DeviceLoop
 from .diagnostics import OK, WARN, Diagnostics
 from .messaging import StampedTemplate, decode_stamped, deserialize
+from ..pacing import Pacer
 from ..regrasp import GraspCoupling, RegraspOperator, RegraspSettings
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 from .qos import offered
@@ -102,6 +107,9 @@ def _script_problem(values: list[float]) -> str | None:
     return None
 
 
+STREAM_RATES = ("twist_rate", "pose_rate", "wrench_rate")  # paced from the device loop by the model time
+
+
 def _positive_range(high: float) -> tuple[float, float]:
     return (1e-6, high)
 
@@ -111,12 +119,13 @@ SPECS = [
                   "operator_goal), regrasp (the goal operator yielding to the cue onto an admissible grasp of "
                   "regrasp_object) or none (scripted: tracks script_waypoints)",
                   choices=("passive", "goal", "regrasp", "none")),
-    ParameterSpec("rate", MASTER_RATE_HZ, "integration rate of the device model (Hz)", range=(250.0, 5000.0),
-                  read_only=True),
-    ParameterSpec("publish_rate", MASTER_RATE_HZ, f"rate of the device loop and of {MASTER_POSE}, {MASTER_TWIST} (Hz)",
-                  range=(10.0, 5000.0), read_only=True),
-    ParameterSpec("wrench_rate", OPERATOR_WRENCH_RATE_HZ,
-                  f"rate of {OPERATOR_WRENCH} (Hz; publish_rate divided by a whole number)",
+    ParameterSpec("rate", MASTER_LOOP_RATE_HZ, "rate of the device loop and of the model's integration, inside "
+                  "the process (Hz)", range=(250.0, 5000.0), read_only=True),
+    ParameterSpec("twist_rate", MASTER_TWIST_RATE_HZ, f"rate of {MASTER_TWIST}, the mean twist since the previous "
+                  "one (Hz; at most rate)", range=(10.0, 5000.0), read_only=True),
+    ParameterSpec("pose_rate", MASTER_POSE_RATE_HZ, f"rate of {MASTER_POSE} (Hz; at most rate)",
+                  range=(1.0, 5000.0), read_only=True),
+    ParameterSpec("wrench_rate", OPERATOR_WRENCH_RATE_HZ, f"rate of {OPERATOR_WRENCH} (Hz; at most rate)",
                   range=(1.0, 5000.0), read_only=True),
     ParameterSpec("cue_timeout", 0.1, "a cue received longer ago than this is ignored (s)", range=(0.001, 10.0)),
     ParameterSpec("mass", DEVICE.mass, "device mass m (kg)", range=(0.01, 100.0), read_only=True),
@@ -227,10 +236,9 @@ def _object_model(name: str) -> ObjectModel:
 
 def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
     """Build the core objects; their ``ValueError`` names the parameter (``"name: problem"``)."""
-    if values["publish_rate"] > values["rate"]:
-        return "publish_rate", f"must not exceed rate ({values['rate']:g} Hz)"
-    if values["wrench_rate"] > values["publish_rate"]:
-        return "wrench_rate", f"must not exceed publish_rate ({values['publish_rate']:g} Hz)"
+    for name in STREAM_RATES:
+        if values[name] > values["rate"]:
+            return name, f"must not exceed rate ({values['rate']:g} Hz)"
     try:
         make_operator(values, make_master(values).pose)
     except ValueError as error:
@@ -253,9 +261,8 @@ class HapticMasterNode(Node):
         self._cue_received: int | None = None  # node-clock nanoseconds of the cue's arrival
         self._cue_state = "no cue"
         self._clock_origin: int | None = None
-        self._last_stamp: int | None = None  # of the last /master/twist
-        self._wrench_every = max(1, round(values["publish_rate"] / values["wrench_rate"]))
-        self._cycles = 0
+        self._last_twist: tuple[int, np.ndarray] | None = None  # stamp and pose of the last /master/twist
+        self._pacers = {name: Pacer(1e9 / values[name]) for name in STREAM_RATES}  # model-time stamps (ns)
         self._pose_message = StampedTemplate(PoseStamped, FRAME, 7)
         self._twist_message = StampedTemplate(TwistStamped, FRAME, 6)
         self._wrench_message = StampedTemplate(WrenchStamped, FRAME, 6)
@@ -264,10 +271,11 @@ class HapticMasterNode(Node):
         self.wrench_publisher = self.create_publisher(WrenchStamped, OPERATOR_WRENCH, offered(OPERATOR_WRENCH))
         self.create_subscription(WrenchStamped, CUE_WRENCH, self._on_cue, offered(CUE_WRENCH), raw=True)
         self.diagnostics = Diagnostics(self, "device", self._report)
-        self.loop = DeviceLoop(self, 1.0 / values["publish_rate"], self._tick, NODE_NAME)
+        self.loop = DeviceLoop(self, self._dt, self._tick, NODE_NAME)
         self.loop.start()
-        self.get_logger().info(f"operator {values['operator']}, {values['rate']:g} Hz model, publishing at "
-                               f"{values['publish_rate']:g} Hz (operator wrench {values['wrench_rate']:g} Hz); "
+        self.get_logger().info(f"operator {values['operator']}, {values['rate']:g} Hz device loop; twist "
+                               f"{values['twist_rate']:g} Hz, pose {values['pose_rate']:g} Hz, operator wrench "
+                               f"{values['wrench_rate']:g} Hz; "
                                f"{self.loop.grant.describe() if self.loop.grant else 'real-time scheduling not known'}")
 
     def destroy_node(self):
@@ -320,7 +328,6 @@ class HapticMasterNode(Node):
         steps = int(behind / self._dt + 1e-9)
         if steps == 0:
             return
-        before = self.master.pose
         with self._lock:
             self.human = advance(self.master, self.operator, self.current_cue(now), steps)
             deciding = self.operator_deciding
@@ -329,17 +336,18 @@ class HapticMasterNode(Node):
         # Stamped with the model time of the state (origin + simulated time): the time of the reading.
         stamp = self._clock_origin + int(round(self.master.time * 1e9))
         pose = self.master.pose
-        twist = self.master.twist if self._last_stamp is None else \
-            mean_twist(before, pose, (stamp - self._last_stamp) * 1e-9)
-        self._last_stamp = stamp
-        values = (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))
-        if not all(map(math.isfinite, values)) or not all(map(math.isfinite, twist)):
-            raise ValueError(f"master state is not finite: pose {values}, twist {list(twist)}")
-        self.pose_publisher.publish(self._pose_message.fill(stamp, values))
-        self.twist_publisher.publish(self._twist_message.fill(stamp, twist))
-        if self._cycles % self._wrench_every == 0:
+        if self._pacers["twist_rate"].take(stamp):
+            twist = self.master.twist if self._last_twist is None else \
+                mean_twist(self._last_twist[1], pose, (stamp - self._last_twist[0]) * 1e-9)
+            self._last_twist = (stamp, pose.copy())
+            _check_finite("twist", twist)
+            self.twist_publisher.publish(self._twist_message.fill(stamp, twist))
+        if self._pacers["pose_rate"].take(stamp):
+            values = (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))
+            _check_finite("pose", values)
+            self.pose_publisher.publish(self._pose_message.fill(stamp, values))
+        if self._pacers["wrench_rate"].take(stamp):
             self.wrench_publisher.publish(self._wrench_message.fill(stamp, self.human))
-        self._cycles += 1
 
     def _report(self) -> tuple[int, str, dict[str, str]]:
         level = OK if self._cue_state == "cue rendered" else WARN
@@ -347,6 +355,11 @@ class HapticMasterNode(Node):
             "operator": self.params["operator"], "cue": self._cue_state,
             "cue_force_n": f"{np.linalg.norm(self._cue[:3]):.4f}", "model_time_s": f"{self.master.time:.3f}",
             OPERATOR_DECIDING: "true" if self.operator_deciding else "false"}
+
+
+def _check_finite(what: str, values) -> None:
+    if not all(map(math.isfinite, values)):
+        raise ValueError(f"master {what} is not finite: {list(values)}")
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,8 +1,10 @@
 """``slave_arm_sim`` (node ``slave_arm``): the simulated velocity-controlled slave arm.
 
-Every ``1/rate`` it integrates :class:`~tov_shared_control.slave.SlaveArm` under the latest
-``/master/twist`` (TwistStamped, frame ``master_base``; eq. 23: the gripper twist in
-``world`` is ``Λ · rRm ·`` master twist) and publishes
+Every ``1/rate`` (500 Hz, its device loop inside the process) it integrates
+:class:`~tov_shared_control.slave.SlaveArm` under the latest ``/master/twist`` (TwistStamped,
+frame ``master_base``; eq. 23: the gripper twist in ``world`` is ``Λ · rRm ·`` master twist),
+with every guard and the drift correction, and at ``publish_rate`` (250 Hz, the cue's cycle;
+:mod:`..pacing`) publishes the state of that step, both with its stamp:
 
 - ``/slave/joint_states`` (JointState, the URDF's joint names, positions and velocities),
 - ``/slave/gripper_pose`` (PoseStamped, frame ``world``),
@@ -48,10 +50,11 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
 from ..contract import (GRIPPER_POSE, JOINT_STATES, MASTER_BASE, MASTER_TWIST, OBJECT_PATH, ROBOT_DESCRIPTION,
-                        SLAVE_ARM, SLAVE_RATE_HZ, SLAVE_STATUS, WORLD)
+                        SLAVE_ARM, SLAVE_LOOP_RATE_HZ, SLAVE_STATE_RATE_HZ, SLAVE_STATUS, WORLD)
 from ..conversions import (checked_quaternion, nanoseconds_to_time, path_to_object_path, time_to_nanoseconds,
                            twist_stamped_to_numpy)
 from ..lie import matrix_to_quaternion, quaternion_to_matrix
+from ..pacing import Pacer
 from ..redundant import NullSpaceObjective, RedundantTOVProblem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
@@ -66,7 +69,7 @@ from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion
 NODE_NAME = SLAVE_ARM
 STATUS_PERIOD = 0.1  # s
 CATCH_UP_STEPS = 2  # a late tick integrates its gap in steps of at most this many periods
-TWIST_QUEUE_DEPTH = 200  # twists kept while the process is not scheduled: 0.2 s at 1 kHz, > command_timeout
+TWIST_QUEUE_DEPTH = 200  # twists kept while the process is not scheduled: 0.4 s at 500 Hz, > command_timeout
 NULLSPACE_PERIOD = 0.05  # s between two null-space gradients (each takes milliseconds)
 NULLSPACE_SAMPLES = 50
 DEFAULTS = SlaveSettings()
@@ -81,7 +84,10 @@ SPECS = [
     ParameterSpec("tip_frame", DEFAULT_TIP, "tool frame the master commands", read_only=True),
     ParameterSpec("initial_joint_positions", [float(v) for v in TOP_GRASP_Q],
                   "start configuration (rad, URDF joint order)", read_only=True),
-    ParameterSpec("rate", SLAVE_RATE_HZ, "integration and publishing rate (Hz)", range=(250.0, 2000.0), read_only=True),
+    ParameterSpec("rate", SLAVE_LOOP_RATE_HZ, "rate of the device loop: guards, DLS step, drift correction (Hz)",
+                  range=(250.0, 2000.0), read_only=True),
+    ParameterSpec("publish_rate", SLAVE_STATE_RATE_HZ, f"rate of {JOINT_STATES} and {GRIPPER_POSE} (Hz; at most rate)",
+                  range=(10.0, 2000.0), read_only=True),
     ParameterSpec("linear_scale", DEFAULTS.linear_scale, "Λ, translation: gripper m/s per master m/s",
                   range=(1e-3, 100.0)),
     ParameterSpec("angular_scale", DEFAULTS.angular_scale, "Λ, rotation: gripper rad/s per master rad/s",
@@ -124,6 +130,8 @@ def slave_settings(values: Mapping[str, Any]) -> SlaveSettings:
 
 
 def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
+    if values.get("publish_rate", 0.0) > values["rate"]:  # the bridge has no publish_rate
+        return "publish_rate", f"must not exceed rate ({values['rate']:g} Hz)"
     try:
         slave_settings(values)
     except ValueError as error:
@@ -162,9 +170,11 @@ class SlaveArmNode(Node):
         self.description_publisher = publish_robot_description(self, values["urdf"])
         self.diagnostics = Diagnostics(self, "arm", self._report)
         self._period = 1.0 / values["rate"]
+        self._publishing = Pacer(1e9 / values["publish_rate"])  # node-clock ns
         self.loop = DeviceLoop(self, self._period, self._tick, NODE_NAME)
         self.loop.start()
-        self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz; "
+        self.get_logger().info(f"{robot.nq}-joint arm, tip {values['tip_frame']!r}, {values['rate']:g} Hz loop, "
+                               f"states at {values['publish_rate']:g} Hz; "
                                f"{self.loop.grant.describe() if self.loop.grant else 'real-time scheduling not known'}")
 
     def destroy_node(self):
@@ -228,8 +238,10 @@ class SlaveArmNode(Node):
             span = min(gap, self.arm.settings.command_timeout)
             step = self.arm.advance(now * 1e-9, span, CATCH_UP_STEPS * self._period)
             q, pose = self.arm.q.copy(), self.arm.tip_pose
-        self.joint_state_publisher.publish(self._joint_message.fill(now, q, step.joint_velocity))
-        self.pose_publisher.publish(self._pose_message.fill(now, (*pose[:3, 3], *matrix_to_quaternion(pose[:3, :3]))))
+        if self._publishing.take(now):
+            self.joint_state_publisher.publish(self._joint_message.fill(now, q, step.joint_velocity))
+            self.pose_publisher.publish(self._pose_message.fill(now, (*pose[:3, 3],
+                                                                      *matrix_to_quaternion(pose[:3, :3]))))
         changed = self.last_step is None or step.status is not self.last_step.status
         if changed:
             if step.status is SlaveStatus.OK:

@@ -35,7 +35,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ..contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATUS, WORLD
+from ..contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATE_RATE_HZ, SLAVE_STATUS, WORLD
 from ..conversions import (joint_state_to_q, matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped,
                            q_to_joint_state, time_to_nanoseconds)
 from ..slave import SlaveArm, SlaveStatus
@@ -53,8 +53,11 @@ STALE_JOINT_STATES = "stale_joint_states"
 # not caught up here, the next step starts from the measured joint states.
 MAX_STEP = 0.02
 
-SPECS = [spec for spec in SIMULATOR_SPECS if spec.name not in ("initial_joint_positions", "rate", "drift_gain")] + [
-    ParameterSpec("rate", 250.0, "command rate (Hz)", range=(10.0, 2000.0), read_only=True),
+SPECS = [spec for spec in SIMULATOR_SPECS
+         if spec.name not in ("initial_joint_positions", "rate", "publish_rate", "drift_gain")] + [
+    # One rate: every command cycle relays the measured state (the contract's 250 Hz by default).
+    ParameterSpec("rate", SLAVE_STATE_RATE_HZ, f"command rate, and the rate of {JOINT_STATES} and {GRIPPER_POSE} "
+                  "(Hz)", range=(10.0, 2000.0), read_only=True),
     # Off on a real arm: its deficit would include the robot controller's own tracking error and
     # an arm held by its driver (a protective stop) would lurch towards the master when released.
     ParameterSpec("drift_gain", 0.0, "drift correction K_d on the measured pose (1/s; 0 = off, the default on a "

@@ -4,12 +4,13 @@ rendered as the force cue on the haptic master (docs/design.md §2, §4).
 Inputs: ``/slave/gripper_pose`` and ``/object/pose`` (PoseStamped, frame ``world``),
 ``/object/path`` (nav_msgs/Path, latched; its poses are the waypoints of an
 :class:`~tov_shared_control.path.ObjectPath`) and ``/slave/joint_states`` (matched by name
-to the URDF). A cycle runs when a ``/slave/gripper_pose`` arrives, at most at ``rate`` (a pose
-arriving sooner than :data:`EARLY` periods after the last cycle waits for the next one), and
-on a ``rate`` timer when no cycle ran for :data:`LATE` periods (the gripper pose is silent: the
-cue still ramps out). The cue is stamped with the stamp of the newest gripper pose the node
-received (docs/design.md §7), so ``receive time − header.stamp`` of the cue is the latency from
-the gripper pose to the force it causes. Each cycle:
+to the URDF). A cycle runs when a ``/slave/gripper_pose`` arrives, paced to ``rate``
+(:class:`~tov_shared_control.pacing.Pacer`: every pose when they come slower, exactly ``rate``
+cycles a second for any faster pose rate), and on a ``rate`` timer when no cycle ran for
+:data:`LATE` periods (the gripper pose is silent: the cue still ramps out). The cue is stamped
+with the stamp of the newest gripper pose the node received (docs/design.md §7), so
+``receive time − header.stamp`` of the cue is the latency from the gripper pose to the force
+it causes. Each cycle:
 
     grasp   oTg = (rTo)⁻¹ · rTg                    (/object/pose, /slave/gripper_pose)
     result  = Cost.evaluate(oTg, q, gradient, warm_start=previous result)   (H by default)
@@ -105,6 +106,7 @@ from ..errors import InputError
 from ..grasp_set import ObjectModel
 from ..lie import inverse, make_transform, quaternion_to_matrix
 from ..obstacles import ObstacleScene
+from ..pacing import Pacer
 from ..path import ObjectPath
 from ..redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
@@ -126,7 +128,6 @@ SUGGESTION_MARKER_LENGTH = 0.08  # m, the approach arrow of the suggested grasp
 SHUTDOWN_WAIT = 5.0  # s, longest wait for a running suggestion search at shutdown
 COLLISION_COSTS = ("collision", "tov+collision")
 OBSTACLE_MARKERS = {"box": Marker.CUBE, "sphere": Marker.SPHERE, "cylinder": Marker.CYLINDER}
-EARLY = 0.75  # a gripper pose starts a cycle once this many cue periods passed since the last one
 LATE = 1.5  # the timer runs a cycle when none ran for this many periods
 
 ERROR_STATES = {contract.INVALID_INPUT, "internal_error", "unreachable", "ik_failed", "branch_jump", "singular"}
@@ -243,7 +244,8 @@ class TOVCueNode(Node):
         self._cost: Cost | None = None
         self._previous: CostResult | None = None
         self._last_cycle_time: float | None = None  # node clock (s): the shaper's dt, sim time too
-        self._last_cycle_wall: float | None = None  # monotonic (s): pacing the cycles on this machine
+        self._last_cycle_wall: float | None = None  # monotonic (s): the timer's fallback on this machine
+        self._pacer = Pacer(1.0 / self.params["rate"])  # gripper poses to cycles, monotonic (s)
         self._cycle: _Cycle | None = None
         self._reported_state: str | None = None
         self._last_diagnostics = -math.inf
@@ -350,9 +352,7 @@ class TOVCueNode(Node):
 
     def _on_gripper_pose(self, data: bytes) -> None:
         self._store_pose(GRIPPER_POSE, data)
-        last = self._last_cycle_wall
-        if self._inputs[GRIPPER_POSE].fault is None and (
-                last is None or time.monotonic() - last >= EARLY / self.params["rate"]):
+        if self._inputs[GRIPPER_POSE].fault is None and self._pacer.take(time.monotonic()):
             self._on_cycle()
 
     def _on_object_pose(self, data: bytes) -> None:
