@@ -10,8 +10,9 @@
    start from ``<bag>/logs/startup.yaml``, the same with the hold of step 5);
 2. an unused ``ROS_DOMAIN_ID`` heard only on this machine (:func:`.domain.claim_domain`), so
    concurrent sessions never hear each other;
-3. the recorder (:mod:`.recorder`) in this process, on its own executor thread, before the
-   nodes (their discovery announcements then find it at once);
+3. the recorder (:mod:`.recorder`) in this process, before the nodes (their discovery
+   announcements then find it at once): its thread takes the messages, its node (discovery,
+   parameter clients, watchers) spins on an executor thread;
 4. the nodes, each its own process in its own process group, killed by the kernel if this
    process dies (``PR_SET_PDEATHSIG``), stdout/stderr to ``<bag>/logs/<node>.{stdout,stderr}``;
 5. start-up, in stages (the haptic master last), with the operator holding the master still
@@ -42,7 +43,6 @@ from typing import Any, Callable
 
 import yaml
 
-from .. import realtime
 from ..contract import RECORDED_TYPES, SLAVE_ARM, TF, TF_STATIC
 from .bag import BagWriter
 from .config import NODES, SETTINGS_SECTION, SessionOptions, SessionSettings, held_parameters, node_default
@@ -130,12 +130,10 @@ class Session:
             commanded = watch_slave_commands(node)
             deciding = watch_operator_decision(node)
             clients = parameter_clients(node, self.parameters)
-            # The EventsExecutor: the recorder takes every message of the session, and the
-            # single-threaded executor's wait-set rebuild per message cost it half a core.
             executor = events_executor(context)
             executor.add_node(node)
-            spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording, self._log),
-                                       name="recorder", daemon=True)
+            spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording),
+                                       name="recorder executor", daemon=True)
             spinner.start()
             self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); recording to {bag}")
             deadline = time.monotonic() + self.settings.startup_timeout_s
@@ -155,6 +153,8 @@ class Session:
             if failed is None and not self._stop.is_set():
                 self._released_ns = time.time_ns()
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
+                if recorder.grant is not None and not recorder.grant.granted:
+                    self._log(recorder.grant.describe())
                 failed, message = supervisor.supervise(recorder, processes, deciding)
                 self._ended_ns = time.time_ns()
             elif failed is not None:
@@ -199,13 +199,9 @@ class Session:
 RECORDER_SPIN_S = 0.05
 
 
-def _spin_recorder(executor, context, recording: threading.Event, log: Callable[[str], None]) -> None:
-    """The recorder's executor thread while ``recording`` is set, at the recorder's real-time
-    priority where allowed (this thread only: with the session's DDS threads real-time too, the
-    nodes' answers to the release were not processed in time)."""
-    grant = realtime.request("recorder")
-    if not grant.granted:
-        log(grant.describe())
+def _spin_recorder(executor, context, recording: threading.Event) -> None:
+    """The recorder node's executor thread while ``recording`` is set: discovery, parameter
+    clients and watchers (the messages themselves are taken by the recorder's own thread)."""
     while recording.is_set() and context.ok():
         executor.spin_once(timeout_sec=RECORDER_SPIN_S)
 
