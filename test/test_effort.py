@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from floats import rounding
 from test_kinematics import random_serial_urdf
 from test_tov import random_scene, start_configuration
 from tov_shared_control.costs import Cost, CostSpec
@@ -145,10 +146,13 @@ def test_drift_is_pinocchios_frame_acceleration(viper, rng):
 
 
 def test_timing_law_is_the_quintic_rest_to_rest():
+    # The closed forms sum terms up to 15 (s; ṡ and s̈ after their exact division by T, T²) in
+    # another order than the package: a few ulps of 15.
+    closed_form = rounding(15.0)
     sigma, first, second = timing_law(np.array([0.0, 0.5, 1.0]))
-    np.testing.assert_allclose(sigma, [0.0, 0.5, 1.0], atol=1e-15)
-    np.testing.assert_allclose(first, [0.0, 1.875, 0.0], atol=1e-15)
-    np.testing.assert_allclose(second, [0.0, 0.0, 0.0], atol=1e-15)
+    np.testing.assert_allclose(sigma, [0.0, 0.5, 1.0], atol=closed_form)
+    np.testing.assert_allclose(first, [0.0, 1.875, 0.0], atol=closed_form)
+    np.testing.assert_allclose(second, [0.0, 0.0, 0.0], atol=closed_form)
     rho, h = np.linspace(0.05, 0.95, 7), 1e-6
     np.testing.assert_allclose(timing_law(rho)[1], (timing_law(rho + h)[0] - timing_law(rho - h)[0]) / (2 * h),
                                atol=1e-8)
@@ -156,9 +160,9 @@ def test_timing_law_is_the_quintic_rest_to_rest():
                                atol=1e-7)
     single = Timing.midpoints(4.0, 8, 1)
     r = single.t / 4.0
-    np.testing.assert_allclose(single.s, 10 * r ** 3 - 15 * r ** 4 + 6 * r ** 5, atol=1e-15)
-    np.testing.assert_allclose(single.s_dot, (30 * r ** 2 - 60 * r ** 3 + 30 * r ** 4) / 4.0, atol=1e-15)
-    np.testing.assert_allclose(single.s_ddot, (60 * r - 180 * r ** 2 + 120 * r ** 3) / 16.0, atol=1e-15)
+    np.testing.assert_allclose(single.s, 10 * r ** 3 - 15 * r ** 4 + 6 * r ** 5, atol=closed_form)
+    np.testing.assert_allclose(single.s_dot, (30 * r ** 2 - 60 * r ** 3 + 30 * r ** 4) / 4.0, atol=closed_form)
+    np.testing.assert_allclose(single.s_ddot, (60 * r - 180 * r ** 2 + 120 * r ** 3) / 16.0, atol=closed_form)
     three = Timing.midpoints(3.0, 3000, 3)  # one law per segment: at rest at each waypoint
     near_waypoints = np.abs(three.s - np.round(three.s * 3) / 3) < 1e-6
     assert near_waypoints.any() and np.all(three.s_dot[near_waypoints] < 1e-2)

@@ -7,6 +7,7 @@ import pinocchio as pin
 import pytest
 from hypothesis import given, settings, strategies as st
 
+from floats import rounding
 from kinematics_reference import (jacobian_derivative, pinocchio_jacobian, pinocchio_joint_hessian, pinocchio_tip_pose,
                                   viper_dh_wrist_and_approach)
 from tov_shared_control.errors import InputError
@@ -204,7 +205,8 @@ def test_forward_and_jacobian_match_pinocchio(name, viper, planar, random_arm, r
         np.testing.assert_allclose(state.tip_pose[k], pinocchio_tip_pose(robot, q[k]), atol=1e-12)
         np.testing.assert_allclose(state.jacobian[k], pinocchio_jacobian(robot, q[k]), atol=1e-12)
     np.testing.assert_allclose(state.jacobian[3], fd_tip_jacobian(robot, q[3]), atol=1e-7)
-    np.testing.assert_allclose(robot.tip_pose(q[0]), state.tip_pose[0], atol=1e-15)
+    # one row or twenty: the same chain, whose matmuls may round differently by the stack's shape
+    np.testing.assert_allclose(robot.tip_pose(q[0]), state.tip_pose[0], atol=rounding(state.tip_pose[0]))
     joint_ids = [robot.model.getJointId(name) for name in robot.joint_names]
     for k in (0, 7):
         pin.forwardKinematics(robot.model, robot.data, q[k])
@@ -212,7 +214,7 @@ def test_forward_and_jacobian_match_pinocchio(name, viper, planar, random_arm, r
             np.testing.assert_allclose(state.joint_poses[k, j], robot.data.oMi[joint_id].homogeneous, atol=1e-12)
     single = robot.forward(q[5])  # one configuration
     assert single.jacobian.shape == (1, 6, robot.nq) and single.joint_poses.shape == (1, robot.nq, 4, 4)
-    np.testing.assert_allclose(single.jacobian[0], state.jacobian[5], atol=1e-15)
+    np.testing.assert_allclose(single.jacobian[0], state.jacobian[5], atol=rounding(state.jacobian[5]))
     for k in range(len(q)):  # the slave's one-configuration path equals the batched chain
         pose, jacobian = robot.tip_pose_and_jacobian(q[k])
         np.testing.assert_allclose(pose, state.tip_pose[k], atol=1e-12)

@@ -5,6 +5,7 @@ import numpy as np
 import pinocchio as pin
 from hypothesis import given, settings, strategies as st
 
+from floats import rounding
 from tov_shared_control.lie import (ad, coadjoint_matrix, cross, exp3, exp6, inverse, log3, log6, make_transform,
                                     matrices_to_quaternions, matrix_to_quaternion, quaternion_to_matrix, skew)
 
@@ -13,9 +14,10 @@ vectors = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
 
 def test_skew_and_cross(rng):
     a, b = rng.standard_normal((5, 3)), rng.standard_normal((5, 3))
-    np.testing.assert_allclose(cross(a, b), np.cross(a, b), atol=1e-15)
-    np.testing.assert_allclose((skew(a) @ b[..., None])[..., 0], np.cross(a, b), atol=1e-15)
-    np.testing.assert_allclose(cross(a[:, None], b[None]), np.cross(a[:, None], b[None]), atol=1e-15)
+    tolerance = rounding(np.abs(a).max() * np.abs(b).max())  # a few ulps of the products a_i b_j
+    np.testing.assert_allclose(cross(a, b), np.cross(a, b), atol=tolerance)
+    np.testing.assert_allclose((skew(a) @ b[..., None])[..., 0], np.cross(a, b), atol=tolerance)
+    np.testing.assert_allclose(cross(a[:, None], b[None]), np.cross(a[:, None], b[None]), atol=tolerance)
 
 
 @settings(max_examples=60, deadline=None)
@@ -24,7 +26,8 @@ def test_one_vector_paths_equal_the_batched_ones(direction, angle):
     # exp3/log3 of a single vector or matrix take a scalar path; it must be the batched formula.
     norm = np.linalg.norm(direction)
     w = angle * direction / norm if norm > 1e-3 else np.array([angle, 0.0, 0.0])
-    np.testing.assert_allclose(exp3(w), exp3(w[None])[0], rtol=0, atol=1e-15)
+    # Rodrigues' terms reach 1 − cos θ ≤ 2 before the sum: a few ulps of that (5 eps seen at θ = π)
+    np.testing.assert_allclose(exp3(w), exp3(w[None])[0], rtol=0, atol=rounding(1.0 - np.cos(angle)))
     rotation = exp3(w[None])[0]
     np.testing.assert_allclose(log3(rotation), log3(rotation[None])[0], rtol=0, atol=1e-13)
 
@@ -67,7 +70,7 @@ def test_exp6_small_rotation_and_batch(rng):
     np.testing.assert_allclose(exp6(xi), pin.exp6(pin.Motion(xi)).homogeneous, atol=1e-14)
     np.testing.assert_allclose(log6(exp6(xi)), xi, atol=1e-14)
     batch = 0.5 * rng.standard_normal((4, 6))  # |ω| < π
-    np.testing.assert_allclose(exp6(batch), np.array([exp6(x) for x in batch]), atol=1e-15)
+    np.testing.assert_allclose(exp6(batch), np.array([exp6(x) for x in batch]), atol=rounding(exp6(batch)))
     np.testing.assert_allclose(log6(exp6(batch)), batch, atol=1e-10)
 
 

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 _SMALL_ANGLE = 1e-6
+_SERIES_ANGLE = 0.1  # below it the series of (θ − sin θ)/θ³ to θ⁸ is exact in double precision
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -131,10 +132,15 @@ def exp6(xi: np.ndarray) -> np.ndarray:
     v, w = xi[..., :3], xi[..., 3:]
     theta = np.linalg.norm(w, axis=-1)[..., None, None]
     k = skew(w)
-    small = theta < _SMALL_ANGLE
-    safe = np.where(small, 1.0, theta)
-    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(safe)) / safe**2)
-    c = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (safe - np.sin(safe)) / safe**3)
+    # b = (1 − cos θ)/θ² from the half angle and c = (θ − sin θ)/θ³ from its series below
+    # _SERIES_ANGLE: the plain formulas cancel (b multiplies [ω]× itself: 4e-11 off at θ = 1e-6).
+    half = 0.5 * np.where(theta > 0.0, theta, 1.0)
+    b = np.where(theta > 0.0, 0.5 * (np.sin(half) / half) ** 2, 0.5)
+    series = theta < _SERIES_ANGLE
+    safe = np.where(series, 1.0, theta)
+    t2 = theta**2
+    c = np.where(series, 1.0 / 6.0 - t2 / 120.0 * (1.0 - t2 / 42.0 * (1.0 - t2 / 72.0 * (1.0 - t2 / 110.0))),
+                 (safe - np.sin(safe)) / safe**3)
     left_jacobian = np.eye(3) + b * k + c * (k @ k)
     return make_transform(exp3(w), np.einsum("...ij,...j->...i", left_jacobian, v))
 
