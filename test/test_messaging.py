@@ -10,8 +10,10 @@ from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
 
-from tov_shared_control.nodes.messaging import (JointStateTemplate, StampedTemplate, decode_joint_state,
-                                                decode_stamped)
+from std_msgs.msg import Float64
+
+from tov_shared_control.nodes.messaging import (FloatsTemplate, JointStateTemplate, StampedTemplate,
+                                                decode_joint_state, decode_stamped)
 
 numbers = st.floats(-1e6, 1e6, allow_nan=False)
 stamps = st.integers(0, 2**31 * 10**9 - 1)
@@ -53,6 +55,14 @@ def test_twist_and_wrench_templates(kind, frame, stamp, values):
 
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+@settings(max_examples=60, deadline=None)
+@given(value=st.floats(allow_nan=False))
+def test_floats_template_is_rclpy_serialisation(value):
+    data = FloatsTemplate(Float64, 1).fill((value,))
+    assert data == serialize_message(Float64(data=value))
+    assert deserialize_message(data, Float64).data == value
 
 
 @settings(max_examples=60, deadline=None)

@@ -62,3 +62,10 @@ def test_a_faster_source_is_paced_to_the_rate_not_aliased(source_hz):
 def test_the_period_must_be_positive(period):
     with pytest.raises(ValueError, match="^period: must be positive"):
         Pacer(period)
+
+
+def test_time_going_back_restarts_the_schedule():
+    """A clock reset (a replay started again) must not stop the stream until time catches up."""
+    pacer = Pacer(PERIOD)
+    assert all(pacer.take(t) for t in np.arange(100) * PERIOD)
+    assert [pacer.take(t) for t in np.arange(5) * PERIOD] == [True] * 5

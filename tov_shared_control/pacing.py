@@ -21,6 +21,8 @@ so an event is taken once its slot is less than half a period ahead. Properties 
   nominal rate with jitter keeps every event.
 - **Bounded.** Over any interval of length ``W``, at most ``W/T + 2`` events are taken: a source
   faster than the rate never raises the consumer's load above it.
+- **Time going back** (a clock reset, a replay started again) restarts the schedule: a slot more
+  than ``3T/2`` ahead of an event, which the rule never leaves otherwise, is let go.
 
 Times are any monotonic unit (node-clock nanoseconds, model seconds): ``period`` is in the same one.
 """
@@ -39,7 +41,7 @@ class Pacer:
 
     def take(self, now: float) -> bool:
         """Whether the event at ``now`` is taken (then the next slot is one period on)."""
-        slot = now if self._slot is None else max(self._slot, now - self._half)
+        slot = now if self._slot is None or self._slot - now > 3 * self._half else max(self._slot, now - self._half)
         if slot - now >= self._half:
             self._slot = slot
             return False

@@ -7,8 +7,11 @@ The loop is the node system's data flow, at the node rates, without DDS:
   :class:`~..regrasp.RegraspOperator`, who feels the cue) and the latest cue wrench held
   between cue cycles;
 * ``slave_arm``: :class:`~..slave.SlaveArm` (eq. 23) at ``SLAVE_RATE``, commanded by the
-  master twist of every master step (its interval moves the drift correction's reference);
-* ``tov_cue``: at ``CUE_RATE``, the grasp ``oTg = rTo(0)⁻¹ rTg`` of the current gripper pose,
+  master twist of every master step (its interval moves the drift correction's reference; the
+  node gets the mean twist of every two steps, 500 Hz, which moves that reference the same way
+  and differs only in the feed-forward the slave holds between twists);
+* ``tov_cue``: at ``CUE_RATE``, the grasp ``oTg = rTo(0)⁻¹ rTg`` of the current gripper pose
+  (the node's cycle takes each gripper pose of the slave's 250 Hz stream),
   :meth:`~..tov.TOVProblem.evaluate` with the arm's configuration as the start of the joint
   path (warm-started from the previous cycle) and :class:`~..cue.CueShaper` (eq. 21);
   what it renders is :func:`~..cue.descent_gradient` (∇H, or the way back into the joint

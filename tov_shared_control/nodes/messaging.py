@@ -3,7 +3,7 @@
 At 1 kHz the cost of building a Python message object and letting rclpy serialise it (or
 deserialise one on arrival) dominates a node's cycle. The device-rate topics
 (``/master/pose``, ``/master/twist``, ``/operator/wrench``, ``/master/cue_wrench``,
-``/slave/gripper_pose``, ``/slave/joint_states``) are therefore published as serialized
+``/slave/gripper_pose``, ``/slave/joint_states``, ``/tov/cost``) are therefore published as serialized
 bytes (``Publisher.publish(bytes)``) and received with ``raw=True`` subscriptions. The wire
 format is unchanged: the same message types, the same CDR any other node sends and reads.
 
@@ -14,7 +14,7 @@ NUL; a sequence is a ``uint32`` count and its elements. A message with a fixed `
 fixed-size fields has a fixed layout, so :class:`StampedTemplate` serialises one message once
 (rclpy's own serializer, so the layout is rclpy's) and afterwards only writes the stamp and the
 numbers with ``struct.pack_into`` at the offsets found in it. :class:`JointStateTemplate`
-does the same for fixed joint names.
+does the same for fixed joint names, :class:`FloatsTemplate` for a message of numbers only.
 
 Decoding (:func:`decode_stamped`, :func:`decode_joint_state`) walks the header (its
 ``frame_id`` has any length) and reads the numbers with ``struct.unpack_from``. Anything it
@@ -66,6 +66,21 @@ class StampedTemplate:
         sec, nanosec = divmod(stamp_ns, NANOSECONDS)
         _STAMP.pack_into(self._buffer, _ORIGIN, sec, nanosec)
         self._values.pack_into(self._buffer, self._offset, *values)
+        return bytes(self._buffer)
+
+
+class FloatsTemplate:
+    """A message of ``count`` float64 fields and nothing else (``std_msgs/Float64``): ``fill(values)``."""
+
+    def __init__(self, message_type: type, count: int):
+        data = serialize_message(message_type())
+        self._values = struct.Struct(f"<{count}d")
+        self._buffer = bytearray(data[:_aligned(_ORIGIN, 8) + self._values.size])
+        if data[:2] != LITTLE_ENDIAN_CDR or len(data) < len(self._buffer):
+            raise RuntimeError(f"unexpected CDR layout of {message_type.__name__}")
+
+    def fill(self, values: Sequence[float]) -> bytes:
+        self._values.pack_into(self._buffer, _aligned(_ORIGIN, 8), *values)
         return bytes(self._buffer)
 
 

@@ -4,9 +4,12 @@ rendered as the force cue on the haptic master (docs/design.md §2, §4).
 Inputs: ``/slave/gripper_pose`` and ``/object/pose`` (PoseStamped, frame ``world``),
 ``/object/path`` (nav_msgs/Path, latched; its poses are the waypoints of an
 :class:`~tov_shared_control.path.ObjectPath`) and ``/slave/joint_states`` (matched by name
-to the URDF). A cycle runs when a ``/slave/gripper_pose`` arrives, paced to ``rate``
-(:class:`~tov_shared_control.pacing.Pacer`: every pose when they come slower, exactly ``rate``
-cycles a second for any faster pose rate), and on a ``rate`` timer when no cycle ran for
+to the URDF). A cycle runs when a ``/slave/gripper_pose`` arrives, paced to ``rate`` by the
+poses' own stamps (:class:`~tov_shared_control.pacing.Pacer`: every pose when they come slower,
+exactly ``rate`` cycles a second for any faster pose rate; by the stamps, so that a cue starved
+of CPU sheds the poses it could not take instead of catching up with cycles back to back, and
+a replay paces exactly as the recording did; an unstamped pose by its arrival), and on a
+``rate`` timer when no cycle ran for
 :data:`LATE` periods (the gripper pose is silent: the cue still ramps out). The cue is stamped
 with the stamp of the newest gripper pose the node received (docs/design.md §7), so
 ``receive time − header.stamp`` of the cue is the latency from the gripper pose to the force
@@ -113,7 +116,7 @@ from ..resources import DEFAULT_TIP, DEFAULT_URDF
 from ..scene import TOP_GRASP_Q
 from ..shaping import CONSTRAINTS, SOURCE_GRADIENT, SUGGEST, CueShaping
 from ..suggestion import BackgroundSuggestion, SearchSetup
-from .messaging import StampedTemplate, decode_joint_state, decode_stamped, deserialize
+from .messaging import FloatsTemplate, StampedTemplate, decode_joint_state, decode_stamped, deserialize
 from .qos import offered, profile
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
                      run_node, urdf_file)
@@ -241,11 +244,12 @@ class TOVCueNode(Node):
         self.shaper = cue.CueShaper(self._cue_settings())
         self._inputs = {topic: _Input() for topic in (GRIPPER_POSE, OBJECT_POSE, OBJECT_PATH, JOINT_STATES)}
         self._path: ObjectPath | None = None
+        self._path_points: list[Point] = []  # the path's marker, built once per path
         self._cost: Cost | None = None
         self._previous: CostResult | None = None
         self._last_cycle_time: float | None = None  # node clock (s): the shaper's dt, sim time too
         self._last_cycle_wall: float | None = None  # monotonic (s): the timer's fallback on this machine
-        self._pacer = Pacer(1.0 / self.params["rate"])  # gripper poses to cycles, monotonic (s)
+        self._pacer = Pacer(1e9 / self.params["rate"])  # gripper poses to cycles, by their stamps (ns)
         self._cycle: _Cycle | None = None
         self._reported_state: str | None = None
         self._last_diagnostics = -math.inf
@@ -255,6 +259,7 @@ class TOVCueNode(Node):
 
         self._wrench_message = StampedTemplate(WrenchStamped, MASTER_BASE, 6)
         self.wrench_publisher = self.create_publisher(WrenchStamped, CUE_WRENCH, offered(CUE_WRENCH))
+        self._cost_message = FloatsTemplate(Float64, 1)
         self.cost_publisher = self.create_publisher(Float64, COST, offered(COST))
         self.diagnostics_publisher = self.create_publisher(DiagnosticArray, DIAGNOSTICS, offered(DIAGNOSTICS))
         self.marker_publisher = self.create_publisher(MarkerArray, MARKERS, offered(MARKERS))
@@ -352,7 +357,8 @@ class TOVCueNode(Node):
 
     def _on_gripper_pose(self, data: bytes) -> None:
         self._store_pose(GRIPPER_POSE, data)
-        if self._inputs[GRIPPER_POSE].fault is None and self._pacer.take(time.monotonic()):
+        pose = self._inputs[GRIPPER_POSE]
+        if pose.fault is None and self._pacer.take(pose.stamp or self.get_clock().now().nanoseconds):
             self._on_cycle()
 
     def _on_object_pose(self, data: bytes) -> None:
@@ -391,6 +397,7 @@ class TOVCueNode(Node):
 
     def _use_path(self, path: ObjectPath) -> None:
         self._path = path
+        self._path_points = [_point(p) for p in path.pose(np.linspace(0.0, 1.0, PATH_MARKER_POINTS))[:, :3, 3]]
         self._cost = Cost(self._cost_spec, tov_problem(self.robot, path, self.params["samples"]),  # n ≥ 6 joints
                           self._cost_settings)
         self._previous = None
@@ -482,7 +489,7 @@ class TOVCueNode(Node):
             raise ValueError(f"cue wrench: non-finite value {wrench}")
         self.wrench_publisher.publish(self._wrench_message.fill(self._cue_stamp(), wrench))
         if result is not None and math.isfinite(result.H):
-            self.cost_publisher.publish(Float64(data=result.H))
+            self.cost_publisher.publish(self._cost_message.fill((result.H,)))
         self._window_cycles += 1
         self._window_compute_max = max(self._window_compute_max, compute_ms)
         if output.state != self._reported_state or now - self._last_diagnostics >= DIAGNOSTICS_PERIOD_S:
@@ -544,9 +551,8 @@ class TOVCueNode(Node):
         stamp = self.get_clock().now().to_msg()
         markers = [Marker(action=Marker.DELETEALL, header=_header(stamp))]
         if self._path is not None:
-            points = self._path.pose(np.linspace(0.0, 1.0, PATH_MARKER_POINTS))[:, :3, 3]
             markers.append(_marker(stamp, "path", 0, Marker.LINE_STRIP, (0.2, 0.6, 1.0, 1.0),
-                                   scale=Vector3(x=0.005), points=[_point(p) for p in points]))
+                                   scale=Vector3(x=0.005), points=self._path_points))
         cycle = self._cycle
         result = None if cycle is None else cycle.result
         if result is not None and result.joint_path.state is not None:
