@@ -5,6 +5,7 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
 
 from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.resources import robot_file
@@ -15,6 +16,14 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 # the test process and each other's start-up on a 2-core machine (docs/design.md §7).
 os.environ["TOV_REALTIME"] = "off"
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# No deadline and no too_slow health check: both time the machine, and a loaded one fails them.
+# A failing draw can be re-run: CI's draws are derived from each test (derandomize: every run
+# draws the same examples), locally a failure is saved to .hypothesis/ and replayed first on the
+# next run, and print_blob prints the @reproduce_failure line that replays it anywhere.
+settings.register_profile("dev", deadline=None, print_blob=True, suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("ci", settings.get_profile("dev"), derandomize=True)
+settings.load_profile("ci" if "CI" in os.environ else "dev")  # CI runs with CI=true
 
 
 @pytest.fixture

@@ -29,16 +29,16 @@ def test_status_names_the_node_and_is_published_on_change_and_periodically(harne
     status = received[-1][1].status[0]
     assert (status.hardware_id, status.name, status.level, status.message) == ("widget", "widget: thing", OK, "fine")
     assert {kv.key for kv in status.values} >= {"k", "rate_hz"}
-    count = len(received)
+    before = node.get_clock().now().nanoseconds
     for _ in range(50):
         diagnostics.tick()
         diagnostics.changed("a")  # the same state every cycle: one message, not fifty
-    harness.spin_for(0.05)
-    assert len(received) == count + 1
+    after = node.get_clock().now().nanoseconds  # nothing spun meanwhile: no periodic one in between
     state.update(level=WARN, message="degraded")
     diagnostics.changed("b")
-    assert harness.spin_until(lambda: received[-1][1].status[0].level == WARN, timeout=5.0)
+    assert harness.spin_until(lambda: received[-1][1].status[0].level == WARN, timeout=30.0)
     assert received[-1][1].status[0].message == "degraded"
+    assert sum(before <= m.header.stamp.sec * 10**9 + m.header.stamp.nanosec <= after for _, m in received) == 1
 
 
 def test_message_time_is_the_stamp_or_the_arrival_when_unstamped(harness):

@@ -338,14 +338,14 @@ TILTED_Q = np.array([-0.674741, -1.009885, 3.744135, 0.554888, 0.834672, 2.00142
 def test_cue_node_renders_the_constrained_cue_of_the_core(ros_domain, viper):
     from rclpy.parameter import Parameter
 
-    from test_tov_cue_node import Bench, spin_for
+    from test_tov_cue_node import Bench
 
     bench = Bench(ros_domain.domain_id, viper, [Parameter("constraint", value="admissible"),
                                                 Parameter("samples", value=SAMPLES_NODE)])
     try:
         bench.q = TILTED_Q.copy()
         bench.wait_engaged()
-        spin_for(bench.executor, 0.5)  # past the rate limit ramp
+        bench.wait_settled(cue="admissible")
         problem = TOVProblem(viper, load_path("t2"), SAMPLES_NODE)
         gripper = viper.tip_pose(TILTED_Q[None])[0]
         grasp = inverse(bench.object_pose) @ gripper

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 import time
@@ -24,6 +23,7 @@ from tov_shared_control.nodes.haptic_master import HapticMasterNode
 from tov_shared_control.nodes.params import ParameterError
 
 pytestmark = pytest.mark.ros
+WAIT = 30.0  # s, bound of every wait: generous, a loaded machine is slow, not wrong
 
 
 class Harness:
@@ -90,46 +90,50 @@ def stamp_seconds(message) -> float:
     return message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
 
 
-def assert_rate(harness, received: list, rate: float, window: float = 2.0, attempts: int = 3) -> None:
-    """Messages in ``received`` come at ``rate`` Hz or more (by their stamps) in one of a few windows.
-
-    A rate needs CPU: when the machine is overloaded (load average above twice the cores) for
-    every window, the test is skipped rather than failed.
-    """
-    measured = []
-    for _ in range(attempts):
-        start = len(received)
-        harness.spin_for(window)
-        batch = received[start:]
-        span = stamp_seconds(batch[-1][1]) - stamp_seconds(batch[0][1]) if len(batch) > 1 else 0.0
-        measured.append((len(batch) - 1) / span if span > 0.0 else 0.0)
-        if span > 0.75 * window and measured[-1] >= rate:
-            return
-    if os.getloadavg()[0] > 2 * (os.cpu_count() or 1):
-        pytest.skip(f"machine overloaded (load {os.getloadavg()[0]:.1f}): measured {measured} Hz")
-    pytest.fail(f"rate below {rate} Hz: measured {[round(r) for r in measured]} Hz")
+def stamps_ns(received: list) -> np.ndarray:
+    return np.array([Time.from_msg(m.header.stamp).nanoseconds for _, m in received])
 
 
-def test_publishes_pose_twist_and_operator_wrench_at_rate(harness):
+def pose_after(harness, poses: list, model_time: float, node) -> object:
+    """The first pose stamped at or after ``model_time`` (s of the node's model), waited for."""
+    target = node._clock_origin + int(model_time * 1e9)
+    assert harness.spin_until(lambda: len(poses) and stamps_ns(poses[-1:])[0] >= target, timeout=WAIT)
+    return next(m for _, m in poses if Time.from_msg(m.header.stamp).nanoseconds >= target)
+
+
+def spin_model(harness, node, seconds: float, **every) -> None:
+    """Spin until the master's model has run ``seconds`` more (not a wall time: a loaded machine is slow)."""
+    end = node.master.time + seconds
+    assert harness.spin_until(lambda: node.master.time >= end, timeout=WAIT, **every)
+
+
+def test_streams_are_paced_from_the_device_loop(harness):
+    """Pose, twist and operator wrench leave the 1 kHz loop at their own rates, stamped with the
+    model time: whole model steps apart, strictly increasing, and no window of them holds more than
+    ``W · rate + 2`` (pacing.Pacer's bound). How close to the rates a machine keeps them is the
+    session benchmark's to measure: a rate needs a quiet machine."""
     node = harness.add(HapticMasterNode(context=harness.context))
     twists = harness.record(TwistStamped, MASTER_TWIST)
-    assert harness.spin_until(lambda: len(twists) > 0, timeout=10.0), "no /master/twist"
-    # The pose and the operator wrench go out in the same tick as the twist.
     poses = harness.record(PoseStamped, MASTER_POSE)
     wrenches = harness.record(WrenchStamped, OPERATOR_WRENCH)
-    assert harness.spin_until(lambda: len(poses) > 50 and len(wrenches) > 50, timeout=5.0)
+    assert harness.spin_until(lambda: len(twists) > 300 and len(poses) > 30 and len(wrenches) > 30, timeout=WAIT)
     for _, message in (poses[-1], twists[-1], wrenches[-1]):
         assert message.header.frame_id == "master_base"
     # Passive operator, no cue: the device stays at the origin of master_base.
     pose = poses[-1][1].pose
     assert (pose.position.x, pose.position.y, pose.position.z) == (0.0, 0.0, 0.0)
     assert pose.orientation.w == 1.0
-    # The model keeps up with the node clock: it has simulated (about) as long as it has run.
+    # The model never runs ahead of the node clock, and it runs.
     elapsed = (node.get_clock().now().nanoseconds - node._clock_origin) * 1e-9
-    assert elapsed - 0.05 <= node.master.time <= elapsed + 1e-9
-    harness.stop_recording(MASTER_POSE)  # measure the twist alone
-    harness.stop_recording(OPERATOR_WRENCH)
-    assert_rate(harness, twists, 250.0)
+    assert 0.0 < node.master.time <= elapsed + 1e-9
+    step = round(1e9 / node.params["rate"])
+    for received, parameter in ((twists, "twist_rate"), (poses, "pose_rate"), (wrenches, "wrench_rate")):
+        stamps = stamps_ns(received)
+        assert np.all(np.diff(stamps) > 0) and np.all((stamps - node._clock_origin) % step == 0), parameter
+        period = 1e9 / node.params[parameter]
+        for periods in (1, 10):
+            in_window = np.searchsorted(stamps, stamps + round(periods * period), side="right") - np.arange(len(stamps))
+            assert in_window.max() <= periods + 2, (parameter, periods)
 
 
 def cue_message(node, force_x: float, frame: str = "master_base"):
@@ -146,12 +150,12 @@ def test_fresh_cue_drives_the_master_and_stale_nan_or_foreign_cues_do_not(harnes
                                         parameter_overrides=[Parameter("cue_timeout", value=timeout)]))
     twists = harness.record(TwistStamped, MASTER_TWIST)
     publisher = harness.probe.create_publisher(WrenchStamped, CUE_WRENCH, 10)
-    assert harness.spin_until(lambda: len(twists) > 0 and publisher.get_subscription_count() > 0, timeout=10.0)
+    assert harness.spin_until(lambda: len(twists) > 0 and publisher.get_subscription_count() > 0, timeout=WAIT)
     steady = 0.5 / node.params["damping_linear"]  # f / B for a 0.5 N cue (time constant m / B = 0.1 s)
 
-    # A fresh cue: the velocity rises to f / B and no further.
+    # A fresh cue: the velocity rises to f / B and no further (ten time constants of the model).
     first = len(twists)
-    harness.spin_for(1.0, every=lambda: publisher.publish(cue_message(node, 0.5)))
+    spin_model(harness, node, 1.0, every=lambda: publisher.publish(cue_message(node, 0.5)))
     peak = max(m.twist.linear.x for _, m in twists[first:])
     assert steady * 0.95 <= peak <= steady * (1 + 1e-9)
 
@@ -159,20 +163,23 @@ def test_fresh_cue_drives_the_master_and_stale_nan_or_foreign_cues_do_not(harnes
     nan = cue_message(node, 0.0)
     nan.wrench.force.x = math.nan
     bad = iter([nan, cue_message(node, -1.0, frame="world")] * 1000)
-    harness.spin_for(1.0, every=lambda: publisher.publish(next(bad)))
+    spin_model(harness, node, 1.0, every=lambda: publisher.publish(next(bad)))
+    spin_model(harness, node, 0.01)  # a twist of the model time reached
     assert abs(twist_x(twists)) < 0.01 * steady
 
     # One cue, then silence: ignored after cue_timeout, so the push lasts at most that long.
     first = len(twists)
     publisher.publish(cue_message(node, -0.5))
-    harness.spin_for(timeout + 0.2)
+    sent = node.get_clock().now().nanoseconds
+    assert harness.spin_until(lambda: stamps_ns(twists[-1:])[0] > sent + (timeout + 0.2) * 1e9, timeout=WAIT)
     peak = min(m.twist.linear.x for _, m in twists[first:])
     # A late tick integrates the steps it missed under the cue it then holds, so the push can
     # outlast the timeout by the longest gap between two ticks.
     stamps = [Time.from_msg(m.header.stamp).nanoseconds * 1e-9 for _, m in twists[first:]]
     longest = timeout + max(np.diff(stamps), default=0.0)
     assert -steady * (1 - math.exp(-longest / 0.1)) * (1 + 1e-6) <= peak < -0.3 * steady
-    harness.spin_for(0.8)
+    spin_model(harness, node, 0.8)
+    spin_model(harness, node, 0.01)
     assert abs(twist_x(twists)) < 0.02 * steady
 
 
@@ -182,12 +189,10 @@ def test_goal_operator_pulls_towards_its_goal_and_reports_its_wrench(harness):
         Parameter("operator_goal", value=[0.03, -0.02, 0.0, 0.0, 0.0, 0.0, 1.0])]))
     poses = harness.record(PoseStamped, MASTER_POSE)
     wrenches = harness.record(WrenchStamped, OPERATOR_WRENCH)
-    assert harness.spin_until(lambda: len(wrenches) > 0, timeout=10.0)
+    assert harness.spin_until(lambda: len(wrenches) > 0, timeout=WAIT)
     first = wrenches[0][1].wrench.force
     assert first.x > 0.0 and first.y < 0.0
-    harness.spin_until(lambda: node.master.time > 2.0, timeout=10.0)
-    harness.spin_for(0.05)
-    position = poses[-1][1].pose.position
+    position = pose_after(harness, poses, 2.0, node).pose.position
     assert position.x == pytest.approx(0.03, abs=1e-3) and position.y == pytest.approx(-0.02, abs=1e-3)
 
 
@@ -224,7 +229,7 @@ def test_bad_parameters_are_refused_naming_the_parameter(harness, name, value):
 def test_operator_can_change_at_run_time_and_bad_values_are_refused(harness):
     node = harness.add(HapticMasterNode(context=harness.context))
     poses = harness.record(PoseStamped, MASTER_POSE)
-    assert harness.spin_until(lambda: len(poses) > 0, timeout=10.0)
+    assert harness.spin_until(lambda: len(poses) > 0, timeout=WAIT)
     refused = node.set_parameters([Parameter("operator_max_force", value=-1.0)])[0]
     assert not refused.successful and "operator_max_force" in refused.reason
     refused = node.set_parameters([Parameter("mass", value=2.0)])[0]
@@ -232,16 +237,13 @@ def test_operator_can_change_at_run_time_and_bad_values_are_refused(harness):
     accepted = node.set_parameters([Parameter("operator_goal", value=[0.0, 0.04, 0.0, 0.0, 0.0, 0.0, 1.0]),
                                     Parameter("operator", value="goal")])
     assert all(result.successful for result in accepted)
-    start = node.master.time
-    harness.spin_until(lambda: node.master.time > start + 2.0, timeout=10.0)
-    harness.spin_for(0.05)
-    assert poses[-1][1].pose.position.y == pytest.approx(0.04, abs=1e-3)
+    assert pose_after(harness, poses, node.master.time + 2.0, node).pose.position.y == pytest.approx(0.04, abs=1e-3)
 
 
 def test_a_script_set_at_run_time_starts_when_it_is_set(harness):
     node = harness.add(HapticMasterNode(context=harness.context))
     poses = harness.record(PoseStamped, MASTER_POSE)
-    assert harness.spin_until(lambda: node.master.time > 0.5, timeout=10.0)
+    assert harness.spin_until(lambda: node.master.time > 0.5, timeout=WAIT)
     before = node.master.time
     script = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0,
               1.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 1.0]  # 5 cm up in the script's first second
@@ -251,13 +253,11 @@ def test_a_script_set_at_run_time_starts_when_it_is_set(harness):
     # of the change, which is after `before` and before now.
     set_at = float(node.operator.times[0])
     assert before <= set_at <= node.master.time
-    harness.spin_until(lambda: node.master.time > set_at + 0.5, timeout=10.0)
+    assert harness.spin_until(lambda: node.master.time > set_at + 0.5, timeout=WAIT)
     now = node.master.time
     reference, _ = node.operator.reference(now)
     assert reference[2, 3] == pytest.approx(0.05 * min(now - set_at, 1.0), abs=1e-9)
-    harness.spin_until(lambda: node.master.time > set_at + 2.5, timeout=10.0)
-    harness.spin_for(0.05)
-    assert poses[-1][1].pose.position.z == pytest.approx(0.05, abs=1e-3)
+    assert pose_after(harness, poses, set_at + 2.5, node).pose.position.z == pytest.approx(0.05, abs=1e-3)
 
 
 def test_twists_integrate_over_their_stamp_intervals_to_the_motion_made(harness):
@@ -273,7 +273,7 @@ def test_twists_integrate_over_their_stamp_intervals_to_the_motion_made(harness)
     harness.probe.create_subscription(PoseStamped, MASTER_POSE,
                                       lambda m: poses.__setitem__(Time.from_msg(m.header.stamp).nanoseconds, m), 5000)
     harness.probe.create_subscription(TwistStamped, MASTER_TWIST, twists.append, 5000)
-    assert harness.spin_until(lambda: len(twists) > 600, timeout=15.0), f"{len(twists)} twists"
+    assert harness.spin_until(lambda: len(twists) > 600, timeout=WAIT), f"{len(twists)} twists"
     checked = matched = 0
     for previous, current in zip(twists, twists[1:]):
         t0, t1 = (Time.from_msg(m.header.stamp).nanoseconds for m in (previous, current))

@@ -52,12 +52,12 @@ def test_a_thread_policy_is_read_back_from_proc():
         seen["current"] = realtime.current("recorder")
         seen["tid"] = threading.get_native_id()
         ready.set()
-        done.wait(5.0)
+        done.wait()  # alive until /proc was read, however late that is (set in the finally below)
 
     thread = threading.Thread(target=body)
     thread.start()
     try:
-        assert ready.wait(5.0)
+        assert ready.wait(30.0)
         policies = realtime.thread_policies(os.getpid())
         grant = seen["grant"]
         assert seen["current"].granted == grant.granted

@@ -16,6 +16,7 @@ from tov_shared_control.session.bag import BagWriter, read_messages, read_summar
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = SOURCE_ROOT / "bags" / "sample_session"
+WAIT = 30.0  # s, bound of every wait: generous, a loaded machine is slow, not wrong
 
 
 def _synthetic_bag(bag: Path, count: int, period_ns: int) -> int:
@@ -42,7 +43,7 @@ def _synthetic_bag(bag: Path, count: int, period_ns: int) -> int:
 
 
 @pytest.mark.ros
-def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_path):
+def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_path, monkeypatch):
     import rclpy
     from geometry_msgs.msg import PoseStamped
     from nav_msgs.msg import Path as PathMessage
@@ -51,6 +52,7 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from std_msgs.msg import Float64
 
+    from tov_shared_control.session import replay as replay_module
     from tov_shared_control.session.replay import DISCOVERY_WAIT_S, LATCHED_HOLD_S, replay
 
     count, period_ns, rate = 60, 20_000_000, 2.0
@@ -67,20 +69,25 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
         executor.add_node(listener)
         spinner = threading.Thread(target=executor.spin, daemon=True)
         spinner.start()
-        began = time.monotonic()
+        began, began_ns = time.monotonic(), time.time_ns()
         sent = replay(tmp_path / "bag", rate=rate, context=context)
         elapsed = time.monotonic() - began
-        # a subscriber that joins after the path was sent still gets it (latched) while replay holds it
-        late = threading.Thread(target=lambda: replay(tmp_path / "bag", rate=50.0, topics=[OBJECT_PATH],
-                                                      context=context))
+        # a subscriber that joins after the path was sent (on_time comes just before the send)
+        # still gets it (latched) while replay holds it: held here until it is heard, however
+        # long joining takes on a loaded machine
+        monkeypatch.setattr(replay_module, "LATCHED_HOLD_S", WAIT)
+        path_sent, stop = threading.Event(), threading.Event()
+        late = threading.Thread(target=lambda: replay(tmp_path / "bag", rate=50.0, topics=[OBJECT_PATH], stop=stop,
+                                                      context=context, on_time=lambda t_ns: path_sent.set()))
         late.start()
-        time.sleep(0.8)
+        assert path_sent.wait(WAIT)
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         listener.create_subscription(PathMessage, OBJECT_PATH, lambda m: paths.append(m), latched)
-        late.join(timeout=30)
-        deadline = time.monotonic() + 5.0
+        deadline = time.monotonic() + WAIT
         while (len(costs) < count or not paths) and time.monotonic() < deadline:
             time.sleep(0.02)
+        stop.set()
+        late.join(timeout=WAIT)
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=2.0)
     finally:
@@ -91,11 +98,12 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
     # never ahead of the recorded timing: the last message is due (count-1)·period/rate after the
     # first (lateness under load only adds to it)
     assert elapsed >= DISCOVERY_WAIT_S + (count - 1) * period_ns * 1e-9 / rate + LATCHED_HOLD_S
-    # the header stamps are moved to the replay's publishing time
+    # the header stamps are moved to the replay's publishing time: after it began, before receipt
+    # (the recorded ones are 1970's)
     sent_ns = [stamp.sec * 1_000_000_000 + stamp.nanosec for _, stamp in stamps]
     assert len(sent_ns) == count and sent_ns == sorted(sent_ns)
     for received_ns, stamp_ns in zip((r for r, _ in stamps), sent_ns):
-        assert 0 <= received_ns - stamp_ns < 1_000_000_000
+        assert began_ns <= stamp_ns <= received_ns
 
 
 def test_analyze_the_shipped_session(tmp_path, capsys):

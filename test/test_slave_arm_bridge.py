@@ -23,6 +23,7 @@ from tov_shared_control.nodes.slave_arm_bridge import SlaveArmBridgeNode
 from tov_shared_control.scene import TOP_GRASP_Q
 
 pytestmark = pytest.mark.ros
+WAIT = 30.0  # s, bound of every wait: generous, a loaded machine is slow, not wrong
 CONTROLLER_ORDER = ["joint_6", "joint_5", "joint_4", "joint_3", "joint_2", "joint_1"]  # not the URDF's
 
 
@@ -76,6 +77,15 @@ def twist(node, values) -> TwistStamped:
     return numpy_to_twist_stamped(np.array(values, dtype=float), "master_base", node.get_clock().now().to_msg())
 
 
+def stamp_ns(message) -> int:
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
+
+
+def moving(arm) -> bool:
+    """The double's latest command is not zero."""
+    return any(v != 0.0 for v in arm.commands[-1])
+
+
 def test_twist_drives_the_arm_in_the_controller_order_and_the_loop_closes(harness, viper):
     arm = harness.add(IntegratingArm(harness.context, TOP_GRASP_Q))
     node = bridge(harness)
@@ -91,20 +101,26 @@ def test_twist_drives_the_arm_in_the_controller_order_and_the_loop_closes(harnes
     start = pose_stamped_to_matrix(poses[-1][1])
     np.testing.assert_allclose(start, viper.tip_pose(TOP_GRASP_Q), atol=1e-9)
 
-    harness.spin_for(0.6, every=lambda: publisher.publish(twist(node, [0.0, 0.02, 0.0, 0, 0, 0])), period=0.01)
-    moved = pose_stamped_to_matrix(poses[-1][1])
+    def moved_5_mm() -> bool:
+        return np.linalg.norm(pose_stamped_to_matrix(poses[-1][1])[:3, 3] - start[:3, 3]) > 0.005 and moving(arm)
+
+    assert harness.spin_until(moved_5_mm, timeout=WAIT,
+                              every=lambda: publisher.publish(twist(node, [0.0, 0.02, 0.0, 0, 0, 0])))
+    pose, command, q = poses[-1][1], dict(zip(CONTROLLER_ORDER, arm.commands[-1])), np.array(joints[-1][1].position)
+    moved = pose_stamped_to_matrix(pose)
     displacement = moved[:3, 3] - start[:3, 3]
-    assert np.linalg.norm(displacement) > 0.005
     assert displacement[1] > 0.99 * np.linalg.norm(displacement)  # along +y, the commanded direction
-    # the published pose is the forward kinematics of the double's (measured) joints
-    np.testing.assert_allclose(moved[:3, 3], viper.tip_pose(np.array(joints[-1][1].position))[:3, 3], atol=1e-9)
     # the command in the controller's order is the DLS velocity of the commanded twist at the measured q
-    command = dict(zip(CONTROLLER_ORDER, arm.commands[-1]))
     qdot = np.array([command[name] for name in viper.joint_names])
-    jacobian = viper.forward(np.array(joints[-1][1].position)[None]).jacobian[0]
-    rotation = viper.tip_pose(np.array(joints[-1][1].position))[:3, :3]
+    jacobian = viper.forward(q[None]).jacobian[0]
+    rotation = viper.tip_pose(q)[:3, :3]
     expected = np.concatenate([rotation.T @ [0.0, 0.02, 0.0], np.zeros(3)])
     np.testing.assert_allclose(jacobian @ qdot, expected, atol=2e-4)
+    # the published pose is the forward kinematics of the double's (measured) joints: those the
+    # joint state of the same stamp carries (the latest of the two topics may be a cycle apart)
+    assert harness.spin_until(lambda: any(stamp_ns(m) == stamp_ns(pose) for _, m in joints), timeout=WAIT)
+    position = next(m.position for _, m in joints if stamp_ns(m) == stamp_ns(pose))
+    np.testing.assert_allclose(moved[:3, 3], viper.tip_pose(np.array(position))[:3, 3], atol=1e-9)
 
 
 def test_stale_twist_and_stale_joint_states_give_zero_commands(harness):
@@ -112,12 +128,18 @@ def test_stale_twist_and_stale_joint_states_give_zero_commands(harness):
     node = bridge(harness, command_timeout=0.1, joint_states_timeout=0.05)
     publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: arm.commands and publisher.get_subscription_count() > 0, timeout=10.0)
-    harness.spin_for(0.3, every=lambda: publisher.publish(twist(node, [0.02, 0.0, 0.0, 0, 0, 0])), period=0.01)
-    assert any(abs(v) > 1e-6 for v in arm.commands[-1])
-    harness.spin_for(0.4)  # the twist goes stale
-    assert all(v == 0.0 for v in arm.commands[-1])
+
+    def command() -> None:
+        publisher.publish(twist(node, [0.02, 0.0, 0.0, 0, 0, 0]))
+
+    assert harness.spin_until(lambda: moving(arm), timeout=WAIT, every=command)
+    assert harness.spin_until(lambda: not moving(arm), timeout=WAIT)  # the twist goes stale
     arm.publishing = False  # the robot's driver goes silent while the operator still commands
-    harness.spin_for(0.4, every=lambda: publisher.publish(twist(node, [0.02, 0.0, 0.0, 0, 0, 0])), period=0.01)
+    assert harness.spin_until(lambda: node.joint_states_age(node.get_clock().now().nanoseconds) > 0.05,
+                              timeout=WAIT, every=command)
+    # 20 commands on: commands sent before the bridge saw them stale, still in flight then, are behind the last 10
+    count = len(arm.commands)
+    assert harness.spin_until(lambda: len(arm.commands) >= count + 20, timeout=WAIT, every=command)
     assert all(v == 0.0 for cmd in arm.commands[-10:] for v in cmd)
     assert node.joint_states_age(node.get_clock().now().nanoseconds) > 0.05
 
@@ -127,7 +149,8 @@ def test_joint_speed_guard_of_the_simulator_bounds_the_commands(harness, viper):
     node = bridge(harness, velocity_scale=0.05)
     publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: arm.commands and publisher.get_subscription_count() > 0, timeout=10.0)
-    harness.spin_for(0.4, every=lambda: publisher.publish(twist(node, [0.5, 0.5, 0.0, 0, 0, 1.0])), period=0.01)
+    assert harness.spin_until(lambda: moving(arm), timeout=WAIT,
+                              every=lambda: publisher.publish(twist(node, [0.5, 0.5, 0.0, 0, 0, 1.0])))
     command = dict(zip(CONTROLLER_ORDER, arm.commands[-1]))
     ratio = np.abs([command[name] for name in viper.joint_names]) / viper.velocity_limit
     assert 0.049 < ratio.max() <= 0.05 + 1e-9
@@ -139,7 +162,8 @@ def test_servo_output_is_the_guarded_twist_in_the_tool_frame(harness, viper):
     servo = harness.record(TwistStamped, "/servo_node/delta_twist_cmds")
     publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
     assert harness.spin_until(lambda: servo and publisher.get_subscription_count() > 0, timeout=10.0)
-    harness.spin_for(0.3, every=lambda: publisher.publish(twist(node, [0.0, 0.0, 0.02, 0, 0, 0.05])), period=0.01)
+    assert harness.spin_until(lambda: servo[-1][1].twist.linear.z != 0.0, timeout=WAIT,
+                              every=lambda: publisher.publish(twist(node, [0.0, 0.0, 0.02, 0, 0, 0.05])))
     message = servo[-1][1]
     assert message.header.frame_id == "gripper"
     rotation = viper.tip_pose(arm.urdf_q())[:3, :3]

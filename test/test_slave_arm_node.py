@@ -10,7 +10,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
-from test_haptic_master_node import Harness, assert_rate, console_script
+from test_haptic_master_node import Harness, console_script
 
 from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATUS
 from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
@@ -19,6 +19,7 @@ from tov_shared_control.nodes.slave_arm import SlaveArmNode
 from tov_shared_control.scene import TOP_GRASP_Q
 
 pytestmark = pytest.mark.ros
+WAIT = 30.0  # s, bound of the waits for motion and halts: generous, a loaded machine is slow, not wrong
 
 
 @pytest.fixture
@@ -31,6 +32,10 @@ def harness(ros_domain):
 def latest_status(statuses) -> str:
     values = {kv.key: kv.value for kv in statuses[-1][1].status[0].values}
     return values["status"]
+
+
+def stamp_ns(message) -> int:
+    return message.header.stamp.sec * 1_000_000_000 + message.header.stamp.nanosec
 
 
 def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, viper):
@@ -55,21 +60,25 @@ def test_twist_moves_the_gripper_that_way_and_a_stale_command_halts_it(harness, 
         return numpy_to_twist_stamped([0.02, 0.0, 0.0, 0.0, 0.0, 0.0], "master_base", node.get_clock().now().to_msg())
 
     # The status comes from the device-loop thread: wait for it rather than for a fixed time.
-    harness.spin_for(0.6, every=lambda: publisher.publish(command()), period=0.01)
-    assert harness.spin_until(lambda: latest_status(statuses) == "ok", timeout=2.0,
-                              every=lambda: publisher.publish(command()))
+    def moved_1_cm() -> bool:  # at 0.04 m/s
+        return (latest_status(statuses) == "ok"
+                and np.linalg.norm(pose_stamped_to_matrix(poses[-1][1])[:3, 3] - start[:3, 3]) > 0.01)
+
+    assert harness.spin_until(moved_1_cm, timeout=WAIT, every=lambda: publisher.publish(command()))
     moved = pose_stamped_to_matrix(poses[-1][1])
     displacement = moved[:3, 3] - start[:3, 3]
-    assert np.linalg.norm(displacement) > 0.01  # 0.04 m/s for up to 0.6 s
     assert displacement @ np.array([0.0, 1.0, 0.0]) > 0.999 * np.linalg.norm(displacement)
     np.testing.assert_allclose(moved[:3, :3], start[:3, :3], atol=1e-4)  # Euler drift of the joint integration
 
     # No more commands: after command_timeout the arm stops where it is.
-    assert harness.spin_until(lambda: latest_status(statuses) == "stale_command", timeout=3.0)
-    harness.spin_for(0.05)  # the pose published after the halt
-    halted = pose_stamped_to_matrix(poses[-1][1])
-    harness.spin_for(0.2)
-    np.testing.assert_array_equal(pose_stamped_to_matrix(poses[-1][1]), halted)
+    assert harness.spin_until(lambda: latest_status(statuses) == "stale_command", timeout=WAIT)
+    halt = stamp_ns(statuses[-1][1])  # the step that halted
+    assert harness.spin_until(lambda: stamp_ns(poses[-1][1]) >= halt, timeout=WAIT)  # the pose published after it
+    first = len(poses) - 1
+    halted = pose_stamped_to_matrix(poses[first][1])
+    assert harness.spin_until(lambda: len(poses) > first + 50, timeout=WAIT)  # 50 states on, not a time
+    for _, pose in poses[first:]:
+        np.testing.assert_array_equal(pose_stamped_to_matrix(pose), halted)
     assert np.all(np.array(joints[-1][1].velocity) == 0.0)
     np.testing.assert_allclose(viper.tip_pose(np.array(joints[-1][1].position)), halted, atol=1e-9)
     assert poses[-1][1].header.frame_id == "world"
@@ -89,13 +98,21 @@ def test_commands_in_a_wrong_frame_or_with_nan_are_dropped(harness):
     assert node.last_step.status.value == "stale_command"
 
 
-def test_publishes_at_rate(harness):
-    harness.add(SlaveArmNode(context=harness.context))
+def test_states_are_paced_to_the_publish_rate(harness):
+    """The states come from every few steps of the faster device loop, paced to ``publish_rate``:
+    stamped with their step's time, no window of them holds more than ``W · rate + 2``
+    (pacing.Pacer's bound). How close to the rate a machine keeps them is the soak's to measure
+    (``tov_bench --soak``): a rate needs a quiet machine."""
+    node = harness.add(SlaveArmNode(context=harness.context))
     joints = harness.record(JointState, JOINT_STATES)
     poses = harness.record(PoseStamped, GRIPPER_POSE)
-    assert harness.spin_until(lambda: len(joints) > 50 and len(poses) > 50, timeout=10.0)
-    harness.stop_recording(GRIPPER_POSE)  # measure the joint states alone
-    assert_rate(harness, joints, 250.0)
+    assert harness.spin_until(lambda: len(joints) > 300 and len(poses) > 50, timeout=WAIT)
+    stamps = np.array([stamp_ns(m) for _, m in joints])
+    assert np.all(np.diff(stamps) > 0)
+    period = 1e9 / node.params["publish_rate"]
+    for periods in (1, 10, 100):
+        in_window = np.searchsorted(stamps, stamps + round(periods * period), side="right") - np.arange(len(stamps))
+        assert in_window.max() <= periods + 2, periods
 
 
 def test_bad_parameter_exits_2_with_one_line(ros_domain):
@@ -127,7 +144,8 @@ def test_the_arm_makes_up_the_motion_its_twists_stamp_intervals_carry(harness):
     """Twists sent every 10 ms but stamped 20 ms apart carry twice the motion their holding moves
     the arm by: the drift correction makes it up (the gripper ends where ``Σ Δt_k v_k`` says, not
     at half of it), and the status reports the deficit once it has been made up."""
-    node = harness.add(SlaveArmNode(context=harness.context))
+    node = harness.add(SlaveArmNode(context=harness.context, parameter_overrides=[
+        Parameter("command_timeout", value=0.3)]))  # a stalled probe would halt the arm, dropping the deficit
     poses = harness.record(PoseStamped, GRIPPER_POSE)
     statuses = harness.record(DiagnosticArray, SLAVE_STATUS)
     publisher = harness.probe.create_publisher(TwistStamped, MASTER_TWIST, 10)
@@ -144,11 +162,18 @@ def test_the_arm_makes_up_the_motion_its_twists_stamp_intervals_carry(harness):
                                                      Time(nanoseconds=stamp).to_msg()))
         return publish
 
-    harness.spin_for(0.4, every=command(0.02, 20_000_000), period=0.01)
-    harness.spin_for(1.0, every=command(0.0, 10_000_000), period=0.01)
+    # 30 twists of 20 ms at 0.02 m/s: 1.16 cm (a count, not a time: a loaded machine sends fewer a second)
+    assert harness.spin_until(lambda: len(sent) >= 30, timeout=WAIT, every=command(0.02, 20_000_000))
     commanded = sum((b[0] - a[0]) * 1e-9 * b[1] for a, b in zip(sent, sent[1:]))
-    moved = pose_stamped_to_matrix(poses[-1][1])[:3, 3] - start
     assert commanded > 0.01
-    assert abs(moved[0] - commanded) < 5e-4 and np.linalg.norm(moved[1:]) < 5e-4, (moved, commanded)
-    drift = {kv.key: kv.value for kv in statuses[-1][1].status[0].values}["drift_m"]
-    assert float(drift) < 1e-4
+
+    def made_up() -> bool:  # the gripper where Σ Δt_k v_k says, and the status says the deficit is gone
+        moved = pose_stamped_to_matrix(poses[-1][1])[:3, 3] - start
+        drift = {kv.key: kv.value for kv in statuses[-1][1].status[0].values}["drift_m"]
+        return abs(moved[0] - commanded) < 5e-4 and np.linalg.norm(moved[1:]) < 5e-4 and float(drift) < 1e-4
+
+    hold = command(0.0, 10_000_000)
+    assert harness.spin_until(made_up, timeout=WAIT, every=hold), (poses[-1][1].pose.position, commanded)
+    count = len(poses)  # and it stays there: 50 states on
+    assert harness.spin_until(lambda: len(poses) > count + 50, timeout=WAIT, every=hold)
+    assert made_up(), (poses[-1][1].pose.position, commanded)

@@ -41,10 +41,16 @@ def test_null_space_gain_moves_the_joints_and_not_the_tool(harness, gain):
     assert harness.spin_until(lambda: poses and twist_publisher.get_subscription_count() > 0, timeout=10.0)
     start = pose_stamped_to_matrix(poses[-1][1])
     hold = numpy_to_twist_stamped(np.zeros(6), "master_base", node.get_clock().now().to_msg())
-    harness.spin_for(1.5, every=lambda: twist_publisher.publish(hold), period=0.01)
-    moved = np.linalg.norm(np.array(joints[-1][1].position) - PANDA_TOP_GRASP_Q)
-    if gain == 0.0:
-        assert moved == 0.0  # off: the six-joint behaviour (no command, no motion)
+
+    def moved() -> float:
+        return float(np.linalg.norm(np.array(joints[-1][1].position) - PANDA_TOP_GRASP_Q))
+
+    if gain == 0.0:  # off: the six-joint behaviour (no command, no motion), over 300 states (steps, not seconds)
+        count = len(joints)
+        assert harness.spin_until(lambda: len(joints) > count + 300, timeout=30.0,
+                                  every=lambda: twist_publisher.publish(hold))
+        assert moved() == 0.0
     else:
-        assert moved > 0.01
+        assert harness.spin_until(lambda: bool(joints) and moved() > 0.01, timeout=30.0,
+                                  every=lambda: twist_publisher.publish(hold))
     np.testing.assert_allclose(pose_stamped_to_matrix(poses[-1][1]), start, atol=1e-4)

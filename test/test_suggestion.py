@@ -173,7 +173,7 @@ def test_cue_node_suggests_the_core_suggestion_and_springs_towards_it(ros_domain
     from geometry_msgs.msg import PoseStamped
     from rclpy.parameter import Parameter
 
-    from test_tov_cue_node import Bench, spin_for
+    from test_tov_cue_node import Bench
     from tov_shared_control.conversions import pose_stamped_to_matrix
 
     bench = Bench(ros_domain.domain_id, viper, [Parameter("suggest", value="global"),
@@ -183,7 +183,6 @@ def test_cue_node_suggests_the_core_suggestion_and_springs_towards_it(ros_domain
     try:
         expected = suggest(setup(), workers=1).best  # the node's search: same path, samples, seed
         assert bench.spin_until(lambda: bool(suggestions), timeout=60.0), bench.describe()
-        spin_for(bench.executor, 0.5)  # past the rate limit ramp
         message = suggestions[-1]
         assert message.header.frame_id == "world"
         np.testing.assert_allclose(pose_stamped_to_matrix(message, "suggestion"), bench.object_pose @ expected.grasp,
@@ -191,10 +190,10 @@ def test_cue_node_suggests_the_core_suggestion_and_springs_towards_it(ros_domain
         def status() -> dict[str, str]:
             return {kv.key: kv.value for kv in bench.last_status().values}
 
-        # /diagnostics comes at 1 Hz (and on a change of state): the next one reports the search done
-        assert bench.spin_until(lambda: status()["suggestion"] == "ready", timeout=5.0), status()
+        # /diagnostics comes at 1 Hz (and on a change of state): a later one reports the search done
+        # and the spring past the rate limit's ramp
+        bench.wait_settled(suggestion="ready", cue="suggestion")
         values = status()
-        assert values["cue"] == "suggestion"
         assert float(values["suggestion_H"]) == pytest.approx(expected.H, rel=1e-8)  # printed to 9 digits
         gripper = viper.tip_pose(bench.q[None])[0]
         spring = MODEL.spring(inverse_pose(bench.object_pose) @ gripper, expected.grasp, 100.0, 0.05)

@@ -12,7 +12,7 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker
 
-from test_tov_cue_node import REPOSITORY, Bench, _cosine, _values, spin_for
+from test_tov_cue_node import REPOSITORY, Bench, _cosine, _values
 from tov_shared_control.collision import CollisionSettings
 from tov_shared_control.conversions import object_path_to_path
 from tov_shared_control.costs import Cost, CostSpec
@@ -41,7 +41,7 @@ def test_the_cue_renders_the_combined_gradient_and_reports_the_collision(shelf_b
                             and _values(bench.last_status()).get("cost_name") == "tov+collision"
                             and float(_values(bench.last_status())["H"]) < 13.0), bench.describe()  # T1, not T2
     assert bench.spin_until(lambda: bool(bench.wrenches) and np.linalg.norm(bench.wrenches[-1]) > 0.1)
-    spin_for(bench.executor, 0.5)  # past the rate limit ramp
+    bench.wait_settled()
     gripper = viper.tip_pose(TOP_GRASP_Q[None])[0]
     problem = TOVProblem(viper, load_path("t1"), 100)
     cost = Cost(CostSpec.parse("tov+collision", {"collision": WEIGHT}), problem,

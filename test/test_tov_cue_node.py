@@ -39,7 +39,10 @@ from tov_shared_control.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
 from tov_shared_control.tov import TOVProblem
 
 pytestmark = pytest.mark.ros
-WAIT = 10.0  # s, bound of every wait loop
+WAIT = 30.0  # s, bound of every wait loop: generous, a loaded machine is slow, not wrong
+# s: the node and the test share one thread, which a loaded machine (or the node's own first,
+# cold cycle: 150 ms with the effort cost) stalls for longer than the default 0.1 s
+STALE_TIMEOUT = 1.0
 REPOSITORY = FilePath(__file__).resolve().parent.parent
 
 
@@ -53,19 +56,14 @@ def spin_until(executor: SingleThreadedExecutor, condition: Callable[[], bool], 
     return False
 
 
-def spin_for(executor: SingleThreadedExecutor, duration: float) -> None:
-    end = time.monotonic() + duration
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.01)
-
-
 class Bench:
     """The tov_cue node fed by a test node: good inputs at 100 Hz unless ``inputs`` is changed."""
 
     def __init__(self, domain_id: int, robot, overrides: list[Parameter] = ()):
         self.context = Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.cue = TOVCueNode(context=self.context, parameter_overrides=list(overrides))
+        overrides = [Parameter("stale_timeout", value=STALE_TIMEOUT), *overrides]
+        self.cue = TOVCueNode(context=self.context, parameter_overrides=overrides)
         self.node = Node("bench", context=self.context)
         self.robot = robot
         self.q = TOP_GRASP_Q.copy()
@@ -124,6 +122,20 @@ class Bench:
     def spin_until(self, condition: Callable[[], bool], timeout: float = WAIT) -> bool:
         return spin_until(self.executor, condition, timeout)
 
+    def now(self) -> float:
+        """The test node's clock (s), the clock of the input stamps the cues carry."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def wait_cue_after(self, time_s: float) -> None:
+        """Until a cue arrived whose cycle ran after ``time_s``: it carries the stamp of a gripper
+        pose published later (an older cue may still be in flight, on a loaded machine)."""
+        assert self.spin_until(lambda: bool(self.wrench_stamps) and self.wrench_stamps[-1] > time_s), self.describe()
+
+    def wait_cues(self, count: int) -> None:
+        """Until ``count`` more cues arrived: cycles, not seconds (a loaded machine runs fewer)."""
+        target = len(self.wrenches) + count
+        assert self.spin_until(lambda: len(self.wrenches) >= target), self.describe()
+
     def last_status(self) -> DiagnosticStatus | None:
         return self.diagnostics[-1] if self.diagnostics else None
 
@@ -135,6 +147,25 @@ class Bench:
         """Until the cue is on (diagnostics OK and a non-zero wrench)."""
         assert self.spin_until(lambda: self.status_is(DiagnosticStatus.OK) and bool(self.wrenches)
                                and np.linalg.norm(self.wrenches[-1]) > 0.1), self.describe()
+
+    def wait_settled(self, **expected: str) -> None:
+        """Past the rate limit's ramp: until the latest diagnostics (1 Hz) report the wrench at its
+        target (not rate-limited) with the ``expected`` values (state ok unless given) and a cue of
+        a cycle after that report arrived (the target holds while the inputs do), however long the
+        ramp took."""
+        expected = {"state": contract.OK, **expected, "rate_limited": "false"}
+        settled_at: float | None = None
+
+        def settled() -> bool:
+            nonlocal settled_at
+            status = self.last_status()
+            if status is None or not expected.items() <= _values(status).items():
+                settled_at = None
+                return False
+            settled_at = self.now() if settled_at is None else settled_at
+            return bool(self.wrench_stamps) and self.wrench_stamps[-1] > settled_at
+
+        assert self.spin_until(settled), self.describe()
 
     def describe(self) -> str:
         status = self.last_status()
@@ -164,7 +195,7 @@ def _cosine(a: np.ndarray, b: np.ndarray) -> float:
 
 def test_wrench_is_minus_the_gradient_of_the_core_library(bench, viper):
     bench.wait_engaged()
-    spin_for(bench.executor, 0.5)  # past the rate limit ramp
+    bench.wait_settled()
     gripper = viper.tip_pose(TOP_GRASP_Q[None])[0]
     problem = TOVProblem(viper, load_path("t2"), 100)
     result = problem.evaluate(np.linalg.inv(OBJECT_START) @ gripper, TOP_GRASP_Q, gradient="exact")
@@ -196,7 +227,7 @@ def test_effort_cost_renders_minus_the_effort_gradient_of_the_core(effort_bench,
     """``cost: effort``: the wrench follows −∇E of the core (object 3 kg, the box's size, 4 s),
     /tov/cost is still H and the diagnostics add E."""
     effort_bench.wait_engaged()
-    spin_for(effort_bench.executor, 0.5)  # past the rate limit ramp
+    effort_bench.wait_settled()
     gripper = viper.tip_pose(TOP_GRASP_Q[None])[0]
     grasp = np.linalg.inv(OBJECT_START) @ gripper
     payload = ObjectModel.load("box").payload(3.0)
@@ -229,7 +260,7 @@ def _assert_ramped_to_zero(bench, start: int) -> None:
 @pytest.mark.parametrize("silent", ["gripper", "object", "joints"])
 def test_stale_input_ramps_the_wrench_to_zero(bench, silent):
     bench.wait_engaged()
-    spin_for(bench.executor, 0.3)  # past the rate limit ramp
+    bench.wait_settled()
     start = len(bench.wrenches) - 1
     assert np.linalg.norm(bench.wrenches[start][:3]) > 2.0
     good = bench.inputs[silent]
@@ -273,7 +304,7 @@ def test_garbage_input_is_reported_zeroes_the_wrench_and_recovers(bench, case):
     assert bench.spin_until(lambda: bench.status_is(DiagnosticStatus.ERROR, reason)), bench.describe()
     assert "invalid_input" in bench.last_status().message
     assert bench.spin_until(lambda: np.array_equal(bench.wrenches[-1], np.zeros(6)))
-    spin_for(bench.executor, 0.1)
+    bench.wait_cues(10)
     assert np.array_equal(bench.wrenches[-1], np.zeros(6))
     assert np.all(np.isfinite(np.array(bench.wrenches)))
     bench.inputs[topic] = good
@@ -321,8 +352,9 @@ def test_infeasible_grasp_gives_no_cost_and_a_zero_wrench(bench, make_infeasible
                             and _values(bench.last_status())["ik_ok"] == "false"), bench.describe()
     assert _values(bench.last_status())["H"] == "inf"
     assert bench.spin_until(lambda: np.array_equal(bench.wrenches[-1], np.zeros(6)))
+    bench.wait_cues(5)  # a cost published before the fault may still be in flight
     count = len(bench.costs)
-    spin_for(bench.executor, 0.2)
+    bench.wait_cues(20)
     assert len(bench.costs) == count  # H unavailable: /tov/cost is not published
     assert np.all(np.isfinite(np.array(bench.wrenches)))
     bench.object_pose, bench.q = OBJECT_START.copy(), TOP_GRASP_Q.copy()
@@ -335,8 +367,8 @@ def test_guidance_off_gives_zero_wrench_and_still_publishes_the_cost(bench):
     assert bench.spin_until(lambda: bench.status_is(DiagnosticStatus.WARN, "guidance_off"))
     assert bench.spin_until(lambda: np.array_equal(bench.wrenches[-1], np.zeros(6)))
     count = len(bench.costs)
-    spin_for(bench.executor, 0.2)
-    assert len(bench.costs) > count and math.isfinite(bench.costs[-1])
+    assert bench.spin_until(lambda: len(bench.costs) > count), bench.describe()
+    assert math.isfinite(bench.costs[-1])
 
 
 LIMIT_XI = np.array([0.006, -0.01, -0.007, 0.624, -0.437, 0.197])  # a T2 grasp whose path leaves joint_5's limits
@@ -372,7 +404,7 @@ def test_guidance_off_gives_exactly_zero_wrench_in_every_state(unguided, viper, 
             np.full(6, 10.0), np.eye(3), state, "injected", None))
         expected = contract.GUIDANCE_OFF if state == contract.OK else state
         assert bench.spin_until(lambda expected=expected: _state_is(bench, expected)), (state, bench.describe())
-        spin_for(bench.executor, 0.05)
+        bench.wait_cues(5)
     monkeypatch.setattr(node, "_evaluate", real)
     bench.q = _limit_configuration(viper)  # a real joint_limits grasp: ∇V would be rendered
     assert bench.spin_until(lambda: _state_is(bench, "joint_limits")), bench.describe()
@@ -381,10 +413,10 @@ def test_guidance_off_gives_exactly_zero_wrench_in_every_state(unguided, viper, 
     monkeypatch.setattr(node, "_suggested_grasp", lambda: far)  # the spring needs no gradient
     monkeypatch.setattr(node, "suggestion_publisher", node.create_publisher(PoseStamped, SUGGESTION, 10))
     assert bench.spin_until(lambda: _state_is(bench, contract.GUIDANCE_OFF)), bench.describe()
-    spin_for(bench.executor, 0.1)
+    bench.wait_cues(10)
     bench.inputs["joints"] = None
     assert bench.spin_until(lambda: _state_is(bench, contract.STALE)), bench.describe()
-    spin_for(bench.executor, 0.05)
+    bench.wait_cues(5)
     wrenches = np.array(bench.wrenches)
     assert len(wrenches) > 50 and np.array_equal(wrenches, np.zeros_like(wrenches))
     assert bench.costs and all(math.isfinite(c) for c in bench.costs)  # H is still published
@@ -393,8 +425,7 @@ def test_guidance_off_gives_exactly_zero_wrench_in_every_state(unguided, viper, 
 def test_path_beyond_the_joint_limits_is_cued_back_to_feasibility(bench, viper):
     bench.wait_engaged()
     bench.q = _limit_configuration(viper)
-    assert bench.spin_until(lambda: _state_is(bench, "joint_limits")), bench.describe()
-    spin_for(bench.executor, 0.3)  # past the rate limit ramp
+    bench.wait_settled(state="joint_limits")
     gripper = viper.tip_pose(bench.q[None])[0]
     problem = TOVProblem(viper, load_path("t2"), 100)
     result = problem.evaluate(np.linalg.inv(OBJECT_START) @ gripper, bench.q, gradient="exact")
@@ -425,12 +456,13 @@ def test_bad_run_time_parameter_is_refused(bench, name, value, reason):
 
 def test_good_run_time_parameter_change_takes_effect(bench):
     bench.wait_engaged()
-    spin_for(bench.executor, 0.3)  # past the rate limit ramp
+    bench.wait_settled()
     assert np.linalg.norm(bench.wrenches[-1][:3]) > 1.5
     changes = [Parameter("max_force", value=1.0), Parameter("gradient", value="paper"), Parameter("samples", value=50)]
     assert all(r.successful for r in bench.cue.set_parameters(changes))
+    changed = bench.now()
     assert bench.spin_until(lambda: _values(bench.last_status())["samples"] == "50")
-    spin_for(bench.executor, 0.1)
+    bench.wait_cue_after(changed)
     assert np.linalg.norm(bench.wrenches[-1][:3]) <= 1.0 + 1e-9
     assert bench.status_is(DiagnosticStatus.OK)
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from test_tov_cue_node import Bench, _cosine, spin_for
+from test_tov_cue_node import Bench, _cosine
 
 from tov_shared_control.kinematics import RobotModel
 from tov_shared_control.path import load_path
@@ -22,7 +22,7 @@ def test_cue_for_a_seven_joint_arm_is_minus_its_exact_gradient(ros_domain):
     bench.q = PANDA_TOP_GRASP_Q.copy()
     try:
         bench.wait_engaged()
-        spin_for(bench.executor, 0.5)  # past the rate limit ramp
+        bench.wait_settled()
         gripper = panda.tip_pose(PANDA_TOP_GRASP_Q)
         result = RedundantTOVProblem(panda, load_path("t2"), 100).evaluate(
             np.linalg.inv(OBJECT_START) @ gripper, PANDA_TOP_GRASP_Q, gradient="exact")
