@@ -10,8 +10,9 @@ after its first :data:`WARMUP_S`:
 
 - per topic: the achieved rate (header stamps inside the window / window length) against the
   nominal rate of its node's parameter (the bag's ``session.yaml``), and the latency
-  ``receive − header.stamp`` (ms: p50, p99, max), the receive time being the recorder's
-  (one machine, one system clock). Under the stamp rule (docs/design.md §7) the cue's own latency
+  ``receive − header.stamp`` (ms: p50, p99, max), the receive time being the middleware's
+  reception at the recorder (one machine, one system clock). Under the stamp rule
+  (docs/design.md §7) the cue's own latency
   is the gripper-pose-to-cue latency; ``cue_latency`` also gives the split of
   :func:`..session.analysis.cue_latency` (the newest gripper pose stamped no later than the cue);
 - CPU per process (% of one core, utime + stime over the run phase, measured by ``tov_session``)
@@ -171,8 +172,8 @@ def table(figures: dict[str, Any]) -> str:
     lines = [f"tov_bench --session: passive T2 session, {figures['duration_s']:g} s, {figures['busy_processes']} busy "
              f"processes beside it; {m['cpu']}, {m['cores']} cores, Python {m['python']}; load average (1 min) "
              f"{load['before']:.2f} before, {load['end']:.2f} at the end",
-             f"window: {figures['window_s']:.1f} s of the run phase after {WARMUP_S:g} s; latency = recorder receive "
-             "time − header.stamp",
+             f"window: {figures['window_s']:.1f} s of the run phase after {WARMUP_S:g} s; latency = reception at the "
+             "recorder − header.stamp",
              f"{'topic':<21} {'nominal':>8} {'rate':>8} {'of nominal':>10} {'p50 ms':>8} {'p99 ms':>8} {'max ms':>8}"]
     for topic, t in figures["topics"].items():
         latency = t["latency_ms"]

@@ -107,7 +107,7 @@ def _script_problem(values: list[float]) -> str | None:
     return None
 
 
-STREAM_RATES = ("twist_rate", "pose_rate", "wrench_rate")  # paced from the device loop by the model time
+PACED_STREAMS = ("twist_rate", "pose_rate", "wrench_rate")  # paced from the device loop by the model time
 
 
 def _positive_range(high: float) -> tuple[float, float]:
@@ -236,7 +236,7 @@ def _object_model(name: str) -> ObjectModel:
 
 def _cross_check(values: Mapping[str, Any]) -> tuple[str, str] | None:
     """Build the core objects; their ``ValueError`` names the parameter (``"name: problem"``)."""
-    for name in STREAM_RATES:
+    for name in PACED_STREAMS:
         if values[name] > values["rate"]:
             return name, f"must not exceed rate ({values['rate']:g} Hz)"
     try:
@@ -262,7 +262,7 @@ class HapticMasterNode(Node):
         self._cue_state = "no cue"
         self._clock_origin: int | None = None
         self._last_twist: tuple[int, np.ndarray] | None = None  # stamp and pose of the last /master/twist
-        self._pacers = {name: Pacer(1e9 / values[name]) for name in STREAM_RATES}  # model-time stamps (ns)
+        self._pacers = {name: Pacer(1e9 / values[name]) for name in PACED_STREAMS}  # model-time stamps (ns)
         self._pose_message = StampedTemplate(PoseStamped, FRAME, 7)
         self._twist_message = StampedTemplate(TwistStamped, FRAME, 6)
         self._wrench_message = StampedTemplate(WrenchStamped, FRAME, 6)
