@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from kinematics_reference import pinocchio_tip_pose
-from tov_shared_control.contract import (CUE_WRENCH, GRIPPER_POSE, MASTER_POSE, MASTER_TWIST, OBJECT_POSE,
-                                         RECORDED_TYPES)
+from tov_shared_control.contract import (CUE_WRENCH, GRIPPER_POSE, MASTER_POSE, MASTER_TWIST, MASTER_TWIST_RATE_HZ,
+                                         OBJECT_POSE, RECORDED_TYPES)
 from tov_shared_control.cli.bench import STEP_ROTATION, STEP_TRANSLATION, STEPS_PER_SWEEP, grasp_cycle
 from tov_shared_control.lie import inverse, log6
 from tov_shared_control.path import load_path
@@ -159,7 +159,7 @@ def test_session_figures_of_a_known_bag(tmp_path):
     window = (end - start) / 1e9 - WARMUP_S
     assert figures["window_s"] == pytest.approx(window)
     topics = figures["topics"]
-    assert topics[MASTER_TWIST]["nominal_hz"] == 1000.0  # the node default (no session.yaml in this bag)
+    assert topics[MASTER_TWIST]["nominal_hz"] == MASTER_TWIST_RATE_HZ  # the node default (no session.yaml here)
     assert topics[MASTER_TWIST]["rate_hz"] == pytest.approx(len(twist_delays) / window)
     assert topics[MASTER_TWIST]["rate_hz"] == pytest.approx(1000.0, rel=1e-3)
     assert topics[GRIPPER_POSE]["rate_hz"] == pytest.approx(500.0, rel=1e-3)

@@ -9,11 +9,10 @@ poses' own stamps (:class:`~tov_shared_control.pacing.Pacer`: every pose when th
 exactly ``rate`` cycles a second for any faster pose rate; by the stamps, so that a cue starved
 of CPU sheds the poses it could not take instead of catching up with cycles back to back, and
 a replay paces exactly as the recording did; an unstamped pose by its arrival), and on a
-``rate`` timer when no cycle ran for
-:data:`LATE` periods (the gripper pose is silent: the cue still ramps out). The cue is stamped
-with the stamp of the newest gripper pose the node received (docs/design.md §7), so
-``receive time − header.stamp`` of the cue is the latency from the gripper pose to the force
-it causes. Each cycle:
+``rate`` timer when no cycle ran for :data:`LATE` periods (the gripper pose is silent: the cue
+still ramps out). The cue is stamped with the stamp of the newest gripper pose the node
+received (docs/design.md §7), so ``receive time − header.stamp`` of the cue is the latency
+from the gripper pose to the force it causes. Each cycle:
 
     grasp   oTg = (rTo)⁻¹ · rTg                    (/object/pose, /slave/gripper_pose)
     result  = Cost.evaluate(oTg, q, gradient, warm_start=previous result)   (H by default)
