@@ -42,7 +42,7 @@ Parameters (:class:`RegraspSettings`), human-like and documented with why:
   wrist far enough to try the neighbouring face, whose grasps are 90° away, but does not let
   the gripper wander off the object). That holds for a pure turn: the distance also counts
   translation, and a cue that moves the aim off the face while it turns it can spend the
-  budget before the turn passes 45° (as on experiment 2's T2, README);
+  budget before the turn passes 45° (as on experiment 2's T2, docs/reproducing.md);
 * ``settle_distance`` 0.002 m, ``settle_time`` 1.0 s: an aim that stays within 2 mm (or
   0.02 rad at 0.1 m/rad) for a second is a decision; ``decision_time`` 6 s: a person does not
   follow a push for ever, they decide within a few seconds of feeling it;
