@@ -19,7 +19,7 @@ from rclpy.time import Time
 from tov_shared_control.contract import CUE_WRENCH, MASTER_POSE, MASTER_TWIST, OPERATOR_WRENCH
 from tov_shared_control.conversions import numpy_to_wrench_stamped, pose_stamped_to_matrix
 from tov_shared_control.master import pose_error
-from tov_shared_control.nodes.haptic_master import HapticMasterNode
+from tov_shared_control.nodes.haptic_master import MAX_CATCH_UP, HapticMasterNode
 from tov_shared_control.nodes.params import ParameterError
 
 pytestmark = pytest.mark.ros
@@ -129,7 +129,9 @@ def test_streams_are_paced_from_the_device_loop(harness):
     step = round(1e9 / node.params["rate"])
     for received, parameter in ((twists, "twist_rate"), (poses, "pose_rate"), (wrenches, "wrench_rate")):
         stamps = stamps_ns(received)
-        assert np.all(np.diff(stamps) > 0) and np.all((stamps - node._clock_origin) % step == 0), parameter
+        gaps = np.diff(stamps)
+        # whole model steps apart, unless a stall was let go (the clock origin then moves on)
+        assert np.all(gaps > 0) and np.all((gaps % step == 0) | (gaps > MAX_CATCH_UP * 1e9)), parameter
         period = 1e9 / node.params[parameter]
         for periods in (1, 10):
             in_window = np.searchsorted(stamps, stamps + round(periods * period), side="right") - np.arange(len(stamps))
