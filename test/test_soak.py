@@ -389,7 +389,7 @@ def test_the_process_tree_and_the_node_names(tmp_path):
 def test_the_script_goes_out_and_back_past_the_duration():
     goal = [0.01, -0.02, 0.0, 0.2588190, 0.0, 0.0, 0.9659258]
     rows = np.asarray(soak.script_waypoints(goal, 600.0)).reshape(-1, 8)
-    assert rows[-1, 0] >= 600.0 + soak.SESSION_MARGIN_S
+    assert rows[-1, 0] >= 600.0 + soak.session_margin(600.0)
     assert np.all(np.diff(rows[:, 0]) == soak.SCRIPT_PERIOD_S / 2)
     np.testing.assert_array_equal(rows[0::2, 1:], np.tile([0, 0, 0, 0, 0, 0, 1.0], (len(rows[0::2]), 1)))
     np.testing.assert_array_equal(rows[1::2, 1:], np.tile(goal, (len(rows[1::2]), 1)))

@@ -47,7 +47,7 @@ from ..conversions import time_to_nanoseconds
 from ..errors import InputError
 from ..lie import quaternion_to_matrix
 from ..session.bag import read_messages
-from .soak import SESSION_MARGIN_S, nominal_rates, source_environment
+from .soak import nominal_rates, session_margin, source_environment
 
 WARMUP_S = 2.0
 BUSY_LOOP = "while True:\n    pass\n"
@@ -62,7 +62,7 @@ def session_command(duration_s: float, bag: Path) -> list[str]:
     """``tov_session`` (this interpreter, this code): passive operator on T2, cue on."""
     return [sys.executable, "-m", "tov_shared_control.session.cli", "--trajectory", "t2", "--operator", "passive",
             "--guidance", "on", "--duration", f"{duration_s:g}", "--bag", str(bag), "--quiet", "--no-plot",
-            "--set", f"tov_session.settle_time_s={duration_s + SESSION_MARGIN_S:g}"]
+            "--set", f"tov_session.settle_time_s={duration_s + session_margin(duration_s):g}"]
 
 
 def run_session(duration_s: float, bag: Path, load: int) -> tuple[int, str, dict[str, float]]:
@@ -72,7 +72,7 @@ def run_session(duration_s: float, bag: Path, load: int) -> tuple[int, str, dict
     try:
         done = subprocess.run(session_command(duration_s, bag), env=source_environment(), stdin=subprocess.DEVNULL,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                              timeout=duration_s + SESSION_MARGIN_S)
+                              timeout=duration_s + session_margin(duration_s))
     finally:
         load_after = os.getloadavg()[0]
         for process in busy:

@@ -66,8 +66,15 @@ from ..session.trends import (DRIFT_SIGNIFICANCE, LATE_DRIFT_LIMIT, LATE_FACTOR,
                               RATE_DRIFT_LIMIT, compute_trend, cpu_percent, deadline_trend, memory_growth, windows)
 
 SCRIPT_PERIOD_S = 20.0       # the operator's out-and-back period
-SESSION_MARGIN_S = 120.0     # start-up, stop and summary time allowed beyond the duration
+SESSION_MARGIN_S = 120.0     # start-up, stop and summary time allowed beyond the duration, ...
+SESSION_MARGIN_PER_S = 0.25  # ... plus this much per second of run: the /tf and the summary of a bag grow with it
 ORCHESTRATOR = "tov_session"
+
+
+def session_margin(duration_s: float) -> float:
+    """Time allowed a session beyond its ``duration_s`` before it is stopped (s): a 10-minute
+    run needs about 100 s after its run phase for the bag's /tf and the summary on a slow machine."""
+    return SESSION_MARGIN_S + SESSION_MARGIN_PER_S * duration_s
 NODE_EXECUTABLES = {spec.executable: spec.name for spec in NODES}
 
 
@@ -89,7 +96,7 @@ def script_waypoints(goal: Sequence[float], duration_s: float) -> list[float]:
     home = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
     values: list[float] = []
     half = SCRIPT_PERIOD_S / 2
-    for k in range(int((duration_s + SESSION_MARGIN_S) / half) + 2):
+    for k in range(int((duration_s + session_margin(duration_s)) / half) + 2):
         values += [k * half, *(home if k % 2 == 0 else list(goal))]
     return values
 
@@ -105,7 +112,7 @@ def session_command(duration_s: float, bag: Path) -> list[str]:
     return [sys.executable, "-m", "tov_shared_control.session.cli", "--trajectory", "t2", "--operator", "none",
             "--duration", f"{duration_s:g}", "--bag", str(bag), "--quiet", "--no-plot",
             "--set", f"haptic_master.script_waypoints={script}",
-            "--set", f"tov_session.settle_time_s={duration_s + SESSION_MARGIN_S:g}"]
+            "--set", f"tov_session.settle_time_s={duration_s + session_margin(duration_s):g}"]
 
 
 def source_environment() -> dict[str, str]:
@@ -122,7 +129,7 @@ def run_session(duration_s: float, bag: Path, interval_s: float) -> tuple[int, s
     with tempfile.TemporaryFile() as stderr:
         process = subprocess.Popen(session_command(duration_s, bag), env=source_environment(),
                                    stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=stderr)
-        deadline = began + duration_s + SESSION_MARGIN_S
+        deadline = began + duration_s + session_margin(duration_s)
         try:
             while process.poll() is None:
                 now = time.monotonic()
@@ -136,7 +143,7 @@ def run_session(duration_s: float, bag: Path, interval_s: float) -> tuple[int, s
                     pass
         except KeyboardInterrupt:
             process.send_signal(signal.SIGINT)
-            process.wait(timeout=SESSION_MARGIN_S)
+            process.wait(timeout=session_margin(duration_s))
             raise
         stderr.seek(0)
         text = stderr.read().decode(errors="replace").strip()
