@@ -1,4 +1,4 @@
-"""The absolute tolerance of two floating-point evaluations of one quantity."""
+"""Helpers of the tests that compare numbers: rounding tolerances and the pacing bound on stamps."""
 from __future__ import annotations
 
 import numpy as np
@@ -12,3 +12,9 @@ def rounding(*magnitudes) -> float:
     cos, power), BLAS kernels and scalar code round differently, and which runs depends on the CPU
     and on the arrays' shapes."""
     return ULPS * float(np.finfo(float).eps) * max([1.0, *(float(np.max(np.abs(m))) for m in magnitudes)])
+
+
+def most_in_a_window(times: np.ndarray, window: float) -> int:
+    """The largest number of sorted ``times`` inside any window ``[t, t + window]``."""
+    times = np.asarray(times)
+    return int(np.max(np.searchsorted(times, times + window, side="right") - np.arange(len(times))))

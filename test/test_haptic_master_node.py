@@ -16,6 +16,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 
+from floats import most_in_a_window
 from tov_shared_control.contract import CUE_WRENCH, MASTER_POSE, MASTER_TWIST, OPERATOR_WRENCH
 from tov_shared_control.conversions import numpy_to_wrench_stamped, pose_stamped_to_matrix
 from tov_shared_control.master import pose_error
@@ -134,8 +135,7 @@ def test_streams_are_paced_from_the_device_loop(harness):
         assert np.all(gaps > 0) and np.all((gaps % step == 0) | (gaps > MAX_CATCH_UP * 1e9)), parameter
         period = 1e9 / node.params[parameter]
         for periods in (1, 10):
-            in_window = np.searchsorted(stamps, stamps + round(periods * period), side="right") - np.arange(len(stamps))
-            assert in_window.max() <= periods + 2, (parameter, periods)
+            assert most_in_a_window(stamps, round(periods * period)) <= periods + 2, (parameter, periods)
 
 
 def cue_message(node, force_x: float, frame: str = "master_base"):

@@ -4,6 +4,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from floats import most_in_a_window
 from tov_shared_control.pacing import Pacer
 
 PERIOD = 4e-3  # s: the cue's 250 Hz
@@ -40,8 +41,7 @@ def test_no_window_takes_more_than_its_periods(gaps_in_periods, window_in_period
     """A source faster than the rate never raises the load above it, in any window."""
     kept = taken(event_times(np.asarray(gaps_in_periods) * PERIOD))
     window = window_in_periods * PERIOD
-    in_window = np.searchsorted(kept, kept + window, side="right") - np.arange(len(kept))
-    assert in_window.max() <= window / PERIOD + 2
+    assert most_in_a_window(kept, window) <= window / PERIOD + 2
 
 
 @settings(max_examples=200)

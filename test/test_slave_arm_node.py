@@ -10,6 +10,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
+from floats import most_in_a_window
 from test_haptic_master_node import Harness, console_script
 
 from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATUS
@@ -111,8 +112,7 @@ def test_states_are_paced_to_the_publish_rate(harness):
     assert np.all(np.diff(stamps) > 0)
     period = 1e9 / node.params["publish_rate"]
     for periods in (1, 10, 100):
-        in_window = np.searchsorted(stamps, stamps + round(periods * period), side="right") - np.arange(len(stamps))
-        assert in_window.max() <= periods + 2, periods
+        assert most_in_a_window(stamps, round(periods * period)) <= periods + 2, periods
 
 
 def test_bad_parameter_exits_2_with_one_line(ros_domain):
