@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
-from tov_shared_control.kinematics import RobotModel
+from tov_shared_control.geometry.kinematics import RobotModel
 from tov_shared_control.resources import robot_file
 from tov_shared_control.session.domain import claim_domain
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.lie import ad
+from tov_shared_control.geometry.kinematics import RobotModel
+from tov_shared_control.geometry.lie import ad
 
 
 def pinocchio_tip_pose(robot: RobotModel, q: np.ndarray) -> np.ndarray:

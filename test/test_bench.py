@@ -14,10 +14,10 @@ from kinematics_reference import pinocchio_tip_pose
 from tov_shared_control.contract import (CUE_WRENCH, GRIPPER_POSE, MASTER_POSE, MASTER_TWIST, MASTER_TWIST_RATE_HZ,
                                          OBJECT_POSE, RECORDED_TYPES)
 from tov_shared_control.cli.bench import STEP_ROTATION, STEP_TRANSLATION, STEPS_PER_SWEEP, grasp_cycle
-from tov_shared_control.lie import inverse, log6
-from tov_shared_control.path import load_path
-from tov_shared_control.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem
+from tov_shared_control.geometry.lie import inverse, log6
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.grasps.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem
 
 REPO = Path(__file__).resolve().parent.parent
 TIMINGS = ("h_only_ms", "h_grad_ms", "fd_ms")
@@ -117,7 +117,7 @@ def test_session_figures_of_a_known_bag(tmp_path):
     from rclpy.serialization import serialize_message
 
     from tov_shared_control.cli.session_bench import WARMUP_S, analyse
-    from tov_shared_control.conversions import matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped
+    from tov_shared_control.nodes.conversions import matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped
     from tov_shared_control.session.bag import BagWriter
 
     start, seconds = 1_700_000_000 * 10**9, 4.0

@@ -18,9 +18,9 @@ import yaml
 
 from kinematics_reference import pinocchio_jacobian
 from tov_shared_control.cli.eval import main
-from tov_shared_control.kinematics import RobotModel
+from tov_shared_control.geometry.kinematics import RobotModel
 from tov_shared_control.resources import config_file, robot_file
-from tov_shared_control.scene import TOP_GRASP_Q
+from tov_shared_control.grasps.scene import TOP_GRASP_Q
 
 REPO = Path(__file__).resolve().parent.parent
 EXAMPLE = config_file("grasps", "viper_t2_candidates.yaml")
@@ -275,9 +275,9 @@ def test_effort_cost_matches_an_independent_rnea_reference_on_an_arm_of_its_own(
     grid with Pinocchio's ``rnea`` (test_effort) and the gradient against central differences."""
     from test_effort import RANDOM_CASES, reference_effort, urdf_with_inertials
     from test_tov import random_scene
-    from tov_shared_control.effort import EffortProblem, Payload
-    from tov_shared_control.ik import IKSettings
-    from tov_shared_control.kinematics import RobotModel
+    from tov_shared_control.costs.effort import EffortProblem, Payload
+    from tov_shared_control.geometry.ik import IKSettings
+    from tov_shared_control.geometry.kinematics import RobotModel
 
     arm_seed, scene_seed = RANDOM_CASES[2]  # its joint path stays within the joint limits
     urdf = write(tmp_path, "arm.urdf", urdf_with_inertials(np.random.default_rng(arm_seed), prismatic=arm_seed % 6))

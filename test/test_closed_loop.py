@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from tov_shared_control.experiments import runner, simulation
-from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q, Scene
+from tov_shared_control.grasps.scene import TOP_GRASP, TOP_GRASP_Q, Scene
 
 DURATION = 4.0  # s of simulated closed loop
 RELATIVE_TOLERANCE = 1e-9  # a "non-increasing" step may rise by this much (round-off)

@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 import yaml
 
-from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.path import ObjectPath
+from tov_shared_control.geometry.kinematics import RobotModel
+from tov_shared_control.geometry.path import ObjectPath
 from tov_shared_control.resources import robot_file
-from tov_shared_control.scene import TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem
+from tov_shared_control.grasps.scene import TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGE = "tov_shared_control"

@@ -17,15 +17,15 @@ import yaml
 from hypothesis import given, settings, strategies as st
 
 from tov_shared_control.cli.eval import main as eval_main
-from tov_shared_control.collision import ArmCollisionModel, CollisionProblem, CollisionSettings, covering_spheres
-from tov_shared_control.costs import Cost, CostSpec
+from tov_shared_control.costs.collision import ArmCollisionModel, CollisionProblem, CollisionSettings, covering_spheres
+from tov_shared_control.costs.registry import Cost, CostSpec
 from tov_shared_control.errors import InputError
-from tov_shared_control.lie import exp3, exp6, make_transform
-from tov_shared_control.obstacles import Obstacle, ObstacleScene
-from tov_shared_control.path import load_path
+from tov_shared_control.geometry.lie import exp3, exp6, make_transform
+from tov_shared_control.costs.obstacles import Obstacle, ObstacleScene
+from tov_shared_control.geometry.path import load_path
 from tov_shared_control.resources import config_file, robot_file
-from tov_shared_control.scene import TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem, relative_error
+from tov_shared_control.grasps.scene import TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem, relative_error
 
 IDENTITY = {"position": [0.0, 0.0, 0.0], "orientation": [0.0, 0.0, 0.0, 1.0]}
 

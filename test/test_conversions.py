@@ -10,9 +10,9 @@ from hypothesis.extra.numpy import arrays
 from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 
-from tov_shared_control import conversions as c
-from tov_shared_control.lie import exp3, make_transform
-from tov_shared_control.path import load_path
+from tov_shared_control.nodes import conversions as c
+from tov_shared_control.geometry.lie import exp3, make_transform
+from tov_shared_control.geometry.path import load_path
 
 
 def _pose(position, quaternion) -> Pose:

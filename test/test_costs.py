@@ -10,13 +10,14 @@ import numpy as np
 import pytest
 
 from test_tov import LIMIT_CASES, start_configuration
-from tov_shared_control import costs
-from tov_shared_control.costs import Cost, CostSpec, TermValue
-from tov_shared_control.cue import descent_gradient
-from tov_shared_control.lie import exp6
-from tov_shared_control.path import load_path
-from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem, relative_error
+from tov_shared_control.costs import registry as costs
+from tov_shared_control.costs.registry import Cost, CostSpec
+from tov_shared_control.costs.term import TermValue
+from tov_shared_control.teleop.cue import descent_gradient
+from tov_shared_control.geometry.lie import exp6
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.grasps.scene import TOP_GRASP, TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem, relative_error
 
 OFFSET = np.array([0.01, 0.02, -0.01, -0.1, 0.1, -0.3])
 

@@ -7,7 +7,7 @@ from hypothesis import given, settings, strategies as st
 from hypothesis.extra.numpy import arrays
 
 from tov_shared_control.contract import INVALID_INPUT, NO_GRADIENT, OK, STALE
-from tov_shared_control.cue import FAULT_RAMP_CYCLES, CueSettings, CueShaper
+from tov_shared_control.teleop.cue import FAULT_RAMP_CYCLES, CueSettings, CueShaper
 
 DT = 0.004
 # Written out by hand: 90° about z (gripper in world) and 90° about x (master_base in world).
@@ -136,7 +136,7 @@ unit_quaternions = arrays(float, 4, elements=st.floats(-1, 1)).filter(lambda q: 
 
 
 def _rotation(q: np.ndarray) -> np.ndarray:
-    from tov_shared_control.lie import quaternion_to_matrix
+    from tov_shared_control.geometry.lie import quaternion_to_matrix
     return quaternion_to_matrix(q / np.linalg.norm(q))
 
 

@@ -17,16 +17,16 @@ import pytest
 from floats import rounding
 from test_kinematics import random_serial_urdf
 from test_tov import random_scene, start_configuration
-from tov_shared_control.costs import Cost, CostSpec
-from tov_shared_control.effort import EffortProblem, EffortSettings, Payload, Timing, bracket_drift, timing_law
+from tov_shared_control.costs.registry import Cost, CostSpec
+from tov_shared_control.costs.effort import EffortProblem, EffortSettings, Payload, Timing, bracket_drift, timing_law
 from tov_shared_control.errors import InputError
-from tov_shared_control.ik import IKSettings
-from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.grasp_set import ObjectModel
-from tov_shared_control.lie import exp3, exp6, inverse, make_transform
-from tov_shared_control.path import load_path
-from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem, relative_error
+from tov_shared_control.geometry.ik import IKSettings
+from tov_shared_control.geometry.kinematics import RobotModel
+from tov_shared_control.grasps.grasp_set import ObjectModel
+from tov_shared_control.geometry.lie import exp3, exp6, inverse, make_transform
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.grasps.scene import TOP_GRASP, TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem, relative_error
 
 BOX = Payload.box(3.0, np.array([0.06, 0.05, 0.10]))
 OFFSETS = [np.zeros(6), np.array([0.01, 0.02, -0.01, -0.1, 0.1, -0.3])]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from tov_shared_control.experiments import cli, effort_cost
-from tov_shared_control.grasp_set import ObjectModel
+from tov_shared_control.grasps.grasp_set import ObjectModel
 
 
 def test_the_candidate_grid_is_admissible_and_covers_every_face():

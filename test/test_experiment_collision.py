@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from tov_shared_control.collision import ArmCollisionModel, CollisionProblem
+from tov_shared_control.costs.collision import ArmCollisionModel, CollisionProblem
 from tov_shared_control.experiments import cli, collision, runner, simulation, trials
 from tov_shared_control.experiments.tables import read_csv, write_csv
-from tov_shared_control.obstacles import ObstacleScene
-from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q, Scene
+from tov_shared_control.costs.obstacles import ObstacleScene
+from tov_shared_control.grasps.scene import TOP_GRASP, TOP_GRASP_Q, Scene
 
 
 def test_clearance_of_the_top_grasp_is_that_of_its_own_joint_path():

@@ -13,10 +13,10 @@ from scipy.stats import t as student_t
 from tov_shared_control.experiments import accuracy, cli, exp1, exp2, exp3, report, runner, trials, two_link
 from tov_shared_control.experiments.progress import ProgressBar
 from tov_shared_control.experiments.tables import column, read_csv
-from tov_shared_control.grasp_set import ObjectModel
-from tov_shared_control.lie import log3, make_transform, quaternion_to_matrix
+from tov_shared_control.grasps.grasp_set import ObjectModel
+from tov_shared_control.geometry.lie import log3, make_transform, quaternion_to_matrix
 from tov_shared_control.resources import config_file
-from tov_shared_control.scene import TOP_GRASP, TOP_GRASP_Q, Scene
+from tov_shared_control.grasps.scene import TOP_GRASP, TOP_GRASP_Q, Scene
 
 LINKS = (0.50, 0.40)  # planar_2link.urdf
 
@@ -198,7 +198,7 @@ def test_slave_status_time_from_its_diagnostics_by_hand(monkeypatch):
     from types import SimpleNamespace
 
     from tov_shared_control.session import bag as session_bag
-    from tov_shared_control.slave import GUARD_REFUSALS, SlaveStatus
+    from tov_shared_control.teleop.slave import GUARD_REFUSALS, SlaveStatus
 
     def diagnostics(value, node="slave_arm"):
         status = SimpleNamespace(hardware_id=node, values=[SimpleNamespace(key="status", value=value)])
@@ -318,7 +318,7 @@ def test_session_command_sets_the_trial_through_the_session_parameters(tmp_path)
     start grasp and the goal operator's master goal where the gripper reaches the intended grasp."""
     config = pytest.importorskip("tov_shared_control.session.config")
     from tov_shared_control.experiments import runner, simulation
-    from tov_shared_control.lie import make_transform, quaternion_to_matrix
+    from tov_shared_control.geometry.lie import make_transform, quaternion_to_matrix
     from tov_shared_control.resources import config_file
     from tov_shared_control.session.cli import parser as session_parser
 

@@ -16,13 +16,13 @@ import yaml
 from hypothesis import given, settings, strategies as st
 
 from tov_shared_control.errors import InputError
-from tov_shared_control.grasp_set import ObjectModel, opening_width, roll_intervals
-from tov_shared_control.lie import exp6, inverse, log6, make_transform
-from tov_shared_control.path import load_path
+from tov_shared_control.grasps.grasp_set import ObjectModel, opening_width, roll_intervals
+from tov_shared_control.geometry.lie import exp6, inverse, log6, make_transform
+from tov_shared_control.geometry.path import load_path
 from tov_shared_control.resources import config_file
-from tov_shared_control.scene import TOP_GRASP
-from tov_shared_control.suggestion import GraspSearch
-from tov_shared_control.tov import TOVProblem
+from tov_shared_control.grasps.scene import TOP_GRASP
+from tov_shared_control.grasps.suggestion import GraspSearch
+from tov_shared_control.costs.tov import TOVProblem
 
 BOX = config_file("objects", "box.yaml")
 RAW = yaml.safe_load(BOX.read_text())
@@ -262,7 +262,7 @@ def test_admissible_cue_settles_at_a_bound_where_the_exact_cone_chatters():
     from dataclasses import replace
 
     from tov_shared_control.experiments import exp3, runner, trials
-    from tov_shared_control.lie import exp3 as rotation_exp
+    from tov_shared_control.geometry.lie import exp3 as rotation_exp
 
     # the approach this test was built on (experiment 3's first T1 approach while the trials were
     # spread by a yaw about the approach axis): the top grasp yawed by −0.0755 rad, 7.6 cm above its goal

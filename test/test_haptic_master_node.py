@@ -18,8 +18,8 @@ from rclpy.time import Time
 
 from floats import most_in_a_window
 from tov_shared_control.contract import CUE_WRENCH, MASTER_POSE, MASTER_TWIST, OPERATOR_WRENCH
-from tov_shared_control.conversions import numpy_to_wrench_stamped, pose_stamped_to_matrix
-from tov_shared_control.master import pose_error
+from tov_shared_control.nodes.conversions import numpy_to_wrench_stamped, pose_stamped_to_matrix
+from tov_shared_control.teleop.master import pose_error
 from tov_shared_control.nodes.haptic_master import MAX_CATCH_UP, HapticMasterNode
 from tov_shared_control.nodes.params import ParameterError
 

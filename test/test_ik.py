@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from kinematics_reference import pinocchio_jacobian, pinocchio_tip_pose
-from tov_shared_control.ik import IKSettings, PathIK, refined_inverse
-from tov_shared_control.lie import inverse, log6
-from tov_shared_control.scene import TOP_GRASP_Q
+from tov_shared_control.geometry.ik import IKSettings, PathIK, refined_inverse
+from tov_shared_control.geometry.lie import inverse, log6
+from tov_shared_control.grasps.scene import TOP_GRASP_Q
 
 N = 21  # odd: s = 1/2 is a midpoint sample
 ROWS = np.concatenate([[0.0], (np.arange(N) + 0.5) / N])
@@ -234,8 +234,8 @@ def test_result_does_not_depend_on_the_row_spacing(viper):
     """Near the wrist singularity (q5 = 0.01 rad) on T2, q4 sweeps 0.3 rad within s < 0.01:
     continuation bisects there, and coarse rows must give the same joint values as dense
     ones (not a false branch jump)."""
-    from tov_shared_control.path import load_path
-    from tov_shared_control.tov import TOVProblem
+    from tov_shared_control.geometry.path import load_path
+    from tov_shared_control.costs.tov import TOVProblem
 
     q_start = TOP_GRASP_Q.copy()
     q_start[4] = 0.01

@@ -11,8 +11,8 @@ from floats import rounding
 from kinematics_reference import (jacobian_derivative, pinocchio_jacobian, pinocchio_joint_hessian, pinocchio_tip_pose,
                                   viper_dh_wrist_and_approach)
 from tov_shared_control.errors import InputError
-from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.lie import exp3, log6, inverse
+from tov_shared_control.geometry.kinematics import RobotModel
+from tov_shared_control.geometry.lie import exp3, log6, inverse
 from tov_shared_control.resources import robot_file
 
 TOOL_LENGTH = 0.130

@@ -6,8 +6,9 @@ import pinocchio as pin
 from hypothesis import given, settings, strategies as st
 
 from floats import rounding
-from tov_shared_control.lie import (ad, coadjoint_matrix, cross, exp3, exp6, inverse, log3, log6, make_transform,
-                                    matrices_to_quaternions, matrix_to_quaternion, quaternion_to_matrix, skew)
+from tov_shared_control.geometry.lie import (ad, coadjoint_matrix, cross, exp3, exp6, inverse, log3, log6,
+                                             make_transform, matrices_to_quaternions, matrix_to_quaternion,
+                                             quaternion_to_matrix, skew)
 
 vectors = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3).map(np.array)
 

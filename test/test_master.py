@@ -6,9 +6,9 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from tov_shared_control.lie import exp3, log3, make_transform
-from tov_shared_control.master import (GoalOperator, HapticMaster, Impedance, MasterParameters,
-                                       PassiveOperator, ScriptedOperator, advance)
+from tov_shared_control.geometry.lie import exp3, log3, make_transform
+from tov_shared_control.teleop.master import (GoalOperator, HapticMaster, Impedance, MasterParameters,
+                                              PassiveOperator, ScriptedOperator, advance)
 
 DEFAULT = MasterParameters()
 vectors = st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).map(np.array).filter(

@@ -7,10 +7,10 @@ import yaml
 from hypothesis import given, settings, strategies as st
 
 from tov_shared_control.errors import InputError
-from tov_shared_control.lie import exp3, inverse, log3, log6, make_transform
-from tov_shared_control.path import ObjectPath, load_path, paper_trajectory
+from tov_shared_control.geometry.lie import exp3, inverse, log3, log6, make_transform
+from tov_shared_control.geometry.path import ObjectPath, load_path, paper_trajectory
 from tov_shared_control.resources import trajectory_file
-from tov_shared_control.scene import OBJECT_START
+from tov_shared_control.grasps.scene import OBJECT_START
 
 GOOD = {
     "frame_id": "world",

@@ -18,10 +18,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from tov_shared_control.contract import OBJECT_PATH, OBJECT_POSE
-from tov_shared_control.conversions import path_to_object_path, pose_stamped_to_matrix
+from tov_shared_control.nodes.conversions import path_to_object_path, pose_stamped_to_matrix
 from tov_shared_control.nodes.path_provider import PathProviderNode
 from tov_shared_control.nodes.qos import offered
-from tov_shared_control.path import ObjectPath
+from tov_shared_control.geometry.path import ObjectPath
 
 pytestmark = pytest.mark.ros
 REPOSITORY = FilePath(__file__).resolve().parent.parent

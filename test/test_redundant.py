@@ -10,15 +10,15 @@ from scipy.integrate import solve_ivp
 
 from kinematics_reference import pinocchio_jacobian
 from tov_shared_control.errors import InputError
-from tov_shared_control.ik import IKSettings
-from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.lie import exp6, make_transform
-from tov_shared_control.path import load_path
-from tov_shared_control.redundant import (MinimumNormPathIK, NullSpaceObjective, RedundantTOVProblem,
-                                          null_space_basis, pseudo_inverse, tov_problem)
+from tov_shared_control.geometry.ik import IKSettings
+from tov_shared_control.geometry.kinematics import RobotModel
+from tov_shared_control.geometry.lie import exp6, make_transform
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.costs.redundant import (MinimumNormPathIK, NullSpaceObjective, RedundantTOVProblem,
+                                                null_space_basis, pseudo_inverse, tov_problem)
 from tov_shared_control.resources import config_file, robot_file
-from tov_shared_control.slave import SlaveArm, SlaveSettings
-from tov_shared_control.tov import TOVProblem, relative_error
+from tov_shared_control.teleop.slave import SlaveArm, SlaveSettings
+from tov_shared_control.costs.tov import TOVProblem, relative_error
 
 TOP_GRASP = make_transform(np.diag([1.0, -1.0, -1.0]), np.array([0.0, 0.0, 0.03]))
 

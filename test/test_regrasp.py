@@ -8,12 +8,12 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from tov_shared_control.cue import CueSettings
-from tov_shared_control.grasp_set import ObjectModel
-from tov_shared_control.lie import exp3, exp6, log3, make_transform
-from tov_shared_control.master import GoalOperator, HapticMaster, Impedance, advance, pose_error
-from tov_shared_control.regrasp import GraspCoupling, RegraspOperator, RegraspSettings, coupling_for
-from tov_shared_control.scene import TOP_GRASP
+from tov_shared_control.teleop.cue import CueSettings
+from tov_shared_control.grasps.grasp_set import ObjectModel
+from tov_shared_control.geometry.lie import exp3, exp6, log3, make_transform
+from tov_shared_control.teleop.master import GoalOperator, HapticMaster, Impedance, advance, pose_error
+from tov_shared_control.teleop.regrasp import GraspCoupling, RegraspOperator, RegraspSettings, coupling_for
+from tov_shared_control.grasps.scene import TOP_GRASP
 
 MODEL = ObjectModel.load("box")
 vectors = st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array)
@@ -162,13 +162,13 @@ def test_session_coupling_predicts_where_the_slave_takes_the_gripper():
     """``tov_session``'s regrasp parameters, built into the operator by the haptic_master node's
     own factory: a master motion played into the slave model (eq. 23, Λ ≠ I, rotated master base)
     ends at the grasp the operator's coupling predicts."""
-    from tov_shared_control.kinematics import RobotModel
-    from tov_shared_control.lie import inverse, quaternion_to_matrix
+    from tov_shared_control.geometry.kinematics import RobotModel
+    from tov_shared_control.geometry.lie import inverse, quaternion_to_matrix
     from tov_shared_control.nodes.haptic_master import SPECS, _cross_check, make_operator
     from tov_shared_control.resources import robot_file
-    from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
+    from tov_shared_control.grasps.scene import OBJECT_START, TOP_GRASP_Q
     from tov_shared_control.session.config import regrasp_coupling
-    from tov_shared_control.slave import SlaveArm, SlaveSettings
+    from tov_shared_control.teleop.slave import SlaveArm, SlaveSettings
 
     half = np.sqrt(0.5)
     slave = {"urdf": "viper_s850", "tip_frame": "gripper", "initial_joint_positions": list(TOP_GRASP_Q),

@@ -52,8 +52,8 @@ def test_replay_keeps_order_timing_latching_and_shifts_stamps(ros_domain, tmp_pa
     from rclpy.qos import DurabilityPolicy, QoSProfile
     from std_msgs.msg import Float64
 
-    from tov_shared_control.session import replay as replay_module
-    from tov_shared_control.session.replay import DISCOVERY_WAIT_S, LATCHED_HOLD_S, replay
+    from tov_shared_control.session import playback as replay_module
+    from tov_shared_control.session.playback import DISCOVERY_WAIT_S, LATCHED_HOLD_S, replay
 
     count, period_ns, rate = 60, 20_000_000, 2.0
     _synthetic_bag(tmp_path / "bag", count, period_ns)
@@ -175,7 +175,7 @@ def test_clock_puts_a_sim_time_node_on_the_bag_time_and_keeps_the_stamps(ros_dom
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from tov_shared_control.session.replay import replay
+    from tov_shared_control.session.playback import replay
 
     count, period_ns = 40, 10_000_000
     start = _synthetic_bag(tmp_path / "bag", count, period_ns)

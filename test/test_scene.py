@@ -14,13 +14,13 @@ from kinematics_reference import pinocchio_jacobian
 from tov_shared_control.errors import InputError
 from tov_shared_control.experiments import scene_scan
 from tov_shared_control.experiments.runner import viper
-from tov_shared_control.grasp_set import ObjectModel
-from tov_shared_control.lie import inverse, log6
-from tov_shared_control.path import load_path
+from tov_shared_control.grasps.grasp_set import ObjectModel
+from tov_shared_control.geometry.lie import inverse, log6
+from tov_shared_control.geometry.path import load_path
 from tov_shared_control.resources import config_file, robot_file
-from tov_shared_control.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q, Scene
-from tov_shared_control.suggestion import SearchSetup, suggest
-from tov_shared_control.tov import TOVProblem
+from tov_shared_control.grasps.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q, Scene
+from tov_shared_control.grasps.suggestion import SearchSetup, suggest
+from tov_shared_control.costs.tov import TOVProblem
 
 
 @pytest.fixture(scope="module")

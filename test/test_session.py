@@ -19,7 +19,7 @@ import yaml
 from tov_shared_control.contract import (COST, DERIVED_TYPES, DIAGNOSTICS, GRIPPER_POSE, JOINT_STATES, MASTER_TWIST,
                                          OBJECT_PATH, OBJECT_POSE, RECORDED_TYPES, ROBOT_DESCRIPTION, SLAVE_STATUS,
                                          TF, TF_STATIC)
-from tov_shared_control.path import load_path
+from tov_shared_control.geometry.path import load_path
 from tov_shared_control.session.bag import (SUMMARY_KEYS, IncompleteBagWarning,
                                             read_messages, read_raw, read_summary)
 
@@ -122,7 +122,7 @@ def _assert_tf_chain_is_the_gripper_pose(bag: Path) -> None:
     """world → … → gripper composed from /tf_static and /tf equals /slave/gripper_pose of the same stamp."""
     from test_transforms import compose, tf_matrix
 
-    from tov_shared_control.conversions import pose_stamped_to_matrix, time_to_nanoseconds
+    from tov_shared_control.nodes.conversions import pose_stamped_to_matrix, time_to_nanoseconds
 
     static, moving, gripper = {}, {}, {}
     for topic, _, message in read_messages(bag, [TF_STATIC, TF, GRIPPER_POSE]):
@@ -270,12 +270,12 @@ def _angle_between(q1, q2) -> float:
 def test_operator_goal_brings_the_simulated_slave_to_the_goal_grasp():
     """The master displacement of the goal operator, played as a constant master twist into the
     slave model (eq. 23) with Λ ≠ I and a rotated master base, ends at the intended grasp."""
-    from tov_shared_control.kinematics import RobotModel
-    from tov_shared_control.lie import log3, make_transform, quaternion_to_matrix
+    from tov_shared_control.geometry.kinematics import RobotModel
+    from tov_shared_control.geometry.lie import log3, make_transform, quaternion_to_matrix
     from tov_shared_control.resources import robot_file
-    from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
+    from tov_shared_control.grasps.scene import OBJECT_START, TOP_GRASP_Q
     from tov_shared_control.session.config import operator_goal
-    from tov_shared_control.slave import SlaveArm, SlaveSettings
+    from tov_shared_control.teleop.slave import SlaveArm, SlaveSettings
 
     half = np.sqrt(0.5)
     slave = {"urdf": "viper_s850", "tip_frame": "gripper", "initial_joint_positions": list(TOP_GRASP_Q),

@@ -4,11 +4,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tov_shared_control.grasp_set import ObjectModel
-from tov_shared_control.lie import exp6
+from tov_shared_control.grasps.grasp_set import ObjectModel
+from tov_shared_control.geometry.lie import exp6
 from tov_shared_control.nodes.tov_cue import SPECS
-from tov_shared_control.scene import TOP_GRASP
-from tov_shared_control.shaping import (SOURCE_ADMISSIBLE, SOURCE_GRADIENT, SOURCE_SUGGESTION, CueShaping)
+from tov_shared_control.grasps.scene import TOP_GRASP
+from tov_shared_control.teleop.shaping import (SOURCE_ADMISSIBLE, SOURCE_GRADIENT, SOURCE_SUGGESTION, CueShaping)
 
 BOX = ObjectModel.load("box")
 OFF_SET = TOP_GRASP @ exp6(np.array([0.0, 0.0, 0.04, 0.0, 0.0, 0.0]))  # 4 cm above the top face's grasps

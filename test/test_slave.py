@@ -6,10 +6,10 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from tov_shared_control.lie import exp3, log3, make_transform
-from tov_shared_control.master import mean_twist
-from tov_shared_control.scene import TOP_GRASP_Q
-from tov_shared_control.slave import SlaveArm, SlaveSettings, SlaveStatus, master_displacement
+from tov_shared_control.geometry.lie import exp3, log3, make_transform
+from tov_shared_control.teleop.master import mean_twist
+from tov_shared_control.grasps.scene import TOP_GRASP_Q
+from tov_shared_control.teleop.slave import SlaveArm, SlaveSettings, SlaveStatus, master_displacement
 
 QUARTER_TURN_Z = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
 twists = st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6).map(np.array)

@@ -17,10 +17,10 @@ from std_msgs.msg import Float64MultiArray
 from test_haptic_master_node import Harness
 
 from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST
-from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
+from tov_shared_control.nodes.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
 from tov_shared_control.nodes.params import ParameterError
 from tov_shared_control.nodes.slave_arm_bridge import SlaveArmBridgeNode
-from tov_shared_control.scene import TOP_GRASP_Q
+from tov_shared_control.grasps.scene import TOP_GRASP_Q
 
 pytestmark = pytest.mark.ros
 WAIT = 30.0  # s, bound of every wait: generous, a loaded machine is slow, not wrong

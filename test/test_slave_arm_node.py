@@ -14,10 +14,10 @@ from floats import most_in_a_window
 from test_haptic_master_node import Harness, console_script
 
 from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATUS
-from tov_shared_control.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
+from tov_shared_control.nodes.conversions import numpy_to_twist_stamped, pose_stamped_to_matrix
 from tov_shared_control.nodes.params import ParameterError
 from tov_shared_control.nodes.slave_arm import SlaveArmNode
-from tov_shared_control.scene import TOP_GRASP_Q
+from tov_shared_control.grasps.scene import TOP_GRASP_Q
 
 pytestmark = pytest.mark.ros
 WAIT = 30.0  # s, bound of the waits for motion and halts: generous, a loaded machine is slow, not wrong

@@ -10,11 +10,11 @@ from sensor_msgs.msg import JointState
 from test_haptic_master_node import Harness
 
 from tov_shared_control.contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, OBJECT_PATH
-from tov_shared_control.conversions import numpy_to_twist_stamped, object_path_to_path, pose_stamped_to_matrix
+from tov_shared_control.nodes.conversions import numpy_to_twist_stamped, object_path_to_path, pose_stamped_to_matrix
 from tov_shared_control.nodes.qos import offered
 from tov_shared_control.nodes.slave_arm import SlaveArmNode
-from tov_shared_control.path import load_path
-from tov_shared_control.scene import PANDA_TOP_GRASP_Q
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.grasps.scene import PANDA_TOP_GRASP_Q
 
 pytestmark = pytest.mark.ros
 

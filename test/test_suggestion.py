@@ -16,13 +16,13 @@ import yaml
 from test_cli_eval import call as run_eval
 
 from tov_shared_control.contract import SUGGESTION
-from tov_shared_control.grasp_set import PARAMETERS, ObjectModel
-from tov_shared_control.lie import inverse as inverse_pose, make_transform, quaternion_to_matrix
-from tov_shared_control.path import load_path
+from tov_shared_control.grasps.grasp_set import PARAMETERS, ObjectModel
+from tov_shared_control.geometry.lie import inverse as inverse_pose, make_transform, quaternion_to_matrix
+from tov_shared_control.geometry.path import load_path
 from tov_shared_control.resources import config_file, robot_file
-from tov_shared_control.scene import TOP_GRASP
-from tov_shared_control.suggestion import GraspSearch, SearchSettings, SearchSetup, Start, suggest
-from tov_shared_control.tov import TOVProblem
+from tov_shared_control.grasps.scene import TOP_GRASP
+from tov_shared_control.grasps.suggestion import GraspSearch, SearchSettings, SearchSetup, Start, suggest
+from tov_shared_control.costs.tov import TOVProblem
 
 MODEL = ObjectModel.from_yaml(config_file("objects", "box.yaml"))
 SAMPLES = 20
@@ -174,7 +174,7 @@ def test_cue_node_suggests_the_core_suggestion_and_springs_towards_it(ros_domain
     from rclpy.parameter import Parameter
 
     from test_tov_cue_node import Bench
-    from tov_shared_control.conversions import pose_stamped_to_matrix
+    from tov_shared_control.nodes.conversions import pose_stamped_to_matrix
 
     bench = Bench(ros_domain.domain_id, viper, [Parameter("suggest", value="global"),
                                                 Parameter("samples", value=SAMPLES)])

@@ -16,13 +16,13 @@ from hypothesis import assume, given, settings, strategies as st
 from test_kinematics import random_serial_urdf
 from test_path import random_path
 from kinematics_reference import pinocchio_jacobian, pinocchio_joint_hessian, pinocchio_tip_pose
-from tov_shared_control.ik import IKSettings
-from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.lie import exp3, exp6, inverse, log6, make_transform
-from tov_shared_control.path import ObjectPath, load_path
+from tov_shared_control.geometry.ik import IKSettings
+from tov_shared_control.geometry.kinematics import RobotModel
+from tov_shared_control.geometry.lie import exp3, exp6, inverse, log6, make_transform
+from tov_shared_control.geometry.path import ObjectPath, load_path
 from tov_shared_control.resources import robot_file
-from tov_shared_control.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem, relative_error
+from tov_shared_control.grasps.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem, relative_error
 
 GRADIENT_TOLERANCE = 1e-6
 FAILED = ("unreachable", "ik_failed", "branch_jump", "singular", "joint_limits")

@@ -13,13 +13,13 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker
 
 from test_tov_cue_node import REPOSITORY, Bench, _cosine, _values
-from tov_shared_control.collision import CollisionSettings
-from tov_shared_control.conversions import object_path_to_path
-from tov_shared_control.costs import Cost, CostSpec
-from tov_shared_control.obstacles import ObstacleScene
-from tov_shared_control.path import load_path
-from tov_shared_control.scene import OBJECT_START, TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem
+from tov_shared_control.costs.collision import CollisionSettings
+from tov_shared_control.nodes.conversions import object_path_to_path
+from tov_shared_control.costs.registry import Cost, CostSpec
+from tov_shared_control.costs.obstacles import ObstacleScene
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.grasps.scene import OBJECT_START, TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem
 
 pytestmark = pytest.mark.ros
 WEIGHT = 10.0

@@ -27,16 +27,16 @@ from visualization_msgs.msg import Marker, MarkerArray
 from tov_shared_control.contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, JOINT_STATES, MARKERS,
                                          OBJECT_PATH, OBJECT_POSE, SUGGESTION)
 from tov_shared_control import contract
-from tov_shared_control.conversions import matrix_to_pose_stamped, object_path_to_path
-from tov_shared_control.effort import EffortProblem
+from tov_shared_control.nodes.conversions import matrix_to_pose_stamped, object_path_to_path
+from tov_shared_control.costs.effort import EffortProblem
 from tov_shared_control.experiments.simulation import start_configuration
-from tov_shared_control.grasp_set import ObjectModel
-from tov_shared_control.lie import exp6, make_transform
+from tov_shared_control.grasps.grasp_set import ObjectModel
+from tov_shared_control.geometry.lie import exp6, make_transform
 from tov_shared_control.nodes.qos import offered
 from tov_shared_control.nodes.tov_cue import ERROR_STATES, TOVCueNode
-from tov_shared_control.path import load_path
-from tov_shared_control.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
-from tov_shared_control.tov import TOVProblem
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.grasps.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
+from tov_shared_control.costs.tov import TOVProblem
 
 pytestmark = pytest.mark.ros
 WAIT = 30.0  # s, bound of every wait loop: generous, a loaded machine is slow, not wrong

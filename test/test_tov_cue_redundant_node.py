@@ -7,11 +7,11 @@ import pytest
 from rclpy.parameter import Parameter
 from test_tov_cue_node import Bench, _cosine
 
-from tov_shared_control.kinematics import RobotModel
-from tov_shared_control.path import load_path
-from tov_shared_control.redundant import RedundantTOVProblem
+from tov_shared_control.geometry.kinematics import RobotModel
+from tov_shared_control.geometry.path import load_path
+from tov_shared_control.costs.redundant import RedundantTOVProblem
 from tov_shared_control.resources import robot_file
-from tov_shared_control.scene import OBJECT_START, PANDA_TOP_GRASP_Q
+from tov_shared_control.grasps.scene import OBJECT_START, PANDA_TOP_GRASP_Q
 
 pytestmark = pytest.mark.ros
 

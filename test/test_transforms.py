@@ -9,10 +9,10 @@ from rclpy.serialization import serialize_message
 
 from kinematics_reference import pinocchio_tip_pose
 from tov_shared_control.contract import JOINT_STATES, OBJECT_POSE, ROBOT_DESCRIPTION, TF, TF_STATIC
-from tov_shared_control.conversions import matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state
+from tov_shared_control.nodes.conversions import matrix_to_pose_stamped, nanoseconds_to_time, q_to_joint_state
 from tov_shared_control.errors import InputError
-from tov_shared_control.lie import quaternion_to_matrix
-from tov_shared_control.link_tree import LinkTree, rpy_to_matrix
+from tov_shared_control.geometry.lie import quaternion_to_matrix
+from tov_shared_control.geometry.link_tree import LinkTree, rpy_to_matrix
 from tov_shared_control.resources import robot_file
 from tov_shared_control.session.bag import _typestore
 from tov_shared_control.session.transforms import derive_tf
@@ -64,7 +64,7 @@ def test_tree_chain_equals_pinocchio_forward_kinematics(viper, q):
 
 
 def test_prismatic_and_rotated_origins_against_pinocchio(tmp_path):
-    from tov_shared_control.kinematics import RobotModel
+    from tov_shared_control.geometry.kinematics import RobotModel
 
     urdf = tmp_path / "rp.urdf"
     urdf.write_text("""<robot name="rp"><link name="a"/><link name="b"/><link name="c"/><link name="tool"/>

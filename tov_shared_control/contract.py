@@ -19,8 +19,8 @@ What it holds:
 - the node names, which are also the ``hardware_id`` of each node's status on
   :data:`DIAGNOSTICS`;
 - the cue's status words (the ``state`` key of its diagnostics; the joint-path words of
-  :mod:`.ik` — ``unreachable``, ``ik_failed``, ``branch_jump``, ``singular``,
-  ``joint_limits`` — are states too); the slave's words are :class:`.slave.SlaveStatus`;
+  :mod:`.geometry.ik` — ``unreachable``, ``ik_failed``, ``branch_jump``, ``singular``,
+  ``joint_limits`` — are states too); the slave's words are :class:`.teleop.slave.SlaveStatus`;
 - the nominal rates (docs/design.md §7), the defaults of the nodes' rate parameters: the device
   loops run fast inside their processes, and each stream between processes runs at the rate its
   consumer needs (:data:`STREAM_RATES` says which consumer).

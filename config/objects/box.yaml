@@ -1,7 +1,7 @@
 # Object model of the default scene: the box the arm grasps, and the grasps that hold it.
 #   tov_eval --best --object box.yaml --path t2
 # Grasps are gripper poses in the object (CoM) frame, gripper z = approach axis, the tool
-# point between the fingertips; see tov_shared_control/grasp_set.py for the exact set.
+# point between the fingertips; see tov_shared_control/grasps/grasp_set.py for the exact set.
 box:
   size: [0.06, 0.05, 0.10]        # edge lengths along the box axes x, y, z [m]
   mass: 0.3                       # [kg] (the effort cost); a uniform box unless `inertia` is given

@@ -15,7 +15,7 @@ Setting: the Viper s850, trajectory T2, the top grasp of the default scene
 
 ``--urdf FILE --tip FRAME --q0 "q1 ... qn"`` times another arm (``--urdf panda``, a packaged
 robot, needs no ``--q0``: its top grasp); an arm with more than 6 joints runs the
-minimum-norm path (:mod:`..redundant`): (a) is its continuation along s, (b) its Newton solve
+minimum-norm path (:mod:`..costs.redundant`): (a) is its continuation along s, (b) its Newton solve
 of all rows from the previous cycle's path and the adjoint gradient (docs/design.md §8).
 
 Reported: median and p99 of each (ms), the speed-up (c)/(b) of the medians, and the largest
@@ -52,18 +52,18 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from ..collision import ArmCollisionModel, CollisionSettings
-from ..costs import Cost, CostSpec
-from ..effort import EffortSettings
+from ..costs.collision import ArmCollisionModel, CollisionSettings
+from ..costs.registry import Cost, CostSpec
+from ..costs.effort import EffortSettings
 from ..errors import InputError
-from ..grasp_set import ObjectModel
-from ..kinematics import RobotModel
-from ..lie import exp6
-from ..obstacles import ObstacleScene
-from ..path import load_path
-from ..redundant import tov_problem
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import exp6
+from ..costs.obstacles import ObstacleScene
+from ..geometry.path import load_path
+from ..costs.redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
-from ..tov import TOVProblem, relative_error
+from ..costs.tov import TOVProblem, relative_error
 from .common import (Parser, machine_description, native_stderr_silenced, packaged_top_grasp, packaged_urdf,
                      parse_numbers, run)
 

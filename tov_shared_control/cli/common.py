@@ -15,7 +15,7 @@ from typing import Callable, Iterator, NoReturn, Sequence
 
 from ..errors import InputError
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..scene import PANDA, PANDA_TOP_GRASP_Q, TOP_GRASP_Q
+from ..grasps.scene import PANDA, PANDA_TOP_GRASP_Q, TOP_GRASP_Q
 
 EXIT_BAD_INPUT = 2
 

@@ -11,7 +11,7 @@ object at the start of the path: the grasp is ``oTg = rTo(0)⁻¹ FK(q0)``
 
 ``--urdf`` takes a URDF file or the name of a packaged robot (``viper_s850``, ``panda``).
 An arm with more than 6 joints follows the minimum-norm joint path from ``q0``
-(:mod:`..redundant`, docs/design.md §8); ``--json`` then adds ``gradient_nullspace``, the
+(:mod:`..costs.redundant`, docs/design.md §8); ``--json`` then adds ``gradient_nullspace``, the
 derivative of H with respect to a self-motion of ``q0`` (n values, in the null space of
 ``J(q0)``). ``--gradient paper`` and ``--best`` are for six joints.
 
@@ -20,7 +20,7 @@ plus ``grasp`` and ``q0``; with ``--grasps``, a JSON list ranked by the cost, in
 
 Costs (docs/design.md §9). ``--cost tov`` (the default) is H. ``--cost effort`` is the
 torque-level effort E of the object held along the path timed over ``--duration`` seconds
-(:mod:`..effort`); ``--cost weighted`` is ``H/H₀ + w·E/E₀`` (``--effort-weight w``, the
+(:mod:`..costs.effort`); ``--cost weighted`` is ``H/H₀ + w·E/E₀`` (``--effort-weight w``, the
 normalisers taken at the evaluated grasp itself, so for one grasp the cost is ``1 + w``; with
 ``--grasps``, at the first candidate with a joint path). The object is ``--object`` (default:
 the packaged ``box``) with ``--object-mass`` and ``--object-inertia`` overriding its mass and
@@ -29,7 +29,7 @@ principal moments (object axes; a uniform box by default). The JSON then carries
 
 With ``--best --object FILE`` (an object model YAML, or the name of a packaged one such as
 ``box``), the grasps are not given but searched: multi-start gradient descent of H over the
-object's admissible grasps (:mod:`..suggestion`, one worker process per core or
+object's admissible grasps (:mod:`..grasps.suggestion`, one worker process per core or
 ``--workers``); ``--q0`` is then the seed configuration of the IK of each grasp. The output
 is the best grasp and the runners-up (distinct local minima), each with the TOV figures as
 above plus ``face`` and its parameters ``u, v, roll, standoff``, and how many starts were
@@ -71,19 +71,19 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from ..collision import DEFAULT_D_SAFE, ArmCollisionModel, CollisionProblem, CollisionSettings, CollisionTerm
-from ..costs import TOV, Cost, CostSpec, cost_kinds
-from ..effort import DEFAULT_DURATION, EffortSettings
+from ..costs.collision import DEFAULT_D_SAFE, ArmCollisionModel, CollisionProblem, CollisionSettings, CollisionTerm
+from ..costs.registry import TOV, Cost, CostSpec, cost_kinds
+from ..costs.effort import DEFAULT_DURATION, EffortSettings
 from ..errors import InputError, read_yaml
-from ..grasp_set import ObjectModel
-from ..kinematics import RobotModel
-from ..lie import matrix_to_quaternion
-from ..obstacles import ObstacleScene
-from ..path import PAPER_TRAJECTORIES, load_path
-from ..redundant import tov_problem
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import matrix_to_quaternion
+from ..costs.obstacles import ObstacleScene
+from ..geometry.path import PAPER_TRAJECTORIES, load_path
+from ..costs.redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..scene import PANDA
-from ..suggestion import SearchSettings, SearchSetup, suggest
+from ..grasps.scene import PANDA
+from ..grasps.suggestion import SearchSettings, SearchSetup, suggest
 from .common import (Parser, format_vector, native_stderr_silenced, packaged_top_grasp, packaged_urdf, parse_axes,
                      parse_numbers, run)
 

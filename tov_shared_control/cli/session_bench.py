@@ -43,9 +43,9 @@ import yaml
 
 from ..contract import (CUE_WRENCH, GRIPPER_POSE, JOINT_STATES, MASTER_POSE, MASTER_TWIST, OBJECT_POSE, OPERATOR_WRENCH,
                         RATE_PARAMETERS)
-from ..conversions import time_to_nanoseconds
+from ..nodes.conversions import time_to_nanoseconds
 from ..errors import InputError
-from ..lie import quaternion_to_matrix
+from ..geometry.lie import quaternion_to_matrix
 from ..session.bag import read_messages
 from .soak import nominal_rates, session_margin, source_environment
 

@@ -13,13 +13,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..ik import PathIK
-from ..kinematics import RobotModel
-from ..lie import exp6
-from ..path import PAPER_TRAJECTORIES, load_path
+from ..geometry.ik import PathIK
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import exp6
+from ..geometry.path import PAPER_TRAJECTORIES, load_path
 from ..resources import robot_file
-from ..scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
-from ..tov import TOVProblem, relative_error
+from ..grasps.scene import OBJECT_START, TOP_GRASP, TOP_GRASP_Q
+from ..costs.tov import TOVProblem, relative_error
 from .progress import ProgressBar
 
 TRANSLATION = 0.05

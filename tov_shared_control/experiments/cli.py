@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 from ..errors import InputError
-from ..scene import ORIGINAL, Scene
+from ..grasps.scene import ORIGINAL, Scene
 from . import (accuracy, collision, effort_cost, exp1, exp2, exp3, redundant, report, runner, scene_scan, trials,
                two_link)
 from .progress import ProgressBar

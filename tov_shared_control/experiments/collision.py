@@ -31,10 +31,10 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from ..collision import ArmCollisionModel, CollisionProblem
-from ..lie import matrix_to_quaternion
-from ..obstacles import ObstacleScene
-from ..scene import ORIGINAL, Scene, TOP_GRASP_Q
+from ..costs.collision import ArmCollisionModel, CollisionProblem
+from ..geometry.lie import matrix_to_quaternion
+from ..costs.obstacles import ObstacleScene
+from ..grasps.scene import ORIGINAL, Scene, TOP_GRASP_Q
 from .exp3 import settle_thresholds, suggestion_start
 from .progress import ProgressBar
 from .runner import Runner, problem_of, viper

@@ -6,7 +6,7 @@ Setup, fixed before running (docs/design.md §9): the default scene (Viper s850,
 ``DURATION`` s, ``SAMPLES`` samples for H and for E.
 
 1. Optimal grasps. The candidates are a fixed grid of the box's admissible grasps: on every chart
-   of every graspable face (:mod:`..grasp_set`), the tool point at ``u, v ∈ {lower, 0, upper}``,
+   of every graspable face (:mod:`..grasps.grasp_set`), the tool point at ``u, v ∈ {lower, 0, upper}``,
    the standoff at the middle of its range and ``ROLLS`` rolls spread evenly over the chart's
    roll interval. Each is held from the arm configuration the IK finds from the scene's seed
    (elbow up); a candidate whose joint path along the trajectory is not ``ok`` (IK failure,
@@ -28,15 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..costs import Cost, CostSpec
-from ..effort import EffortProblem, EffortSettings
-from ..grasp_set import ObjectModel
-from ..kinematics import RobotModel
-from ..lie import matrix_to_quaternion
-from ..path import PAPER_TRAJECTORIES, load_path
+from ..costs.registry import Cost, CostSpec
+from ..costs.effort import EffortProblem, EffortSettings
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import matrix_to_quaternion
+from ..geometry.path import PAPER_TRAJECTORIES, load_path
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..scene import TOP_GRASP_Q
-from ..tov import TOVProblem
+from ..grasps.scene import TOP_GRASP_Q
+from ..costs.tov import TOVProblem
 from . import simulation
 from .progress import ProgressBar
 from .tables import write_csv

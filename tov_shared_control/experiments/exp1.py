@@ -11,7 +11,7 @@ import numpy as np
 
 from .progress import ProgressBar
 from .runner import Runner
-from ..lie import inverse, log3
+from ..geometry.lie import inverse, log3
 from .trials import trial
 
 TRAJECTORY = "t2"

@@ -1,7 +1,7 @@
 """Experiment 2 (§V-B, Fig. 7 and its numbers): three trajectories, with and without guidance.
 
 For each trajectory and operator model (``goal``: the bounded spring towards the intended
-grasp; ``regrasp``: :class:`..regrasp.RegraspOperator`, who yields to the cue onto an
+grasp; ``regrasp``: :class:`..teleop.regrasp.RegraspOperator`, who yields to the cue onto an
 admissible grasp of the box), ``trials`` approaches aiming at an intuitive top grasp (seeded
 variation, :func:`.trials.variation`), each run once without and once with the cue. A row
 (``COLUMNS``) is where the approach ended: the grasp ``oTg``, its ``H`` (the cue node's last
@@ -21,7 +21,7 @@ both rows are ok, beside Welch's t test and the Mann–Whitney U test (all two-s
 reduction is ``1 − mean(with)/mean(without)`` over the same pairs.
 
 :func:`recomputation_errors` recomputes H of every ok row from ``q_final`` and the scene of
-``setup.json`` alone (forward kinematics, the path's waypoints, :class:`..tov.TOVProblem`),
+``setup.json`` alone (forward kinematics, the path's waypoints, :class:`..costs.tov.TOVProblem`),
 independently of the cue node's recorded value.
 """
 from __future__ import annotations
@@ -29,10 +29,10 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
-from ..grasp_set import ObjectModel
-from ..lie import inverse, make_transform, matrix_to_quaternion, quaternion_to_matrix
-from ..path import PAPER_TRAJECTORIES, ObjectPath
-from ..tov import TOVProblem
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.lie import inverse, make_transform, matrix_to_quaternion, quaternion_to_matrix
+from ..geometry.path import PAPER_TRAJECTORIES, ObjectPath
+from ..costs.tov import TOVProblem
 from .progress import ProgressBar
 from .runner import Runner, viper
 from .simulation import SAMPLES

@@ -7,7 +7,7 @@ variations, :func:`.trials.variation`), each run once with every cue of :data:`C
 * ``admissible``: ∇H projected onto the object's admissible grasps plus the pull back to them
   (``constraint: admissible``, :meth:`.ObjectModel.cue_gradient`);
 * ``global``: the spring towards the globally best admissible grasp (``suggest: global``,
-  :mod:`..suggestion`, :meth:`.ObjectModel.spring`), with ``constraint: admissible`` for the
+  :mod:`..grasps.suggestion`, :meth:`.ObjectModel.spring`), with ``constraint: admissible`` for the
   local cue the node renders until its search is done.
 
 Measures of each trial: the final ``H`` and joint velocity integral (as in experiment 2), the
@@ -28,11 +28,11 @@ from dataclasses import asdict
 import numpy as np
 from scipy import stats
 
-from ..grasp_set import ObjectModel
-from ..lie import matrix_to_quaternion
-from ..path import PAPER_TRAJECTORIES
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.lie import matrix_to_quaternion
+from ..geometry.path import PAPER_TRAJECTORIES
 from ..resources import config_file
-from ..scene import Scene
+from ..grasps.scene import Scene
 from .progress import ProgressBar
 from .runner import Runner, suggestion
 from .simulation import Shaping, Trace

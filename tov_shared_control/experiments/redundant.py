@@ -8,7 +8,7 @@ four conditions, so that the four runs of one approach form a paired set:
 
 * ``guidance`` off/on: the human's initiative, the paper's cue ∇H on the master;
 * ``nullspace`` off/on: the robot's initiative, the slave's self-motion ``−k N ∇_N H``
-  (:mod:`..slave`), with ``k`` fixed before any run by the stated criterion
+  (:mod:`..teleop.slave`), with ``k`` fixed before any run by the stated criterion
   :func:`nullspace_gain`: a self-motion of ``NULLSPACE_SPEED`` rad/s at the top grasp on T2.
 
 The cue runs at ``CUE_RATE`` Hz instead of the six-joint 250 Hz: the rate at which the
@@ -31,12 +31,12 @@ import numpy as np
 from scipy import stats
 
 from ..errors import InputError
-from ..kinematics import RobotModel
-from ..lie import matrix_to_quaternion
-from ..path import load_path
-from ..redundant import RedundantTOVProblem
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import matrix_to_quaternion
+from ..geometry.path import load_path
+from ..costs.redundant import RedundantTOVProblem
 from ..resources import robot_file
-from ..scene import PANDA_TOP_GRASP_Q
+from ..grasps.scene import PANDA_TOP_GRASP_Q
 from . import simulation
 from .progress import ProgressBar
 from .tables import read_csv, write_csv

@@ -18,7 +18,7 @@ from .tables import column, read_csv
 from .trials import REGRASP
 
 if TYPE_CHECKING:
-    from ..grasp_set import ObjectModel
+    from ..grasps.grasp_set import ObjectModel
 
 SETUP_FILE = "setup.json"
 REPORT_FILE = "report.md"
@@ -256,7 +256,7 @@ def _exp2(out: Path, rows: list[dict], setup: dict, node_system: dict) -> str:
 def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
     """Sentences computed from the rows: the unguided baselines, the paired tests' floor, the two
     unguided arms (the same operator), the re-grasps, the lost motion."""
-    from ..grasp_set import ObjectModel
+    from ..grasps.grasp_set import ObjectModel
 
     model = ObjectModel.load(exp2.OBJECT)
     by = {(c["trajectory"], c["operator"], c["measure"]): c for c in comparison}
@@ -400,7 +400,7 @@ def _halting(rows: list[dict]) -> list[dict]:
 
 
 def _exp2_arms(rows: list[dict]) -> list[str]:
-    from ..grasp_set import ObjectModel
+    from ..grasps.grasp_set import ObjectModel
 
     model = ObjectModel.load(exp2.OBJECT)
     out = []

@@ -1,6 +1,6 @@
 """Run approach trials on one of two backends, both returning a :class:`.simulation.Trace`.
 
-Both run the trials in a :class:`..scene.Scene` (the object start, the trajectories, the arm's
+Both run the trials in a :class:`..grasps.scene.Scene` (the object start, the trajectories, the arm's
 seed configuration).
 
 ``simulation``: in one process with the nodes' core classes (:mod:`.simulation`); one robot
@@ -27,7 +27,7 @@ between the operator's release (``summary.json``'s ``released_s``) and the end, 
 ``/master/pose`` and ``/slave/gripper_pose``.
 
 With ``suggest = global`` the simulation backend searches the suggestion once per trajectory
-and object (:func:`..suggestion.suggest` from the scene's top-grasp configuration, the cue
+and object (:func:`..grasps.suggestion.suggest` from the scene's top-grasp configuration, the cue
 node's default seed) and hands it to every trial.
 """
 from __future__ import annotations
@@ -44,15 +44,15 @@ from typing import Iterable
 import numpy as np
 
 from ..contract import DIAGNOSTICS_TOPICS, MASTER_POSE, SLAVE_ARM
-from ..grasp_set import ObjectModel
-from ..kinematics import RobotModel
-from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
 from ..resources import robot_file
-from ..conversions import joint_state_to_q, pose_stamped_to_matrix
-from ..scene import ORIGINAL, Scene
-from ..slave import GUARD_REFUSALS, SlaveStatus
-from ..suggestion import Descent, SearchSetup, suggest
-from ..tov import TOVProblem
+from ..nodes.conversions import joint_state_to_q, pose_stamped_to_matrix
+from ..grasps.scene import ORIGINAL, Scene
+from ..teleop.slave import GUARD_REFUSALS, SlaveStatus
+from ..grasps.suggestion import Descent, SearchSetup, suggest
+from ..costs.tov import TOVProblem
 from . import simulation
 
 BACKENDS = ("session", "simulation")

@@ -9,7 +9,7 @@ arm's start branch. Candidates (docs/design.md §11):
 - the object's CoM on a coarse grid over the table in reach, ``x ∈ GRID_X``, ``y ∈ GRID_Y``,
   ``z = TABLE_Z`` (axes parallel to the base);
 - T2 rotating ``±90°`` about the base y axis, T3 ``±90°`` about z (translations as in the paper,
-  :func:`..path.paper_trajectory`);
+  :func:`..geometry.path.paper_trajectory`);
 - the arm's start branch: the elbow-up configuration holding the top grasp solved from
   ``TOP_GRASP_Q`` (``wrist_a``), or its other wrist solution ``(q4 + π, −q5, q6 + π)``
   (``wrist_b``, the same gripper pose).
@@ -17,7 +17,7 @@ arm's start branch. Candidates (docs/design.md §11):
 For each candidate and trajectory, from the branch's configuration at the top grasp:
 ``status`` of the top grasp's joint path, ``min a(s)`` and ``max cond(J(s))`` along it
 (``J`` the tool-frame Jacobian, metres and radians), ``H_top``, and ``H_best`` (the best
-admissible grasp of ``config/objects/box.yaml``: :func:`..suggestion.suggest`, the search of
+admissible grasp of ``config/objects/box.yaml``: :func:`..grasps.suggestion.suggest`, the search of
 ``tov_eval --best``, seeded with the branch's configuration; computed only for feasible top
 paths). ``ratio = H_top / H_best`` is dimensionless: raw H mixes units (ū is a pure translation on
 T1 and mostly rotation on T2 and T3).
@@ -35,14 +35,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..grasp_set import ObjectModel
-from ..kinematics import RobotModel
-from ..lie import exp3, make_transform
-from ..path import PAPER_TRAJECTORIES, ObjectPath
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import exp3, make_transform
+from ..geometry.path import PAPER_TRAJECTORIES, ObjectPath
 from ..resources import robot_file
-from ..scene import TOP_GRASP, TOP_GRASP_Q, Scene
-from ..suggestion import SearchSetup, suggest
-from ..tov import TOVProblem
+from ..grasps.scene import TOP_GRASP, TOP_GRASP_Q, Scene
+from ..grasps.suggestion import SearchSetup, suggest
+from ..costs.tov import TOVProblem
 from .simulation import SAMPLES, start_configuration
 
 GRID_X = (0.40, 0.475, 0.55)

@@ -37,18 +37,18 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..contract import GUIDANCE_OFF, OK
-from ..cue import CueSettings, CueShaper, descent_gradient
-from ..grasp_set import ObjectModel
-from ..ik import PathIK
-from ..kinematics import RobotModel
-from ..lie import inverse
-from ..master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator, displaced
-from ..path import ObjectPath
-from ..redundant import MinimumNormPathIK
-from ..regrasp import RegraspOperator, RegraspSettings, coupling_for
-from ..shaping import CueShaping
-from ..slave import GUARD_REFUSALS, SlaveArm, SlaveSettings, SlaveStatus, master_displacement
-from ..tov import TOVProblem
+from ..teleop.cue import CueSettings, CueShaper, descent_gradient
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.ik import PathIK
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import inverse
+from ..teleop.master import GoalOperator, HapticMaster, Impedance, MasterParameters, PassiveOperator, displaced
+from ..geometry.path import ObjectPath
+from ..costs.redundant import MinimumNormPathIK
+from ..teleop.regrasp import RegraspOperator, RegraspSettings, coupling_for
+from ..teleop.shaping import CueShaping
+from ..teleop.slave import GUARD_REFUSALS, SlaveArm, SlaveSettings, SlaveStatus, master_displacement
+from ..costs.tov import TOVProblem
 
 MASTER_RATE = 1000.0
 SLAVE_RATE = 500.0  # the slave_arm node's default rate
@@ -147,7 +147,7 @@ def start_configuration(robot: RobotModel, object_start: np.ndarray, grasp: np.n
 def master_goal(gripper_start: np.ndarray, gripper_goal: np.ndarray, master_start: np.ndarray,
                 coupling: SlaveSettings) -> np.ndarray:
     """The master pose that brings the gripper from ``gripper_start`` to ``gripper_goal``: the
-    session's own mapping (:func:`..slave.master_displacement`) applied to the master's start."""
+    session's own mapping (:func:`..teleop.slave.master_displacement`) applied to the master's start."""
     return displaced(master_start, *master_displacement(gripper_start, gripper_goal, coupling))
 
 

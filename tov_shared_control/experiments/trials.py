@@ -1,7 +1,7 @@
 """The approach trials of experiments 1, 2 and 3: scene, operator variation and node parameters.
 
 Everything a trial needs is fixed here so that the report can print it (``setup()``): the
-scene (:class:`..scene.Scene`: the object start, the trajectories and the arm's seed
+scene (:class:`..grasps.scene.Scene`: the object start, the trajectories and the arm's seed
 configuration, whose IK branch every start configuration keeps; ``paper`` by default,
 ``original`` on request); the gripper is the Viper s850 tool frame ``gripper`` (0.130 m past
 the flange).
@@ -31,12 +31,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from ..cue import CueSettings
-from ..lie import exp6
-from ..master import Impedance, MasterParameters
-from ..regrasp import RegraspSettings
-from ..scene import TOP_GRASP, Scene
-from ..slave import SlaveSettings
+from ..teleop.cue import CueSettings
+from ..geometry.lie import exp6
+from ..teleop.master import Impedance, MasterParameters
+from ..teleop.regrasp import RegraspSettings
+from ..grasps.scene import TOP_GRASP, Scene
+from ..teleop.slave import SlaveSettings
 from . import simulation
 
 GOAL_SPREAD = 0.01

@@ -25,12 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..ik import PathIK
-from ..kinematics import RobotModel
-from ..lie import exp3, make_transform
-from ..path import ObjectPath
+from ..geometry.ik import PathIK
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import exp3, make_transform
+from ..geometry.path import ObjectPath
 from ..resources import robot_file
-from ..tov import TOVProblem, TOVResult
+from ..costs.tov import TOVProblem, TOVResult
 from .progress import ProgressBar
 
 OBJECT_SIZE = (0.40, 0.10)

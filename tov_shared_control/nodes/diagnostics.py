@@ -21,7 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from ..contract import DIAGNOSTICS, DIAGNOSTICS_PERIOD_S
-from ..conversions import nanoseconds_to_time, time_to_nanoseconds
+from .conversions import nanoseconds_to_time, time_to_nanoseconds
 from .qos import offered
 
 OK, WARN, ERROR = DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR

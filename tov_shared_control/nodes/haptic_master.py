@@ -57,16 +57,16 @@ from rclpy.node import Node
 from ..contract import (CUE_WRENCH, HAPTIC_MASTER, MASTER_BASE, MASTER_LOOP_RATE_HZ, MASTER_POSE, MASTER_POSE_RATE_HZ,
                         MASTER_TWIST, MASTER_TWIST_RATE_HZ, OPERATOR_DECIDING, OPERATOR_WRENCH,
                         OPERATOR_WRENCH_RATE_HZ)
-from ..conversions import checked_quaternion, wrench_stamped_to_numpy
-from ..lie import matrix_to_quaternion, quaternion_to_matrix
-from ..grasp_set import ObjectModel
-from ..master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
-                      PassiveOperator, ScriptedOperator, advance, displaced, mean_twist)
+from .conversions import checked_quaternion, wrench_stamped_to_numpy
+from ..geometry.lie import matrix_to_quaternion, quaternion_to_matrix
+from ..grasps.grasp_set import ObjectModel
+from ..teleop.master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
+                             PassiveOperator, ScriptedOperator, advance, displaced, mean_twist)
 from .device_loop import DeviceLoop
 from .diagnostics import OK, WARN, Diagnostics
 from .messaging import StampedTemplate, decode_stamped, deserialize
 from ..pacing import Pacer
-from ..regrasp import GraspCoupling, RegraspOperator, RegraspSettings
+from ..teleop.regrasp import GraspCoupling, RegraspOperator, RegraspSettings
 from .params import ParameterSpec, Parameters, check_quaternion, named_problem, run_node
 from .qos import offered
 
@@ -77,7 +77,7 @@ MAX_CATCH_UP = 0.05  # s of simulated time run in one tick at most; beyond that 
 DEVICE = MasterParameters()
 HAND = Impedance()
 REGRASP = RegraspSettings()
-REGRASP_DESCRIPTIONS = {  # the reasons are in tov_shared_control/regrasp.py
+REGRASP_DESCRIPTIONS = {  # the reasons are in tov_shared_control/teleop/regrasp.py
     "update_period": ("how often the operator re-aims (s)", (1e-4, 1.0)),
     "force_threshold": ("smallest cue force the operator notices (N)", (1e-6, 100.0)),
     "torque_threshold": ("smallest cue torque the operator notices (N·m)", (1e-6, 10.0)),

@@ -20,7 +20,7 @@ Decoding (:func:`decode_stamped`, :func:`decode_joint_state`) walks the header (
 ``frame_id`` has any length) and reads the numbers with ``struct.unpack_from``. Anything it
 does not take as valid — another encapsulation, a truncated buffer, a non-finite number, a
 quaternion the conversions would refuse — is handed to the message-object path
-(:func:`deserialize` + :mod:`..conversions`), which raises the same ``ValueError`` as before, so
+(:func:`deserialize` + :mod:`.conversions`), which raises the same ``ValueError`` as before, so
 a fault reads the same whichever path saw it.
 """
 from __future__ import annotations
@@ -31,7 +31,7 @@ from typing import Sequence
 
 from rclpy.serialization import deserialize_message, serialize_message
 
-from ..path import QUATERNION_NORM_TOLERANCE
+from ..geometry.path import QUATERNION_NORM_TOLERANCE
 
 LITTLE_ENDIAN_CDR = b"\x00\x01"
 NANOSECONDS = 1_000_000_000

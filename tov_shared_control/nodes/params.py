@@ -49,10 +49,10 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
 
-from ..conversions import checked_quaternion
+from .conversions import checked_quaternion
 from .. import realtime
 from ..errors import InputError
-from ..kinematics import RobotModel
+from ..geometry.kinematics import RobotModel
 from ..resources import robot_file
 
 PACKAGED_ROBOTS = ("viper_s850", "panda", "planar_2link")

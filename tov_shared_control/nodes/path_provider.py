@@ -14,9 +14,9 @@ from nav_msgs.msg import Path
 from rclpy.node import Node
 
 from ..contract import OBJECT_PATH, OBJECT_POSE, OBJECT_POSE_RATE_HZ, PATH_PROVIDER, WORLD
-from ..conversions import matrix_to_pose_stamped, object_path_to_path
+from .conversions import matrix_to_pose_stamped, object_path_to_path
 from ..errors import InputError
-from ..path import load_path
+from ..geometry.path import load_path
 from .diagnostics import OK, Diagnostics
 from .params import ParameterError, ParameterSpec, Parameters, run_node
 from .qos import offered

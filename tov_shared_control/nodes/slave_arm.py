@@ -51,14 +51,14 @@ from std_msgs.msg import String
 
 from ..contract import (GRIPPER_POSE, JOINT_STATES, MASTER_BASE, MASTER_TWIST, OBJECT_PATH, ROBOT_DESCRIPTION,
                         SLAVE_ARM, SLAVE_LOOP_RATE_HZ, SLAVE_STATE_RATE_HZ, SLAVE_STATUS, WORLD)
-from ..conversions import (checked_quaternion, nanoseconds_to_time, path_to_object_path, time_to_nanoseconds,
-                           twist_stamped_to_numpy)
-from ..lie import matrix_to_quaternion, quaternion_to_matrix
+from .conversions import (checked_quaternion, nanoseconds_to_time, path_to_object_path, time_to_nanoseconds,
+                          twist_stamped_to_numpy)
+from ..geometry.lie import matrix_to_quaternion, quaternion_to_matrix
 from ..pacing import Pacer
-from ..redundant import NullSpaceObjective, RedundantTOVProblem
+from ..costs.redundant import NullSpaceObjective, RedundantTOVProblem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
-from ..scene import TOP_GRASP_Q
-from ..slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
+from ..grasps.scene import TOP_GRASP_Q
+from ..teleop.slave import SlaveArm, SlaveSettings, SlaveStatus, SlaveStep
 from .device_loop import DeviceLoop
 from .diagnostics import Diagnostics
 from .messaging import JointStateTemplate, StampedTemplate, decode_stamped, deserialize

@@ -36,9 +36,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ..contract import GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, SLAVE_STATE_RATE_HZ, SLAVE_STATUS, WORLD
-from ..conversions import (joint_state_to_q, matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped,
-                           q_to_joint_state, time_to_nanoseconds)
-from ..slave import SlaveArm, SlaveStatus
+from .conversions import (joint_state_to_q, matrix_to_pose_stamped, nanoseconds_to_time, numpy_to_twist_stamped,
+                          q_to_joint_state, time_to_nanoseconds)
+from ..teleop.slave import SlaveArm, SlaveStatus
 from .diagnostics import ERROR, Diagnostics
 from .qos import deeper, offered
 from .params import ParameterError, ParameterSpec, Parameters, load_robot, run_node

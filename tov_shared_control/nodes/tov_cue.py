@@ -21,12 +21,12 @@ from the gripper pose to the force it causes. Each cycle:
 and publishes ``/master/cue_wrench`` (frame ``master_base``), ``/tov/cost`` (H),
 ``/diagnostics`` (1 Hz and on every state change; docs/design.md §4) and, at ``marker_rate``,
 ``/tov/markers`` (the path, translational manipulability ellipsoids of ``J_v J_vᵀ`` along the
-gripper path, the cue arrow). The cost (:mod:`..costs`) is rebuilt only when the path (or
+gripper path, the cue arrow). The cost (:mod:`..costs.registry`) is rebuilt only when the path (or
 ``samples``) changes.
 
 ``cost`` chooses what is rendered (docs/design.md §9): ``tov`` (default, the paper's H), ``effort``
 (the torque-level effort E of the object, ``object`` with ``object_mass``, moved along the path
-in ``duration`` seconds, :mod:`..effort`) or ``weighted`` (``H/H₀ + effort_weight·E/E₀``, the
+in ``duration`` seconds, :mod:`..costs.effort`) or ``weighted`` (``H/H₀ + effort_weight·E/E₀``, the
 normalisers taken at the first grasp evaluated on each path). Every kind is rendered the same
 way (feasibility, joint limits, constraint, saturation); ``/tov/cost`` stays H, and the
 diagnostics add ``cost``. E costs several times H per cycle: with ``effort`` or ``weighted`` a
@@ -40,12 +40,12 @@ object pose or joint state older than ``stale_timeout`` is ``stale`` (WARN); its
 node clock minus its header stamp (so the node works with ``use_sim_time``), or minus its
 arrival when the stamp is zero (a stamp that cannot be trusted). In both cases,
 when no joint path exists along the path (IK failure, singular Jacobian, branch jump:
-diagnostics ERROR with the reason), the cue ramps to zero within two cycles (:mod:`..cue`)
+diagnostics ERROR with the reason), the cue ramps to zero within two cycles (:mod:`..teleop.cue`)
 and H is unavailable: ``/tov/cost`` is not published (no fake number enters the logs) and
 the diagnostics report ``H = inf``. A joint path that exists but leaves the joint limits
 (``joint_limits``, WARN saying which joint leaves its limits where) is not a feasible grasp:
 its H is published, but the cue renders ``limit_gain · ∇V``, the exact gradient of the path's
-joint-limit violation ``V`` (:mod:`..tov`), instead of ∇H, so that it points back to
+joint-limit violation ``V`` (:mod:`..costs.tov`), instead of ∇H, so that it points back to
 feasibility and never deeper into infeasibility (docs/design.md §2). Near a singularity the
 gradient is large but finite: the cue is saturated and rate-limited.
 
@@ -56,11 +56,11 @@ cycles, as every fault does); H and the diagnostics are still published.
 
 Beyond the paper (both off by default). ``constraint: admissible`` renders, instead of ∇H,
 its projection onto the object's admissible grasps (``object``: an object model file or a
-packaged name, :mod:`..grasp_set`) plus a bounded pull back to the set (``pull_gain``,
+packaged name, :mod:`..grasps.grasp_set`) plus a bounded pull back to the set (``pull_gain``,
 ``pull_limit``), so following the cue never leads away from the object; near a bound of the set
 its push towards the bound is capped at ``boundary_gain`` times the clearance, so that the
 master settles there instead of chattering across it. ``suggest: global``
-searches the globally best admissible grasp in the background (:mod:`..suggestion`, spawned
+searches the globally best admissible grasp in the background (:mod:`..grasps.suggestion`, spawned
 worker processes, ``suggestion_workers``), again whenever the path changes, and once it is
 known renders a bounded spring towards it (``suggestion_gain``, ``suggestion_limit``)
 instead of the local cue; it is published on ``/tov/suggestion`` (PoseStamped, frame
@@ -95,26 +95,27 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Float64, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
-from .. import contract, cue
-from ..collision import DEFAULT_D_SAFE, CollisionResult, CollisionSettings, CollisionTerm
+from .. import contract
+from ..teleop import cue
+from ..costs.collision import DEFAULT_D_SAFE, CollisionResult, CollisionSettings, CollisionTerm
 from ..contract import (COST, CUE_RATE_HZ, CUE_WRENCH, DIAGNOSTICS, DIAGNOSTICS_PERIOD_S, GRIPPER_POSE,
                         JOINT_STATES, LATEST, MARKER_RATE_HZ, MARKERS, MASTER_BASE, OBJECT_PATH, OBJECT_POSE,
                         SUGGESTION, WORLD)
-from ..conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
-                           path_to_object_path, pose_stamped_to_matrix, time_to_nanoseconds)
-from ..costs import Cost, CostResult, CostSpec, term_names
-from ..effort import DEFAULT_DURATION, EffortSettings, dynamics_model
+from .conversions import (checked_quaternion, joint_state_to_q, matrix_to_pose, matrix_to_pose_stamped,
+                          path_to_object_path, pose_stamped_to_matrix, time_to_nanoseconds)
+from ..costs.registry import Cost, CostResult, CostSpec, term_names
+from ..costs.effort import DEFAULT_DURATION, EffortSettings, dynamics_model
 from ..errors import InputError
-from ..grasp_set import ObjectModel
-from ..lie import inverse, make_transform, quaternion_to_matrix
-from ..obstacles import ObstacleScene
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.lie import inverse, make_transform, quaternion_to_matrix
+from ..costs.obstacles import ObstacleScene
 from ..pacing import Pacer
-from ..path import ObjectPath
-from ..redundant import tov_problem
+from ..geometry.path import ObjectPath
+from ..costs.redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF
-from ..scene import TOP_GRASP_Q
-from ..shaping import CONSTRAINTS, SOURCE_GRADIENT, SUGGEST, CueShaping
-from ..suggestion import BackgroundSuggestion, SearchSetup
+from ..grasps.scene import TOP_GRASP_Q
+from ..teleop.shaping import CONSTRAINTS, SOURCE_GRADIENT, SUGGEST, CueShaping
+from ..grasps.suggestion import BackgroundSuggestion, SearchSetup
 from .messaging import FloatsTemplate, StampedTemplate, decode_joint_state, decode_stamped, deserialize
 from .qos import offered, profile
 from .params import (ParameterError, ParameterSpec, Parameters, check_quaternion, check_urdf, load_robot,
@@ -448,7 +449,7 @@ class TOVCueNode(Node):
         return self._shaped_gradient(grasp, gradient), gripper[:3, :3], result.status, message, result
 
     def _shaped_gradient(self, grasp: np.ndarray, gradient: np.ndarray | None) -> np.ndarray | None:
-        """What the cue renders (:meth:`..shaping.CueShaping.shape` with the current parameters)."""
+        """What the cue renders (:meth:`..teleop.shaping.CueShaping.shape` with the current parameters)."""
         shaped, self._cue_source = self.shaping.shape(self.object_model, grasp, gradient, self._suggested_grasp())
         return shaped
 

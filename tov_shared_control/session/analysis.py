@@ -20,13 +20,13 @@ import numpy as np
 
 from ..contract import (COST, CUE_WRENCH, DIAGNOSTICS_TOPICS, GRIPPER_POSE, JOINT_STATES, MASTER_TWIST, OBJECT_PATH,
                         OBJECT_POSE, TOV_CUE)
-from ..conversions import (joint_state_to_q, path_to_object_path, pose_stamped_to_matrix,
-                           time_to_nanoseconds, twist_stamped_to_numpy, wrench_stamped_to_numpy)
-from ..kinematics import RobotModel
-from ..lie import inverse, matrix_to_quaternion
-from ..path import ObjectPath
+from ..nodes.conversions import (joint_state_to_q, path_to_object_path, pose_stamped_to_matrix,
+                                 time_to_nanoseconds, twist_stamped_to_numpy, wrench_stamped_to_numpy)
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import inverse, matrix_to_quaternion
+from ..geometry.path import ObjectPath
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..tov import TOVProblem, TOVResult
+from ..costs.tov import TOVProblem, TOVResult
 from .bag import node_status, read_messages
 
 NANOSECONDS = 1_000_000_000

@@ -24,7 +24,7 @@ import yaml
 
 from ..contract import HAPTIC_MASTER, PATH_PROVIDER, SLAVE_ARM, TOV_CUE
 from ..errors import InputError, read_yaml
-from ..path import PAPER_TRAJECTORIES, load_path
+from ..geometry.path import PAPER_TRAJECTORIES, load_path
 
 EXIT_BAD_INPUT = 2
 SETTINGS_SECTION = "tov_session"
@@ -107,7 +107,7 @@ class SessionSettings:
 
 
 def _check_pose(source: str, key: str, value: Any) -> None:
-    from ..conversions import checked_quaternion
+    from ..nodes.conversions import checked_quaternion
 
     if not isinstance(value, list) or len(value) != 7 or not all(
             isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in value):
@@ -230,10 +230,10 @@ def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[f
     """The goal operator's master displacement (``haptic_master.operator_goal``) that brings the
     gripper to the grasp ``goal_grasp`` (oTg: x, y, z, qx, qy, qz, qw) on the object at the path
     start, from the slave's start ``rTg0 = FK(q0)`` through the slave's coupling
-    (:func:`..slave.master_displacement`).
+    (:func:`..teleop.slave.master_displacement`).
     """
-    from ..lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
-    from ..slave import master_displacement
+    from ..geometry.lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
+    from ..teleop.slave import master_displacement
 
     gripper_start, object_start, coupling = _coupling_frames(parameters)
     goal = object_start @ make_transform(quaternion_to_matrix(np.asarray(goal_grasp[3:], dtype=float)),
@@ -246,7 +246,7 @@ def regrasp_coupling(parameters: dict[str, Any]) -> dict[str, Any]:
     """The re-grasping operator's coupling parameters (``haptic_master.regrasp_*``): the grasp
     ``oTg`` at the master's start (the slave's start configuration on the object at the path
     start), ``oRm = rRo(0)ᵀ rRm`` and the slave's scales."""
-    from ..lie import inverse, matrix_to_quaternion
+    from ..geometry.lie import inverse, matrix_to_quaternion
 
     gripper_start, object_start, coupling = _coupling_frames(parameters)
     grasp = inverse(object_start) @ gripper_start
@@ -259,10 +259,10 @@ def regrasp_coupling(parameters: dict[str, Any]) -> dict[str, Any]:
 
 def _coupling_frames(parameters: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, Any]:
     """``(rTg0 = FK(q0), rTo(0), the slave's coupling settings)`` of the session's slave and path."""
-    from ..kinematics import RobotModel
-    from ..lie import quaternion_to_matrix
+    from ..geometry.kinematics import RobotModel
+    from ..geometry.lie import quaternion_to_matrix
     from ..resources import robot_file
-    from ..slave import SlaveSettings
+    from ..teleop.slave import SlaveSettings
 
     slave = parameters[SLAVE_ARM]["ros__parameters"]
 

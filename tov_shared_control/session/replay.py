@@ -4,7 +4,7 @@
     tov_replay BAG --rerun-cue [--param NAME=VALUE ...] --out NEWBAG [--rate R]
     tov_replay BAG --analyze [--out DIR] [--robot NAME|URDF] [--max-points N]
 
-Republishing sends every recorded message on its topic at the recorded timing (scaled by
+Republishing (:mod:`.playback`) sends every recorded message on its topic at the recorded timing (scaled by
 ``--rate``), in this process's ``ROS_DOMAIN_ID``, with the QoS the publishers offered
 (``/object/path`` latched: reliable + transient-local), so the cue node or any subscriber
 can be run again against a recorded session. Header stamps are shifted by the replay's
@@ -35,22 +35,18 @@ import json
 import signal
 import sys
 import threading
-import time
 import warnings
 from pathlib import Path
-from typing import Callable
 
-from ..contract import CLOCK, LATCHED_TOPICS, TOPICS
-from .bag import IncompleteBagWarning, bag_info, message_class, read_raw
+from ..contract import CLOCK
+from .bag import IncompleteBagWarning
+from .playback import replay
+from .rerun import format_comparison, rerun_cue
 
 PROGRAM = "tov_replay"
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_FAILED = 1
-NANOSECONDS = 1_000_000_000
-DISCOVERY_WAIT_S = 0.5  # before the first message, so that subscribers have matched
-LATCHED_HOLD_S = 1.0  # after the last message, so that late subscribers get the latched ones
-CLOCK_TYPE = TOPICS[CLOCK].type
 
 
 def parser() -> argparse.ArgumentParser:
@@ -72,105 +68,6 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--robot", default=None, help="robot for --analyze: packaged name or URDF (default: the session's)")
     p.add_argument("--max-points", type=int, default=2000, help="--analyze: at most this many H recomputations")
     return p
-
-
-# -- republishing ---------------------------------------------------------------------------------
-def _qos(topic: str, offered):
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-    latched = topic in LATCHED_TOPICS or any(o.durability == "transient_local" for o in offered)
-    best_effort = bool(offered) and all(o.reliability == "best_effort" for o in offered)
-    return QoSProfile(depth=1 if latched else 100,
-                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
-
-
-def _clock_message(t_ns: int):
-    from ..conversions import nanoseconds_to_time
-
-    return message_class(CLOCK_TYPE)(clock=nanoseconds_to_time(t_ns))
-
-
-def _restamped(data: bytes, type_name: str, offset_ns: int) -> bytes:
-    """``data`` with ``header.stamp`` shifted by ``offset_ns`` (unchanged if it has no header)."""
-    from rclpy.serialization import deserialize_message, serialize_message
-
-    from ..conversions import nanoseconds_to_time, time_to_nanoseconds
-
-    kind = message_class(type_name)
-    if "header" not in kind.get_fields_and_field_types():
-        return data
-    message = deserialize_message(data, kind)
-    message.header.stamp = nanoseconds_to_time(time_to_nanoseconds(message.header.stamp) + offset_ns)
-    if type_name == "nav_msgs/msg/Path":
-        for pose in message.poses:
-            pose.header.stamp = nanoseconds_to_time(time_to_nanoseconds(pose.header.stamp) + offset_ns)
-    return serialize_message(message)
-
-
-def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restamp: bool = True,
-           stop: threading.Event | None = None, context=None, clock: bool = False,
-           on_time: Callable[[int], None] | None = None) -> int:
-    """Republish ``bag``; returns the number of messages sent. ``stop`` ends it early.
-
-    ``clock``: publish ``/clock`` (rosgraph_msgs/Clock) with each message's recorded time just
-    before the message, so that nodes with ``use_sim_time`` run on the bag's time; the header
-    stamps are then kept as recorded. ``on_time(t_ns)`` is called with that time first.
-    """
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
-
-    from ..nodes.qos import offered
-
-    if not rate > 0:
-        raise ValueError(f"--rate: expected a positive factor, got {rate}")
-    stop = stop or threading.Event()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IncompleteBagWarning)
-        info = bag_info(bag)
-    wanted = [t for t in (topics or info.topics) if t in info.topics]
-    if topics:
-        unknown = sorted(set(topics) - set(info.topics))
-        if unknown:
-            raise ValueError(f"{bag}: no topic {unknown[0]!r} in the bag (topics: {', '.join(sorted(info.topics))})")
-    own_context = context is None
-    context = context or Context()
-    if own_context:
-        rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("tov_replay", context=context)
-    sent = 0
-    restamp = restamp and not clock  # on the bag's clock the recorded stamps are current
-    try:
-        publishers = {t: node.create_publisher(message_class(info.topics[t].type_name), t,
-                                               _qos(t, info.topics[t].qos)) for t in wanted}
-        clock_publisher = node.create_publisher(message_class(CLOCK_TYPE), CLOCK, offered(CLOCK)) if clock else None
-        stop.wait(DISCOVERY_WAIT_S)
-        first_ns = start_wall = None
-        for topic, type_name, t_ns, data in read_raw(bag, wanted):
-            if stop.is_set():
-                break
-            if first_ns is None:  # the clock starts at the first message, once the bag is open
-                first_ns, start_wall = t_ns, time.time_ns()
-            due = start_wall + int((t_ns - first_ns) / rate)
-            delay = (due - time.time_ns()) / NANOSECONDS
-            if delay > 0 and stop.wait(delay):
-                break
-            if on_time is not None:
-                on_time(t_ns)
-            if clock_publisher is not None:
-                clock_publisher.publish(_clock_message(t_ns))
-            if restamp:
-                data = _restamped(data, type_name, time.time_ns() - t_ns)
-            publishers[topic].publish(data)
-            sent += 1
-        if any(t in LATCHED_TOPICS for t in wanted):
-            stop.wait(LATCHED_HOLD_S)  # keep latched samples available to late joiners for a moment
-    finally:
-        node.destroy_node()
-        if own_context:
-            rclpy.try_shutdown(context=context)
-    return sent
 
 
 # -- analysis -----------------------------------------------------------------------------------------
@@ -246,8 +143,6 @@ def main(argv: list[str] | None = None) -> int:
             for number in (signal.SIGINT, signal.SIGTERM):
                 signal.signal(number, lambda *_: stop.set())
             if args.rerun_cue:
-                from .rerun import format_comparison, rerun_cue
-
                 if args.out is None:
                     raise ValueError("--rerun-cue: give the new bag with --out NEWBAG")
                 result = rerun_cue(args.bag, args.out, args.param, args.rate, stop)

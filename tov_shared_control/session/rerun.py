@@ -81,7 +81,7 @@ def rerun_cue(bag: Path, out: Path, overrides: list[str] | None = None, rate: fl
     from .domain import claim_domain
     from .launch import NodeProcess, stop_processes
     from .recorder import Recorder
-    from .replay import replay
+    from .playback import replay
 
     bag, out = Path(bag), Path(out)
     parameters = cue_parameters(bag, overrides or [])

@@ -69,7 +69,7 @@ def watch_slave_commands(node) -> threading.Event:
     from diagnostic_msgs.msg import DiagnosticArray
 
     from ..nodes.qos import offered
-    from ..slave import SlaveStatus
+    from ..teleop.slave import SlaveStatus
 
     commanded = threading.Event()
 
@@ -269,7 +269,7 @@ class Supervisor:
 
     @staticmethod
     def _status(recorder, elapsed: float) -> Status:
-        from ..conversions import pose_stamped_to_matrix
+        from ..nodes.conversions import pose_stamped_to_matrix
 
         cost = recorder.latest(COST)
         cue = recorder.latest(CUE_WRENCH)

@@ -25,9 +25,9 @@ import numpy as np
 
 from ..contract import (DERIVED_TYPES, JOINT_STATES, MASTER_BASE, OBJECT, OBJECT_POSE, RECORDED_TYPES,
                         ROBOT_DESCRIPTION, TF, TF_STATIC, WORLD)
-from ..conversions import checked_quaternion, pose_stamped_to_matrix, time_to_nanoseconds
-from ..lie import make_transform, matrices_to_quaternions, quaternion_to_matrix
-from ..link_tree import LinkTree
+from ..nodes.conversions import checked_quaternion, pose_stamped_to_matrix, time_to_nanoseconds
+from ..geometry.lie import make_transform, matrices_to_quaternions, quaternion_to_matrix
+from ..geometry.link_tree import LinkTree
 from .bag import _typestore, message_class
 
 TF_TYPE = DERIVED_TYPES[TF]

@@ -25,7 +25,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
 from .lie import make_transform, skew
 
 MOVING_KINDS = ("revolute", "continuous", "prismatic")

@@ -65,9 +65,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import is_rotation, non_negative, positive
-from .kinematics import RobotModel
-from .lie import exp3, log3, make_transform
+from ..checks import is_rotation, non_negative, positive
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import exp3, log3, make_transform
 from .master import pose_error
 
 _LOOK_AHEAD = 1e-3

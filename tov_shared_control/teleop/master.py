@@ -49,8 +49,8 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
-from .checks import non_negative, positive
-from .lie import exp3, log3, make_transform
+from ..checks import non_negative, positive
+from ..geometry.lie import exp3, log3, make_transform
 
 CoriolisModel = Callable[[np.ndarray, np.ndarray], np.ndarray]
 """``C(x, ẋ)``: (pose 4x4, twist 6) -> (6, 6) matrix."""

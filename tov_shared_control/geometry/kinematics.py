@@ -28,7 +28,7 @@ from typing import Sequence
 import numpy as np
 import pinocchio as pin
 
-from .errors import InputError
+from ..errors import InputError
 from .lie import coadjoint_matrix, cross, skew
 
 _AXIS_TOLERANCE = 1e-9

@@ -17,10 +17,10 @@ from geometry_msgs.msg import (Point, Pose, PoseStamped, Quaternion, Twist, Twis
 from nav_msgs.msg import Path
 from sensor_msgs.msg import JointState
 
-from .contract import OBJECT_PATH, WORLD
-from .kinematics import RobotModel
-from .lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
-from .path import QUATERNION_NORM_TOLERANCE, ObjectPath
+from ..contract import OBJECT_PATH, WORLD
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import make_transform, matrix_to_quaternion, quaternion_to_matrix
+from ..geometry.path import QUATERNION_NORM_TOLERANCE, ObjectPath
 
 NANOSECONDS = 1_000_000_000
 

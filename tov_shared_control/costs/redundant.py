@@ -60,10 +60,10 @@ from typing import Sequence
 
 import numpy as np
 
-from .ik import MAX_NEWTON_STEP, IKSettings, JointPath, PathIK
-from .kinematics import ChainState, RobotModel, _strict_upper_ones
-from .lie import coadjoint_matrix
-from .path import ObjectPath
+from ..geometry.ik import MAX_NEWTON_STEP, IKSettings, JointPath, PathIK
+from ..geometry.kinematics import ChainState, RobotModel, _strict_upper_ones
+from ..geometry.lie import coadjoint_matrix
+from ..geometry.path import ObjectPath
 from .tov import DEFAULT_FD_STEP, GRADIENT_MODES, GradientMode, TOVProblem, TOVResult, _checked_pose
 
 FIXED_POINT_TOLERANCE = 1e-13

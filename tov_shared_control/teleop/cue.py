@@ -40,12 +40,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .checks import is_rotation, non_negative, positive
-from .contract import INVALID_INPUT, NO_GRADIENT, OK
+from ..checks import is_rotation, non_negative, positive
+from ..contract import INVALID_INPUT, NO_GRADIENT, OK
 from .master import saturate
 
 if TYPE_CHECKING:
-    from .tov import TOVResult
+    from ..costs.tov import TOVResult
 
 FAULT_RAMP_CYCLES = 2
 DEFAULT_LIMIT_GAIN = 1000.0

@@ -42,9 +42,9 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .errors import InputError, read_yaml
-from .lie import exp3, exp6, make_transform, matrix_to_quaternion, quaternion_to_matrix
-from .path import PAPER_TRAJECTORIES, ObjectPath, load_path
+from ..errors import InputError, read_yaml
+from ..geometry.lie import exp3, exp6, make_transform, matrix_to_quaternion, quaternion_to_matrix
+from ..geometry.path import PAPER_TRAJECTORIES, ObjectPath, load_path
 
 OBJECT_START_POSITION = np.array([0.40, -0.20, 0.10])
 OBJECT_START = make_transform(np.eye(3), OBJECT_START_POSITION)
@@ -93,7 +93,7 @@ class Scene:
     @classmethod
     def load(cls, spec: str | Path) -> "Scene":
         """``original``, a packaged scene by name (``config/scenes/<name>.yaml``) or a file."""
-        from .resources import config_file
+        from ..resources import config_file
 
         if str(spec) == ORIGINAL:
             return cls.original()

@@ -23,22 +23,26 @@ are shared by all kinds, so the cue renders every kind the same way (:func:`.cue
 reads ``status``, ``gradient`` and ``limit_gradient`` of a :class:`CostResult`). ``H`` is always
 reported, whatever the kind.
 
-A new term is added by :func:`register_term` with a factory ``CostContext → CostTerm``; its
-settings travel in ``CostContext.settings[name]``.
+A term implements the interface of :mod:`.term` and knows nothing of this registry, which
+lists the terms the package ships with (:mod:`.effort`, :mod:`.collision`); a new term is
+added by :func:`register_term` with a factory ``CostContext → CostTerm``; its settings travel
+in ``CostContext.settings[name]``.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Callable, Mapping, Protocol
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from .effort import EffortProblem, EffortSettings
-from .ik import JointPath
-from .kinematics import RobotModel
-from .lie import exp6
-from .path import ObjectPath
+from .collision import CollisionTerm
+from .effort import EffortTerm
+from ..geometry.ik import JointPath
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import exp6
+from ..geometry.path import ObjectPath
+from .term import CostContext, CostTerm, TermValue
 from .tov import TOVProblem, TOVResult
 
 TOV = "tov"
@@ -47,40 +51,9 @@ SUM = "+"
 DEFAULT_WEIGHTS: Mapping[str, float] = MappingProxyType({"tov": 1.0, "effort": 1.0})
 
 
-@dataclass(frozen=True)
-class TermValue:
-    """One term at one grasp: ``value`` (inf when undefined), ``gradient`` (6,) or ``None``."""
-
-    value: float
-    gradient: np.ndarray | None = None
-    status: str = "ok"
-    message: str = ""
-    detail: Any = field(default=None, repr=False, compare=False)
-    """Term-specific data (e.g. the effort's torques), and the warm start of the next call."""
-
-
-class CostTerm(Protocol):
-    """A cost term ``C_k(X)``; ``tov`` is the TOV result of the same grasp (its joint path)."""
-
-    name: str
-
-    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, tov: TOVResult,
-                 warm_start: TermValue | None, gradient: bool) -> TermValue: ...
-
-
-@dataclass(frozen=True)
-class CostContext:
-    """What a term factory may use: the TOV problem (robot, path, samples) and its settings."""
-
-    problem: TOVProblem
-    settings: Mapping[str, Any] = field(default_factory=dict)
-
-    def setting(self, term: str, default: Any = None) -> Any:
-        return self.settings.get(term, default)
-
-
 TermFactory = Callable[[CostContext], CostTerm]
-_TERMS: dict[str, TermFactory] = {}
+# The terms the package ships with; register_term adds a user's own.
+_TERMS: dict[str, TermFactory] = {EffortTerm.name: EffortTerm, CollisionTerm.name: CollisionTerm}
 
 
 def register_term(name: str, factory: TermFactory) -> None:
@@ -301,31 +274,3 @@ def _normaliser(name: str, value: float) -> float:
     if not value > 0.0:
         raise ValueError(f"cost normaliser of {name}: the reference value {value} is not > 0; give normalisers")
     return float(value)
-
-
-
-class EffortTerm:
-    """The torque-level effort E(X) of :mod:`.effort`; its settings are an :class:`.effort.EffortSettings`."""
-
-    name = "effort"
-
-    def __init__(self, context: CostContext):
-        settings = context.setting(self.name)
-        if not isinstance(settings, EffortSettings):
-            raise ValueError("effort cost: needs the held object (EffortSettings: mass, inertia, duration)")
-        problem = context.problem
-        self.problem = EffortProblem(problem.robot, problem.path, settings.payload, settings.duration,
-                                     settings.samples or problem.samples, problem.ik.settings)
-
-    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, tov: TOVResult,
-                 warm_start: TermValue | None, gradient: bool) -> TermValue:
-        previous = None if warm_start is None else warm_start.detail
-        result = self.problem.evaluate(grasp, q_start, gradient, previous)
-        return TermValue(result.E, result.gradient, result.status, result.message, result)
-
-
-register_term(EffortTerm.name, EffortTerm)
-
-
-# The terms of the core modules register themselves on import.
-from . import collision  # noqa: E402,F401  (circular by design: collision registers its term here)

@@ -25,7 +25,7 @@ so ``∂d/∂q = −J_pᵀ n`` and
 
     ∇C = (1/N) Σ_i J_i⁻ᵀ Σ_k φ'(d_ik) ∂d_ik/∂q,      φ'(d) = −(2/d_safe) max(0, 1 − d/d_safe).
 
-As a cost term (:mod:`.costs`, docs/design.md §9) ``C`` is the kind ``collision`` and, with
+As a cost term (:mod:`.registry`, docs/design.md §9) ``C`` is the kind ``collision`` and, with
 ``H``, the sum ``tov+collision``: ``H + w_c C``, ``∇ = ∇H + w_c ∇C`` (``w_c``: the sum's weight
 of ``collision``). Its settings are a :class:`CollisionSettings` (the scene and ``d_safe``).
 
@@ -51,11 +51,11 @@ import coal
 import numpy as np
 import pinocchio as pin
 
-from .costs import CostContext, TermValue, register_term
-from .errors import InputError
-from .ik import JointPath
-from .kinematics import RobotModel
+from ..errors import InputError
+from ..geometry.ik import JointPath
+from ..geometry.kinematics import RobotModel
 from .obstacles import ObstacleScene
+from .term import CostContext, TermValue
 from .tov import TOVResult
 
 DEFAULT_D_SAFE = 0.05
@@ -128,7 +128,7 @@ class ArmCollisionModel:
                 raise InputError(source, f"collision of {item.name}",
                                  f"{type(item.geometry).__name__} is not a box, sphere or cylinder")
             if item.parentJoint != 0 and item.parentJoint not in chain_index:
-                continue  # a link off the chain is locked (kinematics.py); it is not modelled
+                continue  # a link off the chain is locked (geometry/kinematics.py); it is not modelled
             geometries.append(ArmGeometry(item.name, chain_index.get(item.parentJoint, BASE),
                                           np.array(item.placement.homogeneous), item.geometry))
         if not geometries:
@@ -351,5 +351,3 @@ class CollisionTerm:
             f"{worst.geometry} penetrates {worst.obstacle} by {-worst.distance * 1000:.1f} mm at s = {worst.s:.3f}")
         return TermValue(result.cost, result.gradient, "ok", message, detail=result)
 
-
-register_term(CollisionTerm.name, CollisionTerm)

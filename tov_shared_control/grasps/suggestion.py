@@ -24,7 +24,7 @@ step length falls below its tolerance, or after ``max_iterations``. Distinct end
 runners-up. Starts run in parallel over the cores (one worker process per core, each
 building its own robot and problem once).
 
-Another cost (:mod:`.costs`, e.g. ``tov+collision``: ``H + w_c C``, docs/design.md §10) is
+Another cost (:mod:`..costs.registry`, e.g. ``tov+collision``: ``H + w_c C``, docs/design.md §10) is
 minimised the same way when the setup names it (``SearchSetup.cost``): then ``H`` above, and
 ``Descent.H``, stand for that cost's value and ∇H for its gradient (Parsa et al.'s second
 architecture: the suggested grasp is the one best for a collision-free post-grasp motion).
@@ -43,12 +43,12 @@ from typing import Any
 
 import numpy as np
 
-from .costs import TOV, Cost, CostResult, CostSpec
+from ..costs.registry import TOV, Cost, CostResult, CostSpec
 from .grasp_set import PARAMETERS, Chart, ObjectModel
-from .kinematics import RobotModel
-from .path import ObjectPath
+from ..geometry.kinematics import RobotModel
+from ..geometry.path import ObjectPath
 from .scene import TOP_GRASP_Q
-from .tov import TOVProblem
+from ..costs.tov import TOVProblem
 
 
 TIE_DECIMALS = 9

@@ -22,7 +22,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .errors import InputError, read_yaml
+from ..errors import InputError, read_yaml
 from .lie import log3, exp3, make_transform, matrix_to_quaternion, quaternion_to_matrix
 
 QUATERNION_NORM_TOLERANCE = 1e-3
@@ -198,7 +198,7 @@ def _vector(value: Any, size: int, source: str, key: str) -> np.ndarray:
 
 def load_path(spec: str, source_name: str | None = None) -> ObjectPath:
     """A path from a YAML file, or one of the paper's trajectories by name (``t1``, ``t2``, ``t3``)."""
-    from .resources import trajectory_file
+    from ..resources import trajectory_file
 
     if spec in PAPER_TRAJECTORIES:
         return ObjectPath.from_yaml(trajectory_file(spec))

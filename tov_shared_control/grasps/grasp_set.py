@@ -102,10 +102,10 @@ from typing import Any
 
 import numpy as np
 
-from .effort import Payload
-from .errors import InputError, read_yaml
-from .lie import inverse, log3, make_transform, quaternion_to_matrix
-from .resources import config_file
+from ..costs.effort import Payload
+from ..errors import InputError, read_yaml
+from ..geometry.lie import inverse, log3, make_transform, quaternion_to_matrix
+from ..resources import config_file
 
 FACE_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
 PARAMETERS = ("u", "v", "roll", "standoff")

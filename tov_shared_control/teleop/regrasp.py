@@ -54,9 +54,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import positive
-from .grasp_set import ObjectModel
-from .lie import exp3, exp6, inverse, log3, log6, make_transform
+from ..checks import positive
+from ..grasps.grasp_set import ObjectModel
+from ..geometry.lie import exp3, exp6, inverse, log3, log6, make_transform
 from .master import Impedance, pose_error, saturate
 
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grasp_set import ObjectModel
+from ..grasps.grasp_set import ObjectModel
 
 CONSTRAINTS = ("none", "admissible")
 SUGGEST = ("off", "global")

@@ -41,10 +41,10 @@ from typing import Literal, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .ik import IKSettings, JointPath, PathIK
-from .kinematics import RobotModel
-from .lie import coadjoint_matrix, cross, exp6, inverse, matrix_to_quaternion, skew
-from .path import ObjectPath
+from ..geometry.ik import IKSettings, JointPath, PathIK
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import coadjoint_matrix, cross, exp6, inverse, matrix_to_quaternion, skew
+from ..geometry.path import ObjectPath
 
 GradientMode = Literal["none", "exact", "paper", "fd"]
 GRADIENT_MODES: tuple[str, ...] = ("none", "exact", "paper", "fd")

@@ -31,10 +31,10 @@ from typing import Any
 import coal
 import numpy as np
 
-from .errors import InputError, read_yaml
-from .lie import make_transform, quaternion_to_matrix
-from .path import QUATERNION_NORM_TOLERANCE, _vector
-from .resources import config_file
+from ..errors import InputError, read_yaml
+from ..geometry.lie import make_transform, quaternion_to_matrix
+from ..geometry.path import QUATERNION_NORM_TOLERANCE, _vector
+from ..resources import config_file
 
 SHAPES = ("box", "sphere", "cylinder")
 

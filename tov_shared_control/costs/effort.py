@@ -61,12 +61,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pinocchio as pin
 
-from .errors import InputError
-from .ik import IKSettings, JointPath, PathIK
-from .kinematics import RobotModel
-from .lie import ad, exp6, inverse, log6
-from .path import ObjectPath
-from .tov import TOVProblem
+from ..errors import InputError
+from ..geometry.ik import IKSettings, JointPath, PathIK
+from ..geometry.kinematics import RobotModel
+from ..geometry.lie import ad, exp6, inverse, log6
+from ..geometry.path import ObjectPath
+from .term import CostContext, TermValue
+from .tov import TOVProblem, TOVResult
 
 STANDARD_GRAVITY = np.array([0.0, 0.0, -9.81])  # world frame, m/s²
 DEFAULT_DURATION = 4.0  # s
@@ -337,3 +338,23 @@ def dynamics_model(robot: RobotModel) -> tuple[pin.Model, int]:
         if not model.effortLimit[model.joints[j].idx_v] > 0.0:
             raise InputError(robot.source, f"joint {name}", "no effort limit (<limit effort=...> must be > 0)")
     return model, robot.model.frames[robot.tip_frame_id].parentJoint
+
+
+class EffortTerm:
+    """E(X) as a cost term (:mod:`.term`); its settings are an :class:`EffortSettings`."""
+
+    name = "effort"
+
+    def __init__(self, context: CostContext):
+        settings = context.setting(self.name)
+        if not isinstance(settings, EffortSettings):
+            raise ValueError("effort cost: needs the held object (EffortSettings: mass, inertia, duration)")
+        problem = context.problem
+        self.problem = EffortProblem(problem.robot, problem.path, settings.payload, settings.duration,
+                                     settings.samples or problem.samples, problem.ik.settings)
+
+    def evaluate(self, grasp: np.ndarray, q_start: np.ndarray, tov: TOVResult,
+                 warm_start: TermValue | None, gradient: bool) -> TermValue:
+        previous = None if warm_start is None else warm_start.detail
+        result = self.problem.evaluate(grasp, q_start, gradient, previous)
+        return TermValue(result.E, result.gradient, result.status, result.message, result)
