@@ -7,7 +7,7 @@ STAMP := $(VENV)/.installed
 # Every run and test gets its own DDS domain, heard only on this machine.
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
-.PHONY: demo test lint bench experiments venv clean
+.PHONY: demo test lint bench experiments docs venv clean
 
 venv: $(STAMP)
 
@@ -24,12 +24,13 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml $(SOURCES)
 demo: $(STAMP)
 	$(BIN)/tov_session --trajectory t2 --operator goal --guidance on --duration 45 --bag bags/demo
 
-test: $(STAMP)
-	$(BIN)/ruff check .
+test: lint
 	$(BIN)/python -m pytest
 
+# Style (ruff) and the layers of docs/design.md §3 (import-linter, contracts in setup.cfg).
 lint: $(STAMP)
 	$(BIN)/ruff check .
+	$(BIN)/lint-imports --no-cache --config setup.cfg
 
 bench: $(STAMP)
 	$(BIN)/tov_bench
@@ -37,5 +38,10 @@ bench: $(STAMP)
 experiments: $(STAMP)
 	$(BIN)/tov_experiment all --out experiments_out
 
+# The pages of docs/ as a site in site/ (mkdocs is installed for this target only).
+docs: $(STAMP)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -r docs/requirements.txt
+	$(BIN)/mkdocs build --quiet
+
 clean:
-	rm -rf $(VENV) build install log *.egg-info
+	rm -rf $(VENV) build install log site *.egg-info
