@@ -1,7 +1,10 @@
 """The README and docs/ stay true: short README with the two commands first, every relative link
-resolves, and every console command they show is installed (the tools' ``--help`` exits 0)."""
+resolves, every console command they show is installed (the tools' ``--help`` exits 0), and
+every import from the package they show exists."""
 from __future__ import annotations
 
+import ast
+import importlib
 import re
 import subprocess
 import sys
@@ -54,3 +57,26 @@ def test_every_tool_shown_answers_help(name):
     done = subprocess.run([str(Path(sys.executable).parent / name), "--help"], capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 0 and "usage" in done.stdout.lower(), done.stderr
+
+
+PYTHON_BLOCK = re.compile(r"```python\n(.*?)```", re.S)
+
+
+def shown_imports() -> list[tuple[str, str, str]]:
+    """(page, module, name) of every ``from tov_shared_control… import name`` in a Python block."""
+    found = []
+    for page in PAGES:
+        for block in PYTHON_BLOCK.findall(page.read_text()):
+            for node in ast.walk(ast.parse(block)):
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("tov_shared_control"):
+                    found += [(page.name, node.module, alias.name) for alias in node.names]
+    return found
+
+
+def test_the_pages_show_imports_of_the_package():
+    assert ("README.md", "tov_shared_control", "TOVProblem") in shown_imports()
+
+
+@pytest.mark.parametrize("page, module, name", shown_imports(), ids=lambda v: str(v))
+def test_every_import_shown_exists(page, module, name):
+    assert hasattr(importlib.import_module(module), name), f"{page}: {module} has no {name}"
