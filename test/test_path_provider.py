@@ -10,6 +10,7 @@ from pathlib import Path as FilePath
 import numpy as np
 import pytest
 import rclpy
+import yaml
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.context import Context
@@ -104,6 +105,28 @@ def test_bad_path_file_exits_2_naming_file_and_key(ros_domain, tmp_path, content
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1, run.stderr
     assert lines[0].startswith(f"path_provider: parameter path: {file}") and expected in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("given, unknown, meant", [
+    (["-p", "trajectory:=t9"], "trajectory", "path"),  # tov_session's option name for it
+    (["-p", "pose_rat:=20.0"], "pose_rat", "pose_rate"),  # a misspelling
+    (["--params-file", "{file}"], "paht", "path"),  # from a params file, under the node's name
+    (["--params-file", "{wildcard}"], "urdf", None),  # under /**: path_provider has no urdf
+])
+def test_an_undeclared_parameter_is_refused_with_the_one_meant(ros_domain, tmp_path, given, unknown, meant):
+    file, wildcard = tmp_path / "params.yaml", tmp_path / "wildcard.yaml"
+    file.write_text(yaml.safe_dump({"path_provider": {"ros__parameters": {"paht": "t1"}}}))
+    wildcard.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"urdf": "panda"}}}))
+    arguments = [a.format(file=file, wildcard=wildcard) for a in given]
+    code = "import sys; from tov_shared_control.nodes.path_provider import main; sys.exit(main())"
+    run = subprocess.run([sys.executable, "-c", code, "--ros-args", *arguments],
+                         capture_output=True, text=True, timeout=60, cwd=REPOSITORY)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1, run.stderr
+    assert lines[0].startswith(f"path_provider: parameter {unknown}: not a parameter of path_provider"), lines[0]
+    if meant is not None:
+        assert lines[0].endswith(f"(nearest: {meant})"), lines[0]
 
 
 @pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])

@@ -13,6 +13,9 @@ accepted range or choices, read-only) and builds a :class:`Parameters` from them
 - reports a bad start-up value as :class:`ParameterError`, a ``ValueError`` whose one-line
   message is ``"parameter <name>: <problem and accepted range>"``; :func:`run_node` prints it
   as ``"<exe>: parameter <name>: ..."`` and returns exit code 2;
+- refuses to start with a parameter it does not declare (a typo such as ``-p trajectory:=t9``
+  for ``path``, from the command line or a params file, also under ``/**``): the
+  :class:`ParameterError` names it and the nearest declared name (:func:`unknown_parameter`);
 - refuses a bad run-time change (``SetParametersResult(successful=False, reason=...)``: rclpy's
   reason for a type or range, ours for the rest, in an ``on_set_parameters`` callback);
   accepted changes are handed to the node's ``on_change`` hook after they are set.
@@ -29,6 +32,7 @@ here, docs/design.md §7), driven by ``spin_once`` (its ``spin()`` busy-loops in
 """
 from __future__ import annotations
 
+import difflib
 import io
 import math
 import os
@@ -83,7 +87,9 @@ class ParameterSpec:
     ``range`` is an inclusive ``(low, high)`` for numbers; ``choices`` the accepted strings;
     ``length`` the length of a list parameter; ``check`` an extra test returning a problem
     description (or ``None``) for values the range cannot express (a file must exist, a
-    quaternion must be unit).
+    quaternion must be unit). ``aliases`` are names a user may write for it by mistake (the
+    ``tov_session`` option that sets it, e.g. ``trajectory`` for ``path``): a node started with
+    one names this parameter as the one meant.
     """
 
     name: str
@@ -94,6 +100,7 @@ class ParameterSpec:
     length: int | None = None
     read_only: bool = False
     check: Check | None = None
+    aliases: tuple[str, ...] = ()
 
     @property
     def kind(self) -> type:
@@ -185,8 +192,17 @@ class Parameters:
                 raise ParameterError(spec.name, problem)
             self._values[spec.name] = spec.normalised(value)
         self._check_combination(self._values)
+        self._refuse_unknown(node)
         node.add_on_set_parameters_callback(self._validate)
         node.add_post_set_parameters_callback(self._apply)
+
+    def _refuse_unknown(self, node: Node) -> None:
+        """A start-up value for a parameter this node does not declare is a typo, not a default."""
+        # rclpy keeps the values rcl resolved for this node (command line and params files) here
+        given = getattr(node, "_parameter_overrides", {})
+        for name in sorted(given):
+            if not node.has_parameter(name):
+                raise ParameterError(name, unknown_parameter(node.get_name(), name, self.specs))
 
     def __getitem__(self, name: str) -> Any:
         return self._values[name]
@@ -225,6 +241,15 @@ class Parameters:
                 self._values[spec.name] = changed[spec.name] = spec.normalised(parameter.value)
         if changed and self._on_change is not None:
             self._on_change(changed)
+
+
+def unknown_parameter(node: str, name: str, specs: Mapping[str, ParameterSpec]) -> str:
+    """The problem text for a parameter ``name`` that ``node`` does not declare, with the one
+    likely meant: the parameter ``name`` is an alias of, else the nearest declared name (by
+    difflib's similarity ratio)."""
+    meant = [spec.name for spec in specs.values() if name in spec.aliases]
+    meant = meant or difflib.get_close_matches(name, list(specs), n=1, cutoff=0.0)
+    return f"not a parameter of {node}" + (f" (nearest: {meant[0]})" if meant else "")
 
 
 def urdf_file(spec: str) -> Path:

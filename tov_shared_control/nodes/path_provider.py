@@ -24,7 +24,7 @@ from .qos import offered
 NODE_NAME = PATH_PROVIDER
 
 SPECS = (
-    ParameterSpec("path", "t2", "object path: a YAML file or t1|t2|t3", read_only=True),
+    ParameterSpec("path", "t2", "object path: a YAML file or t1|t2|t3", read_only=True, aliases=("trajectory",)),
     ParameterSpec("pose_rate", OBJECT_POSE_RATE_HZ,
                   f"{OBJECT_POSE} rate [Hz] (5 poses per default stale_timeout of the cue)",
                   range=(10.0, 1000.0), read_only=True),
