@@ -301,6 +301,26 @@ def test_operator_goal_brings_the_simulated_slave_to_the_goal_grasp():
     assert np.linalg.norm(log3(start[:3, :3] @ target[:3, :3].T)) > np.radians(25.0)  # far from the start
 
 
+@pytest.mark.parametrize("how", ["--set", "config", "wildcard"])
+def test_an_undeclared_node_parameter_is_refused_before_anything_starts(tmp_path, how):
+    config = tmp_path / "session.yaml"
+    if how == "--set":
+        arguments, key = ["--set", "path_provider.trajectory=t9"], "--set: path_provider.trajectory"
+    elif how == "config":
+        config.write_text(yaml.safe_dump({"haptic_master": {"ros__parameters": {"publish_rate": 1000.0}}}))
+        arguments, key = ["--config", str(config)], f"{config}: haptic_master.ros__parameters.publish_rate"
+    else:  # every node gets /**: one that does not declare it would refuse to start
+        config.write_text(yaml.safe_dump({"/**": {"ros__parameters": {"urdf": "panda"}}}))
+        arguments, key = ["--config", str(config)], f"{config}: /**.ros__parameters.urdf"
+    code, _, err = _finish(_start(tmp_path, *arguments, "--bag", str(tmp_path / "x")), timeout=30)
+    assert code == 2
+    assert err.count("\n") == 1 and f"tov_session: {key}: not a parameter of " in err, err
+    if how == "--set":
+        assert err.strip().endswith("(nearest: path)")
+    assert not (tmp_path / "x").exists()
+    assert not _processes_mentioning(str(tmp_path / "x"))
+
+
 def test_malformed_config_and_path_file_exit_2_naming_file_and_key(tmp_path):
     config = tmp_path / "session.yaml"
     config.write_text("tov_cue:\n  ros__parameters:\n    samples: {nested: 1}\n")

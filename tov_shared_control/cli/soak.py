@@ -60,7 +60,8 @@ from ..contract import CUE_WRENCH, LEGACY_RATE_PARAMETERS, RECORDED_TYPES
 from ..errors import InputError
 from ..session.bag import METADATA_FILE
 from ..session.bag_check import COMPUTE, DEADLINE_TOPICS, GAP_LIMIT_S, bag_completeness, scan_bag
-from ..session.config import EXIT_BAD_INPUT, NODES, SessionOptions, load_config, session_parameters
+from ..session.config import (EXIT_BAD_INPUT, NODE_MODULES, NODES, SessionOptions, load_config, node_default,
+                              session_parameters)
 from ..session.processes import Samples
 from ..session.trends import (DRIFT_SIGNIFICANCE, LATE_DRIFT_LIMIT, LATE_FACTOR, MEMORY_GROWTH_LIMIT,
                               RATE_DRIFT_LIMIT, compute_trend, cpu_percent, deadline_trend, memory_growth, windows)
@@ -155,13 +156,10 @@ def nominal_rates(bag: Path, topics: Mapping[str, tuple[str, str]] = DEADLINE_TO
     ``session.yaml`` (in a session recorded before the streams had rates of their own, the
     parameter that set the rate then, :data:`~..contract.LEGACY_RATE_PARAMETERS`), else the node
     default."""
-    import importlib
-
     try:
         document = yaml.safe_load((bag / "session.yaml").read_text()) or {}
     except (OSError, yaml.YAMLError):
         document = {}
-    modules = {spec.name: spec.module for spec in NODES}
     rates = {}
     for topic, (node, parameter) in topics.items():
         section = (document.get(node) or {}).get("ros__parameters") or {}
@@ -171,8 +169,7 @@ def nominal_rates(bag: Path, topics: Mapping[str, tuple[str, str]] = DEADLINE_TO
         elif legacy in section:
             rates[topic] = float(section[legacy])
         else:
-            specs = importlib.import_module(f"tov_shared_control.nodes.{modules[node]}").SPECS
-            rates[topic] = float(next(spec.default for spec in specs if spec.name == parameter))
+            rates[topic] = float(node_default(NODE_MODULES[node], parameter))
     return rates
 
 

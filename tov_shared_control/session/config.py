@@ -14,6 +14,7 @@ Everything here is plain data and validation: no process is started and no ROS i
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -49,6 +50,8 @@ NODES: tuple[NodeSpec, ...] = (
     NodeSpec(HAPTIC_MASTER, "haptic_master_sim", "haptic_master", 1),
 )
 NODE_NAMES = tuple(spec.name for spec in NODES)
+NODE_MODULES = {spec.name: spec.module for spec in NODES}
+IMPLICIT_PARAMETERS = ("use_sim_time",)  # declared by every rclpy node
 
 # Session options -> (node, parameter).
 OPTION_PARAMETERS: dict[str, tuple[str, str]] = {
@@ -153,6 +156,9 @@ def load_config(path: Path) -> dict[str, Any]:
             continue  # checked by SessionSettings.from_section
         for key, value in parameters.items():
             _check_parameter_value(source, f"{name}.ros__parameters.{key}", value)
+            # every node gets the parameters of /**, so each must declare them
+            for node in (NODE_NAMES if name == "/**" else (name,)):
+                check_declared(node, str(key), source, f"{name}.ros__parameters.{key}")
     return document
 
 
@@ -183,6 +189,8 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     if value is None:
         raise InputError("--set", key, "empty value")
     _check_parameter_value("--set", key, value)
+    if node != SETTINGS_SECTION:
+        check_declared(node, parameter, "--set", key)
     return node, parameter, value
 
 
@@ -192,12 +200,27 @@ def resolve_trajectory(spec: str) -> str:
     return spec if spec in PAPER_TRAJECTORIES else str(Path(spec).resolve())
 
 
-def node_spec(module: str, name: str) -> Any:
-    """The ``ParameterSpec`` of parameter ``name`` of a node module (its ``SPECS`` table), or None."""
+@functools.cache
+def node_specs(module: str) -> dict[str, Any]:
+    """The ``ParameterSpec`` table of a node module (its ``SPECS``) by parameter name."""
     import importlib
 
-    specs = importlib.import_module(f"{PACKAGE}.nodes.{module}").SPECS
-    return next((spec for spec in specs if spec.name == name), None)
+    return {spec.name: spec for spec in importlib.import_module(f"{PACKAGE}.nodes.{module}").SPECS}
+
+
+def node_spec(module: str, name: str) -> Any:
+    """The ``ParameterSpec`` of parameter ``name`` of a node module, or None."""
+    return node_specs(module).get(name)
+
+
+def check_declared(node: str, name: str, source: str, key: str) -> None:
+    """``InputError`` naming ``key`` unless ``node`` declares parameter ``name``: the node would
+    refuse to start with it (a typo), so the session refuses it before starting anything."""
+    from ..nodes.params import unknown_parameter
+
+    specs = node_specs(NODE_MODULES[node])
+    if name not in specs and name not in IMPLICIT_PARAMETERS:
+        raise InputError(source, key, unknown_parameter(node, name, specs))
 
 
 def node_default(module: str, name: str) -> Any:
@@ -219,11 +242,10 @@ def as_parameter_type(module: str, name: str, value: Any) -> Any:
 
 def as_node_types(sections: dict[str, Any]) -> None:
     """:func:`as_parameter_type` on every value of the node sections, in place."""
-    module = {spec.name: spec.module for spec in NODES}
     for name in NODE_NAMES:
         section = sections[name]["ros__parameters"]
         for key, value in section.items():
-            section[key] = as_parameter_type(module[name], key, value)
+            section[key] = as_parameter_type(NODE_MODULES[name], key, value)
 
 
 def operator_goal(parameters: dict[str, Any], goal_grasp: list[float]) -> list[float]:
@@ -352,8 +374,7 @@ def held_parameters(parameters: dict[str, Any]) -> dict[str, Any]:
 
 def released_parameters(parameters: dict[str, Any]) -> dict[str, dict[str, Any]]:
     """The session's values of the held parameters (the node defaults where it has none)."""
-    module = {spec.name: spec.module for spec in NODES}
-    return {name: {key: parameters[name]["ros__parameters"].get(key, node_default(module[name], key))
+    return {name: {key: parameters[name]["ros__parameters"].get(key, node_default(NODE_MODULES[name], key))
                    for key in values}
             for name, values in HOLD_PARAMETERS.items()}
 
