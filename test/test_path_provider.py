@@ -1,6 +1,7 @@
 """path_provider node: latched path, object pose at the path start, bad files exit 2."""
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -167,29 +168,30 @@ def _hear_object_pose(domain_id: int) -> bool:
         rclpy.shutdown(context=context)
 
 
-@pytest.mark.parametrize("context_shut_down", [True, False])
-def test_run_node_treats_the_shutdown_race_as_a_clean_stop(ros_domain, monkeypatch, context_shut_down):
-    """A signal can shut the context down between the executor's check and its wait set; rclpy
-    then raises RCLError instead of ExternalShutdownException. That is the requested stop (exit
-    0); the same error with the context still up is a real failure and propagates."""
-    from rclpy.impl.implementation_singleton import rclpy_implementation
-    from rclpy.signals import uninstall_signal_handlers
-
+@pytest.mark.parametrize("signal_number", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_stops_the_spin_before_the_context_goes(ros_domain, signal_number):
+    """A signal that arrives while a callback publishes only ends the spin loop: the callback
+    finishes on a valid context and can still publish (rclpy's own handlers shut the context
+    down under it: "publisher's context is invalid"); then run_node returns 0 and puts the
+    process's handlers back."""
     from tov_shared_control.nodes import params
     from tov_shared_control.nodes.path_provider import PathProviderNode
 
-    class RacingExecutor(params.SingleThreadedExecutor):
-        def spin_once(self, timeout_sec: float | None = None) -> None:
-            if context_shut_down:
-                rclpy.shutdown(context=self._context)
-            raise rclpy_implementation.RCLError("failed to initialize wait set: the given context is not valid")
+    seen: list[tuple[bool, str]] = []
 
-    monkeypatch.setattr(params, "events_executor", lambda context: RacingExecutor(context=context))
-    try:
-        if context_shut_down:
-            assert params.run_node(PathProviderNode, [], "path_provider") == 0
-        else:
-            with pytest.raises(rclpy_implementation.RCLError):
-                params.run_node(PathProviderNode, [], "path_provider")
-    finally:
-        uninstall_signal_handlers()  # run_node installs rclpy's; the test process keeps its own
+    class SignalledNode(PathProviderNode):
+        def _publish_pose(self) -> None:
+            if seen:
+                return
+            os.kill(os.getpid(), signal_number)
+            time.sleep(0.3)  # a shutdown triggered by the signal would have happened by now
+            try:
+                super()._publish_pose()
+                seen.append((self.context.ok(), "published"))
+            except Exception as error:  # the failure this test is about
+                seen.append((self.context.ok(), str(error)))
+
+    before = signal.getsignal(signal_number)
+    assert params.run_node(SignalledNode, [], "path_provider") == 0
+    assert seen == [(True, "published")]
+    assert signal.getsignal(signal_number) is before

@@ -36,7 +36,9 @@ import difflib
 import io
 import math
 import os
+import signal
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
@@ -47,8 +49,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.context import Context
 from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
                               ParameterException)
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -290,6 +291,7 @@ def load_robot(urdf: str, tip_frame: str) -> RobotModel:
 
 
 SPIN_TIMEOUT_S = 0.1
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def events_executor(context: Context) -> Executor:
@@ -317,40 +319,43 @@ def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = Non
     printed as one line ``"<exe>: <error>"`` on stderr and gives exit code 2; ``<exe>`` is
     ``executable``, by default the program name. With ``realtime_role`` the process asks for
     real-time scheduling first (:mod:`..realtime`): its executor and DDS threads inherit it.
+
+    A signal only ends the spin loop; then the executor stops, the node is destroyed (its
+    device loop with it) and the context shut down, in that order. rclpy's own handlers shut
+    the context down at once, under a callback or a device loop that may be publishing
+    ("publisher's context is invalid", logged as a fatal error on about one stop in six).
     """
     executable = executable or os.path.basename(sys.argv[0]) or "node"
     # Before rclpy starts its threads (DDS receive, executor): they inherit the policy.
     grant = realtime.request(realtime_role) if realtime_role is not None else None
+    stop = threading.Event()
+    previous = {number: signal.signal(number, lambda *_: stop.set()) for number in STOP_SIGNALS}
     context = Context()
     try:
-        # rclpy installs SIGINT/SIGTERM handlers only for the default context unless asked.
-        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.ALL)
-    except Exception as error:  # rclpy reports bad --ros-args as RCLError
-        print(f"{executable}: {str(error).strip().splitlines()[0]}", file=sys.stderr)
-        return EXIT_BAD_PARAMETER
-    node = None
-    executor = events_executor(context)
-    try:
         try:
-            node = node_factory(context=context)
-        except (ValueError, ParameterException) as error:
-            print(f"{executable}: {error}", file=sys.stderr)
+            rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+        except Exception as error:  # rclpy reports bad --ros-args as RCLError
+            print(f"{executable}: {str(error).strip().splitlines()[0]}", file=sys.stderr)
             return EXIT_BAD_PARAMETER
-        if grant is not None:
-            node.get_logger().info(grant.describe())
-        executor.add_node(node)
-        while context.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _rclpy.RCLError:
-        # The signal handler shut the context down between the executor's check and its
-        # wait set (an rclpy race): that is the requested stop, not an error.
-        if context.ok():
-            raise
+        node = None
+        executor = events_executor(context)
+        try:
+            try:
+                node = node_factory(context=context)
+            except (ValueError, ParameterException) as error:
+                print(f"{executable}: {error}", file=sys.stderr)
+                return EXIT_BAD_PARAMETER
+            if grant is not None:
+                node.get_logger().info(grant.describe())
+            executor.add_node(node)
+            while not stop.is_set():
+                executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
+        finally:
+            executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
     finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        for number, handler in previous.items():
+            signal.signal(number, handler)
     return EXIT_OK
