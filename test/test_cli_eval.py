@@ -73,6 +73,31 @@ def test_default_is_the_top_grasp_of_the_scene_on_t2(tmp_path):
     assert record["joint_velocity_integral"] > 0
 
 
+def test_the_paper_scene_is_the_top_grasp_at_its_own_object_start(capsys):
+    """--scene paper: the paper scene's T2 from its top grasp (the scene file read here directly),
+    the figures of the core library for that path and configuration."""
+    import yaml
+
+    from tov_shared_control.costs.tov import TOVProblem
+    from tov_shared_control.geometry.kinematics import RobotModel
+    from tov_shared_control.geometry.path import ObjectPath
+    from tov_shared_control.resources import config_file, robot_file
+
+    scene = yaml.safe_load(config_file("scenes", "paper.yaml").read_text())
+    record = figures(capsys, "--scene", "paper")
+    np.testing.assert_allclose(record["q0"], scene["arm_seed_configuration"])
+    np.testing.assert_allclose(record["grasp"]["position"], [0.0, 0.0, 0.03], atol=1e-5)  # the top grasp
+    problem = TOVProblem(RobotModel.from_urdf(robot_file("viper_s850"), "gripper"),
+                         ObjectPath.from_dict(scene["trajectories"]["t2"]), samples=100)
+    q0 = np.array(scene["arm_seed_configuration"])
+    assert record["H"] == pytest.approx(problem.evaluate(problem.grasp_at(q0), q0).H, rel=1e-9)
+    assert record["H"] > 10 * figures(capsys)["H"]  # the scene whose T2 passes near a singularity
+    code, _, err = call(capsys, "--scene", "paper", "--urdf", "panda")
+    assert code == 2 and "--q0: required with --scene paper" in err
+    code, _, err = call(capsys, "--scene", "nowhere")
+    assert code == 2 and "nowhere: no such scene file, nor a packaged scene (original, paper)" in err
+
+
 def test_text_output_shows_the_same_figures(capsys):
     record = figures(capsys, "--samples", "30")
     code, out, _ = call(capsys, "--samples", "30")

@@ -24,6 +24,7 @@ from tov_shared_control.nodes.conversions import path_to_object_path, pose_stamp
 from tov_shared_control.nodes.path_provider import PathProviderNode
 from tov_shared_control.nodes.qos import offered
 from tov_shared_control.geometry.path import ObjectPath
+from tov_shared_control.resources import config_file
 
 pytestmark = pytest.mark.ros
 REPOSITORY = FilePath(__file__).resolve().parent.parent
@@ -84,6 +85,30 @@ def test_publishes_the_latched_path_and_its_start_pose(ros_domain, tmp_path):
         listener.destroy_node()
         provider.destroy_node()
         rclpy.shutdown(context=context)
+
+
+def test_a_scene_places_its_trajectories(ros_domain):
+    """scene: paper: t2 is the paper scene's (its file read here directly), and so is the pose."""
+    scene = yaml.safe_load(config_file("scenes", "paper.yaml").read_text())
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain.domain_id)
+    try:
+        provider = PathProviderNode(context=context, parameter_overrides=[Parameter("scene", value="paper")])
+        expected = ObjectPath.from_dict(scene["trajectories"]["t2"])
+        np.testing.assert_allclose(provider.path.waypoint_poses(), expected.waypoint_poses(), atol=1e-12)
+        np.testing.assert_allclose(provider.start[:3, 3], scene["object_start"]["position"], atol=1e-12)
+        provider.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+
+
+def test_an_unknown_scene_exits_2_naming_it(ros_domain):
+    code = "import sys; from tov_shared_control.nodes.path_provider import main; sys.exit(main())"
+    run = subprocess.run([sys.executable, "-c", code, "--ros-args", "-p", "scene:=nowhere"],
+                         capture_output=True, text=True, timeout=60, cwd=REPOSITORY)
+    assert run.returncode == 2
+    assert run.stderr.strip() == ("path_provider: parameter scene: nowhere: no such scene file, "
+                                  "nor a packaged scene (original, paper)")
 
 
 @pytest.mark.parametrize("content, expected", [

@@ -19,6 +19,7 @@ import yaml
 from tov_shared_control.contract import (COST, DERIVED_TYPES, DIAGNOSTICS, GRIPPER_POSE, JOINT_STATES, MASTER_TWIST,
                                          OBJECT_PATH, OBJECT_POSE, RECORDED_TYPES, ROBOT_DESCRIPTION, SLAVE_STATUS,
                                          TF, TF_STATIC)
+from tov_shared_control.errors import InputError
 from tov_shared_control.geometry.path import load_path
 from tov_shared_control.session.bag import (SUMMARY_KEYS, IncompleteBagWarning,
                                             read_messages, read_raw, read_summary)
@@ -265,6 +266,30 @@ def test_two_concurrent_sessions_never_hear_each_other(tmp_path):
 def _angle_between(q1, q2) -> float:
     """Rotation angle between two unit quaternions (x, y, z, w), computed independently of the package."""
     return 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(q1, q2))))))
+
+
+def test_a_scene_places_the_object_and_starts_the_arm_at_its_top_grasp():
+    """--scene paper: path_provider gets the scene, the slave starts at the scene's top-grasp
+    configuration, and the goal operator aims at the goal grasp on the scene's object."""
+    from tov_shared_control.resources import config_file
+    from tov_shared_control.session import config
+
+    scene = yaml.safe_load(config_file("scenes", "paper.yaml").read_text())
+    document = config.load_config(config_file("session.yaml"))
+    parameters, _, _ = config.session_parameters(document, config.SessionOptions(scene="paper"), "session.yaml")
+    assert parameters["path_provider"]["ros__parameters"]["scene"] == "paper"
+    assert parameters["slave_arm"]["ros__parameters"]["initial_joint_positions"] == scene["arm_seed_configuration"]
+    original, _, _ = config.session_parameters(document, config.SessionOptions(), "session.yaml")
+    assert "scene" not in original["path_provider"]["ros__parameters"]  # the default: unchanged
+    assert parameters["haptic_master"]["ros__parameters"]["operator_goal"] != \
+        original["haptic_master"]["ros__parameters"]["operator_goal"]
+    # set explicitly, the arm's start is the user's
+    q = [0.1, -1.0, 3.5, 0.0, 0.5, 3.0]
+    explicit, _, _ = config.session_parameters(document, config.SessionOptions(
+        scene="paper", overrides=[f"slave_arm.initial_joint_positions={q}"]), "session.yaml")
+    assert explicit["slave_arm"]["ros__parameters"]["initial_joint_positions"] == q
+    with pytest.raises(InputError, match="nowhere: no such scene file"):
+        config.session_parameters(document, config.SessionOptions(scene="nowhere"), "session.yaml")
 
 
 def test_operator_goal_brings_the_simulated_slave_to_the_goal_grasp():

@@ -79,10 +79,10 @@ from ..grasps.grasp_set import ObjectModel
 from ..geometry.kinematics import RobotModel
 from ..geometry.lie import matrix_to_quaternion
 from ..costs.obstacles import ObstacleScene
-from ..geometry.path import PAPER_TRAJECTORIES, load_path
+from ..geometry.path import PAPER_TRAJECTORIES
 from ..costs.redundant import tov_problem
 from ..resources import DEFAULT_TIP, DEFAULT_URDF, robot_file
-from ..grasps.scene import PANDA
+from ..grasps.scene import ORIGINAL, PANDA, Scene, scene_path
 from ..grasps.suggestion import SearchSettings, SearchSetup, suggest
 from .common import (Parser, format_vector, native_stderr_silenced, packaged_top_grasp, packaged_urdf, parse_axes,
                      parse_numbers, run)
@@ -114,6 +114,8 @@ class Setup:
     obstacles: str | None = None
     collision_weight: float = DEFAULT_COLLISION_WEIGHT
     d_safe: float = DEFAULT_D_SAFE
+    scene: str = ORIGINAL
+    """Where t1|t2|t3 place the object (a path file places it itself)."""
 
 
 @dataclass(frozen=True)
@@ -131,7 +133,7 @@ class Evaluator:
             self.robot = RobotModel.from_urdf(setup.urdf, setup.tip)
         if setup.path not in PAPER_TRAJECTORIES and not Path(setup.path).is_file():
             raise InputError(setup.path, "", f"no such path file (nor one of {', '.join(PAPER_TRAJECTORIES)})")
-        path = load_path(setup.path)
+        path = scene_path(setup.scene, setup.path)
         try:
             self.problem = tov_problem(self.robot, path, setup.samples, task_axes=setup.task_axes)
         except ValueError as error:  # the task does not fit the arm (planar arm without axes, ...)
@@ -291,8 +293,11 @@ def build_parser() -> Parser:
     parser.add_argument("--tip", default=DEFAULT_TIP, help="tool frame of the gripper (default: %(default)s)")
     parser.add_argument("--path", default="t2",
                         help=f"object path: {', '.join(PAPER_TRAJECTORIES)} or a path YAML file (default: %(default)s)")
+    parser.add_argument("--scene", default=ORIGINAL,
+                        help="where t1, t2, t3 place the object: original, paper (the experiments' scene) or a "
+                             "scene YAML (default: %(default)s)")
     parser.add_argument("--q0", help="arm configuration at the grasp, \"q1 ... qn\" (n joints; default for "
-                                     "a packaged robot: the top grasp of the default scene)")
+                                     "a packaged robot: the top grasp of the scene)")
     parser.add_argument("--grasps", metavar="FILE", help="YAML list of candidates {name, q}: evaluate and rank them")
     parser.add_argument("--samples", type=int, default=100, help="path samples N (default: %(default)s)")
     parser.add_argument("--gradient", choices=GRADIENTS,
@@ -372,7 +377,7 @@ def _main(args) -> int:
     inertia = None if args.object_inertia is None else tuple(args.object_inertia)
     evaluator = Evaluator(Setup(urdf, args.tip, args.path, args.samples, gradient, task_axes, cost,
                                 args.effort_weight, args.object or "box", args.object_mass, inertia, args.duration,
-                                None, args.obstacles, collision_weight, d_safe))
+                                None, args.obstacles, collision_weight, d_safe, args.scene))
 
     if args.best:
         if evaluator.robot.nq > 6:
@@ -423,9 +428,14 @@ def _collision_options(args, task_axes, gradient: str) -> tuple[str, float, floa
 
 
 def _default_q0(args, urdf: str, default_robot: str, evaluator: Evaluator) -> np.ndarray:
-    """``--q0``, or the scene's top grasp for a packaged robot."""
+    """``--q0``, or the scene's top grasp for a packaged robot (the Viper's for a scene of its own)."""
     if args.q0 is not None:
         return evaluator.check(parse_numbers(args.q0, "--q0"), "--q0", "")
+    if args.scene != ORIGINAL:
+        if Path(urdf).resolve() == Path(default_robot).resolve() and args.tip == DEFAULT_TIP:
+            return Scene.load(args.scene).arm_seed_configuration
+        raise InputError("--q0", "", f"required with --scene {args.scene} for this robot "
+                                     f"(the scene's arm configuration is the {DEFAULT_URDF}'s)")
     top = packaged_top_grasp(urdf, args.tip)
     if top is not None:
         return top

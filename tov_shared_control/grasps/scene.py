@@ -98,7 +98,12 @@ class Scene:
         if str(spec) == ORIGINAL:
             return cls.original()
         packaged = config_file("scenes", f"{spec}.yaml")
-        return cls.from_yaml(packaged if packaged.is_file() else Path(spec))
+        if packaged.is_file():
+            return cls.from_yaml(packaged)
+        if not Path(spec).is_file():
+            names = [ORIGINAL, *sorted(f.stem for f in packaged.parent.glob("*.yaml"))]
+            raise InputError(str(spec), "", f"no such scene file, nor a packaged scene ({', '.join(names)})")
+        return cls.from_yaml(spec)
 
     @classmethod
     def from_yaml(cls, file: str | Path) -> "Scene":
@@ -174,3 +179,13 @@ def _numbers(value: Any, size: int | None, source: str, key: str) -> np.ndarray:
     if not np.all(np.isfinite(vector)):
         raise InputError(source, key, "non-finite number")
     return vector
+
+
+def scene_path(scene: str | Path, spec: str) -> ObjectPath:
+    """The object path ``spec`` in ``scene`` (``original``, a packaged scene such as ``paper``, or
+    a scene file): the scene's trajectory for ``t1|t2|t3``, else the path file ``spec`` (a file
+    places the object itself, whatever the scene). Bad input raises :class:`InputError`."""
+    if spec in PAPER_TRAJECTORIES:
+        return Scene.load(scene).path(spec)
+    return load_path(spec)
+

@@ -1,6 +1,7 @@
 """``tov_session``: run one shared-control session, record it, summarise it.
 
-    tov_session [--trajectory t1|t2|t3|FILE] [--operator passive|goal|regrasp|none] [--guidance on|off]
+    tov_session [--trajectory t1|t2|t3|FILE] [--scene original|paper|FILE]
+                [--operator passive|goal|regrasp|none] [--guidance on|off]
                 [--duration S] [--bag DIR] [--config FILE] [--set NODE.PARAM=VALUE ...]
                 [--seed N] [--quiet] [--no-plot]
 
@@ -39,6 +40,9 @@ def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=PROGRAM, description="Run, record and summarise one shared-control session.")
     p.add_argument("--trajectory", default=None,
                    help="object path: t1, t2, t3 or a path YAML file (default: the config's, else t2)")
+    p.add_argument("--scene", default=None,
+                   help="where t1, t2, t3 place the object and where the arm starts: original, paper or a scene "
+                        "YAML (default: the config's, else original)")
     p.add_argument("--operator", default=None, choices=OPERATORS,
                    help="simulated operator (default: the config's, else goal)")
     p.add_argument("--guidance", default=None, choices=("on", "off"),
@@ -87,7 +91,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser().parse_args(argv)
     bag = args.bag if args.bag is not None else Path("bags") / time.strftime("session_%Y%m%d_%H%M%S", time.gmtime())
     options = SessionOptions(trajectory=args.trajectory, operator=args.operator, guidance=args.guidance,
-                             duration=args.duration, bag=bag, overrides=args.overrides, seed=args.seed)
+                             duration=args.duration, bag=bag, overrides=args.overrides, seed=args.seed,
+                             scene=args.scene)
     config = args.config if args.config is not None else config_file("session.yaml")
     try:
         if not args.duration > 0:

@@ -26,6 +26,7 @@ import yaml
 from ..contract import HAPTIC_MASTER, PATH_PROVIDER, SLAVE_ARM, TOV_CUE
 from ..errors import InputError, read_yaml
 from ..geometry.path import PAPER_TRAJECTORIES, load_path
+from ..grasps.scene import ORIGINAL, Scene, scene_path
 
 EXIT_BAD_INPUT = 2
 SETTINGS_SECTION = "tov_session"
@@ -59,6 +60,7 @@ OPTION_PARAMETERS: dict[str, tuple[str, str]] = {
     "operator": (HAPTIC_MASTER, "operator"),
     "guidance": (TOV_CUE, "guidance"),
     "seed": (HAPTIC_MASTER, "seed"),
+    "scene": (PATH_PROVIDER, "scene"),
 }
 OPERATORS = ("passive", "goal", "regrasp", "none")
 GOAL_OPERATORS = ("goal", "regrasp")  # both aim at tov_session.goal_grasp
@@ -130,6 +132,7 @@ class SessionOptions:
     bag: Path = Path("bags/session")
     overrides: list[str] = field(default_factory=list)
     seed: int | None = None
+    scene: str | None = None  # None: the config's, else original
 
 
 # -- configuration -------------------------------------------------------------------------------
@@ -192,6 +195,16 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     if node != SETTINGS_SECTION:
         check_declared(node, parameter, "--set", key)
     return node, parameter, value
+
+
+def _resolve_scene(provider: dict[str, Any], source: str) -> None:
+    """Check ``path_provider.scene`` (a name, or a file made absolute), or InputError naming it."""
+    spec = provider.get("scene", ORIGINAL)
+    if not isinstance(spec, str):
+        raise InputError(source, "path_provider.ros__parameters.scene", f"expected a string, got {spec!r}")
+    scene = Scene.load(spec)  # an InputError names the scene file and key
+    if scene.name != spec and Path(spec).is_file():  # a file: the nodes may run elsewhere
+        provider["scene"] = str(Path(spec).resolve())
 
 
 def resolve_trajectory(spec: str) -> str:
@@ -298,7 +311,8 @@ def _coupling_frames(parameters: dict[str, Any]) -> tuple[np.ndarray, np.ndarray
     coupling = SlaveSettings(linear_scale=float(value("linear_scale")), angular_scale=float(value("angular_scale")),
                              master_base_rotation=quaternion_to_matrix(
                                  np.asarray(value("master_base_rotation"), dtype=float)))
-    object_start = load_path(parameters[PATH_PROVIDER]["ros__parameters"]["path"]).pose(0.0)
+    provider = parameters[PATH_PROVIDER]["ros__parameters"]
+    object_start = scene_path(provider.get("scene", ORIGINAL), provider["path"]).pose(0.0)
     return robot.tip_pose(q0[None])[0], object_start, coupling
 
 
@@ -316,7 +330,7 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
     settings_section = dict(document.get(SETTINGS_SECTION, {}).get("ros__parameters", {}))
     option_values = {"trajectory": options.trajectory, "operator": options.operator,
                      "guidance": None if options.guidance is None else options.guidance == "on",
-                     "seed": options.seed}
+                     "seed": options.seed, "scene": options.scene}
     for option, value in option_values.items():
         node, parameter = OPTION_PARAMETERS[option]
         section = merged[node]["ros__parameters"]
@@ -325,6 +339,11 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
         elif option in SESSION_DEFAULTS and parameter not in section:
             default = SESSION_DEFAULTS[option]
             section[parameter] = default == "on" if option == "guidance" else default
+    if options.scene is not None:
+        # the option places the object and starts the arm holding the scene's top grasp (a params
+        # file that sets path_provider.scene sets slave_arm.initial_joint_positions itself)
+        seed = Scene.load(options.scene).arm_seed_configuration  # an InputError names the scene
+        merged[SLAVE_ARM]["ros__parameters"]["initial_joint_positions"] = [float(q) for q in seed]
     for text in options.overrides:
         node, parameter, value = parse_override(text)
         if node == SETTINGS_SECTION:
@@ -337,6 +356,7 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
     if not isinstance(provider["path"], str):
         raise InputError(source, "path_provider.ros__parameters.path", f"expected a string, got {provider['path']!r}")
     provider["path"] = resolve_trajectory(provider["path"])
+    _resolve_scene(provider, source)
     master = merged[HAPTIC_MASTER]["ros__parameters"]
     if master["operator"] in GOAL_OPERATORS and "operator_goal" not in master:
         try:
