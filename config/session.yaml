@@ -4,7 +4,8 @@
 
 path_provider:
   ros__parameters:
-    path: t2                  # a path YAML file or t1|t2|t3
+    path: t2                  # a path YAML file or t1|t2|t3 of the scene
+    scene: original           # original | paper | a scene YAML (tov_session --scene also starts the arm there)
     pose_rate: 50.0           # /object/pose [Hz], 10..1000 (5 per 0.1 s stale_timeout of tov_cue)
 
 slave_arm:

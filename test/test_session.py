@@ -280,7 +280,7 @@ def test_a_scene_places_the_object_and_starts_the_arm_at_its_top_grasp():
     assert parameters["path_provider"]["ros__parameters"]["scene"] == "paper"
     assert parameters["slave_arm"]["ros__parameters"]["initial_joint_positions"] == scene["arm_seed_configuration"]
     original, _, _ = config.session_parameters(document, config.SessionOptions(), "session.yaml")
-    assert "scene" not in original["path_provider"]["ros__parameters"]  # the default: unchanged
+    assert original["path_provider"]["ros__parameters"]["scene"] == "original"  # the default
     assert parameters["haptic_master"]["ros__parameters"]["operator_goal"] != \
         original["haptic_master"]["ros__parameters"]["operator_goal"]
     # set explicitly, the arm's start is the user's
