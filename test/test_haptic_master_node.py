@@ -204,13 +204,17 @@ def console_script(name: str) -> str:
     return str(path)
 
 
-@pytest.mark.parametrize("override, parameter", [("mass:=-1", "mass"), ("operator:=lazy", "operator")])
-def test_bad_parameter_exits_2_with_one_line(ros_domain, override, parameter):
+@pytest.mark.parametrize("override, parameter, says", [
+    ("mass:=-1", "mass", ""), ("operator:=lazy", "operator", ""),
+    # a file written before the streams had rates of their own
+    ("publish_rate:=1000.0", "publish_rate", "not a parameter of haptic_master any more "
+                                             "(replaced by twist_rate and pose_rate)")])
+def test_bad_parameter_exits_2_with_one_line(ros_domain, override, parameter, says):
     result = subprocess.run([console_script("haptic_master_sim"), "--ros-args", "-p", override],
                             capture_output=True, text=True, timeout=60, env=ros_domain.environment())
     assert result.returncode == 2, result.stderr
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and f"parameter {parameter}:" in lines[0], result.stderr
+    assert len(lines) == 1 and f"parameter {parameter}: {says}" in lines[0], result.stderr
 
 
 @pytest.mark.parametrize("name, value", [

@@ -342,6 +342,8 @@ def test_an_undeclared_node_parameter_is_refused_before_anything_starts(tmp_path
     assert err.count("\n") == 1 and f"tov_session: {key}: not a parameter of " in err, err
     if how == "--set":
         assert err.strip().endswith("(nearest: path)")
+    if how == "config":
+        assert err.strip().endswith("not a parameter of haptic_master any more (replaced by twist_rate and pose_rate)")
     assert not (tmp_path / "x").exists()
     assert not _processes_mentioning(str(tmp_path / "x"))
 

@@ -56,6 +56,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from .conversions import checked_quaternion
 from .. import realtime
+from ..contract import LEGACY_RATE_PARAMETERS
 from ..errors import InputError
 from ..geometry.kinematics import RobotModel
 from ..resources import robot_file
@@ -246,8 +247,13 @@ class Parameters:
 
 def unknown_parameter(node: str, name: str, specs: Mapping[str, ParameterSpec]) -> str:
     """The problem text for a parameter ``name`` that ``node`` does not declare, with the one
-    likely meant: the parameter ``name`` is an alias of, else the nearest declared name (by
-    difflib's similarity ratio)."""
+    likely meant: the parameters that replaced it (:data:`..contract.LEGACY_RATE_PARAMETERS`,
+    for a file written before the streams had rates of their own), the parameter it is an alias
+    of, else the nearest declared name (by difflib's similarity ratio)."""
+    replaced_by = [new for (owner, new), old in LEGACY_RATE_PARAMETERS.items()
+                   if owner == node and old == name and new in specs]
+    if replaced_by:
+        return f"not a parameter of {node} any more (replaced by {' and '.join(replaced_by)})"
     meant = [spec.name for spec in specs.values() if name in spec.aliases]
     meant = meant or difflib.get_close_matches(name, list(specs), n=1, cutoff=0.0)
     return f"not a parameter of {node}" + (f" (nearest: {meant[0]})" if meant else "")
