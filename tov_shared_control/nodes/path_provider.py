@@ -17,8 +17,8 @@ from rclpy.node import Node
 from ..contract import OBJECT_PATH, OBJECT_POSE, OBJECT_POSE_RATE_HZ, PATH_PROVIDER, WORLD
 from .conversions import matrix_to_pose_stamped, object_path_to_path
 from ..errors import InputError
-from ..geometry.path import PAPER_TRAJECTORIES, load_path
-from ..grasps.scene import ORIGINAL, Scene
+from ..geometry.path import PAPER_TRAJECTORIES
+from ..grasps.scene import ORIGINAL, scene_path
 from .diagnostics import OK, Diagnostics
 from .params import ParameterError, ParameterSpec, Parameters, run_node
 from .qos import offered
@@ -41,13 +41,9 @@ class PathProviderNode(Node):
         super().__init__(NODE_NAME, context=context, parameter_overrides=parameter_overrides)
         self.params = Parameters(self, SPECS)
         try:
-            scene = Scene.load(self.params["scene"]) if self.params["path"] in PAPER_TRAJECTORIES else None
-        except InputError as error:
-            raise ParameterError("scene", str(error)) from None
-        try:
-            path = scene.path(self.params["path"]) if scene is not None else load_path(self.params["path"])
-        except InputError as error:
-            raise ParameterError("path", str(error)) from None
+            path = scene_path(self.params["scene"], self.params["path"])
+        except InputError as error:  # t1|t2|t3 are the scene file's, a path file is its own
+            raise ParameterError("scene" if self.params["path"] in PAPER_TRAJECTORIES else "path", str(error)) from None
         if path.frame_id != WORLD:
             raise ParameterError("path", f"{path.source}: frame_id: {path.frame_id!r}, expected {WORLD!r}")
         self.path = path

@@ -27,6 +27,7 @@ from ..contract import HAPTIC_MASTER, PATH_PROVIDER, SLAVE_ARM, TOV_CUE
 from ..errors import InputError, read_yaml
 from ..geometry.path import PAPER_TRAJECTORIES, load_path
 from ..grasps.scene import ORIGINAL, Scene, scene_path
+from ..resources import config_file
 
 EXIT_BAD_INPUT = 2
 SETTINGS_SECTION = "tov_session"
@@ -197,14 +198,15 @@ def parse_override(text: str) -> tuple[str, str, Any]:
     return node, parameter, value
 
 
-def _resolve_scene(provider: dict[str, Any], source: str) -> None:
-    """Check ``path_provider.scene`` (a name, or a file made absolute), or InputError naming it."""
+def _resolve_scene(provider: dict[str, Any], source: str) -> Scene:
+    """The scene of ``path_provider.scene`` (a file made absolute there), or InputError naming it."""
     spec = provider.get("scene", ORIGINAL)
     if not isinstance(spec, str):
         raise InputError(source, "path_provider.ros__parameters.scene", f"expected a string, got {spec!r}")
     scene = Scene.load(spec)  # an InputError names the scene file and key
-    if scene.name != spec and Path(spec).is_file():  # a file: the nodes may run elsewhere
-        provider["scene"] = str(Path(spec).resolve())
+    if spec != ORIGINAL and not config_file("scenes", f"{spec}.yaml").is_file():  # a file, as Scene.load
+        provider["scene"] = str(Path(spec).resolve())  # took it: the nodes may run elsewhere
+    return scene
 
 
 def resolve_trajectory(spec: str) -> str:
@@ -339,24 +341,26 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
         elif option in SESSION_DEFAULTS and parameter not in section:
             default = SESSION_DEFAULTS[option]
             section[parameter] = default == "on" if option == "guidance" else default
-    if options.scene is not None:
-        # the option places the object and starts the arm holding the scene's top grasp (a params
-        # file that sets path_provider.scene sets slave_arm.initial_joint_positions itself)
-        seed = Scene.load(options.scene).arm_seed_configuration  # an InputError names the scene
-        merged[SLAVE_ARM]["ros__parameters"]["initial_joint_positions"] = [float(q) for q in seed]
+    overridden = set()
     for text in options.overrides:
         node, parameter, value = parse_override(text)
         if node == SETTINGS_SECTION:
             settings_section[parameter] = value
         else:
             merged[node]["ros__parameters"][parameter] = value
+            overridden.add((node, parameter))
     settings = SessionSettings.from_section(settings_section, source)
     as_node_types(merged)
     provider = merged[PATH_PROVIDER]["ros__parameters"]
     if not isinstance(provider["path"], str):
         raise InputError(source, "path_provider.ros__parameters.path", f"expected a string, got {provider['path']!r}")
     provider["path"] = resolve_trajectory(provider["path"])
-    _resolve_scene(provider, source)
+    scene = _resolve_scene(provider, source)
+    if options.scene is not None and (SLAVE_ARM, "initial_joint_positions") not in overridden:
+        # the option places the object and starts the arm holding the scene's top grasp (a params
+        # file that sets path_provider.scene sets slave_arm.initial_joint_positions itself)
+        merged[SLAVE_ARM]["ros__parameters"]["initial_joint_positions"] = [
+            float(q) for q in scene.arm_seed_configuration]
     master = merged[HAPTIC_MASTER]["ros__parameters"]
     if master["operator"] in GOAL_OPERATORS and "operator_goal" not in master:
         try:
