@@ -26,7 +26,8 @@ from tov_shared_control.costs.tov import TOVProblem
 
 BOX = config_file("objects", "box.yaml")
 RAW = yaml.safe_load(BOX.read_text())
-MODEL = ObjectModel.from_yaml(BOX)
+MODEL = ObjectModel.from_yaml(BOX)  # roll steps along the edges, each with the hand's turn
+LEGACY = ObjectModel.load("box_face_normal")  # the set of earlier releases: free roll, no turn
 
 
 def sample_chart_point(model: ObjectModel, rng: np.random.Generator, chart_index: int | None = None):
@@ -46,22 +47,36 @@ def shifted_model() -> ObjectModel:
     return ObjectModel.from_dict(data, "shifted")
 
 
-MODELS = [MODEL, shifted_model()]
+MODELS = [MODEL, shifted_model(), LEGACY]
+MODEL_IDS = ["centred", "shifted", "face-normal"]
+
+
+def chart_at_roll(model: ObjectModel, face: str, roll: float):
+    """The chart of ``face`` that holds ``roll``."""
+    return next(c for c in model.charts if c.face.name == face
+                and (c.circular or c.lower[2] - 1e-12 <= roll <= c.upper[2] + 1e-12))
 
 
 # -- the object file --------------------------------------------------------------------------
 def test_default_object_contains_the_scene_top_grasp():
     point = MODEL.nearest(TOP_GRASP)
     assert point.face == "+z" and point.distance < 1e-12
-    np.testing.assert_allclose(point.p, [0.0, 0.0, math.pi / 2, -0.02], atol=1e-12)
+    np.testing.assert_allclose(point.p, [0.0, 0.0, math.pi / 2, -0.02, 0.0], atol=1e-12)
     np.testing.assert_allclose(point.pose, TOP_GRASP, atol=1e-12)
 
 
 def test_bottom_face_is_not_graspable_and_side_rolls_are_limited_by_the_opening():
-    assert {chart.face.name for chart in MODEL.charts} == {"+z", "+x", "-x", "+y", "-y"}
+    for model in (MODEL, LEGACY):
+        assert {chart.face.name for chart in model.charts} == {"+z", "+x", "-x", "+y", "-y"}
     # 0.06 x 0.05 top face: any roll fits the 0.08 m opening (diagonal 0.078 m)
-    assert all(chart.circular for chart in MODEL.charts if chart.face.name == "+z")
-    assert not any(chart.circular for chart in MODEL.charts if chart.face.name != "+z")
+    assert all(chart.circular for chart in LEGACY.charts if chart.face.name == "+z")
+    assert not any(chart.circular for chart in LEGACY.charts if chart.face.name != "+z")
+    assert all(chart.upper[4] == chart.lower[4] == 0.0 for chart in LEGACY.charts)
+    # roll steps: four on the top, on a side face only the two whose opening spans 0.05 (not 0.10)
+    rolls = {face: sorted(round(math.degrees(c.lower[2])) for c in MODEL.charts if c.face.name == face)
+             for face in ("+z", "+x", "+y")}
+    assert rolls == {"+z": [-90, 0, 90, 180], "+x": [0, 180], "+y": [-90, 90]}
+    assert all(chart.turns and chart.lower[4] < 0.0 < chart.upper[4] for chart in MODEL.charts)
 
 
 @settings(max_examples=40, deadline=None)
@@ -102,6 +117,16 @@ def test_roll_intervals_are_exactly_the_rolls_the_gripper_spans(a, b, opening):
     (lambda d: d["box"].update(mass=0.0), "box.mass: must be > 0"),
     (lambda d: d["box"].update(inertia=[1e-3, 0.0, 1e-3]), "box.inertia: principal moments must be > 0"),
     (lambda d: (d["box"].pop("mass"), d["box"].update(inertia=[1e-3, 1e-3, 1e-3])), "box.inertia: needs box.mass"),
+    (lambda d: d["box"].update(support="down"), "box.support: expected the face the box rests on"),
+    (lambda d: d["faces"].update({"-z": {"standoff": [-0.02, -0.01]}}), "faces.-z: the box rests on this face"),
+    (lambda d: d["faces"]["+x"].update(turn="free"), "faces.+x.turn: expected one of none, hand"),
+    (lambda d: d["faces"]["+x"].update(roll="free"), "faces.+x.turn: needs roll steps along the box's edges"),
+    (lambda d: d["faces"]["+z"].update(roll={"step_deg": 45}), "faces.+z.turn: needs roll steps"),
+    (lambda d: d["gripper"].pop("palm"), "gripper.palm: missing"),
+    (lambda d: d["gripper"].update(palm=[0.03, 0.0]), "gripper.palm: extents must be > 0"),
+    (lambda d: [d["gripper"].pop(k) for k in ("palm", "finger_length", "hand_length")],
+     "faces.+z.turn: needs the hand"),
+    (lambda d: d["faces"]["+z"].update(standoff=[-0.06, -0.01]), "faces.+z.turn: standoff -0.06 puts the palm"),
 ])
 def test_bad_object_files_name_the_key(change, key):
     data = copy.deepcopy(RAW)
@@ -118,16 +143,23 @@ def test_stepped_roll_keeps_only_the_steps_the_gripper_spans():
     model = ObjectModel.from_dict(data)
     # +x face: 0.05 (y, roll 0 and π) by 0.10 (z, roll ±π/2, too wide for 0.08)
     assert sorted(round(chart.lower[2], 9) for chart in model.charts) == [0.0, round(math.pi, 9)]
+    assert all(chart.lower[4] == chart.upper[4] == 0.0 for chart in model.charts)  # turn: none
     assert all(chart.lower[2] == chart.upper[2] for chart in model.charts)
 
 
 # -- the set: poses, nearest point, tangent space ---------------------------------------------------
 def check_admissible(model: ObjectModel, grasp: np.ndarray):
-    """Independent test of the set's definition: approach into a face, tool point over it."""
+    """Independent test of the set's definition: the opening in a face's plane and the approach
+    into that face, within the largest turn of its charts (0 without a turn), along a box edge
+    when turned; the tool point over the face."""
     box = inverse(model.box_in_object) @ grasp
     approach, opening, point = box[:3, 2], box[:3, 1], box[:3, 3]
     for face in model.faces:
-        if np.allclose(approach, -face.normal, atol=1e-9):
+        largest_turn = max(max(-lo, hi) for lo, hi in face.turns)
+        tilt = math.acos(min(1.0, -approach @ face.normal))
+        if abs(opening @ face.normal) < 1e-9 and tilt <= largest_turn + 1e-9:
+            if largest_turn > 0:
+                assert np.isclose(np.abs(opening).max(), 1.0, atol=1e-9)  # along an edge
             a, b = face.width
             offset = point - face.centre
             assert abs(offset @ face.e1) <= a / 2 - face.margin + 1e-9
@@ -139,7 +171,7 @@ def check_admissible(model: ObjectModel, grasp: np.ndarray):
     raise AssertionError("approach axis is not into any graspable face")
 
 
-@pytest.mark.parametrize("model", MODELS, ids=["centred", "shifted"])
+@pytest.mark.parametrize("model", MODELS, ids=MODEL_IDS)
 def test_points_of_the_set_are_their_own_nearest_point(model, rng):
     for _ in range(50):
         chart, p = sample_chart_point(model, rng)
@@ -150,7 +182,7 @@ def test_points_of_the_set_are_their_own_nearest_point(model, rng):
         np.testing.assert_allclose(point.pose, pose, atol=1e-9)
 
 
-@pytest.mark.parametrize("model", MODELS, ids=["centred", "shifted"])
+@pytest.mark.parametrize("model", MODELS, ids=MODEL_IDS)
 def test_nearest_point_beats_a_dense_sample_of_the_set(model, rng):
     candidates = [model.pose(*sample_chart_point(model, rng, i)) for i in range(len(model.charts))
                   for _ in range(150)]
@@ -163,15 +195,15 @@ def test_nearest_point_beats_a_dense_sample_of_the_set(model, rng):
         assert point.distance <= best_sampled + 1e-12
 
 
-@pytest.mark.parametrize("model", MODELS, ids=["centred", "shifted"])
+@pytest.mark.parametrize("model", MODELS, ids=MODEL_IDS)
 def test_tangent_columns_are_the_logarithm_of_parameter_steps(model, rng):
     h = 1e-6
     for _ in range(20):
         chart, p = sample_chart_point(model, rng)
         pose = model.pose(chart, p)
         basis = model.tangent(chart, pose)
-        for k in range(4):
-            step = np.zeros(4)
+        for k in range(5):
+            step = np.zeros(5)
             step[k] = h
             column = (log6(inverse(model.pose(chart, p - step)) @ model.pose(chart, p + step))) / (2 * h)
             np.testing.assert_allclose(basis[:, k], column, atol=1e-8)
@@ -195,17 +227,20 @@ def test_cue_is_tangent_on_the_set_and_has_no_pull_there(rng):
         gradient = rng.normal(size=6)
         cue = MODEL.cue_gradient(pose, gradient, pull_gain=50.0, pull_limit=0.05)
         np.testing.assert_allclose(cue.pull, 0.0, atol=1e-9)
-        basis = MODEL.tangent(chart, pose)
+        free = chart.upper > chart.lower  # a fixed angle (the roll step) is no direction of the set
+        basis = MODEL.tangent(chart, pose)[:, free]
         np.testing.assert_allclose(cue.gradient, weighted_projection(basis, MODEL.metric(), gradient), atol=1e-9)
-        # the direction it pushes, −W⁻¹ ∇_T, lies in the tangent space: translations and roll only
+        # the direction it pushes, −W⁻¹ ∇_T, lies in the tangent space: translations, and the turn
+        # about the closing axis (gripper y) only: the roll is a step
         direction = -np.linalg.solve(MODEL.metric(), cue.gradient)
-        np.testing.assert_allclose(direction[3:5], 0.0, atol=1e-9)  # no tilt of the approach axis
+        np.testing.assert_allclose(direction[[3, 5]], 0.0, atol=1e-9)
+        np.testing.assert_allclose(direction[4], -gradient[4] / MODEL.rotation_length ** 2, atol=1e-9)
         np.testing.assert_allclose(direction[:3], -gradient[:3], atol=1e-12)
 
 
 def test_cue_drops_only_components_that_leave_the_set_at_a_bound():
-    chart = next(c for c in MODEL.charts if c.face.name == "+z")
-    p = np.array([chart.upper[0], 0.0, math.pi / 2, chart.lower[3]])  # at u max and the deepest standoff
+    chart = chart_at_roll(MODEL, "+z", math.pi / 2)
+    p = np.array([chart.upper[0], 0.0, math.pi / 2, chart.lower[3], 0.0])  # at u max and the deepest standoff
     pose = MODEL.pose(chart, p)
     # At this roll the gripper axes are x_g = +x (u grows along it), y_g = −y, z_g = −z
     # (the standoff d grows along −z_g). A gradient ∇ = (1, 0, 1) pushes along −∇:
@@ -222,16 +257,18 @@ def test_cue_drops_only_components_that_leave_the_set_at_a_bound():
 
 
 def test_boundary_gain_caps_only_the_push_towards_a_near_bound():
-    chart = next(c for c in MODEL.charts if c.face.name == "+z")
-    gain, clearance = 1000.0, 0.001
-    p = np.array([chart.upper[0] - clearance, 0.0, math.pi / 2, chart.lower[3] + 0.003])
+    chart = chart_at_roll(MODEL, "+z", math.pi / 2)
+    gain, clearance, turn_clearance = 1000.0, 0.001, 0.004
+    p = np.array([chart.upper[0] - clearance, 0.0, math.pi / 2, chart.lower[3] + 0.003,
+                  chart.lower[4] + turn_clearance])
     # ∂H/∂u < 0 pushes u up, towards its bound 1 mm away: capped at gain × 1 mm; ∂H/∂d > 0 pushes
-    # d down, towards its bound 3 mm away, but slower than gain × 3 mm: kept; v heads for a far bound
-    parameter_gradient = np.array([-5.0, 0.5, 0.0, 2.0])
+    # d down, towards its bound 3 mm away, but slower than gain × 3 mm: kept; v heads for a far
+    # bound; ∂H/∂ψ > 0 turns ψ down towards its bound 4 mrad away (G_ψψ = ℓ²): capped
+    parameter_gradient = np.array([-5.0, 0.5, 0.0, 2.0, 0.5])
     exact = MODEL.descent_step(chart, p, parameter_gradient)
     capped = MODEL.descent_step(chart, p, parameter_gradient, boundary_gain=gain)
-    np.testing.assert_allclose(exact, [5.0, -0.5, 0.0, -2.0])
-    np.testing.assert_allclose(capped, [gain * clearance, -0.5, 0.0, -2.0])
+    np.testing.assert_allclose(exact, [5.0, -0.5, 0.0, -2.0, -0.5 / MODEL.rotation_length ** 2])
+    np.testing.assert_allclose(capped, [gain * clearance, -0.5, 0.0, -2.0, -gain * turn_clearance])
     # pushing away from the near bounds is not capped
     np.testing.assert_allclose(MODEL.descent_step(chart, p, -parameter_gradient, gain), -exact)
     with pytest.raises(ValueError, match="boundary_gain"):
@@ -242,11 +279,11 @@ def test_boundary_gain_caps_only_the_push_towards_a_near_bound():
 def test_cue_across_a_bound_jumps_only_with_the_exact_cone(boundary_gain):
     """Along a line through u's upper bound the capped cue is continuous (Lipschitz with
     constant ~ the gain); the exact cone drops its push along u at the bound."""
-    chart = next(c for c in MODEL.charts if c.face.name == "+z")
+    chart = chart_at_roll(MODEL, "+z", math.pi / 2)
     gradient = np.array([-50.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # at roll π/2, x_g = +x: pushes u up
     steps = []
     for u in chart.upper[0] + np.linspace(-0.01, 0.01, 2001):
-        pose = MODEL.pose(chart, np.array([u, 0.0, math.pi / 2, chart.lower[3]]))  # off the set for u > max
+        pose = MODEL.pose(chart, np.array([u, 0.0, math.pi / 2, chart.lower[3], 0.0]))  # off the set for u > max
         steps.append(MODEL.cue_gradient(pose, gradient, 100.0, 0.05, boundary_gain).gradient)
     jumps = np.linalg.norm(np.diff(steps, axis=0), axis=1)
     spacing = 0.02 / 2000
@@ -258,7 +295,8 @@ def test_cue_across_a_bound_jumps_only_with_the_exact_cone(boundary_gain):
 
 def test_admissible_cue_settles_at_a_bound_where_the_exact_cone_chatters():
     """Experiment 3's first T1 approach, simulated: ∇H pushes the grasp over the edge of the
-    top face; the exact cone keeps the master oscillating there, the capped one settles."""
+    top face; the exact cone keeps the master oscillating there, the capped one settles. (On
+    the set this test was built on, that of earlier releases: the edge is a translation bound.)"""
     from dataclasses import replace
 
     from tov_shared_control.experiments import exp3, runner, trials
@@ -275,13 +313,13 @@ def test_admissible_cue_settles_at_a_bound_where_the_exact_cone_chatters():
         stiffness_scale=1.2967721727791566, seed=2017000)
     tail_speeds = {}
     for gain in (0.0, 1000.0):
-        shaping = replace(exp3.CUES["admissible"], boundary_gain=gain)
+        shaping = replace(exp3.CUES["admissible"], boundary_gain=gain, object="box_face_normal")
         trace = runner.Runner("simulation")(trials.trial(approach, 12.0, True, "exact", shaping), "t1", "settle")
         t, speed = np.asarray(trace.speed_t), np.asarray(trace.linear_speed)
         tail_speeds[gain] = speed[t > t[-1] - 3.0].max()
         # on the object either way: within 2 mm once settled, within the ±4 mm limit cycle across
         # the edge (module docstring of grasp_set) while the exact cone chatters
-        assert MODEL.nearest(trace.final_grasp).distance < (2e-3 if gain else 5e-3)
+        assert LEGACY.nearest(trace.final_grasp).distance < (2e-3 if gain else 5e-3)
     threshold = exp3.settle_thresholds()[0]
     assert tail_speeds[0.0] > 10 * threshold and tail_speeds[1000.0] < threshold, tail_speeds
 
@@ -300,6 +338,9 @@ def test_pull_points_to_the_set_and_is_bounded(rng):
 
 
 def test_following_the_cue_passively_ends_on_the_set_at_a_local_minimum_of_H(viper):
+    """On the set of earlier releases: on the new one this descent turns the hand into the
+    arm's joint limits before it reaches a minimum."""
+    MODEL = LEGACY
     problem = TOVProblem(viper, load_path("t2"), samples=20)
     search = GraspSearch(problem, MODEL)  # its IK: the configuration of each grasp
     metric = MODEL.metric()
@@ -321,10 +362,10 @@ def test_following_the_cue_passively_ends_on_the_set_at_a_local_minimum_of_H(vip
     assert all(b <= a + 1e-6 for a, b in zip(distances, distances[1:]))  # never away from the object
     # a local minimum over the set: no admissible neighbour is better
     H = problem.evaluate(end.pose, search.configuration(end.pose, q)).H
-    for k in range(4):
+    for k in range(5):
         for sign in (1.0, -1.0):
-            delta = np.zeros(4)
-            delta[k] = sign * (0.002 if k != 2 else 0.02)
+            delta = np.zeros(5)
+            delta[k] = sign * (0.002 if k in (0, 1, 3) else 0.02)
             neighbour = MODEL.pose(end.chart, end.chart.clip(end.p + delta))
             other = problem.evaluate(neighbour, search.configuration(neighbour, q))
             assert other.status == "ok" and other.H >= H - 1e-9

@@ -25,6 +25,7 @@ from tov_shared_control.grasps.suggestion import GraspSearch, SearchSettings, Se
 from tov_shared_control.costs.tov import TOVProblem
 
 MODEL = ObjectModel.from_yaml(config_file("objects", "box.yaml"))
+LEGACY = ObjectModel.load("box_face_normal")
 SAMPLES = 20
 
 
@@ -33,9 +34,9 @@ def search(viper) -> GraspSearch:
     return GraspSearch(TOVProblem(viper, load_path("t2"), samples=SAMPLES), MODEL)
 
 
-def chart_of(face: str, roll: float):
-    return next(i for i, c in enumerate(MODEL.charts)
-                if c.face.name == face and (c.circular or c.lower[2] <= roll <= c.upper[2]))
+def chart_of(face: str, roll: float, model: ObjectModel = MODEL):
+    return next(i for i, c in enumerate(model.charts)
+                if c.face.name == face and (c.circular or c.lower[2] - 1e-12 <= roll <= c.upper[2] + 1e-12))
 
 
 def setup(path="t2", **settings) -> SearchSetup:
@@ -43,18 +44,22 @@ def setup(path="t2", **settings) -> SearchSetup:
                        SAMPLES, MODEL, settings=SearchSettings(**settings))
 
 
-@pytest.mark.parametrize("face, p", [
-    ("+z", [0.005, -0.004, 1.3, -0.02]),
-    ("-y", [0.01, -0.01, -1.5, -0.02]),
-])
-def test_gradient_over_the_set_matches_finite_differences_of_H(search, face, p):
-    chart = MODEL.charts[chart_of(face, p[2])]
+@pytest.mark.parametrize("legacy, face, p", [
+    (False, "+z", [0.005, -0.004, math.pi / 2, -0.02, 0.3]),
+    (False, "-y", [0.01, -0.01, -math.pi / 2, -0.02, 0.1]),
+    (True, "+z", [0.005, -0.004, 1.3, -0.02, 0.0]),
+    (True, "-y", [0.01, -0.01, -1.5, -0.02, 0.0]),
+], ids=["+z", "-y", "+z-face-normal", "-y-face-normal"])
+def test_gradient_over_the_set_matches_finite_differences_of_H(search, legacy, face, p):
+    model = LEGACY if legacy else MODEL
+    search = GraspSearch(search.problem, model)
+    chart = model.charts[chart_of(face, p[2], model)]
     p = np.array(p)
     result, gradient, q = search.evaluate(chart, p)
     assert result.status == "ok"
     h = 1e-5
-    for k in range(4):
-        step = np.zeros(4)
+    for k in range(5):
+        step = np.zeros(5)
         step[k] = h
         plus, _, _ = search.evaluate(chart, p + step, q)
         minus, _, _ = search.evaluate(chart, p - step, q)
@@ -65,15 +70,15 @@ def test_gradient_over_the_set_matches_finite_differences_of_H(search, face, p):
 def test_descent_ends_at_a_local_minimum_over_its_chart(search):
     index = chart_of("+z", 0.0)
     chart = MODEL.charts[index]
-    start = Start(index, np.array([-0.01, 0.01, 0.4, -0.015]))
+    start = Start(index, np.array([-0.01, 0.01, 0.0, -0.015, 0.1]))
     start_H = search.evaluate(chart, start.p)[0].H
     end = search.descend(start)
     assert end.status == "ok" and end.H < start_H
     np.testing.assert_array_equal(chart.clip(end.p), end.p)
-    for k in range(4):
+    for k in range(5):
         for sign in (1.0, -1.0):
-            delta = np.zeros(4)
-            delta[k] = sign * (0.001 if k != 2 else 0.01)
+            delta = np.zeros(5)
+            delta[k] = sign * (0.001 if k in (0, 1, 3) else 0.01)
             neighbour = chart.clip(end.p + delta)
             if np.array_equal(neighbour, end.p):
                 continue

@@ -32,7 +32,8 @@ With ``--best --object FILE`` (an object model YAML, or the name of a packaged o
 object's admissible grasps (:mod:`..grasps.suggestion`, one worker process per core or
 ``--workers``); ``--q0`` is then the seed configuration of the IK of each grasp. The output
 is the best grasp and the runners-up (distinct local minima), each with the TOV figures as
-above plus ``face`` and its parameters ``u, v, roll, standoff``, and how many starts were
+above plus ``face``, ``closing_faces`` (the pair the fingers close on, e.g. ``+y/-y``) and the
+parameters ``u, v, roll, standoff, turn``, and how many starts were
 rejected (unreachable or infeasible).
 
 With ``--obstacles FILE`` (a scene YAML, or a packaged one such as ``shelf``) the collision
@@ -528,18 +529,19 @@ def _best_text(report: dict[str, Any], setup: Setup) -> str:
     if report["best"] is None:
         lines.append("no admissible grasp has a feasible joint path along the path")
         return "\n".join(lines)
-    lines.append(f"{'rank':>4}  {'face':<4}  {'u':>8}  {'v':>8}  {'roll':>8}  {'standoff':>8}  "
+    lines.append(f"{'rank':>4}  {'face':<4}  {'u':>8}  {'v':>8}  {'roll':>8}  {'standoff':>8}  {'turn':>8}  "
                  f"{'H':>10}  {'a_min':>8}  status")
     for record in [report["best"], *report["runners_up"]]:
         lines.append(f"{record['rank']:>4}  {record['face']:<4}  {record['u']:>+8.4f}  {record['v']:>+8.4f}  "
-                     f"{record['roll']:>+8.4f}  {record['standoff']:>+8.4f}  {record['H']:>10.6g}  "
+                     f"{record['roll']:>+8.4f}  {record['standoff']:>+8.4f}  {record['turn']:>+8.4f}  "
+                     f"{record['H']:>10.6g}  "
                      f"{record['a_min']:>8.4f}  {record['status']}")
     best = report["best"]
     lines.append(f"best q0 {format_vector(best['q0'])}")
     lines.append(f"best grasp position (m) {format_vector(best['grasp']['position'])}, "
                  f"quaternion xyzw {format_vector(best['grasp']['quaternion_xyzw'])}")
-    lines.append("  (u, v: tool point on the face [m]; roll about the approach axis [rad]; "
-                 "standoff from the face plane [m])")
+    lines.append("  (u, v: tool point on the face [m]; roll about the face normal [rad]; "
+                 "standoff from the face plane [m]; turn about the closing axis, gripper y [rad])")
     return "\n".join(lines)
 
 

@@ -1,7 +1,8 @@
 """``tov_experiment effort`` (beyond the paper): the torque-level effort E beside TOV's H.
 
 Setup, fixed before running (docs/design.md §9): the default scene (Viper s850, the box of
-``config/objects/box.yaml`` at ``scene.OBJECT_START``, trajectories T1–T3), the object light
+``config/objects/box_face_normal.yaml`` (``OBJECT``: the set this experiment was run on, the
+approach along a face normal) at ``scene.OBJECT_START``, trajectories T1–T3), the object light
 (``LIGHT`` kg) and heavy (``HEAVY`` kg), a uniform box of the model's size, the motion lasting
 ``DURATION`` s, ``SAMPLES`` samples for H and for E.
 
@@ -52,6 +53,7 @@ TRIAL_DURATION = 10.0  # s of each simulated approach
 CUES = ("off", "tov", "effort", "weighted")
 GRID_COLUMNS = ("trajectory", "candidate", "face", "u", "v", "roll", "standoff", "status", "H", "E_light",
                 "E_heavy")
+OBJECT = "box_face_normal"
 TRIAL_COLUMNS = ("trajectory", "cue", "trial", "H", "E_heavy", "grasp_x", "grasp_y", "grasp_z",
                  "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw")
 
@@ -71,7 +73,7 @@ def candidates(model: ObjectModel) -> list[tuple[str, np.ndarray, np.ndarray]]:
         for u in (lower[0], 0.0, upper[0]):
             for v in (lower[1], 0.0, upper[1]):
                 for roll in rolls:
-                    p = np.array([u, v, roll, standoff])
+                    p = np.array([u, v, roll, standoff, 0.0])  # no turn on this set
                     out.append((chart.face.name, p, model.pose(chart, p)))
     return out
 
@@ -213,12 +215,12 @@ def run(out: Path, trajectories=PAPER_TRAJECTORIES) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     started = time.monotonic()
     robot = RobotModel.from_urdf(robot_file(DEFAULT_URDF), DEFAULT_TIP)
-    model = ObjectModel.load("box")
+    model = ObjectModel.load(OBJECT)
     guided = tuple(name for name in trajectories if name in GUIDED_TRAJECTORIES)
     bar = ProgressBar(len(trajectories) * len(candidates(model)) + len(guided) * TRIALS * len(CUES), "effort")
     setup = {"masses_kg": [LIGHT, HEAVY], "duration_s": DURATION, "samples": SAMPLES, "rolls_per_chart": ROLLS,
              "guided_trajectories": list(guided), "trials": TRIALS, "trial_duration_s": TRIAL_DURATION,
-             "cues": list(CUES), "object": "config/objects/box.yaml (uniform box)"}
+             "cues": list(CUES), "object": f"config/objects/{OBJECT}.yaml (uniform box)"}
 
     def write(grid: list[dict], trials_rows: list[dict]) -> Path:
         write_csv(out / "effort_grid.csv", GRID_COLUMNS, grid)

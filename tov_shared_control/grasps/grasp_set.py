@@ -13,55 +13,71 @@ named by its outward normal ``n = ±e_i`` of ``F_b`` (``+x`` … ``-z``). Its in
 ``e1 = e_{i+1}``, ``e2 = ±e_{i+2}`` (indices mod 3, sign of ``n``), so ``e1 × e2 = n``; the
 face is ``a = size_{i+1}`` by ``b = size_{i+2}`` and its centre is ``c = (size_i / 2) n``.
 
-Face grasps. With parameters ``p = (u, v, φ, d)``
+Face grasps. With parameters ``p = (u, v, φ, d, ψ)``
 
-    R(φ) = R₀ R_z(φ),   R₀ = [e2  e1  −n]            (columns: gripper x, y, z in F_b)
-    t(p) = c + u e1 + v e2 + d n,                     X(p) = B [R(φ) | t(p)]
+    R(φ, ψ) = R₀ R_z(φ) R_y(ψ),   R₀ = [e2  e1  −n]   (columns: gripper x, y, z in F_b)
+    t(p) = c + u e1 + v e2 + d n,                      X(p) = B [R(φ, ψ) | t(p)]
 
-the approach axis ``z_g = −n`` points into the face, the opening (finger) direction is
-``y_g = cos φ e1 − sin φ e2`` and ``d`` is the standoff: the signed distance of the tool point
-from the face plane along ``n`` (negative: the fingertips reach ``|d|`` deep beside the box).
+at ``ψ = 0`` the approach axis ``z_g = −n`` points into the face; the opening (finger,
+closing) direction is ``y_g = cos φ e1 − sin φ e2`` and ``d`` is the standoff: the signed
+distance of the tool point from the face plane along ``n`` (negative: the fingertips reach
+``|d|`` deep beside the box). ``ψ`` turns the hand about the closing axis: fingers that close
+on two parallel faces keep their contacts (the pads stay in the planes perpendicular to
+``y_g``), and the approach axis tilts in the plane of ``n`` and ``m = R₀ R_z(φ) e_x``.
 Bounds: ``|u| ≤ a/2 − margin``, ``|v| ≤ b/2 − margin``, ``d ∈ standoff``, and the opening
 must span the box across the face, ``w(φ) = a |cos φ| + b |sin φ| ≤ max_opening`` (the extent
-of the face along ``y_g``). ``roll: free`` allows every such φ: on ``[0, π/2]``, ``w = ρ cos(φ − α)``
-with ``ρ = √(a² + b²)``, ``α = atan2(b, a)``, so (by the symmetry ``w(φ) = w(−φ) = w(π − φ)``) the
-allowed rolls are intervals centred on ``0, π`` of half-width ``α − acos(W/ρ)`` (if ``a ≤ W``)
-and on ``±π/2`` of half-width ``π/2 − α − acos(W/ρ)`` (if ``b ≤ W``), or the whole circle if
-``ρ ≤ W``. ``roll: {step_deg: s}`` allows the rolls ``k s`` with ``w ≤ W``. Each roll interval
-(or step) of a face is a *chart*: a box ``lower ≤ p ≤ upper`` in ``p`` (``φ`` bounds equal
-for a step, infinite for the whole circle). The admissible set is the union of the charts'
-images, a 4-manifold with boundary (3 for stepped roll).
+of the face along ``y_g``), and ``ψ`` lies in the chart's turn range. ``roll: free`` allows
+every such φ: on ``[0, π/2]``, ``w = ρ cos(φ − α)`` with ``ρ = √(a² + b²)``,
+``α = atan2(b, a)``, so (by the symmetry ``w(φ) = w(−φ) = w(π − φ)``) the allowed rolls
+are intervals centred on ``0, π`` of half-width ``α − acos(W/ρ)`` (if ``a ≤ W``) and on
+``±π/2`` of half-width ``π/2 − α − acos(W/ρ)`` (if ``b ≤ W``), or the whole circle if ``ρ ≤ W``.
+``roll: {step_deg: s}`` allows the rolls ``k s`` with ``w ≤ W``. ``turn: none`` fixes
+``ψ = 0`` (the approach along the face normal: the set of earlier releases, which
+``box_face_normal.yaml`` keeps). ``turn: hand`` needs roll steps along the box's edges, so that
+the fingers close on two parallel faces, and gives each step the turn range in which the hand
+clears the box and the table (:mod:`.hand`: closed form, the largest range valid at every
+translation of the chart). Each roll interval (or step) of a face is a *chart*: a box
+``lower ≤ p ≤ upper`` in ``p`` (``φ`` bounds equal for a step, infinite for the whole circle;
+``ψ`` bounds zero without a turn). Exactly one angle of a chart is free: the roll (an
+interval, ψ = 0) or the turn (a roll step). The admissible set is the union of the charts'
+images, a 4-manifold with boundary (3 for stepped roll without a turn).
 
 Tangent space (ξ convention of docs/design.md §2, ``X ← X exp(ξ)``, ``ξ = (δv, δω)`` in ``F_g``).
-``X(p)⁻¹ X(p + δp) = [R_z(δφ) | R(φ)ᵀ (δu e1 + δv e2 + δd n)]``, so to first order
-``ξ = T δp`` with the constant-rank
+The rotation's body velocity is ``δφ R_y(ψ)ᵀ e_z + δψ e_y``, that is ``δφ Rᵀ(−n) + δψ Rᵀ y_c``
+(``y_c = R₀ R_z(φ) e_y`` the closing axis in F_b), and the translation's is
+``Rᵀ(δu e1 + δv e2 + δd n)``, so to first order ``ξ = T δp`` with
 
-    T = [[Rᵀe1, Rᵀe2, 0, Rᵀn], [0, 0, Rᵀ(−n), 0]]      (6 × 4, columns u, v, φ, d)
+    T = [[Rᵀe1, Rᵀe2, 0, Rᵀn, 0], [0, 0, Rᵀ(−n), 0, Rᵀy_c]]      (6 × 5, columns u, v, φ, d, ψ)
 
-(``Rᵀn = −e_z``, ``Rᵀ(−n) = e_z`` on the set): every translation and the roll about the
-approach axis. Hence ``dH/dp = Tᵀ ∇H`` (chain rule, tested against finite differences).
+every translation, the roll about the face normal and the turn about the closing axis. Hence
+``dH/dp = Tᵀ ∇H`` (chain rule, tested against finite differences).
 
 Metric and projection. Distances use ``|ξ|²_W = |δv|² + ℓ² |δω|²``, ``W = diag(I, ℓ² I)``,
 ``ℓ = rotation_length`` [m/rad]. The W-orthogonal projection of the steepest-descent vector
-``−W⁻¹ ∇H`` onto span T is ``−T G⁻¹ Tᵀ ∇H`` with ``G = TᵀWT = diag(1, 1, ℓ², 1)``; as a
-gradient (covector) for the cue, ``∇_T H = W T G⁻¹ Tᵀ ∇H``. Because T's translation and
-rotation columns are orthonormal and W-orthogonal, this is simply
+``−W⁻¹ ∇H`` onto span T is ``−T G⁻¹ Tᵀ ∇H`` with ``G = TᵀWT = diag(1, 1, ℓ², 1, ℓ²)``
+(``−n ⟂ y_c``: the two rotation columns are orthonormal too); as a gradient (covector) for
+the cue, ``∇_T H = W T G⁻¹ Tᵀ ∇H``. Because T's translation and rotation columns are
+orthonormal and W-orthogonal, this is simply
 
-    ∇_T H = (∇_v H,  a (a · ∇_ω H)),         a = Rᵀ(−n) (the face normal, into the face, in F_g),
+    ∇_T H = (∇_v H,  a (a · ∇_ω H) + c (c · ∇_ω H)),     a = Rᵀ(−n),  c = Rᵀ y_c  (in F_g),
 
-independent of ℓ. On the boundary of a chart the tangent *cone* is used: a parameter at an
-active bound whose descent component ``−(G⁻¹ Tᵀ ∇H)_k`` points out of its range is dropped
-(G is diagonal, so this is the exact projection onto the cone). Following ``−∇_T H`` from a
+independent of ℓ; a chart's fixed angle drops its term (both its bounds are active). On the
+boundary of a chart the tangent *cone* is used: a parameter at an active bound whose descent
+component ``−(G⁻¹ Tᵀ ∇H)_k`` points out of its range is dropped (G is diagonal, so this is the
+exact projection onto the cone). Following ``−∇_T H`` from a
 point of the set therefore stays on it to first order and stops only where the cone
 gradient vanishes: a KKT point (local minimum) of H over the set.
 
 Nearest admissible grasp (closed form per chart, then the minimum over charts), for the
 product distance ``|t − t*|² + ℓ² θ(R, R*)²`` with ``θ`` the rotation angle of ``RᵀR*``: write
 the grasp in the box frame, ``Y = B⁻¹ X = [R | t]``. The translation part is independent of
-φ: ``u, v, d`` are the coordinates of ``t − c`` along ``e1, e2, n``, clipped to their bounds.
-For the rotation, ``tr(R_z(φ)ᵀ M) = A cos(φ − φ̂) + M₂₂`` with ``M = R₀ᵀR``,
-``φ̂ = atan2(M₁₀ − M₀₁, M₀₀ + M₁₁)``, ``A ≥ 0``: θ grows with the circular distance of φ from
-φ̂, so the nearest roll of a chart is φ̂ clipped to its interval (the nearer end on the circle).
+the angles: ``u, v, d`` are the coordinates of ``t − c`` along ``e1, e2, n``, clipped to their
+bounds. For the rotation, one angle is free per chart. The roll: ``tr(R_z(φ)ᵀ M) =
+A cos(φ − φ̂) + M₂₂`` with ``M = R₀ᵀR``, ``φ̂ = atan2(M₁₀ − M₀₁, M₀₀ + M₁₁)``, ``A ≥ 0``. The
+turn at a roll step φ: ``tr(R_y(ψ)ᵀ M) = A cos(ψ − ψ̂) + M₁₁`` with ``M = (R₀R_z(φ))ᵀR``,
+``ψ̂ = atan2(M₀₂ − M₂₀, M₀₀ + M₂₂)``. Since ``cos θ = (tr − 1)/2``, θ grows with the circular
+distance of the angle from its unconstrained optimum, so the nearest angle of a chart is that
+optimum clipped to its interval (the nearer end on the circle): exact, with no iteration.
 
 Cue off the set (:meth:`ObjectModel.cue_gradient`): at the current grasp X, with X* its
 nearest admissible grasp, the cue is ``∇_T H`` with T taken at X (the face directions and the
@@ -95,7 +111,7 @@ left H 0.2 higher on T1.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -106,9 +122,11 @@ from ..costs.effort import Payload
 from ..errors import InputError, read_yaml
 from ..geometry.lie import inverse, log3, make_transform, quaternion_to_matrix
 from ..resources import config_file
+from .hand import Hand, support_interval
 
 FACE_NAMES = ("+x", "-x", "+y", "-y", "+z", "-z")
-PARAMETERS = ("u", "v", "roll", "standoff")
+PARAMETERS = ("u", "v", "roll", "standoff", "turn")
+TURNS = ("none", "hand")
 ACTIVE_TOLERANCE = 1e-9
 TWO_PI = 2.0 * math.pi
 
@@ -131,6 +149,24 @@ def opening_width(a: float, b: float, roll: float | np.ndarray) -> float | np.nd
     return a * np.abs(np.cos(roll)) + b * np.abs(np.sin(roll))
 
 
+def rotation_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotation_y(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def _nearest_angle(m: np.ndarray, axis: int) -> tuple[float, float, float]:
+    """``(α̂, A, M_kk)`` of ``tr(R_k(α)ᵀ M) = A cos(α − α̂) + M_kk`` for a rotation about axis
+    ``k`` (2: z, the roll; 1: y, the turn); module docstring."""
+    i, j = (0, 1) if axis == 2 else (2, 0)  # R_k(α) turns e_i towards e_j
+    sine, cosine = m[j, i] - m[i, j], m[i, i] + m[j, j]
+    return math.atan2(sine, cosine), math.hypot(sine, cosine), float(m[axis, axis])
+
+
 def roll_intervals(a: float, b: float, max_opening: float) -> list[tuple[float, float]]:
     """Closed roll intervals ``[lo, hi]`` with ``w(φ) ≤ max_opening`` (module docstring);
     ``[(-inf, inf)]`` for the whole circle, ``[]`` if no roll fits."""
@@ -150,7 +186,7 @@ def roll_intervals(a: float, b: float, max_opening: float) -> list[tuple[float, 
 
 @dataclass(frozen=True)
 class Chart:
-    """One roll interval (or roll step) of a face: ``lower ≤ p ≤ upper``, ``p = (u, v, φ, d)``."""
+    """One roll interval (or roll step) of a face: ``lower ≤ p ≤ upper``, ``p = (u, v, φ, d, ψ)``."""
 
     face: "Face"
     lower: np.ndarray
@@ -161,12 +197,31 @@ class Chart:
         """The roll runs round the whole circle (no roll bounds)."""
         return not np.isfinite(self.lower[2])
 
+    @cached_property
+    def turns(self) -> bool:
+        """The chart's free rotation is the turn ψ about the closing axis (its roll is a step)."""
+        return bool(self.lower[2] == self.upper[2])
+
+    @cached_property
+    def closing_faces(self) -> str:
+        """The pair of box faces the fingers close on, ``"+y/-y"``; ``""`` for a roll interval
+        (the fingers close across edges except at its steps along them)."""
+        if not self.turns:
+            return ""
+        closing = self.face.rolled(self.lower[2])[:, 1]
+        axis = int(np.argmax(np.abs(closing)))
+        if abs(abs(closing[axis]) - 1.0) > 1e-9:
+            return ""
+        return f"+{'xyz'[axis]}/-{'xyz'[axis]}"
+
     def clip(self, p: np.ndarray) -> np.ndarray:
-        """Nearest parameters of the chart: the roll wrapped about the interval's centre (so that
-        clipping picks the nearer end on the circle), then every parameter clipped to its bounds."""
+        """Nearest parameters of the chart: the roll and the turn wrapped about their intervals'
+        centres (so that clipping picks the nearer end on the circle), then every parameter
+        clipped to its bounds."""
         p = np.array(p, dtype=float)
-        centre = 0.0 if self.circular else 0.5 * (self.lower[2] + self.upper[2])
-        p[2] = centre + wrap_angle(p[2] - centre)
+        for k in (2, 4):
+            centre = 0.0 if not np.isfinite(self.lower[k]) else 0.5 * (self.lower[k] + self.upper[k])
+            p[k] = centre + wrap_angle(p[k] - centre)
         return np.clip(p, self.lower, self.upper)
 
     def active(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -187,6 +242,7 @@ class Face:
     margin: float
     standoff: tuple[float, float]
     rolls: tuple[tuple[float, float], ...]  # intervals; (φ, φ) for a step
+    turns: tuple[tuple[float, float], ...]  # the turn range of each roll; (0, 0) without a turn
 
     @cached_property
     def rotation0(self) -> np.ndarray:
@@ -195,24 +251,49 @@ class Face:
 
     def charts(self) -> list[Chart]:
         half_a, half_b = 0.5 * self.width[0] - self.margin, 0.5 * self.width[1] - self.margin
-        return [Chart(self, np.array([-half_a, -half_b, lo, self.standoff[0]]),
-                      np.array([half_a, half_b, hi, self.standoff[1]])) for lo, hi in self.rolls]
+        return [Chart(self, np.array([-half_a, -half_b, lo, self.standoff[0], turn_lo]),
+                      np.array([half_a, half_b, hi, self.standoff[1], turn_hi]))
+                for (lo, hi), (turn_lo, turn_hi) in zip(self.rolls, self.turns)]
+
+    def rolled(self, roll: float) -> np.ndarray:
+        """``R₀ R_z(φ)``: columns ``m``, the closing axis and ``−n`` in the box frame."""
+        return self.rotation0 @ rotation_z(roll)
 
     def box_pose(self, p: np.ndarray) -> np.ndarray:
-        """``[R(φ) | t(p)]`` in the box frame."""
-        u, v, roll, d = p
-        c, s = math.cos(roll), math.sin(roll)
-        rotation = self.rotation0 @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        return make_transform(rotation, self.centre + u * self.e1 + v * self.e2 + d * self.normal)
+        """``[R₀ R_z(φ) R_y(ψ) | t(p)]`` in the box frame."""
+        u, v, roll, d, turn = p
+        return make_transform(self.rolled(roll) @ rotation_y(turn),
+                              self.centre + u * self.e1 + v * self.e2 + d * self.normal)
 
-    def coordinates(self, box_pose: np.ndarray) -> tuple[np.ndarray, float, float, float]:
-        """``(u, v, d)`` of the tool point, the unconstrained nearest roll ``φ̂`` and ``A, M₂₂``
-        of ``tr(R_z(φ)ᵀ M) = A cos(φ − φ̂) + M₂₂`` (module docstring)."""
+    def translation(self, box_pose: np.ndarray) -> np.ndarray:
+        """``(u, v, d)``: the tool point's coordinates along ``e1, e2, n`` from the face centre."""
         offset = box_pose[:3, 3] - self.centre
-        m = self.rotation0.T @ box_pose[:3, :3]
-        sine, cosine = m[1, 0] - m[0, 1], m[0, 0] + m[1, 1]
-        return (np.array([offset @ self.e1, offset @ self.e2, offset @ self.normal]),
-                math.atan2(sine, cosine), math.hypot(sine, cosine), float(m[2, 2]))
+        return np.array([offset @ self.e1, offset @ self.e2, offset @ self.normal])
+
+
+def turned(face: Face, hand: Hand, size: np.ndarray, support: str | None) -> Face:
+    """``face`` with each roll step's turn range from the hand (:mod:`.hand`: (a) the face
+    plane at the deepest standoff, (b) the table under ``support``); a roll whose closing axis
+    is along the support's normal is dropped (one finger would be under the box)."""
+    bound = hand.face_bound(face.standoff[0])
+    rolls, turns = [], []
+    for roll, _ in face.rolls:
+        lo, hi = -bound, bound
+        if support is not None:
+            sigma, _, _, axis = _face_axes(support)
+            rolled = face.rolled(roll)
+            if abs(rolled[:, 1] @ sigma) > 0.5:
+                continue
+            half_a, half_b = 0.5 * face.width[0] - face.margin, 0.5 * face.width[1] - face.margin
+            highest = (face.centre @ sigma + half_a * abs(face.e1 @ sigma) + half_b * abs(face.e2 @ sigma)
+                       + max(d * (face.normal @ sigma) for d in face.standoff))  # max over the chart of t·σ
+            kappa = (0.5 * float(size[axis]) - highest) / hand.reach
+            # κ ≥ 0 ≥ n·σ (margin ≥ 0, the support face is not graspable): ψ = 0 is always allowed
+            allowed = support_interval(float(face.normal @ sigma), float(rolled[:, 0] @ sigma), kappa)
+            lo, hi = max(lo, allowed[0]), min(hi, allowed[1])
+        rolls.append((roll, roll))
+        turns.append((lo, hi))
+    return replace(face, rolls=tuple(rolls), turns=tuple(turns))
 
 
 @dataclass(frozen=True)
@@ -307,7 +388,7 @@ class ObjectModel:
         for key in ("box", "gripper", "faces"):
             if key not in data:
                 fail(key, "missing")
-        box = mapping(data["box"], "box", {"size", "com_pose", "mass", "inertia"})
+        box = mapping(data["box"], "box", {"size", "com_pose", "mass", "inertia", "support"})
         if "size" not in box:
             fail("box.size", "missing")
         size = numbers(box["size"], "box.size", 3)
@@ -327,10 +408,23 @@ class ObjectModel:
             fail("box.inertia", "principal moments must be > 0")
         if inertia is not None and mass is None:
             fail("box.inertia", "needs box.mass")
-        gripper = mapping(data["gripper"], "gripper", {"max_opening"})
+        support = box.get("support")
+        if support is not None and support not in FACE_NAMES:
+            fail("box.support", f"expected the face the box rests on, one of {', '.join(FACE_NAMES)}")
+        gripper = mapping(data["gripper"], "gripper", {"max_opening", "finger_length", "palm", "hand_length"})
         if "max_opening" not in gripper:
             fail("gripper.max_opening", "missing")
         max_opening = number(gripper["max_opening"], "gripper.max_opening")
+        hand = None
+        if {"finger_length", "palm", "hand_length"} & gripper.keys():
+            for key in ("finger_length", "palm", "hand_length"):
+                if key not in gripper:
+                    fail(f"gripper.{key}", "missing (the hand is finger_length, palm and hand_length)")
+            palm = numbers(gripper["palm"], "gripper.palm", 2)
+            if not (palm > 0).all():
+                fail("gripper.palm", "extents must be > 0")
+            hand = Hand(number(gripper["finger_length"], "gripper.finger_length"), (float(palm[0]), float(palm[1])),
+                        number(gripper["hand_length"], "gripper.hand_length"))
         rotation_length = number(data.get("rotation_length", 0.1), "rotation_length")
         faces_data = data["faces"]
         if not isinstance(faces_data, dict) or not faces_data:
@@ -340,7 +434,9 @@ class ObjectModel:
             key = f"faces.{name}"
             if name not in FACE_NAMES:
                 fail(key, f"unknown face (expected one of {', '.join(FACE_NAMES)})")
-            spec = mapping(spec, key, {"standoff", "margin", "roll"})
+            if name == support:
+                fail(key, "the box rests on this face (box.support)")
+            spec = mapping(spec, key, {"standoff", "margin", "roll", "turn"})
             normal, e1, e2, i = _face_axes(name)
             a, b = float(size[(i + 1) % 3]), float(size[(i + 2) % 3])
             margin = number(spec.get("margin", 0.0), f"{key}.margin", positive=False)
@@ -365,9 +461,22 @@ class ObjectModel:
                     fail(f"{key}.roll.step_deg", "must divide 360")
                 angles = [wrap_angle(math.radians(k * step)) for k in range(round(360.0 / step))]
                 rolls = [(φ, φ) for φ in angles if opening_width(a, b, φ) <= max_opening + 1e-12]
+            turn = spec.get("turn", "none")
+            if turn not in TURNS:
+                fail(f"{key}.turn", f"expected one of {', '.join(TURNS)}")
             centre = 0.5 * float(size[i]) * normal
-            faces.append(Face(name, normal, e1, e2, centre, (a, b), margin,
-                              (float(standoff[0]), float(standoff[1])), tuple(rolls)))
+            face = Face(name, normal, e1, e2, centre, (a, b), margin, (float(standoff[0]), float(standoff[1])),
+                        tuple(rolls), tuple((0.0, 0.0) for _ in rolls))
+            if turn == "hand":
+                if hand is None:
+                    fail(f"{key}.turn", "needs the hand: gripper.finger_length, palm and hand_length")
+                if any(lo != hi or abs(lo / (math.pi / 2) - round(lo / (math.pi / 2))) > 1e-9 for lo, hi in rolls):
+                    fail(f"{key}.turn", "needs roll steps along the box's edges (roll: {step_deg: 90} or 180)")
+                try:
+                    face = turned(face, hand, size, support)
+                except ValueError as error:
+                    fail(f"{key}.turn", str(error))
+            faces.append(face)
         return cls(size, com_pose, faces, max_opening, rotation_length, source, mass, inertia)
 
     def payload(self, mass: float | None = None, inertia: np.ndarray | None = None) -> Payload:
@@ -393,16 +502,25 @@ class ObjectModel:
 
     def nearest(self, grasp: np.ndarray) -> AdmissibleGrasp:
         """Closest admissible grasp (module docstring: clip per chart, then minimum). Charts are
-        compared by ``|Δ(u, v, d)|² + ℓ² θ²`` with ``cos θ = (A cos(φ − φ̂) + M₂₂ − 1)/2``; the
-        winner's distance is then computed from its pose."""
+        compared by ``|Δ(u, v, d)|² + ℓ² θ²`` with ``cos θ = (A cos(α − α̂) + M_kk − 1)/2`` for
+        the chart's free angle α (the roll, or the turn of a roll step); the winner's distance
+        is then computed from its pose."""
         grasp = np.asarray(grasp, dtype=float)
         box_pose = self.com_pose @ grasp  # B⁻¹ X
         best_key, best = math.inf, None
         for face, charts in self._face_charts:
-            uvd, roll_hat, amplitude, m22 = face.coordinates(box_pose)
+            uvd = face.translation(box_pose)
+            roll_hat, roll_amplitude, roll_rest = _nearest_angle(face.rotation0.T @ box_pose[:3, :3], 2)
             for chart in charts:
-                p = chart.clip(np.array([uvd[0], uvd[1], roll_hat, uvd[2]]))
-                cos_theta = 0.5 * (amplitude * math.cos(p[2] - roll_hat) + m22 - 1.0)
+                if chart.turns:
+                    angle_hat, amplitude, rest = _nearest_angle(face.rolled(chart.lower[2]).T @ box_pose[:3, :3], 1)
+                    p = chart.clip(np.array([uvd[0], uvd[1], chart.lower[2], uvd[2], angle_hat]))
+                    angle = p[4]
+                else:
+                    angle_hat, amplitude, rest = roll_hat, roll_amplitude, roll_rest
+                    p = chart.clip(np.array([uvd[0], uvd[1], roll_hat, uvd[2], 0.0]))
+                    angle = p[2]
+                cos_theta = 0.5 * (amplitude * math.cos(angle - angle_hat) + rest - 1.0)
                 theta = math.acos(min(1.0, max(-1.0, cos_theta)))
                 key = float((uvd[0] - p[0]) ** 2 + (uvd[1] - p[1]) ** 2 + (uvd[2] - p[3]) ** 2) \
                     + (self.rotation_length * theta) ** 2
@@ -413,12 +531,15 @@ class ObjectModel:
         return AdmissibleGrasp(chart, p, pose, self.distance(grasp, pose))
 
     def tangent(self, chart: Chart, grasp: np.ndarray) -> np.ndarray:
-        """``T`` (6 × 4, columns u, v, φ, d) at ``grasp`` for ``chart``'s face (module docstring)."""
+        """``T`` (6 × 5, columns u, v, φ, d, ψ) at ``grasp`` for ``chart`` (module docstring)."""
         face = chart.face
         rotation = self.com_pose[:3, :3] @ np.asarray(grasp)[:3, :3]  # gripper in the box frame
-        basis = np.zeros((6, 4))
+        # the closing axis: the chart's for a roll step, else the grasp's own y (ψ is fixed there)
+        closing = face.rolled(chart.lower[2])[:, 1] if chart.turns else rotation[:, 1]
+        basis = np.zeros((6, 5))
         basis[:3, 0], basis[:3, 1], basis[:3, 3] = rotation.T @ face.e1, rotation.T @ face.e2, rotation.T @ face.normal
         basis[3:, 2] = rotation.T @ -face.normal
+        basis[3:, 4] = rotation.T @ closing
         return basis
 
     def metric(self) -> np.ndarray:
@@ -426,8 +547,8 @@ class ObjectModel:
         return np.diag([1.0, 1.0, 1.0] + [self.rotation_length ** 2] * 3)
 
     def parameter_metric(self) -> np.ndarray:
-        """``G = TᵀWT = diag(1, 1, ℓ², 1)``."""
-        return np.diag([1.0, 1.0, self.rotation_length ** 2, 1.0])
+        """``G = TᵀWT = diag(1, 1, ℓ², 1, ℓ²)``."""
+        return np.diag([1.0, 1.0, self.rotation_length ** 2, 1.0, self.rotation_length ** 2])
 
     def descent_step(self, chart: Chart, p: np.ndarray, parameter_gradient: np.ndarray,
                      boundary_gain: float = 0.0) -> np.ndarray:

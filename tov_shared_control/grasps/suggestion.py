@@ -4,7 +4,7 @@ Parsa et al. (CASE 2020) found that showing the operator the globally best grasp
 reach-to-grasp time compared with the local gradient alone. This module finds it over the
 set of :mod:`.grasp_set`.
 
-A start is a chart of the set and parameters ``p = (u, v, φ, d)`` in it. Its grasp is
+A start is a chart of the set and parameters ``p = (u, v, φ, d, ψ)`` in it. Its grasp is
 ``X(p)``; the arm configuration holding it at ``s = 0`` is the Newton IK solution
 (:meth:`.PathIK.newton`) from a seed configuration (the scene's top-grasp configuration by
 default; joints whose range spans a full turn are then moved by whole turns to the middle
@@ -103,11 +103,13 @@ class Descent:
     grasp: np.ndarray | None = None
     q_start: np.ndarray | None = None
     face: str = ""
+    closing_faces: str = ""
 
     def summary(self) -> dict:
-        """JSON-ready: face, parameters, H and how the descent went."""
+        """JSON-ready: face, the face pair the fingers close on, parameters, H and how the descent went."""
         return {
             "face": self.face,
+            "closing_faces": self.closing_faces,
             **{name: float(x) for name, x in zip(PARAMETERS, self.p)},
             "H": float(self.H) if math.isfinite(self.H) else None,
             "status": self.status,
@@ -252,7 +254,7 @@ class GraspSearch:
             if not accepted:
                 break
         return Descent(start, p, result.value, "ok", iterations, evaluations, norm, model.pose(chart, p), q,
-                       chart.face.name)
+                       chart.face.name, chart.closing_faces)
 
 
 def _wrapped(q: np.ndarray, robot: RobotModel) -> np.ndarray:
