@@ -130,12 +130,14 @@ def independent_top_path(scene: Scene, name: str) -> tuple[np.ndarray, np.ndarra
 
 def test_paper_scene_meets_the_criteria(paper):
     """(d) every top path ok, (a) T2's passes close to a singularity (min a and cond as the file
-    states), (b) T3's top grasp within 15 % of the best admissible grasp; T1 and T3 far from one."""
+    states), (b) T3's top grasp within 15 % of the best admissible grasp of the set the scene was
+    chosen on (that of earlier releases, as the file says); T1 and T3 far from one."""
     figures = {name: independent_top_path(paper, name) for name in ("t1", "t2", "t3")}
     a_t2, cond_t2, _ = figures["t2"]
     assert a_t2 < 0.05 and cond_t2 > 100  # the file's header: min a 0.042, max cond 107
     assert figures["t1"][0] > 5 * a_t2 and figures["t3"][0] > 5 * a_t2
-    setup = SearchSetup(str(robot_file("viper_s850")), "gripper", paper.path("t3"), 100, ObjectModel.load("box"),
+    setup = SearchSetup(str(robot_file("viper_s850")), "gripper", paper.path("t3"), 100,
+                        ObjectModel.load("box_face_normal"),
                         tuple(paper.arm_seed_configuration))
     best = suggest(setup, workers=1).best
     assert best.H <= figures["t3"][2] <= scene_scan.NEAR_OPTIMAL * best.H

@@ -6,6 +6,9 @@
 # T3 +90 deg about z, the arm's wrist branch wrist_a (solved from the original TOP_GRASP_Q).
 # Top grasp: T2 min a 0.042, max cond(J) 107, H_top/H_best 51.2; T1 ratio 1.14; T3 ratio 1.07.
 # exp1_start_xi 0: experiment 1 starts at the top grasp, the poor grasp for T2 of criterion (a).
+# H_best came from the admissible set of that time, config/objects/box_face_normal.yaml. Re-run
+# with the turn about the closing axis (box.yaml), no candidate meets (b): every feasible T3 has
+# a turned grasp at least 1.33 times better than its top grasp (docs/experiments/scene_turn/).
 name: paper
 object_start:
   position: [0.55, 0.0, 0.1]
