@@ -36,14 +36,17 @@ def test_csv_columns_figures_and_report(reduced_run):
         "two_link.csv": ["grasp_offset", "a_mean", "joint_velocity_integral", "H"],
         "exp1.csv": ["t", "H", "joint_velocity_integral", "force_norm"],
         "exp1_paper.csv": ["t", "H", "joint_velocity_integral", "force_norm"],
-        "exp2.csv": ["trajectory", "guidance", "trial", "operator", "H", "joint_velocity_integral", "grasp_x",
+        "exp2.csv": ["trajectory", "guidance", "cue", "trial", "operator", "H", "joint_velocity_integral", "grasp_x",
                      "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw", "max_cue_force", "status",
                      "distance_to_admissible", "lost_motion", "q_final", "refused_time", "halted_time"],
     }
     for name, columns in expected.items():
         assert (out / name).read_text().splitlines()[0].split(",") == columns
     assert len(read_csv(out / "two_link.csv", expected["two_link.csv"])) == 9
-    assert len(read_csv(out / "exp2.csv", expected["exp2.csv"])) == 4  # goal and regrasp, off and on
+    exp2_rows = read_csv(out / "exp2.csv", expected["exp2.csv"])
+    # goal and regrasp, each unguided once and guided by each cue
+    assert sorted((r["operator"], r["guidance"], r["cue"]) for r in exp2_rows) == sorted(
+        (o, g, c) for o in ("goal", "regrasp") for g, c in (("off", ""), ("on", "paper"), ("on", "admissible")))
     for png in ("two_link.png", "exp1.png", "exp2.png", "accuracy.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"]({png})" in (out / "report.md").read_text()
@@ -69,10 +72,12 @@ def test_from_csv_without_csv_is_a_one_line_error(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argument", [["--points", "1"], ["--trials", "0"], ["--duration", "-1"],
-                                      ["--trajectories", "t4"]])
+                                      ["--trajectories", "t4"], ["--operators", "goal,pilot"],
+                                      ["--cues", "paper,global"], ["--cues", "paper,paper"]])
 def test_bad_options_exit_2(tmp_path, capsys, argument):
     assert cli.main(["all", "--out", str(tmp_path)] + argument) == 2
-    assert len(capsys.readouterr().err.strip().splitlines()) == 1
+    error = capsys.readouterr().err.strip()
+    assert len(error.splitlines()) == 1 and argument[0] in error
 
 
 def test_two_link_claim_direction(reduced_run):
@@ -186,10 +191,11 @@ def test_lost_motion_of_each_arm_by_hand():
 
     rows = [row("t1", "goal", "off", 0.001), row("t1", "goal", "off", 0.004), row("t1", "goal", "off", 0.0045),
             row("t1", "goal", "on", 0.001), row("t1", "goal", "on", float("nan")), row("t2", "goal", "on", 0.0021)]
-    assert report._lost_motion_by_arm(rows) == {("t1", "goal", "off"): 0.004, ("t1", "goal", "on"): 0.001,
-                                                ("t2", "goal", "on"): 0.0021}
+    # guided rows of runs before the cue column were guided by the paper's cue
+    assert report._lost_motion_by_arm(rows) == {("t1", "goal", "off"): 0.004, ("t1", "goal", "paper"): 0.001,
+                                                ("t2", "goal", "paper"): 0.0021}
     checks = report._exp2_checks(rows, None)
-    assert checks[-1] == "- Arms whose median lost motion exceeds 2 mm: T1 goal off, T2 goal on."
+    assert checks[-1] == "- Arms whose median lost motion exceeds 2 mm: T1 goal off, T2 goal paper."
 
 
 def test_slave_status_time_from_its_diagnostics_by_hand(monkeypatch):
@@ -234,13 +240,32 @@ def test_regrasp_discussion_counts_the_grasps_that_hold_the_box_and_says_why_H_r
             row("on", 0, 0.0), row("on", 1, 0.04), row("on", 2, 0.05)]
     comparison = {"mean_off": 18.0, "mean_on": 28.0, "reduction": -0.55, "paper_reduction": 0.87}
     model = ObjectModel.load("box")
-    first, why = report._regrasp_discussion("t2", rows, comparison, model)
+    first, why = report._regrasp_discussion("t2", "paper", rows, comparison, model)
     assert "(-55 %, paper 87 %)" in first and "0 of 3 guided trials ended on another face" in first
-    assert "1 of 3 on a grasp that holds the box (within 2 mm" in first
+    assert "1 of 3 on a grasp that holds the box (within 2 mm" in first and "1 of the 3 ok ones" in first
     assert "counts 1 that do not" in first  # trial 1; trial 2's pair is not ok, so not counted
     assert "H rose with guidance" in why and "a median 7.0 mm from an admissible grasp" in why
     comparison["reduction"] = 0.2
-    assert len(report._regrasp_discussion("t2", rows, comparison, model)) == 1
+    assert len(report._regrasp_discussion("t2", "paper", rows, comparison, model)) == 1
+
+
+def test_each_cue_is_paired_with_the_same_unguided_trials():
+    """Two cues, one unguided run per trial: each cue's pairs are its own rows beside the same
+    unguided ones, and a trial whose unguided row is not ok leaves every cue's pairs."""
+    def row(cue, trial, H, status="ok"):
+        return {"trajectory": "t2", "operator": "regrasp", "guidance": "off" if cue == "" else "on", "cue": cue,
+                "trial": trial, "H": H, "joint_velocity_integral": 1.0, "status": status}
+
+    rows = [row("", 0, 10.0), row("paper", 0, 12.0), row("admissible", 0, 4.0),
+            row("", 1, 20.0), row("paper", 1, 22.0), row("admissible", 1, 5.0),
+            row("", 2, 30.0, "joint_limits"), row("paper", 2, 1.0), row("admissible", 2, 1.0)]
+    for cue, expected in (("paper", [12.0, 22.0]), ("admissible", [4.0, 5.0])):
+        off, on = exp2.pairs(rows, "t2", "regrasp", "H", cue)
+        assert off.tolist() == [10.0, 20.0] and on.tolist() == expected
+    entries = {(c["cue"], c["measure"]): c for c in exp2.compare(rows)}
+    assert set(entries) == {(c, m) for c in ("paper", "admissible") for m in exp2.MEASURES}
+    assert entries[("admissible", "H")]["reduction"] == pytest.approx(1 - 4.5 / 15.0)
+    assert entries[("paper", "H")]["not_ok_off"] == 1 and entries[("paper", "H")]["not_ok_on"] == 0
 
 
 def test_lost_motion_discussion_tells_the_guards_and_halts_from_stalls():

@@ -75,6 +75,8 @@ def parser() -> argparse.ArgumentParser:
                         "raise it on a loaded machine)")
     p.add_argument("--operators", default=",".join(exp2.OPERATORS),
                    help="exp2: comma-separated operator models (goal, regrasp; default both)")
+    p.add_argument("--cues", default=",".join(exp2.CUES),
+                   help="exp2: comma-separated cues of the guided runs (paper, admissible; default both)")
     return p
 
 
@@ -105,6 +107,11 @@ def _check(args: argparse.Namespace) -> None:
         raise InputError("--operators", "", f"expected a comma-separated subset of {','.join(exp2.OPERATORS)}, "
                                             f"got {args.operators!r}")
     args.operators = operators
+    cues = tuple(c.strip() for c in args.cues.split(",") if c.strip())
+    if not cues or any(c not in exp2.CUES for c in cues) or len(set(cues)) < len(cues):
+        raise InputError("--cues", "", f"expected a comma-separated subset of {','.join(exp2.CUES)}, "
+                                       f"got {args.cues!r}")
+    args.cues = cues
 
 
 def run(args: argparse.Namespace) -> Path:
@@ -146,10 +153,11 @@ def run(args: argparse.Namespace) -> Path:
             info = {"trajectory": exp1.TRAJECTORY, "duration_s": args.exp1_duration, "operator": "passive",
                     "grasp_moved": moved}
         elif name == "exp2":
-            rows = exp2.run(args.trials, args.duration, args.trajectories, trials_runner, args.operators)
+            rows = exp2.run(args.trials, args.duration, args.trajectories, trials_runner, args.operators, args.cues)
             write_csv(out / report.CSV["exp2"], exp2.COLUMNS, rows)
             info = {"trials": args.trials, "duration_s": args.duration, "operators": list(args.operators),
-                    "trajectories": list(args.trajectories), "scene": scene.name}
+                    "cues": list(args.cues), "object": exp2.OBJECT, "trajectories": list(args.trajectories),
+                    "scene": scene.name}
         elif name == "exp3":
             rows, info = exp3.run(args.trials, args.duration, args.trajectories, trials_runner)
             write_csv(out / report.CSV["exp3"], exp3.COLUMNS, rows)

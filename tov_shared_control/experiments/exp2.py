@@ -3,7 +3,10 @@
 For each trajectory and operator model (``goal``: the bounded spring towards the intended
 grasp; ``regrasp``: :class:`..teleop.regrasp.RegraspOperator`, who yields to the cue onto an
 admissible grasp of the box), ``trials`` approaches aiming at an intuitive top grasp (seeded
-variation, :func:`.trials.variation`), each run once without and once with the cue. A row
+variation, :func:`.trials.variation`), each run once without the cue and once with each cue of
+``CUES``: ``paper`` (∇H as it is: the reproduction) and ``admissible`` (∇H on the box's
+admissible grasps, ``constraint: admissible``, the recommended setting). The unguided run is
+the same for every cue, so it runs once and pairs with each. A row
 (``COLUMNS``) is where the approach ended: the grasp ``oTg``, its ``H`` (the cue node's last
 ``/tov/cost``) and joint velocity integral, the status of its joint path from the slave's
 final joint values ``q_final``, the largest cue force of the trial, the grasp's distance from
@@ -14,8 +17,9 @@ command_timeout). Motion lost to either is lost by design; motion a shorter stal
 arm is made up by its drift correction.
 
 Only rows with status ``ok`` are successes: a grasp whose path leaves the joint limits (or has
-no joint path) is reported with its status and left out of the means and the tests. Trials
-are paired by seed (same start, same intent, same stiffness with and without the cue), so
+no joint path) is reported with its status and left out of the means and the tests. A row's
+condition (:func:`condition`) is ``off`` or its cue. Trials are paired by seed (same start,
+same intent, same stiffness with and without the cue), so
 the tests are the paired t test and the Wilcoxon signed-rank test over the pairs in which
 both rows are ok, beside Welch's t test and the Mann–Whitney U test (all two-sided). The
 reduction is ``1 − mean(with)/mean(without)`` over the same pairs.
@@ -33,16 +37,20 @@ from ..grasps.grasp_set import ObjectModel
 from ..geometry.lie import inverse, make_transform, matrix_to_quaternion, quaternion_to_matrix
 from ..geometry.path import PAPER_TRAJECTORIES, ObjectPath
 from ..costs.tov import TOVProblem
+from .simulation import Shaping
 from .progress import ProgressBar
 from .runner import Runner, viper
 from .simulation import SAMPLES
 from .trials import trial, variation
 
 OPERATORS = ("goal", "regrasp")
-COLUMNS = ("trajectory", "guidance", "trial", "operator", "H", "joint_velocity_integral",
+CUES = {"paper": Shaping(), "admissible": Shaping(constraint="admissible")}
+UNGUIDED = "off"
+COLUMNS = ("trajectory", "guidance", "cue", "trial", "operator", "H", "joint_velocity_integral",
            "grasp_x", "grasp_y", "grasp_z", "grasp_qx", "grasp_qy", "grasp_qz", "grasp_qw",
            "max_cue_force", "status", "distance_to_admissible", "lost_motion", "q_final", "refused_time",
            "halted_time")
+REQUIRED = tuple(c for c in COLUMNS if c != "cue")  # runs before the cue column had the paper's cue only
 MEASURES = ("H", "joint_velocity_integral")
 PAPER_REDUCTION = {  # §V-B: reduction with guidance w.r.t. without (fraction); t3 "similar"
     "t1": {"H": 0.40, "joint_velocity_integral": 0.25},
@@ -54,28 +62,39 @@ RECOMPUTATION_TOLERANCE = 0.02
 
 
 def run(trials: int = 6, duration: float = 15.0, trajectories=PAPER_TRAJECTORIES,
-        runner: Runner | None = None, operators=OPERATORS) -> list[dict]:
+        runner: Runner | None = None, operators=OPERATORS, cues=tuple(CUES)) -> list[dict]:
     runner = runner or Runner()
     model = ObjectModel.load(OBJECT)
-    bar = ProgressBar(len(trajectories) * len(operators) * trials * 2, "exp2")
+    conditions = (UNGUIDED, *cues)
+    bar = ProgressBar(len(trajectories) * len(operators) * trials * len(conditions), "exp2")
     rows = []
     for index, name in enumerate(trajectories):
         for operator in operators:
             for number in range(trials):
                 approach = variation(index, number)
-                for guidance in (False, True):
-                    label = f"exp2_{name}_{operator}_{'on' if guidance else 'off'}_{number}"
-                    trace = runner(trial(approach, duration, guidance, operator=operator), name, label,
-                                   history=False)
-                    rows.append(row(name, guidance, number, operator, trace, model))
+                for cue in conditions:
+                    guidance = cue != UNGUIDED
+                    shaping = CUES[cue] if guidance else Shaping()
+                    label = f"exp2_{name}_{operator}_{cue}_{number}"
+                    trace = runner(trial(approach, duration, guidance, shaping=shaping, operator=operator), name,
+                                   label, history=False)
+                    rows.append(row(name, cue, number, operator, trace, model))
                     bar.update()
     bar.close()
     return rows
 
 
-def row(trajectory: str, guidance: bool, number: int, operator: str, trace, model: ObjectModel) -> dict:
+def condition(r: dict) -> str:
+    """A row's condition: ``off``, or the cue it was guided by (``paper`` in runs before the cue column)."""
+    if r["guidance"] == UNGUIDED:
+        return UNGUIDED
+    return r.get("cue") or "paper"
+
+
+def row(trajectory: str, cue: str, number: int, operator: str, trace, model: ObjectModel) -> dict:
     grasp = trace.final_grasp
-    entry = {"trajectory": trajectory, "guidance": "on" if guidance else "off", "trial": number,
+    entry = {"trajectory": trajectory, "guidance": "off" if cue == UNGUIDED else "on",
+             "cue": "" if cue == UNGUIDED else cue, "trial": number,
              "operator": operator, "H": trace.final_H,
              "joint_velocity_integral": trace.final_joint_velocity_integral,
              "max_cue_force": trace.max_cue_force, "status": trace.status, "lost_motion": trace.lost_motion,
@@ -92,14 +111,21 @@ def row(trajectory: str, guidance: bool, number: int, operator: str, trace, mode
     return entry
 
 
-def pairs(rows: list[dict], trajectory: str, operator: str, measure: str) -> tuple[np.ndarray, np.ndarray]:
-    """``(without, with)`` of ``measure`` over the trials whose two rows are both ``ok``."""
-    arm = {(r["guidance"], int(r["trial"])): r for r in rows
+def pairs(rows: list[dict], trajectory: str, operator: str, measure: str,
+          cue: str = "paper") -> tuple[np.ndarray, np.ndarray]:
+    """``(without, with cue)`` of ``measure`` over the trials whose two rows are both ``ok``."""
+    arm = {(condition(r), int(r["trial"])): r for r in rows
            if r["trajectory"] == trajectory and r.get("operator", "goal") == operator}
     numbers = sorted({n for _, n in arm})
-    kept = [n for n in numbers if all((g, n) in arm and arm[(g, n)].get("status", "ok") == "ok" for g in ("off", "on"))]
-    return (np.array([float(arm[("off", n)][measure]) for n in kept]),
-            np.array([float(arm[("on", n)][measure]) for n in kept]))
+    kept = [n for n in numbers
+            if all((c, n) in arm and arm[(c, n)].get("status", "ok") == "ok" for c in (UNGUIDED, cue))]
+    return (np.array([float(arm[(UNGUIDED, n)][measure]) for n in kept]),
+            np.array([float(arm[(cue, n)][measure]) for n in kept]))
+
+
+def cues_of(rows: list[dict]) -> list[str]:
+    """The cues the guided rows were run with, in their order."""
+    return list(dict.fromkeys(condition(r) for r in rows if condition(r) != UNGUIDED))
 
 
 def tests(off: np.ndarray, on: np.ndarray) -> dict:
@@ -120,19 +146,19 @@ def tests(off: np.ndarray, on: np.ndarray) -> dict:
 
 
 def compare(rows: list[dict]) -> list[dict]:
-    """Per trajectory, operator and measure: the ok pairs' means, sds, reduction and tests."""
+    """Per trajectory, operator, cue and measure: the ok pairs' means, sds, reduction and tests."""
     out = []
     for name in dict.fromkeys(r["trajectory"] for r in rows):
         for operator in dict.fromkeys(r.get("operator", "goal") for r in rows):
             arm = [r for r in rows if r["trajectory"] == name and r.get("operator", "goal") == operator]
             if not arm:
                 continue
-            not_ok = {g: sum(1 for r in arm if r["guidance"] == g and r.get("status", "ok") != "ok")
-                      for g in ("off", "on")}
-            for measure in MEASURES:
-                off, on = pairs(rows, name, operator, measure)
-                entry = {"trajectory": name, "operator": operator, "measure": measure, "pairs": len(off),
-                         "not_ok_off": not_ok["off"], "not_ok_on": not_ok["on"],
+            not_ok = {c: sum(1 for r in arm if condition(r) == c and r.get("status", "ok") != "ok")
+                      for c in (UNGUIDED, *cues_of(arm))}
+            for cue, measure in ((c, m) for c in cues_of(arm) for m in MEASURES):
+                off, on = pairs(rows, name, operator, measure, cue)
+                entry = {"trajectory": name, "operator": operator, "cue": cue, "measure": measure, "pairs": len(off),
+                         "not_ok_off": not_ok[UNGUIDED], "not_ok_on": not_ok[cue],
                          "mean_off": _mean(off), "sd_off": _sd(off), "mean_on": _mean(on), "sd_on": _sd(on),
                          "paper_reduction": PAPER_REDUCTION.get(name, {}).get(measure, float("nan"))}
                 entry["reduction"] = (1.0 - entry["mean_on"] / entry["mean_off"]

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse, Polygon  # noqa: E402
 
-from . import exp3, two_link  # noqa: E402
+from . import exp2, exp3, two_link  # noqa: E402
 from .tables import column  # noqa: E402
 
 ELLIPSE_SCALE = 0.15
@@ -125,17 +125,18 @@ def _grouped_bars(axis, rows: list[dict], measure: str, key: str, groups, label:
     axis.legend(fontsize=8)
 
 
-EXP2_STYLE = {("goal", "off"): "0.7", ("goal", "on"): "tab:blue", ("regrasp", "off"): "0.45",
-              ("regrasp", "on"): "tab:orange"}
+EXP2_STYLE = {("goal", "off"): "0.7", ("goal", "paper"): "tab:blue", ("goal", "admissible"): "tab:cyan",
+              ("regrasp", "off"): "0.45", ("regrasp", "paper"): "tab:orange", ("regrasp", "admissible"): "tab:red"}
 
 
 def exp2_figure(rows: list[dict], file: Path) -> Path:
     """Fig. 7: mean ± sd of the joint velocity integral (left) and of H (right, log scale) per
-    operator model and guidance, over the trials whose final grasp has status ok."""
+    operator model and condition (unguided or the cue), over the trials whose final grasp has status ok."""
     figure, axes = plt.subplots(1, 2, figsize=(11, 4))
-    ok = [{**r, "arm": (r.get("operator", "goal"), r["guidance"])} for r in rows if r.get("status", "ok") == "ok"]
+    ok = [{**r, "arm": (r.get("operator", "goal"), exp2.condition(r))} for r in rows if r.get("status", "ok") == "ok"]
     arms = list(dict.fromkeys(r["arm"] for r in ok))
-    groups = [(arm, f"{arm[0]}, guidance {arm[1]}", EXP2_STYLE.get(arm, "0.3")) for arm in arms]
+    labels = {"off": "unguided", "paper": "paper's cue", "admissible": "admissible cue"}
+    groups = [(arm, f"{arm[0]}, {labels.get(arm[1], arm[1])}", EXP2_STYLE.get(arm, "0.3")) for arm in arms]
     _grouped_bars(axes[0], ok, "joint_velocity_integral", "arm", groups, "joint velocity integral [rad]")
     _grouped_bars(axes[1], ok, "H", "arm", groups, "H")
     axes[1].set_yscale("log")

@@ -33,7 +33,7 @@ SECTIONS = {"two_link": ("two_link", "two_link_path"), "exp1": ("exp1", "exp1_pa
             "exp2": ("exp2",), "accuracy": ("accuracy",), "exp3": ("exp3",), "collision": ("collision",),
             "scene": ("scene",)}
 COLUMNS = {"two_link": two_link.COLUMNS, "two_link_path": two_link.PATH_COLUMNS, "exp1": exp1.COLUMNS,
-           "exp1_paper": exp1.COLUMNS, "exp2": exp2.COLUMNS, "accuracy": accuracy.COLUMNS,
+           "exp1_paper": exp1.COLUMNS, "exp2": exp2.REQUIRED, "accuracy": accuracy.COLUMNS,
            "exp3": exp3.COLUMNS, "collision": collision.COLUMNS, "scene": scene_scan.COLUMNS}
 
 
@@ -220,46 +220,49 @@ def _exp1(out: Path, tables: dict[str, list[dict]], setup: dict, session: bool) 
 
 
 def _exp2(out: Path, rows: list[dict], setup: dict, node_system: dict) -> str:
+    from ..grasps.grasp_set import ObjectModel
+
     figure = figures.exp2_figure(rows, out / "exp2.png")
     comparison = exp2.compare(rows)
+    # the set the run judged its grasps by; runs before the object was recorded used the earlier set
+    model = ObjectModel.load(setup.get("object", "box_face_normal"))
     scene = node_system.get("scene", {}).get("name", setup.get("scene", "?"))
     lines = ["## Experiment 2: three trajectories with and without guidance (paper Fig. 7)", "",
              f"Scene **{scene}**; {setup.get('trials', '?')} trials per trajectory, operator model and condition, "
              f"{_fmt(setup.get('duration_s'))} s per trial; operators: `goal` (bounded spring to the intended grasp) "
-             "and `regrasp` (yields to the cue onto an admissible grasp of the box). Only trials whose final grasp has "
+             "and `regrasp` (yields to the cue onto an admissible grasp of the box); cues: `paper` (∇H as it is, the "
+             "reproduction) and `admissible` (∇H on the box's admissible grasps), each paired with the same unguided "
+             "run. Only trials whose final grasp has "
              "status ok count; a trial pair enters the numbers when both its rows are ok. Reduction = "
              "1 − mean(with)/mean(without) over those pairs; p-values two-sided: paired t and Wilcoxon signed-rank "
              "(trials paired by seed), Welch's t and Mann–Whitney U.", "",
-             "| trajectory | operator | measure | paper | ours | pairs | not ok off/on | without: mean ± sd | "
+             "| trajectory | operator | cue | measure | paper | ours | pairs | not ok off/on | without: mean ± sd | "
              "with: mean ± sd | paired t p | Wilcoxon p | Welch p | Mann–Whitney p |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     names = {"H": "H", "joint_velocity_integral": "joint velocity"}
     for c in comparison:
         paper = "~0 %" if c["trajectory"] == "t3" else _percent(c["paper_reduction"])
-        lines.append(f"| {c['trajectory'].upper()} | {c['operator']} | {names[c['measure']]} | {paper} | "
+        lines.append(f"| {c['trajectory'].upper()} | {c['operator']} | {c['cue']} | {names[c['measure']]} | {paper} | "
                      f"**{_percent(c['reduction'])}** | {c['pairs']} | {c['not_ok_off']}/{c['not_ok_on']} | "
                      f"{_fmt(c['mean_off'])} ± {_fmt(c['sd_off'])} | {_fmt(c['mean_on'])} ± {_fmt(c['sd_on'])} | "
                      f"{_fmt(c['paired_t_p'], 2)} | {_fmt(c['wilcoxon_p'], 2)} | {_fmt(c['welch_p'], 2)} | "
                      f"{_fmt(c['mann_whitney_p'], 2)} |")
     lines += ["", f"![experiment 2]({figure.name})", "", "### Per arm", "",
-              "| trajectory | operator | guidance | statuses | max \\|f\\| [N] | median distance to admissible [mm] | "
+              "| trajectory | operator | condition | statuses | max \\|f\\| [N] | median distance to admissible [mm] | "
               "median lost motion [mm] | trials with a guard refusing / the slave halted | final faces |",
               "|---|---|---|---|---|---|---|---|---|"]
-    lines += _exp2_arms(rows)
+    lines += _exp2_arms(rows, model)
     lines += ["", "### Checks", ""]
     lines += _exp2_checks(rows, node_system.get("scene"))
     lines += ["", "### What the numbers say", ""]
-    lines += _exp2_discussion(rows, comparison)
+    lines += _exp2_discussion(rows, comparison, model)
     return "\n".join(lines)
 
 
-def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
+def _exp2_discussion(rows: list[dict], comparison: list[dict], model: ObjectModel) -> list[str]:
     """Sentences computed from the rows: the unguided baselines, the paired tests' floor, the two
     unguided arms (the same operator), the re-grasps, the lost motion."""
-    from ..grasps.grasp_set import ObjectModel
-
-    model = ObjectModel.load(exp2.OBJECT)
-    by = {(c["trajectory"], c["operator"], c["measure"]): c for c in comparison}
+    by = {(c["trajectory"], c["operator"], c["cue"], c["measure"]): c for c in comparison}
     names = list(dict.fromkeys(r["trajectory"] for r in rows))
     out = []
     pairs = min((c["pairs"] for c in comparison), default=0)
@@ -269,7 +272,7 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                    "The paired t test has no such floor but assumes normal differences.")
     off = {}
     for t in names:
-        goal, regrasp = ({int(r["trial"]): float(r["H"]) for r in _arm(rows, t, o, "off")
+        goal, regrasp = ({int(r["trial"]): float(r["H"]) for r in _arm(rows, t, o, exp2.UNGUIDED)
                           if r.get("status", "ok") == "ok"} for o in ("goal", "regrasp"))
         common = sorted(set(goal) & set(regrasp))
         if common:
@@ -285,16 +288,18 @@ def _exp2_discussion(rows: list[dict], comparison: list[dict]) -> list[str]:
                        "deterministic (message timing and scheduling vary from run to run), which moves the final "
                        "grasp, and near T2's singularity H changes fast with the grasp.")
     for t in names:
-        c = by.get((t, "regrasp", "H"))
-        if c is not None:
-            out += _regrasp_discussion(t, rows, c, model)
+        for cue in exp2.cues_of(rows):
+            c = by.get((t, "regrasp", cue, "H"))
+            if c is not None:
+                out += _regrasp_discussion(t, cue, rows, c, model)
     out += _lost_motion_discussion(rows)
     return out
 
 
 def _arm_of(row: dict) -> tuple[str, str, str]:
-    """A row's arm ``(trajectory, operator, guidance)`` (``goal`` for rows of runs before the operator column)."""
-    return row["trajectory"], row.get("operator", "goal"), row["guidance"]
+    """A row's arm ``(trajectory, operator, condition)`` (``goal`` for rows of runs before the operator
+    column; the condition is ``off`` or the cue, :func:`.exp2.condition`)."""
+    return row["trajectory"], row.get("operator", "goal"), exp2.condition(row)
 
 
 def _arms(rows: list[dict]) -> list[tuple[str, str, str]]:
@@ -302,27 +307,32 @@ def _arms(rows: list[dict]) -> list[tuple[str, str, str]]:
     return list(dict.fromkeys(map(_arm_of, rows)))
 
 
-def _arm(rows: list[dict], trajectory: str, operator: str, guidance: str) -> list[dict]:
-    """The rows of one arm ``(trajectory, operator, guidance)``."""
-    return [r for r in rows if _arm_of(r) == (trajectory, operator, guidance)]
+def _arm(rows: list[dict], trajectory: str, operator: str, condition: str) -> list[dict]:
+    """The rows of one arm ``(trajectory, operator, condition)``."""
+    return [r for r in rows if _arm_of(r) == (trajectory, operator, condition)]
 
 
-def _regrasp_discussion(trajectory: str, rows: list[dict], comparison: dict, model: ObjectModel) -> list[str]:
-    """Where the re-grasping operator's guided grasps ended (face, on the admissible set or not)
-    and, when H rose with guidance, why."""
-    on = [r for r in _arm(rows, trajectory, "regrasp", "on") if np.isfinite(float(r["grasp_x"]))]
-    off = _arm(rows, trajectory, "regrasp", "off")
+def _regrasp_discussion(trajectory: str, cue: str, rows: list[dict], comparison: dict,
+                        model: ObjectModel) -> list[str]:
+    """Where the re-grasping operator's grasps guided by ``cue`` ended (face, on the admissible
+    set or not: the share of guided trials that end on a grasp that holds the box, within
+    ``HOLDS_OBJECT``, of all of them and of the ok ones) and, when H rose with guidance, why."""
+    on = [r for r in _arm(rows, trajectory, "regrasp", cue) if np.isfinite(float(r["grasp_x"]))]
+    off = _arm(rows, trajectory, "regrasp", exp2.UNGUIDED)
     if not on:
         return []
     moved = sum(1 for r in on if model.nearest(exp2.grasp_of(r)).face != "+z")
     holding = sum(1 for r in on if float(r["distance_to_admissible"]) <= HOLDS_OBJECT)
-    _, paired_on = exp2.pairs(rows, trajectory, "regrasp", "distance_to_admissible")  # the ok pairs the numbers use
+    ok = [r for r in on if r.get("status", "ok") == "ok"]
+    holding_ok = sum(1 for r in ok if float(r["distance_to_admissible"]) <= HOLDS_OBJECT)
+    _, paired_on = exp2.pairs(rows, trajectory, "regrasp", "distance_to_admissible", cue)  # the pairs the numbers use
     counted_loose = int(np.sum(paired_on > HOLDS_OBJECT))
     paper = "~0 %" if trajectory == "t3" else _percent(comparison["paper_reduction"])
-    out = [f"- **{trajectory.upper()}, re-grasping operator:** H {_fmt(comparison['mean_off'])} → "
+    out = [f"- **{trajectory.upper()}, re-grasping operator, {cue} cue:** H {_fmt(comparison['mean_off'])} → "
            f"{_fmt(comparison['mean_on'])} ({_percent(comparison['reduction'])}, paper {paper}); "
            f"{moved} of {len(on)} guided trials ended on another face than the top one; {holding} of {len(on)} "
-           f"on a grasp that holds the box (within {1000 * HOLDS_OBJECT:.0f} mm of an admissible grasp)"
+           f"on a grasp that holds the box (within {1000 * HOLDS_OBJECT:.0f} mm of an admissible grasp), "
+           f"{holding_ok} of the {len(ok)} ok ones"
            + (f"; the reduction above counts {counted_loose} that do not (ok rows of ok pairs)."
               if counted_loose else ".")]
     if comparison["reduction"] < 0 and off:
@@ -399,10 +409,7 @@ def _halting(rows: list[dict]) -> list[dict]:
     return [r for r in rows if _seconds(r, "halted_time") > 0.0]
 
 
-def _exp2_arms(rows: list[dict]) -> list[str]:
-    from ..grasps.grasp_set import ObjectModel
-
-    model = ObjectModel.load(exp2.OBJECT)
+def _exp2_arms(rows: list[dict], model: ObjectModel) -> list[str]:
     out = []
     for trajectory, operator, guidance in _arms(rows):
         arm = _arm(rows, trajectory, operator, guidance)
