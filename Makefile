@@ -22,7 +22,8 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml $(SOURCES)
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/tov_session --trajectory t2 --operator goal --guidance on --duration 45 --bag bags/demo
+	$(BIN)/tov_session --scene paper --trajectory t2 --operator regrasp --guidance on \
+		--set tov_cue.constraint=admissible --duration 45 --bag bags/demo
 
 test: lint
 	$(BIN)/python -m pytest
