@@ -76,7 +76,7 @@ def test_bottom_face_is_not_graspable_and_side_rolls_are_limited_by_the_opening(
     rolls = {face: sorted(round(math.degrees(c.lower[2])) for c in MODEL.charts if c.face.name == face)
              for face in ("+z", "+x", "+y")}
     assert rolls == {"+z": [-90, 0, 90, 180], "+x": [0, 180], "+y": [-90, 90]}
-    assert all(chart.turns and chart.lower[4] < 0.0 < chart.upper[4] for chart in MODEL.charts)
+    assert all(chart.roll_step and chart.lower[4] < 0.0 < chart.upper[4] for chart in MODEL.charts)
 
 
 @settings(max_examples=40, deadline=None)

@@ -198,15 +198,15 @@ class Chart:
         return not np.isfinite(self.lower[2])
 
     @cached_property
-    def turns(self) -> bool:
-        """The chart's free rotation is the turn ψ about the closing axis (its roll is a step)."""
+    def roll_step(self) -> bool:
+        """The roll is a step: the chart's free angle, if any, is the turn ψ about the closing axis."""
         return bool(self.lower[2] == self.upper[2])
 
     @cached_property
     def closing_faces(self) -> str:
         """The pair of box faces the fingers close on, ``"+y/-y"``; ``""`` for a roll interval
         (the fingers close across edges except at its steps along them)."""
-        if not self.turns:
+        if not self.roll_step:
             return ""
         closing = self.face.rolled(self.lower[2])[:, 1]
         axis = int(np.argmax(np.abs(closing)))
@@ -512,7 +512,7 @@ class ObjectModel:
             uvd = face.translation(box_pose)
             roll_hat, roll_amplitude, roll_rest = _nearest_angle(face.rotation0.T @ box_pose[:3, :3], 2)
             for chart in charts:
-                if chart.turns:
+                if chart.roll_step:
                     angle_hat, amplitude, rest = _nearest_angle(face.rolled(chart.lower[2]).T @ box_pose[:3, :3], 1)
                     p = chart.clip(np.array([uvd[0], uvd[1], chart.lower[2], uvd[2], angle_hat]))
                     angle = p[4]
@@ -535,7 +535,7 @@ class ObjectModel:
         face = chart.face
         rotation = self.com_pose[:3, :3] @ np.asarray(grasp)[:3, :3]  # gripper in the box frame
         # the closing axis: the chart's for a roll step, else the grasp's own y (ψ is fixed there)
-        closing = face.rolled(chart.lower[2])[:, 1] if chart.turns else rotation[:, 1]
+        closing = face.rolled(chart.lower[2])[:, 1] if chart.roll_step else rotation[:, 1]
         basis = np.zeros((6, 5))
         basis[:3, 0], basis[:3, 1], basis[:3, 3] = rotation.T @ face.e1, rotation.T @ face.e2, rotation.T @ face.normal
         basis[3:, 2] = rotation.T @ -face.normal
