@@ -86,8 +86,10 @@ def test_the_packaged_ranges_clear_box_and_table_and_are_tight_where_the_palm_st
                 tight.add((chart.face.name, round(math.degrees(chart.lower[2]))))
             else:
                 assert not any(lowest_palm_point_over_the_face(MODEL, hand, chart, p) for p in corners)
-    # the top grasp's closing axis (box y, roll ±90°) and every side face are tight
-    assert {("+z", 90), ("+z", -90), ("+x", 0), ("-y", 90)} <= tight
+    # tight everywhere but on the top face closing along x (roll 0, 180), where the face is only
+    # 0.05 across the hand's lean and the palm corner leaves it first
+    every = {(chart.face.name, round(math.degrees(chart.lower[2]))) for chart in MODEL.charts}
+    assert tight == every - {("+z", 0), ("+z", 180)}
 
 
 def test_the_top_faces_range_is_the_palm_corner_on_the_face_plane():
