@@ -203,12 +203,17 @@ class Chart:
         return bool(self.lower[2] == self.upper[2])
 
     @cached_property
+    def frame(self) -> np.ndarray:
+        """``R₀ R_z(φ)`` of a roll step (columns ``m``, the closing axis, ``−n`` in the box frame)."""
+        return self.face.rolled(self.lower[2])
+
+    @cached_property
     def closing_faces(self) -> str:
         """The pair of box faces the fingers close on, ``"+y/-y"``; ``""`` for a roll interval
         (the fingers close across edges except at its steps along them)."""
         if not self.roll_step:
             return ""
-        closing = self.face.rolled(self.lower[2])[:, 1]
+        closing = self.frame[:, 1]
         axis = int(np.argmax(np.abs(closing)))
         if abs(abs(closing[axis]) - 1.0) > 1e-9:
             return ""
@@ -249,8 +254,13 @@ class Face:
         """``R₀ = [e2 e1 −n]``."""
         return np.column_stack([self.e2, self.e1, -self.normal])
 
+    @property
+    def reach(self) -> tuple[float, float]:
+        """How far the tool point may go from the face centre along ``e1`` and ``e2``: ``|u|, |v|`` bounds."""
+        return 0.5 * self.width[0] - self.margin, 0.5 * self.width[1] - self.margin
+
     def charts(self) -> list[Chart]:
-        half_a, half_b = 0.5 * self.width[0] - self.margin, 0.5 * self.width[1] - self.margin
+        half_a, half_b = self.reach
         return [Chart(self, np.array([-half_a, -half_b, lo, self.standoff[0], turn_lo]),
                       np.array([half_a, half_b, hi, self.standoff[1], turn_hi]))
                 for (lo, hi), (turn_lo, turn_hi) in zip(self.rolls, self.turns)]
@@ -276,18 +286,19 @@ def turned(face: Face, hand: Hand, size: np.ndarray, support: str | None) -> Fac
     plane at the deepest standoff, (b) the table under ``support``); a roll whose closing axis
     is along the support's normal is dropped (one finger would be under the box)."""
     bound = hand.face_bound(face.standoff[0])
+    if support is not None:  # the same translations for every roll of the face
+        sigma, _, _, axis = _face_axes(support)
+        half_a, half_b = face.reach
+        highest = (face.centre @ sigma + half_a * abs(face.e1 @ sigma) + half_b * abs(face.e2 @ sigma)
+                   + max(d * (face.normal @ sigma) for d in face.standoff))  # max over the chart of t·σ
+        kappa = (0.5 * float(size[axis]) - highest) / hand.reach
     rolls, turns = [], []
     for roll, _ in face.rolls:
         lo, hi = -bound, bound
         if support is not None:
-            sigma, _, _, axis = _face_axes(support)
             rolled = face.rolled(roll)
             if abs(rolled[:, 1] @ sigma) > 0.5:
                 continue
-            half_a, half_b = 0.5 * face.width[0] - face.margin, 0.5 * face.width[1] - face.margin
-            highest = (face.centre @ sigma + half_a * abs(face.e1 @ sigma) + half_b * abs(face.e2 @ sigma)
-                       + max(d * (face.normal @ sigma) for d in face.standoff))  # max over the chart of t·σ
-            kappa = (0.5 * float(size[axis]) - highest) / hand.reach
             # κ ≥ 0 ≥ n·σ (margin ≥ 0, the support face is not graspable): ψ = 0 is always allowed
             allowed = support_interval(float(face.normal @ sigma), float(rolled[:, 0] @ sigma), kappa)
             lo, hi = max(lo, allowed[0]), min(hi, allowed[1])
@@ -508,17 +519,19 @@ class ObjectModel:
         grasp = np.asarray(grasp, dtype=float)
         box_pose = self.com_pose @ grasp  # B⁻¹ X
         best_key, best = math.inf, None
+        rotation = box_pose[:3, :3]
         for face, charts in self._face_charts:
             uvd = face.translation(box_pose)
-            roll_hat, roll_amplitude, roll_rest = _nearest_angle(face.rotation0.T @ box_pose[:3, :3], 2)
+            roll = None  # the face's nearest roll, shared by its roll intervals: computed once, if needed
             for chart in charts:
                 if chart.roll_step:
-                    angle_hat, amplitude, rest = _nearest_angle(face.rolled(chart.lower[2]).T @ box_pose[:3, :3], 1)
+                    angle_hat, amplitude, rest = _nearest_angle(chart.frame.T @ rotation, 1)
                     p = chart.clip(np.array([uvd[0], uvd[1], chart.lower[2], uvd[2], angle_hat]))
                     angle = p[4]
                 else:
-                    angle_hat, amplitude, rest = roll_hat, roll_amplitude, roll_rest
-                    p = chart.clip(np.array([uvd[0], uvd[1], roll_hat, uvd[2], 0.0]))
+                    roll = roll or _nearest_angle(face.rotation0.T @ rotation, 2)
+                    angle_hat, amplitude, rest = roll
+                    p = chart.clip(np.array([uvd[0], uvd[1], angle_hat, uvd[2], 0.0]))
                     angle = p[2]
                 cos_theta = 0.5 * (amplitude * math.cos(angle - angle_hat) + rest - 1.0)
                 theta = math.acos(min(1.0, max(-1.0, cos_theta)))
@@ -535,7 +548,7 @@ class ObjectModel:
         face = chart.face
         rotation = self.com_pose[:3, :3] @ np.asarray(grasp)[:3, :3]  # gripper in the box frame
         # the closing axis: the chart's for a roll step, else the grasp's own y (ψ is fixed there)
-        closing = face.rolled(chart.lower[2])[:, 1] if chart.roll_step else rotation[:, 1]
+        closing = chart.frame[:, 1] if chart.roll_step else rotation[:, 1]
         basis = np.zeros((6, 5))
         basis[:3, 0], basis[:3, 1], basis[:3, 3] = rotation.T @ face.e1, rotation.T @ face.e2, rotation.T @ face.normal
         basis[3:, 2] = rotation.T @ -face.normal
