@@ -255,12 +255,12 @@ class Face:
         return np.column_stack([self.e2, self.e1, -self.normal])
 
     @property
-    def reach(self) -> tuple[float, float]:
+    def tool_bounds(self) -> tuple[float, float]:
         """How far the tool point may go from the face centre along ``e1`` and ``e2``: ``|u|, |v|`` bounds."""
         return 0.5 * self.width[0] - self.margin, 0.5 * self.width[1] - self.margin
 
     def charts(self) -> list[Chart]:
-        half_a, half_b = self.reach
+        half_a, half_b = self.tool_bounds
         return [Chart(self, np.array([-half_a, -half_b, lo, self.standoff[0], turn_lo]),
                       np.array([half_a, half_b, hi, self.standoff[1], turn_hi]))
                 for (lo, hi), (turn_lo, turn_hi) in zip(self.rolls, self.turns)]
@@ -288,7 +288,7 @@ def turned(face: Face, hand: Hand, size: np.ndarray, support: str | None) -> Fac
     bound = hand.face_bound(face.standoff[0])
     if support is not None:  # the same translations for every roll of the face
         sigma, _, _, axis = _face_axes(support)
-        half_a, half_b = face.reach
+        half_a, half_b = face.tool_bounds
         highest = (face.centre @ sigma + half_a * abs(face.e1 @ sigma) + half_b * abs(face.e2 @ sigma)
                    + max(d * (face.normal @ sigma) for d in face.standoff))  # max over the chart of t·σ
         kappa = (0.5 * float(size[axis]) - highest) / hand.reach
