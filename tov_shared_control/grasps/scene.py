@@ -97,11 +97,11 @@ class Scene:
 
         if str(spec) == ORIGINAL:
             return cls.original()
-        packaged = config_file("scenes", f"{spec}.yaml")
-        if packaged.is_file():
+        packaged = packaged_scene(spec)
+        if packaged is not None:
             return cls.from_yaml(packaged)
         if not Path(spec).is_file():
-            names = [ORIGINAL, *sorted(f.stem for f in packaged.parent.glob("*.yaml"))]
+            names = [ORIGINAL, *sorted(f.stem for f in config_file("scenes").glob("*.yaml"))]
             raise InputError(str(spec), "", f"no such scene file, nor a packaged scene ({', '.join(names)})")
         return cls.from_yaml(spec)
 
@@ -179,6 +179,15 @@ def _numbers(value: Any, size: int | None, source: str, key: str) -> np.ndarray:
     if not np.all(np.isfinite(vector)):
         raise InputError(source, key, "non-finite number")
     return vector
+
+
+def packaged_scene(spec: str | Path) -> Path | None:
+    """The packaged scene file ``spec`` names (``config/scenes/<spec>.yaml``), or None: then
+    ``spec`` is ``original`` or a file of the user's."""
+    from ..resources import config_file
+
+    packaged = config_file("scenes", f"{spec}.yaml")
+    return packaged if str(spec) != ORIGINAL and packaged.is_file() else None
 
 
 def scene_path(scene: str | Path, spec: str) -> ObjectPath:

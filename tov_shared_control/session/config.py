@@ -26,8 +26,7 @@ import yaml
 from ..contract import HAPTIC_MASTER, PATH_PROVIDER, SLAVE_ARM, TOV_CUE
 from ..errors import InputError, read_yaml
 from ..geometry.path import PAPER_TRAJECTORIES, load_path
-from ..grasps.scene import ORIGINAL, Scene, scene_path
-from ..resources import config_file
+from ..grasps.scene import ORIGINAL, Scene, packaged_scene, scene_path
 
 EXIT_BAD_INPUT = 2
 SETTINGS_SECTION = "tov_session"
@@ -204,7 +203,7 @@ def _resolve_scene(provider: dict[str, Any], source: str) -> Scene:
     if not isinstance(spec, str):
         raise InputError(source, "path_provider.ros__parameters.scene", f"expected a string, got {spec!r}")
     scene = Scene.load(spec)  # an InputError names the scene file and key
-    if spec != ORIGINAL and not config_file("scenes", f"{spec}.yaml").is_file():  # a file, as Scene.load
+    if spec != ORIGINAL and packaged_scene(spec) is None:  # a file of the user's
         provider["scene"] = str(Path(spec).resolve())  # took it: the nodes may run elsewhere
     return scene
 
