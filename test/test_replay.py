@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tov_shared_control.contract import (COST, DIAGNOSTICS, GRIPPER_POSE, OBJECT_PATH, ROBOT_DESCRIPTION, TF,
+from tov_shared_control.contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, OBJECT_PATH, ROBOT_DESCRIPTION, TF,
                                          TF_STATIC)
 from tov_shared_control.session.bag import BagWriter, read_messages, read_summary
 
@@ -204,23 +204,60 @@ def test_clock_puts_a_sim_time_node_on_the_bag_time_and_keeps_the_stamps(ros_dom
     assert start <= clocks[0] and clocks == sorted(clocks) and clocks[-1] == recorded[-1]
 
 
-@pytest.mark.ros
-def test_rerun_cue_with_the_recorded_parameters_reproduces_the_recorded_cost(ros_domain, tmp_path, capsys):
-    """A fresh tov_cue node on the shipped session's inputs, on sim time, gives back its /tov/cost."""
+def test_rerun_cue_with_the_recorded_parameters_reproduces_every_recorded_cue(tmp_path, capsys):
+    """The cue stepped through the shipped session's inputs, in their recorded order on the bag's
+    time, gives back the recorded cues (and H): the re-run does not depend on this machine's timing."""
     from tov_shared_control.session.rerun import CUE_OUTPUTS
     from tov_shared_control.session.replay import main
 
     out = tmp_path / "rerun"
     assert main([str(SAMPLE), "--rerun-cue", "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert COST in printed and "cosine" in printed
+    assert COST in printed and "same zero/non-zero state" in printed
     comparison = json.loads((out / "comparison.json").read_text())
-    assert comparison["cost"]["compared"] > 100
-    assert comparison["cost"]["median_rel"] <= 1e-3
-    assert comparison["cue_force"]["compared"] > 50 and comparison["cue_force"]["cosine_median"] > 0.99
+    cue = comparison["cue"]
+    assert cue["run_phase_only"] and cue["recorded"] > 1000
+    assert cue["matched_share"] >= 0.9 and cue["equal_share"] >= 0.9 and cue["same_zero_state_share"] >= 0.98
+    assert comparison["cost"]["compared"] > 1000 and comparison["cost"]["max_rel"] <= 1e-9
     assert all(comparison["counts"][topic]["rerun"] > 0 for topic in CUE_OUTPUTS)
-    recorded = [m.data for _, _, m in read_messages(out, [COST])]
-    assert recorded[0] == pytest.approx(read_summary(SAMPLE)["H_start"], rel=1e-3)
+    # counted here from the two bags, by the stamp of the pose each cue was computed from
+    recorded, rerun = _cues_by_stamp(SAMPLE), _cues_by_stamp(out)
+    equal = sum(np.max(np.abs(rerun[stamp] - force)) <= 1e-6 for stamp, force in recorded.items() if stamp in rerun)
+    assert equal >= 0.9 * len(recorded)
+
+
+def _cues_by_stamp(bag: Path) -> dict[int, np.ndarray]:
+    """The first cue wrench of each stamp in ``bag``."""
+    cues = {}
+    for _, _, m in read_messages(bag, [CUE_WRENCH]):
+        w = m.wrench
+        cues.setdefault(m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                        np.array([w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z]))
+    return cues
+
+
+def test_rerun_cue_with_a_parameter_changed_shows_only_its_effect(tmp_path):
+    """Half the force gain: H is the recorded one at every cycle (the grasps are the recorded ones),
+    the force cue is not, and where neither cue was saturated nor rate-limited (a steady cue well
+    inside its limits) it is half the recorded one."""
+    from tov_shared_control.session.rerun import rerun_cue
+
+    result = rerun_cue(SAMPLE, tmp_path / "half", ["gain_force=0.25"])
+    comparison = result.comparison
+    assert comparison["cost"]["compared"] > 1000 and comparison["cost"]["max_rel"] <= 1e-9
+    assert comparison["cue"]["matched_share"] >= 0.9 and comparison["cue"]["equal_share"] < 0.5
+    recorded, halved = _cues_by_stamp(SAMPLE), _cues_by_stamp(tmp_path / "half")
+    stamps = sorted(set(recorded) & set(halved))
+    compared = 0
+    for before, stamp in zip(stamps, stamps[1:]):
+        original, force = recorded[stamp][:3], halved[stamp][:3]
+        # a steady cue well inside its limits: neither saturated nor rate-limited, in both runs
+        steady = (np.linalg.norm(force - halved[before][:3]) < 1e-4
+                  and np.linalg.norm(original - recorded[before][:3]) < 2e-4)
+        if steady and 0.2 < np.linalg.norm(original) < 2.5:
+            assert force == pytest.approx(0.5 * original, abs=2e-3)
+            compared += 1
+    assert compared > 50
 
 
 def test_rerun_cue_refuses_bad_options(tmp_path, capsys):
@@ -235,9 +272,9 @@ def test_rerun_cue_refuses_bad_options(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
-@pytest.mark.ros
-def test_rerun_cue_names_a_parameter_the_cue_node_refuses(ros_domain, tmp_path, capsys):
+def test_rerun_cue_names_a_parameter_the_cue_node_refuses(tmp_path, capsys):
     from tov_shared_control.session.replay import main
 
-    assert main([str(SAMPLE), "--rerun-cue", "--param", "stale_timeout=100", "--out", str(tmp_path / "x")]) == 1
-    assert "stale_timeout" in capsys.readouterr().err
+    assert main([str(SAMPLE), "--rerun-cue", "--param", "stale_timeout=100", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--param: parameter stale_timeout" in err[0]

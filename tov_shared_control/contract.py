@@ -100,6 +100,7 @@ TF = "/tf"
 TF_STATIC = "/tf_static"
 LEGACY_DIAGNOSTICS = "/tov/diagnostics"  # the cue's diagnostics in bags recorded before DIAGNOSTICS
 CLOCK = "/clock"  # ROS time, published by tov_replay --clock
+PARAMETER_EVENTS = "/parameter_events"  # every rclpy node's parameter changes (rcl_interfaces)
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,7 @@ class TopicSpec:
     rate_parameter: str | None = None  # the publisher's parameter that sets the rate
     recorded: bool = True        # in every session bag as published
     derived: bool = False        # computed by the session from recorded topics after the run
+    at_startup: bool = True      # a recorded topic that delivers before the session starts
 
 
 TOPICS: dict[str, TopicSpec] = {
@@ -133,7 +135,8 @@ TOPICS: dict[str, TopicSpec] = {
     CUE_WRENCH: TopicSpec("geometry_msgs/msg/WrenchStamped", TOV_CUE, RELIABLE, MASTER_BASE, CUE_RATE_HZ, "rate"),
     OPERATOR_WRENCH: TopicSpec("geometry_msgs/msg/WrenchStamped", HAPTIC_MASTER, RELIABLE, MASTER_BASE,
                                OPERATOR_WRENCH_RATE_HZ, "wrench_rate"),
-    COST: TopicSpec("std_msgs/msg/Float64", TOV_CUE, RELIABLE, None, CUE_RATE_HZ, "rate"),
+    # Published only while a joint path exists for the current grasp: it may be silent at start-up.
+    COST: TopicSpec("std_msgs/msg/Float64", TOV_CUE, RELIABLE, None, CUE_RATE_HZ, "rate", at_startup=False),
     # Every node publishes its status here; the session waits for the cue's (the last to report).
     DIAGNOSTICS: TopicSpec("diagnostic_msgs/msg/DiagnosticArray", TOV_CUE),
     MARKERS: TopicSpec("visualization_msgs/msg/MarkerArray", TOV_CUE, RELIABLE, None, MARKER_RATE_HZ,
@@ -144,12 +147,18 @@ TOPICS: dict[str, TopicSpec] = {
     TF_STATIC: TopicSpec("tf2_msgs/msg/TFMessage", "session", LATCHED, recorded=False, derived=True),
     # Best effort, depth 1: what rclpy's TimeSource subscribes with.
     CLOCK: TopicSpec("rosgraph_msgs/msg/Clock", "tov_replay", LATEST, recorded=False),
+    # rclpy's own (reliable, depth 1000): the session's release and any change at run time, which
+    # tov_replay --rerun-cue applies at their recorded times.
+    PARAMETER_EVENTS: TopicSpec("rcl_interfaces/msg/ParameterEvent", "every node", Qos(depth=1000),
+                                at_startup=False),
 }
 
 RECORDED_TYPES: dict[str, str] = {name: spec.type for name, spec in TOPICS.items() if spec.recorded}
 """Every topic a session records, and its type."""
 DERIVED_TYPES: dict[str, str] = {name: spec.type for name, spec in TOPICS.items() if spec.derived}
 """The transform tree the session derives from the recorded topics and writes into the bag."""
+STARTUP_TOPICS: tuple[str, ...] = tuple(name for name, spec in TOPICS.items() if spec.recorded and spec.at_startup)
+"""The recorded topics a session waits for before it starts."""
 LATCHED_TOPICS = frozenset(name for name, spec in TOPICS.items() if spec.qos.durability == "transient_local")
 DIAGNOSTICS_TOPICS = (DIAGNOSTICS, LEGACY_DIAGNOSTICS)
 """Where a bag holds the cue's diagnostics (hardware_id ``tov_cue``): the contract's topic and the old one."""

@@ -1,6 +1,7 @@
 path_provider:
   ros__parameters:
     path: t2
+    scene: original
     pose_rate: 50.0
 slave_arm:
   ros__parameters:
@@ -14,6 +15,7 @@ slave_arm:
     - 0.406832
     - 2.677945
     rate: 500.0
+    publish_rate: 250.0
     linear_scale: 1.0
     angular_scale: 1.0
     master_base_rotation:
@@ -27,6 +29,9 @@ slave_arm:
     velocity_scale: 0.5
     singularity_decelerate: 17.0
     singularity_hard_stop: 30.0
+    drift_gain: 10.0
+    max_drift: 0.05
+    max_drift_angle: 0.5
     nullspace_gain: 0.0
 tov_cue:
   ros__parameters:
@@ -53,8 +58,9 @@ tov_cue:
 haptic_master:
   ros__parameters:
     rate: 1000.0
-    publish_rate: 1000.0
-    wrench_rate: 250.0
+    twist_rate: 500.0
+    pose_rate: 100.0
+    wrench_rate: 100.0
     cue_timeout: 0.1
     mass: 0.5
     inertia: 0.005
@@ -91,7 +97,7 @@ haptic_master:
     operator_damping_linear: 10.0
     operator_damping_angular: 0.1
     operator_max_force: 5.0
-    operator_max_torque: 0.3
+    operator_max_torque: 0.5
     operator_noise: 0.0
     seed: 0
     operator: goal
@@ -110,7 +116,7 @@ tov_session:
     settle_speed: 0.002
     settle_angular_speed: 0.02
     settle_time_s: 2.0
-    min_time_s: 5.0
+    min_time_s: 10
     stop_timeout_s: 3.0
     kill_timeout_s: 2.0
     flush_period_s: 0.5

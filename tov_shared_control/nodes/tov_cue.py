@@ -76,7 +76,10 @@ suggestion minimises it, and the diagnostics add ``cost_name``, ``cost`` and
 smallest clearance along the post-grasp path (red when they penetrate).
 
 Compute is timed (``compute_ms``); a cycle that overruns its period does not queue: poses that
-arrive meanwhile only replace the stored one, and the rate limit uses the real dt. The hot
+arrive meanwhile only replace the stored one. The rate limit's ``dt`` is the time between the
+samples the cycles were computed from: the stamps of their gripper poses, and one period on for
+a timer cycle, so the cue is a function of its inputs, not of when this process got the CPU,
+and a re-run on the recorded inputs reproduces it (:mod:`..session.rerun`). The hot
 inputs are received raw and decoded from their CDR bytes (:mod:`.messaging`).
 """
 from __future__ import annotations
@@ -247,8 +250,11 @@ class TOVCueNode(Node):
         self._path_points: list[Point] = []  # the path's marker, built once per path
         self._cost: Cost | None = None
         self._previous: CostResult | None = None
-        self._last_cycle_time: float | None = None  # node clock (s): the shaper's dt, sim time too
+        self._last_sample: int | None = None  # ns: the sample time of the last cycle, the shaper's dt
         self._last_cycle_wall: float | None = None  # monotonic (s): the timer's fallback on this machine
+        self.last_cycle_ns: int | None = None
+        """Node-clock time (ns) of the last cycle."""
+        self.cycle_count = 0
         self._pacer = Pacer(1e9 / self.params["rate"])  # gripper poses to cycles, by their stamps (ns)
         self._cycle: _Cycle | None = None
         self._reported_state: str | None = None
@@ -270,7 +276,7 @@ class TOVCueNode(Node):
         self.create_subscription(Path, OBJECT_PATH, self._on_path, offered(OBJECT_PATH))
         self.create_subscription(JointState, JOINT_STATES, self._on_joint_states, latest, raw=True)
         self.create_timer(1.0 / self.params["rate"], self._on_timer)
-        self.create_timer(1.0 / self.params["marker_rate"], self._publish_markers)
+        self.create_timer(1.0 / self.params["marker_rate"], self.publish_markers)
         self.suggestion_publisher = (self.create_publisher(PoseStamped, SUGGESTION, offered(SUGGESTION))
                                      if self.suggestion is not None else None)
 
@@ -358,8 +364,31 @@ class TOVCueNode(Node):
     def _on_gripper_pose(self, data: bytes) -> None:
         self._store_pose(GRIPPER_POSE, data)
         pose = self._inputs[GRIPPER_POSE]
-        if pose.fault is None and self._pacer.take(pose.stamp or self.get_clock().now().nanoseconds):
-            self._on_cycle()
+        if pose.fault is None:
+            sample = pose.stamp or self.get_clock().now().nanoseconds
+            if self._pacer.take(sample):
+                self._on_cycle(sample)
+
+    # -- stepped from outside (session/rerun.py drives the node with no executor) ------------
+    def take(self, topic: str, data: bytes, paced: bool = True) -> None:
+        """Hand ``data`` (the CDR of a message on ``topic``, one of the inputs) to the callback that
+        receives it; a gripper pose runs its paced cycle, or is only stored when not ``paced``."""
+        if topic == GRIPPER_POSE and not paced:
+            self._store_pose(GRIPPER_POSE, data)
+        elif topic == OBJECT_PATH:
+            self._on_path(deserialize(data, Path))
+        else:
+            {GRIPPER_POSE: self._on_gripper_pose, OBJECT_POSE: self._on_object_pose,
+             JOINT_STATES: self._on_joint_states}[topic](data)
+
+    def run_cycle(self, sample: int | None = None) -> None:
+        """A cycle now, on the gripper pose of stamp ``sample`` (ns), or a timer cycle (None): one
+        period after the previous cycle's sample (the clock's now for the first), so that its
+        ``dt`` is the timer's period whenever this process gets the CPU."""
+        if sample is None:
+            last = self._last_sample
+            sample = self.get_clock().now().nanoseconds if last is None else last + int(1e9 / self.params["rate"])
+        self._on_cycle(sample)
 
     def _on_object_pose(self, data: bytes) -> None:
         self._store_pose(OBJECT_POSE, data)
@@ -460,18 +489,23 @@ class TOVCueNode(Node):
     def _on_timer(self) -> None:
         last = self._last_cycle_wall
         if last is None or time.monotonic() - last >= LATE / self.params["rate"]:
-            self._on_cycle()
+            self.run_cycle()
 
     def _cue_stamp(self) -> int:
         """The stamp (ns) of the newest gripper pose received (docs/design.md §7), else the clock's now."""
         stamp = self._inputs[GRIPPER_POSE].stamp
         return self.get_clock().now().nanoseconds if stamp is None else stamp
 
-    def _on_cycle(self) -> None:
+    def _on_cycle(self, sample: int) -> None:
+        """One cycle on the inputs of time ``sample`` (ns: the gripper pose's stamp, or a timer's:
+        :meth:`run_cycle`); the shaper's ``dt`` is the time since the previous cycle's sample (0
+        when time went back)."""
         start = time.perf_counter()
         now = self.get_clock().now().nanoseconds * 1e-9  # the clock of the input stamps (sim time too)
-        dt = 0.0 if self._last_cycle_time is None else now - self._last_cycle_time
-        self._last_cycle_time, self._last_cycle_wall = now, time.monotonic()
+        dt = 0.0 if self._last_sample is None else max(0.0, (sample - self._last_sample) * 1e-9)
+        self._last_sample, self._last_cycle_wall = sample, time.monotonic()
+        self.last_cycle_ns = int(round(now * 1e9))
+        self.cycle_count += 1
         try:
             gradient, rotation, state, message, result = self._evaluate(now)
         except Exception as error:  # a bug must not stop the ramp-out of the cue
@@ -547,7 +581,8 @@ class TOVCueNode(Node):
         return {"suggestion": "ready", "suggestion_H": f"{best.H:.9g}", "suggestion_face": best.face,
                 "suggestion_runners_up": str(len(latest.runners_up))}
 
-    def _publish_markers(self) -> None:
+    def publish_markers(self) -> None:
+        """/tov/markers now (the node's marker timer)."""
         stamp = self.get_clock().now().to_msg()
         markers = [Marker(action=Marker.DELETEALL, header=_header(stamp))]
         if self._path is not None:

@@ -1,7 +1,7 @@
 """``tov_replay``: republish a recorded session, or analyse it.
 
     tov_replay BAG [--rate R] [--topics T [T ...]] [--keep-stamps | --clock]
-    tov_replay BAG --rerun-cue [--param NAME=VALUE ...] --out NEWBAG [--rate R]
+    tov_replay BAG --rerun-cue [--param NAME=VALUE ...] --out NEWBAG
     tov_replay BAG --analyze [--out DIR] [--robot NAME|URDF] [--max-points N]
 
 Republishing (:mod:`.playback`) sends every recorded message on its topic at the recorded timing (scaled by
@@ -13,9 +13,9 @@ also publishes ``/clock`` from the recorded times (stamps kept), for nodes run w
 ``use_sim_time:=true``, as ``ros2 bag play --clock`` does.
 
 ``--rerun-cue`` re-runs the cue on the recorded human motion with other parameters
-(:mod:`.rerun`): a fresh ``tov_cue_node`` on the bag's time gets the recorded cue inputs, its
-outputs go into NEWBAG, and the comparison with the recorded outputs is printed (and saved as
-``NEWBAG/comparison.json``).
+(:mod:`.rerun`): a ``tov_cue`` node stepped through the recorded inputs in their recorded
+order on the bag's time, its outputs into NEWBAG, and the comparison with the recorded outputs
+printed (and saved as ``NEWBAG/comparison.json``). It does not depend on this machine's timing.
 
 ``--analyze`` recomputes H along the recorded grasp trajectory with the core library
 (:mod:`.analysis`), compares it with the recorded ``/tov/cost`` (max and median difference),
@@ -25,8 +25,8 @@ joint velocity integral over time, as the paper's Fig. 5) and ``DIR/<bag>_grippe
 parent directory.
 
 A bag whose writer was killed is read up to its last complete chunk (with a warning).
-Exit codes: 0 done (or stopped by SIGINT/SIGTERM), 1 the re-run cue node failed (its last
-stderr lines are printed), 2 bad input (no such bag, no messages, a malformed ``--param``).
+Exit codes: 0 done (or stopped by SIGINT/SIGTERM), 2 bad input (no such bag, no messages, a
+malformed ``--param`` or one the cue node refuses).
 """
 from __future__ import annotations
 
@@ -46,7 +46,6 @@ from .rerun import format_comparison, rerun_cue
 PROGRAM = "tov_replay"
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
-EXIT_FAILED = 1
 
 
 def parser() -> argparse.ArgumentParser:
@@ -58,8 +57,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--clock", action="store_true",
                    help=f"publish {CLOCK} from the recorded times (stamps kept), for nodes with use_sim_time")
     p.add_argument("--rerun-cue", action="store_true",
-                   help="re-run a fresh tov_cue_node on the recorded cue inputs, record its outputs into --out NEWBAG "
-                        "and compare them with the recorded ones")
+                   help="re-run the cue on the recorded inputs in their recorded order, record its outputs into "
+                        "--out NEWBAG and compare them with the recorded ones")
     p.add_argument("--param", nargs="+", action="extend", default=[], metavar="NAME=VALUE",
                    help="--rerun-cue: a tov_cue parameter that differs from the recorded run (YAML value)")
     p.add_argument("--analyze", action="store_true", help="recompute H, compare, summarise and plot instead")
@@ -145,8 +144,8 @@ def main(argv: list[str] | None = None) -> int:
             if args.rerun_cue:
                 if args.out is None:
                     raise ValueError("--rerun-cue: give the new bag with --out NEWBAG")
-                result = rerun_cue(args.bag, args.out, args.param, args.rate, stop)
-                print(f"{PROGRAM}: sent {result.sent} messages; re-run outputs in {result.bag}")
+                result = rerun_cue(args.bag, args.out, args.param, stop)
+                print(f"{PROGRAM}: {result.cycles} cue cycles re-run; outputs in {result.bag}")
                 print(format_comparison(result.comparison))
                 return EXIT_OK
             if args.param:
@@ -157,9 +156,6 @@ def main(argv: list[str] | None = None) -> int:
         except (FileNotFoundError, FileExistsError, ValueError) as error:
             print(f"{PROGRAM}: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
-        except RuntimeError as error:  # the re-run cue node failed
-            print(f"{PROGRAM}: {error}", file=sys.stderr)
-            return EXIT_FAILED
 
 
 if __name__ == "__main__":

@@ -1,228 +1,353 @@
-"""Re-run the cue on a recorded session: the same human motion, other cue parameters.
+"""Re-run the cue on a recorded session: the same inputs, in the recorded order, on the recorded time.
 
-:func:`rerun_cue` replays the cue's inputs of a bag (:data:`CUE_INPUTS`) on the bag's own
-time (``/clock``, stamps as recorded) into a fresh ``tov_cue_node`` process started with the
-bag's ``tov_cue`` parameters, the ``overrides`` and ``use_sim_time: true``, in a
-``ROS_DOMAIN_ID`` of its own; it records the node's outputs (:data:`CUE_OUTPUTS`) into a new
-bag whose receive times are on the same (bag) time, and compares them with the recorded ones
-(:func:`compare`):
+:func:`rerun_cue` builds a ``tov_cue`` node (:class:`..nodes.tov_cue.TOVCueNode`) in this process
+with the parameters it started with in the recorded session (``logs/startup.yaml``: the session's,
+held until the release; else ``session.yaml``), the ``overrides`` and ``use_sim_time``, and steps
+it itself in the order of the recorded receive times, its clock set to each one. No executor, no
+DDS delivery and no wall clock take part, so the result does not depend on this machine's timing:
 
-- per topic, the recorded and the re-run message counts;
-- ``/tov/cost``: each re-run sample against the recorded sample nearest in time (within
-  :data:`MATCH_WINDOW_NS`), relative difference ``|H' − H| / |H|``, median and max;
-- ``/master/cue_wrench``: the cosine ``f'·f / (|f'| |f|)`` of the force parts of the same
-  pairs, over the session's run phase (from ``summary.json``; before it the recorded cue was
-  held off), for pairs where both forces exceed :data:`FORCE_FLOOR_N`.
+- each recorded input (:data:`CUE_INPUTS`) goes to the callback that received it;
+- each recorded change of a ``tov_cue`` parameter (``/parameter_events``: the session's release,
+  a change made at run time) is set at its time, unless ``overrides`` names the parameter;
+- a cycle runs where the recorded node ran one. A recorded ``/master/cue_wrench`` names, by its
+  stamp, the gripper pose its cycle was computed from (docs/design.md §7); one that repeats the
+  previous stamp came from a timer cycle (no new pose), which runs on that pose even where the
+  bag already holds a newer one (it was on its way to the node). With ``rate`` overridden the cycles are
+  the node's own instead: its pacer takes them from every recorded gripper pose, and a timer
+  cycle runs when none ran for :data:`..nodes.tov_cue.LATE` periods of bag time;
+- the markers at ``marker_rate`` of bag time.
 
-With no parameter changed, the re-run ``/tov/cost`` follows the recorded one (a test checks
-the median relative difference ≤ 1e-3 on ``bags/sample_session``). The operator is not
-re-run: the recorded gripper motion is replayed whatever the new cue says.
+The cue's rate limit runs on the stamps of the poses it is computed from, not on the wall clock
+(:mod:`..nodes.tov_cue`), so with the recorded parameters every cycle computes what the recorded
+one did. The outputs (:data:`CUE_OUTPUTS`) go into a new bag at the bag time they were produced,
+and :func:`compare` sets them beside the recorded ones. The k-th recorded cue of a stamp is
+paired with the k-th re-run cue of that stamp (and a ``/tov/cost``, published in its cue's
+cycle, with the cue before it):
+
+- ``cue``: over the recorded run phase (``summary.json``; before it the cue was held off), the
+  share of recorded cues that have a re-run pair, the share of pairs equal to
+  :data:`EQUAL_TOLERANCE` (largest wrench component), and the share whose zero/non-zero state
+  agrees (a zero cue: every component exactly 0);
+- ``cost``: relative differences ``|H' − H| / |H|`` of the pairs, median and max;
+- ``cue_force``: the cosine of the pairs' forces where both exceed :data:`FORCE_FLOOR_N`.
+
+The operator is not re-run: the recorded gripper motion is replayed whatever the new cue says.
+A bag recorded before ``/parameter_events`` was recorded has no changes to apply: the node then
+runs with the recorded parameters from the start.
 """
 from __future__ import annotations
 
 import json
-import os
 import threading
-import time
 import warnings
+from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterable
 
 import numpy as np
 import yaml
 
 from ..contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, JOINT_STATES, MARKERS, OBJECT_PATH, OBJECT_POSE,
-                        RECORDED_TYPES)
-from .bag import BagWriter, IncompleteBagWarning, read_messages, read_summary
+                        PARAMETER_EVENTS, RECORDED_TYPES, TOV_CUE)
+from .bag import BagWriter, IncompleteBagWarning, bag_info, read_raw, read_summary
 
 CUE_INPUTS = (OBJECT_PATH, OBJECT_POSE, JOINT_STATES, GRIPPER_POSE)
 CUE_OUTPUTS = (CUE_WRENCH, COST, DIAGNOSTICS, MARKERS)
-MATCH_WINDOW_NS = 20_000_000
+EQUAL_TOLERANCE = 1e-6
 FORCE_FLOOR_N = 1e-3
-STARTUP_TIMEOUT_S = 60.0
-SETTLE_S = 0.5  # after the last input, for the last outputs to arrive
 COMPARISON_FILE = "comparison.json"
+RECENT_POSES = 64  # gripper poses kept for a timer cycle that ran before a newer one reached the node
+STARTUP_FILE = Path("logs") / "startup.yaml"
+PARAMETERS_FILE = "session.yaml"
 
 
 @dataclass(frozen=True)
 class RerunResult:
     bag: Path
-    sent: int
+    cycles: int
     comparison: dict[str, Any]
 
 
-def cue_parameters(bag: Path, overrides: list[str]) -> dict[str, Any]:
-    """The bag's ``tov_cue`` parameters with ``NAME=VALUE`` overrides and ``use_sim_time``."""
+def cue_parameters(bag: Path, overrides: list[str]) -> tuple[dict[str, Any], set[str]]:
+    """The ``tov_cue`` parameters the recorded node started with, the ``NAME=VALUE`` overrides and
+    ``use_sim_time``; and the names overridden."""
     from .config import as_parameter_type, parse_override
 
+    source = bag / STARTUP_FILE if (bag / STARTUP_FILE).is_file() else bag / PARAMETERS_FILE
     try:
-        recorded = yaml.safe_load((bag / "session.yaml").read_text()) or {}
+        recorded = yaml.safe_load(source.read_text()) or {}
     except FileNotFoundError:
-        raise FileNotFoundError(f"{bag}: no session.yaml (the parameters of the recorded run)") from None
-    parameters = dict((recorded.get("tov_cue") or {}).get("ros__parameters") or {})
+        raise FileNotFoundError(f"{bag}: no {PARAMETERS_FILE} (the parameters of the recorded run)") from None
+    parameters = dict((recorded.get(TOV_CUE) or {}).get("ros__parameters") or {})
+    overridden = set()
     for text in overrides:
-        _, name, value = parse_override(f"tov_cue.{text}")
+        _, name, value = parse_override(f"{TOV_CUE}.{text}")
         parameters[name] = value
-    parameters = {name: as_parameter_type("tov_cue", name, value) for name, value in parameters.items()}
+        overridden.add(name)
+    parameters = {name: as_parameter_type(TOV_CUE, name, value) for name, value in parameters.items()}
     parameters["use_sim_time"] = True
-    return parameters
+    return parameters, overridden
 
 
-def rerun_cue(bag: Path, out: Path, overrides: list[str] | None = None, rate: float = 1.0,
+def recorded_changes(message, overridden: set[str]) -> list[tuple[str, Any]]:
+    """``(name, value)`` of the ``tov_cue`` parameters a ParameterEvent changed, but the overridden ones."""
+    from rclpy.parameter import parameter_value_to_python
+
+    if message.node.lstrip("/") != TOV_CUE:
+        return []
+    return [(p.name, parameter_value_to_python(p.value)) for p in message.changed_parameters
+            if p.name not in overridden]
+
+
+class _Capture:
+    """Stands in for a publisher of the node: what it publishes goes into the new bag at bag time."""
+
+    def __init__(self, writer: BagWriter, topic: str, clock: list[int]):
+        self._writer, self._topic, self._clock = writer, topic, clock
+        writer.add_topic(topic, RECORDED_TYPES[topic])
+
+    def publish(self, message) -> None:
+        from rclpy.serialization import serialize_message
+
+        data = message if isinstance(message, bytes) else serialize_message(message)
+        self._writer.write(self._topic, self._clock[0], data)
+
+
+def _stamp(data: bytes, count: int) -> int | None:
+    """The header stamp (ns) of a recorded pose (``count`` 7) or wrench (6); None if it does not decode."""
+    from ..nodes.messaging import decode_stamped
+
+    decoded = decode_stamped(data, count, pose=count == 7)
+    return None if decoded is None else decoded[0]
+
+
+def _cycle_stamps(bag: Path) -> set[int]:
+    """The stamps of the gripper poses the recorded node ran a cycle on: those its cues name."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IncompleteBagWarning)
+        return {_stamp(data, 6) for _, _, _, data in read_raw(bag, [CUE_WRENCH])} - {None}
+
+
+def _set_time(node, clock: list[int], t_ns: int) -> None:
+    from rclpy.time import Time
+
+    clock[0] = t_ns
+    node.get_clock().set_ros_time_override(Time(nanoseconds=t_ns))
+
+
+def rerun_cue(bag: Path, out: Path, overrides: list[str] | None = None,
               stop: threading.Event | None = None) -> RerunResult:
-    """Replay ``bag``'s cue inputs into a fresh cue node, record its outputs into ``out``, compare."""
+    """Step a ``tov_cue`` node through ``bag``'s recorded inputs, write its outputs into ``out``, compare."""
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+    from rclpy.serialization import deserialize_message
     from rclpy.signals import SignalHandlerOptions
 
-    from .config import NODES
+    from ..nodes.params import ParameterError
+    from ..nodes.tov_cue import LATE, TOVCueNode
+    from .bag import message_class
     from .domain import claim_domain
-    from .launch import NodeProcess, stop_processes
-    from .recorder import Recorder
-    from .playback import replay
 
     bag, out = Path(bag), Path(out)
-    parameters = cue_parameters(bag, overrides or [])
+    parameters, overridden = cue_parameters(bag, overrides or [])
     stop = stop or threading.Event()
-    writer = BagWriter(out)
-    (out / "session.yaml").write_text(yaml.safe_dump({"tov_cue": {"ros__parameters": parameters}}, sort_keys=False))
-    lease = claim_domain()
-    env = lease.environment()
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # this process's participant too
-    spec = next(s for s in NODES if s.name == "tov_cue")
-    cue = NodeProcess(spec, out / "session.yaml", out / "logs", env)
-    sim_time = [0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IncompleteBagWarning)
+        if not bag_info(bag).topics:
+            raise ValueError(f"{bag}: the bag holds no message")
+    if out.exists() and any(out.iterdir()):
+        raise FileExistsError(f"{out}: bag directory exists and is not empty")
+    lease = claim_domain()  # the node's participant hears nothing and nobody hears it, but it exists
     context = Context()
-    executor = spinner = recorder = None
-    sent = 0
+    node = writer = None
+    clock = [0]
     try:
         rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=SignalHandlerOptions.NO)
-        node = rclpy.create_node("tov_rerun_recorder", context=context)
-        recorder = Recorder(node, writer, {t: RECORDED_TYPES[t] for t in CUE_OUTPUTS}, clock=lambda: sim_time[0])
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
-        spinner = threading.Thread(target=executor.spin, daemon=True)
-        spinner.start()
-        _wait_for_cue_node(node, cue, stop)
-        sent = replay(bag, rate=rate, topics=list(CUE_INPUTS), stop=stop, context=context, clock=True,
-                      on_time=lambda t_ns: sim_time.__setitem__(0, t_ns))
-        stop.wait(SETTLE_S)
+        try:
+            node = TOVCueNode(context=context, parameter_overrides=[
+                Parameter(name, value=value) for name, value in parameters.items()])
+        except ParameterError as error:
+            raise ValueError(f"--param: {error}") from None
+        writer = BagWriter(out)
+        (out / PARAMETERS_FILE).write_text(yaml.safe_dump({TOV_CUE: {"ros__parameters": parameters}},
+                                                          sort_keys=False))
+        node.wrench_publisher = _Capture(writer, CUE_WRENCH, clock)
+        node.cost_publisher = _Capture(writer, COST, clock)
+        node.diagnostics_publisher = _Capture(writer, DIAGNOSTICS, clock)
+        node.marker_publisher = _Capture(writer, MARKERS, clock)
+        own_schedule = "rate" in overridden
+        cycle_stamps = set() if own_schedule else _cycle_stamps(bag)
+        period_ns = 1e9 / node.params["rate"]
+        marker_period_ns = 1e9 / node.params["marker_rate"]
+        next_marker = None
+        previous_cue = newest = None
+        recent: dict[int | None, bytes] = {}  # the latest gripper poses by stamp, oldest first
+        for topic, _, t_ns, data in _timeline(bag, own_schedule):
+            if stop.is_set():
+                break
+            if own_schedule:  # the node's timer, on bag time
+                while node.last_cycle_ns is not None and t_ns - node.last_cycle_ns >= LATE * period_ns:
+                    _set_time(node, clock, node.last_cycle_ns + int(LATE * period_ns))
+                    node.run_cycle()
+            _set_time(node, clock, t_ns)
+            next_marker = t_ns if next_marker is None else next_marker
+            while t_ns >= next_marker:
+                node.publish_markers()
+                next_marker += marker_period_ns
+            if topic == PARAMETER_EVENTS:
+                changes = recorded_changes(deserialize_message(data, message_class(RECORDED_TYPES[topic])),
+                                           overridden)
+                if changes:
+                    node.set_parameters([Parameter(name, value=value) for name, value in changes])
+            elif topic == CUE_WRENCH:  # a recorded cue repeating the previous stamp: a timer cycle
+                stamp = _stamp(data, 6)
+                if stamp == previous_cue:
+                    held = recent.get(stamp)
+                    if held is not None and held is not recent.get(newest):  # a newer pose was still on its way
+                        node.take(GRIPPER_POSE, held, paced=False)
+                        node.run_cycle()
+                        node.take(GRIPPER_POSE, recent[newest], paced=False)
+                    else:
+                        node.run_cycle()
+                previous_cue = stamp
+            elif topic == GRIPPER_POSE and not own_schedule:  # a cycle where the recorded node ran one
+                node.take(topic, data, paced=False)
+                newest = _stamp(data, 7)
+                recent[newest] = data
+                if len(recent) > RECENT_POSES:
+                    del recent[next(iter(recent))]
+                if newest in cycle_stamps:
+                    node.run_cycle(newest)
+            else:
+                node.take(topic, data)
+        cycles = node.cycle_count
     finally:
-        if executor is not None:
-            executor.shutdown(timeout_sec=2.0)
-            spinner.join(timeout=2.0)
-        if recorder is not None:
-            recorder.stop()
-        stop_processes([cue], 3.0, 2.0)
-        cue.close()
+        if node is not None:
+            node.destroy_node()
         rclpy.try_shutdown(context=context)
-        writer.close()
+        if writer is not None:
+            writer.close()
         lease.release()
     comparison = compare(bag, out)
     (out / COMPARISON_FILE).write_text(json.dumps(comparison, indent=2) + "\n")
-    return RerunResult(out, sent, comparison)
+    return RerunResult(out, cycles, comparison)
 
 
-def _wait_for_cue_node(node, cue, stop: threading.Event) -> None:
-    """Until the cue node offers every output and listens to every input (or fails)."""
-    deadline = time.monotonic() + STARTUP_TIMEOUT_S
-    while not stop.is_set():
-        if cue.poll() is not None:
-            tail = "\n  ".join(cue.stderr_tail())
-            raise RuntimeError(f"tov_cue_node exited with code {cue.poll()} at start-up:\n  {tail}")
-        outputs = all(node.get_publishers_info_by_topic(t) for t in CUE_OUTPUTS)
-        inputs = all(node.get_subscriptions_info_by_topic(t) for t in CUE_INPUTS)
-        if outputs and inputs:
-            return
-        if time.monotonic() > deadline:
-            raise RuntimeError(f"tov_cue_node did not come up within {STARTUP_TIMEOUT_S:g} s")
-        time.sleep(0.05)
+def _timeline(bag: Path, own_schedule: bool) -> Iterable[tuple[str, str, int, bytes]]:
+    """The recorded messages the re-run steps through, in receive-time order."""
+    topics = [*CUE_INPUTS, PARAMETER_EVENTS] + ([] if own_schedule else [CUE_WRENCH])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IncompleteBagWarning)
+        yield from read_raw(bag, topics)
 
 
 # -- comparison -----------------------------------------------------------------------------------
-def _series(bag: Path, topic: str) -> tuple[np.ndarray, list[Any]]:
+def _outputs(bag: Path) -> tuple[list[tuple[int, int, np.ndarray]], dict[tuple[int, int], float]]:
+    """The cues ``(receive ns, stamp ns, wrench)`` of a bag, and ``(stamp, k) -> H`` of the costs
+    published in the cycle of the k-th cue of that stamp."""
+    from ..nodes.messaging import decode_stamped
+
+    cues, costs = [], {}
+    seen: dict[int, int] = defaultdict(int)
+    key = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IncompleteBagWarning)
-        entries = [(t_ns, message) for _, t_ns, message in read_messages(bag, [topic])]
-    return np.array([t for t, _ in entries], dtype=np.int64), [m for _, m in entries]
+        for topic, _, t_ns, data in read_raw(bag, [CUE_WRENCH, COST]):
+            if topic == CUE_WRENCH:
+                stamp, _, values = decode_stamped(data, 6)
+                key = (stamp, seen[stamp])
+                seen[stamp] += 1
+                cues.append((t_ns, stamp, np.array(values)))
+            elif key is not None:
+                costs[key] = float(np.frombuffer(data, dtype="<f8", count=1, offset=4)[0])
+    return cues, costs
 
 
-def _nearest(times: np.ndarray, queries: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Index of the nearest ``times`` entry for each query, and whether it is within the window."""
-    if times.size == 0:
-        return np.zeros(queries.size, dtype=int), np.zeros(queries.size, dtype=bool)
-    right = np.clip(np.searchsorted(times, queries), 0, times.size - 1)
-    left = np.clip(right - 1, 0, times.size - 1)
-    index = np.where(np.abs(times[left] - queries) <= np.abs(times[right] - queries), left, right)
-    return index, np.abs(times[index] - queries) <= MATCH_WINDOW_NS
-
-
-def _run_phase(bag: Path, start_ns: int) -> tuple[int, int] | None:
+def _run_phase(bag: Path) -> tuple[int, int] | None:
     try:
         summary = read_summary(bag)
     except (FileNotFoundError, ValueError):
         return None
     if summary.get("released_s") is None or summary.get("ended_s") is None:
         return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IncompleteBagWarning)
+        start_ns = bag_info(bag).start_ns
     return start_ns + int(summary["released_s"] * 1e9), start_ns + int(summary["ended_s"] * 1e9)
 
 
+def _share(count: int, total: int) -> float | None:
+    return count / total if total else None
+
+
 def compare(recorded: Path, rerun: Path) -> dict[str, Any]:
-    """Counts, /tov/cost relative differences and cue-force cosines (module docstring)."""
-    counts = {}
-    series = {}
-    for topic in CUE_OUTPUTS:
-        series[topic] = (_series(recorded, topic), _series(rerun, topic))
-        counts[topic] = {"recorded": len(series[topic][0][1]), "rerun": len(series[topic][1][1])}
-    (cost_t, cost), (new_t, new_cost) = series[COST]
-    cost_values = np.array([m.data for m in cost])
-    new_values = np.array([m.data for m in new_cost])
-    index, matched = _nearest(cost_t, new_t)
-    relative = np.abs(new_values[matched] - cost_values[index[matched]]) / np.maximum(
-        np.abs(cost_values[index[matched]]), 1e-300)
-    cost_report = {"compared": int(matched.sum()),
+    """The recorded and the re-run outputs, pair by pair (module docstring)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IncompleteBagWarning)
+        infos = {"recorded": bag_info(recorded), "rerun": bag_info(rerun)}
+    counts = {topic: {which: info.topics[topic].count if topic in info.topics else 0
+                      for which, info in infos.items()} for topic in CUE_OUTPUTS}
+    cues, costs = _outputs(recorded)
+    new_cues, new_costs = _outputs(rerun)
+    new_by_key = {}
+    seen: dict[int, int] = defaultdict(int)
+    for _, stamp, wrench in new_cues:
+        new_by_key[(stamp, seen[stamp])] = wrench
+        seen[stamp] += 1
+    phase = _run_phase(recorded)
+    seen.clear()
+    pairs = []
+    for t_ns, stamp, wrench in cues:
+        key = (stamp, seen[stamp])
+        seen[stamp] += 1
+        if phase is None or phase[0] <= t_ns <= phase[1]:
+            pairs.append((wrench, new_by_key.get(key)))
+    matched = [(a, b) for a, b in pairs if b is not None]
+    differences = np.array([np.max(np.abs(a - b)) for a, b in matched])
+    same_state = sum((not a.any()) == (not b.any()) for a, b in matched)
+    cue_report = {"recorded": len(pairs), "run_phase_only": phase is not None,
+                  "matched_share": _share(len(matched), len(pairs)),
+                  "equal_share": _share(int(np.sum(differences <= EQUAL_TOLERANCE)), len(matched)),
+                  "same_zero_state_share": _share(same_state, len(matched)),
+                  "max_difference": float(differences.max()) if differences.size else None,
+                  "tolerance": EQUAL_TOLERANCE}
+
+    shared = [key for key in costs if key in new_costs]
+    relative = np.array([abs(new_costs[k] - costs[k]) / max(abs(costs[k]), 1e-300) for k in shared])
+    cost_report = {"compared": len(shared),
                    "median_rel": float(np.median(relative)) if relative.size else None,
                    "max_rel": float(np.max(relative)) if relative.size else None}
 
-    (wrench_t, wrench), (new_wt, new_wrench) = series[CUE_WRENCH]
-    forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z] for m in wrench]).reshape(-1, 3)
-    new_forces = np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z]
-                           for m in new_wrench]).reshape(-1, 3)
-    index, matched = _nearest(wrench_t, new_wt)
-    phase = _run_phase(recorded, _first_time(recorded))
-    if phase is not None:
-        matched &= (new_wt >= phase[0]) & (new_wt <= phase[1])
-    a, b = new_forces[matched], forces[index[matched]]
-    norms = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
-    strong = (np.linalg.norm(a, axis=1) > FORCE_FLOOR_N) & (np.linalg.norm(b, axis=1) > FORCE_FLOOR_N)
-    cosine = np.einsum("ij,ij->i", a[strong], b[strong]) / norms[strong]
-    wrench_report = {"compared": int(strong.sum()), "run_phase_only": phase is not None,
-                     "cosine_median": float(np.median(cosine)) if cosine.size else None,
-                     "cosine_min": float(np.min(cosine)) if cosine.size else None}
-    return {"counts": counts, "cost": cost_report, "cue_force": wrench_report}
+    forces = [(a[:3], b[:3]) for a, b in matched
+              if np.linalg.norm(a[:3]) > FORCE_FLOOR_N and np.linalg.norm(b[:3]) > FORCE_FLOOR_N]
+    cosine = np.array([a @ b / (np.linalg.norm(a) * np.linalg.norm(b)) for a, b in forces])
+    force_report = {"compared": len(forces),
+                    "cosine_median": float(np.median(cosine)) if cosine.size else None,
+                    "cosine_min": float(np.min(cosine)) if cosine.size else None}
+    return {"counts": counts, "cue": cue_report, "cost": cost_report, "cue_force": force_report}
 
 
-def _first_time(bag: Path) -> int:
-    """The bag's first receive time (ns): ``summary.json`` times count from it."""
-    from .bag import bag_info
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IncompleteBagWarning)
-        return bag_info(bag).start_ns
+def _percent(share: float | None) -> str:
+    return "n/a" if share is None else f"{100.0 * share:.1f} %"
 
 
 def format_comparison(comparison: dict[str, Any]) -> str:
     lines = ["topic counts (recorded / re-run): " + ", ".join(
         f"{t} {c['recorded']}/{c['rerun']}" for t, c in comparison["counts"].items())]
+    cue = comparison["cue"]
+    where = "run-phase" if cue["run_phase_only"] else "recorded"
+    lines.append(f"{CUE_WRENCH}: {cue['recorded']} {where} cues; re-run pair for {_percent(cue['matched_share'])}, "
+                 f"equal to {cue['tolerance']:g} in {_percent(cue['equal_share'])}, same zero/non-zero state in "
+                 f"{_percent(cue['same_zero_state_share'])}"
+                 + ("" if cue["max_difference"] is None else f" (largest difference {cue['max_difference']:.3g})"))
     cost = comparison["cost"]
-    lines.append(f"{COST}: {cost['compared']} re-run samples matched; " + (
+    lines.append(f"{COST}: {cost['compared']} pairs; " + (
         "none comparable" if cost["median_rel"] is None else
         f"relative difference median {cost['median_rel']:.3g}, max {cost['max_rel']:.3g}"))
     force = comparison["cue_force"]
-    where = "in the run phase" if force["run_phase_only"] else "over the whole bag"
-    lines.append(f"{CUE_WRENCH} force: {force['compared']} pairs {where}; " + (
+    lines.append(f"{CUE_WRENCH} force: {force['compared']} pairs; " + (
         "none comparable" if force["cosine_median"] is None else
         f"cosine median {force['cosine_median']:.4f}, min {force['cosine_min']:.4f}"))
     return "\n".join(lines)

@@ -33,7 +33,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ..contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, HAPTIC_MASTER, MASTER_TWIST, OBJECT_POSE,
-                        OPERATOR_DECIDING, RECORDED_TYPES, SLAVE_ARM, SLAVE_STATUS, TOPICS)
+                        OPERATOR_DECIDING, RECORDED_TYPES, SLAVE_ARM, SLAVE_STATUS, STARTUP_TOPICS, TOPICS)
 from ..realtime import process_grant
 from .config import NodeSpec, SessionSettings, released_parameters
 from .launch import NodeProcess
@@ -42,9 +42,7 @@ from .processes import cpu_seconds
 # Which node publishes each topic of the contract (docs/design.md §4), for start-up errors.
 PUBLISHER_OF: dict[str, str] = {topic: TOPICS[topic].publisher for topic in RECORDED_TYPES}
 
-# Topics that must deliver before the session starts. /tov/cost is published only while a
-# joint path exists for the current grasp, so it may be legitimately silent.
-REQUIRED_TOPICS = tuple(topic for topic in RECORDED_TYPES if topic != COST)
+REQUIRED_TOPICS = STARTUP_TOPICS  # must deliver before the session starts
 
 RELEASE_TIMEOUT_S = 15.0  # real-time nodes beside a busy machine can starve the answer's delivery to us
 
