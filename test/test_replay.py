@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tov_shared_control.contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, OBJECT_PATH, ROBOT_DESCRIPTION, TF,
-                                         TF_STATIC)
+from tov_shared_control.contract import (COST, CUE_WRENCH, DIAGNOSTICS, GRIPPER_POSE, OBJECT_PATH,
+                                         ROBOT_DESCRIPTION, TF, TF_STATIC)
 from tov_shared_control.session.bag import BagWriter, read_messages, read_summary
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
