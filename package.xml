@@ -28,6 +28,10 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-mcap</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
+  <!-- the live Foxglove server (tov_session, tov_replay, tov_foxglove) and its client (tov_bench):
+       foxglove-sdk and websockets from PyPI, pinned in requirements.txt -->
+  <exec_depend>python3-foxglove-sdk</exec_depend>
+  <exec_depend>python3-websockets</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-pytest-timeout</test_depend>

@@ -28,6 +28,7 @@ EXECUTABLES = {
     "tov_cue_node": "nodes.tov_cue",
     "tov_session": "session.cli",
     "tov_replay": "session.replay",
+    "tov_foxglove": "session.foxglove_node",
     "tov_eval": "cli.eval",
     "tov_bench": "cli.bench",
     "tov_experiment": "experiments.cli",

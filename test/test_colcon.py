@@ -31,7 +31,7 @@ PACKAGE = "tov_shared_control"
 PACKAGE_FILES = ("package.xml", "setup.py", "setup.cfg", "resource", PACKAGE, "config")
 # docs/design.md §4: nodes and tools.
 DESIGN_EXECUTABLES = {"haptic_master_sim", "slave_arm_sim", "slave_arm_bridge", "path_provider", "tov_cue_node",
-                      "tov_session", "tov_replay", "tov_eval", "tov_bench", "tov_experiment"}
+                      "tov_foxglove", "tov_session", "tov_replay", "tov_eval", "tov_bench", "tov_experiment"}
 BUILD_TIMEOUT = 90.0
 # Variables of an outer ROS or colcon environment that would leak into the workspace.
 OUTER = ("AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH", "CMAKE_PREFIX_PATH", "PYTHONPATH", "COLCON_HOME",

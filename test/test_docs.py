@@ -15,7 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parent.parent
 PAGES = [REPO / "README.md", REPO / "CHANGELOG.md", REPO / "bags" / "README.md", *sorted((REPO / "docs").glob("*.md"))]
 TOOLS = ("tov_session", "tov_replay", "tov_eval", "tov_bench", "tov_experiment")
-NODES = ("haptic_master_sim", "slave_arm_sim", "slave_arm_bridge", "path_provider", "tov_cue_node")
+NODES = ("haptic_master_sim", "slave_arm_sim", "slave_arm_bridge", "path_provider", "tov_cue_node", "tov_foxglove")
 LINK = re.compile(r"\]\(([^)\s]+)\)")
 
 

@@ -6,13 +6,13 @@ from pathlib import Path
 
 import pytest
 
-from tov_shared_control.contract import COST, CUE_WRENCH, MARKERS, ROBOT_DESCRIPTION, TOPICS
+from tov_shared_control.contract import COST, CUE_WRENCH, MARKERS, ROBOT_DESCRIPTION, TELEOP, TOPICS
 from tov_shared_control.session.bag import message_class
 
 LAYOUT = Path(__file__).resolve().parent.parent / "config" / "foxglove" / "session.json"
 CONTRACT = {name: spec.type for name, spec in TOPICS.items()}
 # Panel types of Foxglove's layout format (the part of a panel id before "!")
-PANEL_TYPES = {"3D", "Plot", "DiagnosticSummary", "DiagnosticStatusPanel"}
+PANEL_TYPES = {"3D", "Plot", "DiagnosticSummary", "DiagnosticStatusPanel", "Teleop"}
 
 
 @pytest.fixture(scope="module")
@@ -67,3 +67,20 @@ def test_plots_and_diagnostics_read_existing_topics_and_fields(layout):
         elif panel.startswith("Diagnostic"):
             assert CONTRACT[config["topicToRender"]] == "diagnostic_msgs/msg/DiagnosticArray"
     assert {COST, CUE_WRENCH} <= set(plotted)
+
+
+def test_teleop_panel_drives_the_master_beside_the_3d_view_within_its_speed_limit(layout):
+    """The panel publishes Twist on the topic the master's teleop operator reads, each button one
+    axis of it, at speeds the operator accepts, and sits beside the 3D view."""
+    from tov_shared_control.nodes.haptic_master import TELEOP_DEFAULTS
+
+    (teleop,) = [c for p, c in layout["configById"].items() if p.startswith("Teleop!")]
+    assert teleop["topic"] == TELEOP and TOPICS[TELEOP].type == "geometry_msgs/msg/Twist"
+    buttons = [teleop[f"{name}Button"] for name in ("up", "down", "left", "right")]
+    for button in buttons:
+        part, axis = button["field"].split("-")
+        assert part in ("linear", "angular") and axis in "xyz"
+        assert 0 < abs(button["value"]) <= (TELEOP_DEFAULTS.max_speed if part == "linear" else TELEOP_DEFAULTS.max_rate)
+    assert len({b["field"] for b in buttons}) == 2  # two axes, both ways
+    beside = layout["layout"]["first"]
+    assert set(leaves(beside)) == {p for p in layout["configById"] if p.split("!")[0] in ("3D", "Teleop")}

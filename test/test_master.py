@@ -7,7 +7,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from tov_shared_control.geometry.lie import exp3, log3, make_transform
-from tov_shared_control.teleop.master import (GoalOperator, HapticMaster, Impedance, MasterParameters,
+from tov_shared_control.teleop.master import (GoalOperator, HapticMaster, Impedance, MasterParameters, TeleopOperator,
                                               PassiveOperator, ScriptedOperator, advance)
 
 DEFAULT = MasterParameters()
@@ -185,3 +185,83 @@ def test_the_scalar_free_step_equals_the_general_step(position, rotation, twist,
         np.testing.assert_allclose(fast.pose, general.pose, rtol=0, atol=1e-12)
         np.testing.assert_allclose(fast.twist, general.twist, rtol=1e-12, atol=1e-12)
     assert fast.time == general.time
+
+
+# -- the teleop operator: a person's twist drives the hand --------------------------------------
+def _teleop_run(operator: TeleopOperator, master: HapticMaster, seconds: float, command=None,
+                every: float = 0.05):
+    """Run ``seconds`` of master time, the command re-sent every ``every`` s (as the Teleop panel
+    does while a key is held); returns the master poses."""
+    poses = []
+    next_send = master.time
+    for _ in range(int(round(seconds / master.parameters.dt))):
+        if command is not None and master.time >= next_send:
+            operator.command(master.time, command)
+            next_send += every
+        advance(master, operator, np.zeros(6))
+        poses.append(master.pose.copy())
+    return poses
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.lists(st.floats(-0.08, 0.08), min_size=3, max_size=3), st.lists(st.floats(-0.8, 0.8), min_size=3,
+                                                                                 max_size=3))
+def test_teleop_hand_moves_at_the_commanded_twist(linear, angular):
+    """Held at a twist within the limits, the hand moves at it once the impedance has caught up:
+    the master's velocity is the command, within 1 % of the larger of its parts."""
+    command = np.array(linear + angular)
+    assume(np.linalg.norm(command[:3]) > 0.01 or np.linalg.norm(command[3:]) > 0.1)
+    master = HapticMaster(MasterParameters(), np.eye(4))
+    operator = TeleopOperator(master.pose)
+    _teleop_run(operator, master, 0.6, command)
+    expected = command.copy()  # within the limits, each part scaled down to its limit if beyond
+    for part, limit in ((slice(0, 3), operator.max_speed), (slice(3, 6), operator.max_rate)):
+        expected[part] *= min(1.0, limit / max(np.linalg.norm(command[part]), 1e-300))
+    scale = np.array([max(np.linalg.norm(expected[:3]), 1e-3)] * 3 + [max(np.linalg.norm(expected[3:]), 1e-2)] * 3)
+    assert np.all(np.abs(master.twist - expected) <= 0.01 * scale + 1e-4), (master.twist, expected)
+
+
+def test_teleop_hand_stops_when_the_command_stops_coming():
+    """The person lets go (no command for ``timeout``): the reference stops and the hand settles
+    within the impedance's reach of where it was, never drifting on."""
+    master = HapticMaster(MasterParameters(), np.eye(4))
+    operator = TeleopOperator(master.pose, timeout=0.2)
+    _teleop_run(operator, master, 0.5, [0.05, 0.0, 0.0, 0.0, 0.0, 0.3])
+    let_go = master.pose.copy()
+    settled = _teleop_run(operator, master, 2.0)
+    reach = operator.impedance.max_force / operator.impedance.stiffness_linear
+    travel = settled[-1][:3, 3] - let_go[:3, 3]
+    assert 0.0 < travel[0] <= 0.05 * operator.timeout + reach  # what the timeout and the lag still carry
+    assert np.linalg.norm(master.twist) < 1e-4 and np.linalg.norm(settled[-1] - settled[-100]) < 1e-6
+
+
+def test_teleop_commands_are_saturated_and_garbage_is_refused():
+    operator = TeleopOperator(np.eye(4), max_speed=0.1, max_rate=1.0)
+    operator.command(0.0, [3.0, 4.0, 0.0, 0.0, 0.0, -10.0])
+    np.testing.assert_allclose(operator.commanded(0.0), [0.06, 0.08, 0.0, 0.0, 0.0, -1.0])
+    for bad in ([np.nan, 0, 0, 0, 0, 0], [0.0] * 5, [np.inf] * 6):
+        with pytest.raises(ValueError, match="teleop command"):
+            operator.command(0.1, bad)
+    np.testing.assert_allclose(operator.commanded(0.1), [0.06, 0.08, 0.0, 0.0, 0.0, -1.0])  # unchanged
+    assert not operator.commanded(0.0 + operator.timeout + 1e-9).any()
+
+
+def test_teleop_reference_never_winds_up_against_a_wall_or_the_cue():
+    """Driven into the workspace's end stop, and against a cue, the reference stays within the
+    impedance's reach of the hand; reversed, the hand leaves the wall at once."""
+    parameters = MasterParameters()
+    master = HapticMaster(parameters, np.eye(4))
+    operator = TeleopOperator(master.pose)
+    impedance = operator.impedance
+    reach = impedance.max_force / impedance.stiffness_linear
+    next_send = 0.0
+    for _ in range(5000):  # 5 s at 0.1 m/s towards +x: the wall at 0.15 m is met after 1.5 s
+        if master.time >= next_send:
+            operator.command(master.time, [0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+            next_send += 0.05
+        advance(master, operator, np.array([-2.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+        gap = operator.reference[:3, 3] - master.pose[:3, 3]
+        assert np.linalg.norm(gap) <= reach + np.linalg.norm(master.twist[:3]) * parameters.dt + 1e-12  # one step on
+    assert master.pose[0, 3] > parameters.workspace_upper[0] - parameters.wall_width
+    poses = _teleop_run(operator, master, 0.3, [-0.1, 0.0, 0.0, 0.0, 0.0, 0.0])
+    assert poses[-1][0, 3] < poses[0][0, 3] - 0.01  # away from the wall within 0.3 s

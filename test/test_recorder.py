@@ -202,7 +202,7 @@ def test_recorder_adapts_qos_and_records_everything(ros_domain, tmp_path):
         costs = talker.create_publisher(Float64, COST, 10)
         writer = BagWriter(tmp_path / "bag")
         listener = rclpy.create_node("recorder", context=context)
-        recorder = Recorder(listener, writer, {t: RECORDED_TYPES[t] for t in (OBJECT_PATH, GRIPPER_POSE,
+        recorder = Recorder(listener, [writer], {t: RECORDED_TYPES[t] for t in (OBJECT_PATH, GRIPPER_POSE,
                                                                             COST)}, flush_period=0.2)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(listener)
@@ -253,7 +253,7 @@ RECORDING_CHILD = textwrap.dedent("""
     rclpy.init(context=context, domain_id=int(sys.argv[2]))
     node = rclpy.create_node("recorder", context=context)
     writer = BagWriter(sys.argv[1])
-    recorder = Recorder(node, writer, {COST: "std_msgs/msg/Float64"}, flush_period=0.5)
+    recorder = Recorder(node, [writer], {COST: "std_msgs/msg/Float64"}, flush_period=0.5)
     publisher = node.create_publisher(Float64, COST, 10)
     count = [0]
     def tick():

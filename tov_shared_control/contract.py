@@ -101,6 +101,7 @@ TF_STATIC = "/tf_static"
 LEGACY_DIAGNOSTICS = "/tov/diagnostics"  # the cue's diagnostics in bags recorded before DIAGNOSTICS
 CLOCK = "/clock"  # ROS time, published by tov_replay --clock
 PARAMETER_EVENTS = "/parameter_events"  # every rclpy node's parameter changes (rcl_interfaces)
+TELEOP = "/operator/teleop"  # a person's velocity command for the master's hand (Foxglove's Teleop panel)
 
 
 @dataclass(frozen=True)
@@ -151,6 +152,9 @@ TOPICS: dict[str, TopicSpec] = {
     # tov_replay --rerun-cue applies at their recorded times.
     PARAMETER_EVENTS: TopicSpec("rcl_interfaces/msg/ParameterEvent", "every node", Qos(depth=1000),
                                 at_startup=False),
+    # Published by the live server for a client of the Foxglove app (tov_session --foxglove,
+    # tov_foxglove), read by haptic_master with operator teleop; recorded by sessions that use it.
+    TELEOP: TopicSpec("geometry_msgs/msg/Twist", "foxglove", recorded=False),
 }
 
 RECORDED_TYPES: dict[str, str] = {name: spec.type for name, spec in TOPICS.items() if spec.recorded}

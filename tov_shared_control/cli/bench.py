@@ -37,8 +37,9 @@ many pair distances coal computed per cycle.
 
 ``--soak MINUTES [--bag DIR] [--interval S]`` runs the soak benchmark instead: a real
 ``tov_session`` for that long, its memory, deadlines and bag checked (:mod:`.soak`).
-``--session [--duration S] [--load N] [--bag DIR]`` runs one session and reports its rates,
-latencies, CPU per process, lost motion and real-time scheduling (:mod:`.session_bench`).
+``--session [--duration S] [--load N] [--bag DIR] [--foxglove]`` runs one session and reports its
+rates, latencies, CPU per process, lost motion and real-time scheduling (:mod:`.session_bench`);
+with ``--foxglove``, two in the same run: without the live server, then with it and a viewer.
 """
 from __future__ import annotations
 
@@ -302,6 +303,9 @@ def build_parser() -> Parser:
     parser.add_argument("--bag", type=Path, default=None, metavar="DIR",
                         help="with --soak: the session's bag directory (default bags/soak_<UTC time>); with "
                              "--session: keep the session's bag there (default: a temporary directory)")
+    parser.add_argument("--foxglove", action="store_true",
+                        help="with --session: run it twice, without and with the live Foxglove server and a viewer "
+                             "that connects, subscribes to every channel and leaves, again and again")
     parser.add_argument("--interval", type=float, default=5.0,
                         help="with --soak: seconds between process samples (default: %(default)s)")
     return parser
@@ -320,7 +324,9 @@ def _main(args) -> int:
     if args.session:
         from . import session_bench
 
-        return session_bench.main(args.duration, args.load, args.bag, args.json)
+        return session_bench.main(args.duration, args.load, args.bag, args.json, args.foxglove)
+    if args.foxglove:
+        raise InputError("--foxglove", "", "only with --session")
     if args.bag is not None:
         raise InputError("--bag", "", "only with --soak or --session")
     for option, values in (("--samples", args.samples), ("--repeats", [args.repeats]),

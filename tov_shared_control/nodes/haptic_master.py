@@ -14,7 +14,9 @@ docs/design.md §7).
 
 - subscribes ``/master/cue_wrench`` (WrenchStamped, frame ``master_base``): the cue ``f``.
   A cue received more than ``cue_timeout`` ago (on the node's ROS clock), a non-finite one or
-  one in another frame gives ``f = 0``;
+  one in another frame gives ``f = 0``; and ``/operator/teleop`` (Twist, ``master_base``, m/s and
+  rad/s): the command of the ``teleop`` operator (:class:`~tov_shared_control.master.TeleopOperator`),
+  a person driving the hand from the Foxglove app;
 - publishes ``/master/pose`` (PoseStamped), ``/master/twist`` (TwistStamped) and
   ``/operator/wrench`` (WrenchStamped, the simulated human ``τ_h``), all in ``master_base``,
   and ``/diagnostics`` (the operator, whether a cue is rendered and, as ``operator_deciding``,
@@ -50,18 +52,18 @@ import threading
 from typing import Any, Mapping
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped, WrenchStamped
 from rclpy.context import Context
 from rclpy.node import Node
 
 from ..contract import (CUE_WRENCH, HAPTIC_MASTER, MASTER_BASE, MASTER_LOOP_RATE_HZ, MASTER_POSE, MASTER_POSE_RATE_HZ,
                         MASTER_TWIST, MASTER_TWIST_RATE_HZ, OPERATOR_DECIDING, OPERATOR_WRENCH,
-                        OPERATOR_WRENCH_RATE_HZ)
+                        OPERATOR_WRENCH_RATE_HZ, TELEOP)
 from .conversions import checked_quaternion, wrench_stamped_to_numpy
 from ..geometry.lie import matrix_to_quaternion, quaternion_to_matrix
 from ..grasps.grasp_set import ObjectModel
 from ..teleop.master import (GoalOperator, HapticMaster, Impedance, MasterParameters, Operator,
-                             PassiveOperator, ScriptedOperator, advance, displaced, mean_twist)
+                             PassiveOperator, ScriptedOperator, TeleopOperator, advance, displaced, mean_twist)
 from .device_loop import DeviceLoop
 from .diagnostics import OK, WARN, Diagnostics
 from .messaging import StampedTemplate, decode_stamped, deserialize
@@ -77,6 +79,7 @@ MAX_CATCH_UP = 0.05  # s of simulated time run in one tick at most; beyond that 
 DEVICE = MasterParameters()
 HAND = Impedance()
 REGRASP = RegraspSettings()
+TELEOP_DEFAULTS = TeleopOperator(np.eye(4))
 REGRASP_DESCRIPTIONS = {  # the reasons are in tov_shared_control/teleop/regrasp.py
     "update_period": ("how often the operator re-aims (s)", (1e-4, 1.0)),
     "force_threshold": ("smallest cue force the operator notices (N)", (1e-6, 100.0)),
@@ -117,8 +120,9 @@ def _positive_range(high: float) -> tuple[float, float]:
 SPECS = [
     ParameterSpec("operator", "passive", "simulated operator: passive (τ_h = 0), goal (impedance pull to "
                   "operator_goal), regrasp (the goal operator yielding to the cue onto an admissible grasp of "
-                  "regrasp_object) or none (scripted: tracks script_waypoints)",
-                  choices=("passive", "goal", "regrasp", "none")),
+                  "regrasp_object), none (scripted: tracks script_waypoints) or teleop (a person's twist on "
+                  f"{TELEOP}, e.g. from the Foxglove app's Teleop panel)",
+                  choices=("passive", "goal", "regrasp", "none", "teleop")),
     ParameterSpec("rate", MASTER_LOOP_RATE_HZ, "rate of the device loop and of the model's integration, inside "
                   "the process (Hz)", range=(250.0, 5000.0), read_only=True),
     ParameterSpec("twist_rate", MASTER_TWIST_RATE_HZ, f"rate of {MASTER_TWIST}, the mean twist since the previous "
@@ -169,6 +173,12 @@ SPECS = [
                   range=_positive_range(10.0)),
     ParameterSpec("operator_noise", HAND.noise, "operator force noise, standard deviation (N)", range=(0.0, 10.0)),
     ParameterSpec("seed", 0, "seed of the operator noise", range=(0, 2**31 - 1), read_only=True),
+    ParameterSpec("teleop_timeout", TELEOP_DEFAULTS.timeout, f"teleop operator: a {TELEOP} command counts this "
+                  "long after it arrived (s)", range=(0.01, 10.0)),
+    ParameterSpec("teleop_max_speed", TELEOP_DEFAULTS.max_speed, "teleop operator: largest commanded speed (m/s)",
+                  range=(1e-4, 1.0)),
+    ParameterSpec("teleop_max_rate", TELEOP_DEFAULTS.max_rate, "teleop operator: largest commanded rotation rate "
+                  "(rad/s)", range=(1e-4, 10.0)),
     ParameterSpec("regrasp_object", "box", "regrasp operator: the object model (config/objects/<name>.yaml or a file)"),
     ParameterSpec("regrasp_start_grasp", [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0],
                   "regrasp operator: the grasp oTg (x, y, z, qx, qy, qz, qw) when the master is at its start pose",
@@ -220,6 +230,9 @@ def make_operator(values: Mapping[str, Any], start: np.ndarray, time_origin: flo
         settings = RegraspSettings(**{name: values[f"regrasp_{name}"] for name in REGRASP_DESCRIPTIONS})
         return RegraspOperator(_displaced(start, values["operator_goal"]), _object_model(values["regrasp_object"]),
                                coupling, impedance, settings, seed=values["seed"])
+    if values["operator"] == "teleop":
+        return TeleopOperator(start, impedance, timeout=values["teleop_timeout"], max_speed=values["teleop_max_speed"],
+                              max_rate=values["teleop_max_rate"], seed=values["seed"])
     if values["operator"] == "none":
         rows = np.asarray(values["script_waypoints"], dtype=float).reshape(-1, SCRIPT_STRIDE)
         poses = [_displaced(start, list(row[1:])) for row in rows]
@@ -270,6 +283,7 @@ class HapticMasterNode(Node):
         self.twist_publisher = self.create_publisher(TwistStamped, MASTER_TWIST, offered(MASTER_TWIST))
         self.wrench_publisher = self.create_publisher(WrenchStamped, OPERATOR_WRENCH, offered(OPERATOR_WRENCH))
         self.create_subscription(WrenchStamped, CUE_WRENCH, self._on_cue, offered(CUE_WRENCH), raw=True)
+        self.create_subscription(Twist, TELEOP, self._on_teleop, offered(TELEOP))
         self.diagnostics = Diagnostics(self, "device", self._report)
         self.loop = DeviceLoop(self, self._dt, self._tick, NODE_NAME)
         self.loop.start()
@@ -283,7 +297,7 @@ class HapticMasterNode(Node):
         return super().destroy_node()
 
     def _on_change(self, changed: dict[str, Any]) -> None:
-        if any(name.startswith(("operator", "regrasp")) or name == "script_waypoints" for name in changed):
+        if any(name.startswith(("operator", "regrasp", "teleop")) or name == "script_waypoints" for name in changed):
             with self._lock:
                 self.operator = make_operator(self.params.values(), self.start_pose, self.master.time)
             self.get_logger().info(f"operator now {self.params['operator']}")
@@ -306,6 +320,18 @@ class HapticMasterNode(Node):
         received = self.get_clock().now().nanoseconds
         with self._lock:
             self._cue, self._cue_received = cue, received
+
+    def _on_teleop(self, message: Twist) -> None:
+        """A person's twist: the command of a teleop operator (ignored by the others)."""
+        twist = (message.linear.x, message.linear.y, message.linear.z,
+                 message.angular.x, message.angular.y, message.angular.z)
+        with self._lock:
+            if not isinstance(self.operator, TeleopOperator):
+                return
+            try:
+                self.operator.command(self.master.time, twist)
+            except ValueError as error:
+                self.get_logger().warn(f"{TELEOP} ignored: {error}", throttle_duration_sec=1.0)
 
     def current_cue(self, now: int) -> np.ndarray:
         """The cue ``f`` at node-clock time ``now`` (ns): zero when none is fresh."""

@@ -3,7 +3,7 @@
     tov_session [--trajectory t1|t2|t3|FILE] [--scene original|paper|FILE]
                 [--operator passive|goal|regrasp|none] [--guidance on|off]
                 [--duration S] [--bag DIR] [--config FILE] [--set NODE.PARAM=VALUE ...]
-                [--seed N] [--quiet] [--no-plot]
+                [--seed N] [--quiet] [--no-plot] [--foxglove [--foxglove-port P]]
 
 Writes ``DIR/`` (rosbag2 bag, MCAP storage: ``metadata.yaml``, ``DIR_0.mcap``), ``DIR/summary.json``
 (schema: :data:`.bag.SUMMARY_KEYS`), ``DIR/session.yaml`` (the parameters of the run),
@@ -11,6 +11,13 @@ Writes ``DIR/`` (rosbag2 bag, MCAP storage: ``metadata.yaml``, ``DIR_0.mcap``), 
 system-clock span, the CPU use per process and the real-time scheduling each was granted) and ``DIR.png``
 (H and |f| over time).
 An existing ``DIR`` is replaced if it is a bag (or empty), refused otherwise.
+
+``--foxglove`` serves the session live to the Foxglove app while it records
+(``ws://127.0.0.1:P``, default port 8765; :mod:`.live`): the recorded topics, ``/tf``,
+``/tf_static`` and ``/robot_description``, for the layout ``config/foxglove/session.json``.
+``--operator foxglove`` (implies ``--foxglove``) lets a person drive the master from the app's
+Teleop panel (``/operator/teleop``); the session then ends on ``--duration`` or Ctrl-C, not on a
+resting master while a client is connected.
 
 Exit codes: 0 the session ran (to ``--duration``, until the master settled, or until
 SIGINT/SIGTERM); 1 a node died or did not come up (named on stderr and in the summary);
@@ -29,7 +36,9 @@ from pathlib import Path
 from ..errors import InputError
 from ..resources import config_file
 from .bag import METADATA_FILE, SUMMARY_FILE, write_summary
-from .config import EXIT_BAD_INPUT, OPERATORS, SessionOptions, load_config, session_parameters
+from .config import (EXIT_BAD_INPUT, LIVE_OPERATOR, OPERATORS, SessionOptions, load_config, master_base_rotation,
+                     session_parameters)
+from .live import DEFAULT_PORT
 from .orchestrator import Session
 from .supervisor import Status
 
@@ -44,7 +53,8 @@ def parser() -> argparse.ArgumentParser:
                    help="where t1, t2, t3 place the object and where the arm starts: original, paper or a scene "
                         "YAML (default: the config's, else original)")
     p.add_argument("--operator", default=None, choices=OPERATORS,
-                   help="simulated operator (default: the config's, else goal)")
+                   help="simulated operator, or foxglove: a person in the Foxglove app (default: the config's, "
+                        "else goal)")
     p.add_argument("--guidance", default=None, choices=("on", "off"),
                    help="render the TOV force cue (default: the config's, else on)")
     p.add_argument("--duration", type=float, default=30.0,
@@ -56,6 +66,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None, help="random seed of the simulated operator")
     p.add_argument("--quiet", action="store_true", help="no status line")
     p.add_argument("--no-plot", action="store_true", help="do not write the PNG plot")
+    p.add_argument("--foxglove", action="store_true", help="serve the session live to the Foxglove app")
+    p.add_argument("--foxglove-port", type=int, default=DEFAULT_PORT,
+                   help=f"--foxglove: the WebSocket port (default {DEFAULT_PORT}; 0: any free port)")
     return p
 
 
@@ -82,6 +95,16 @@ def _robot(name: str, source: str):
         raise InputError(source, "tov_session.ros__parameters.robot", str(error).splitlines()[0]) from None
 
 
+def _live_server(port: int, parameters: dict):
+    """The live server on ``port`` (:mod:`.live`), or InputError naming ``--foxglove-port``."""
+    from .live import LiveServer, PortInUseError
+
+    try:
+        return LiveServer(port, master_base_rotation=master_base_rotation(parameters))
+    except (PortInUseError, ValueError) as error:
+        raise InputError("--foxglove-port", "", str(error).removeprefix("--foxglove-port: ")) from None
+
+
 def _print_status(status: Status) -> None:
     end = "\r" if sys.stdout.isatty() else "\n"
     print(status.line(), end=end, flush=True)
@@ -93,19 +116,24 @@ def main(argv: list[str] | None = None) -> int:
     options = SessionOptions(trajectory=args.trajectory, operator=args.operator, guidance=args.guidance,
                              duration=args.duration, bag=bag, overrides=args.overrides, seed=args.seed,
                              scene=args.scene)
+    live = None
     config = args.config if args.config is not None else config_file("session.yaml")
     try:
         if not args.duration > 0:
             raise InputError("--duration", "", f"expected a positive number of seconds, got {args.duration}")
         parameters, settings, effective = session_parameters(load_config(config), options, str(config))
         robot = _robot(settings.robot, str(config))
+        if args.foxglove or args.operator == LIVE_OPERATOR:  # before the bag: a port in use loses nothing
+            live = _live_server(args.foxglove_port, parameters)
         prepare_bag_directory(bag)
     except InputError as error:
+        if live is not None:
+            live.close()
         print(f"{PROGRAM}: {error}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
     session = Session(options, parameters, settings, None if args.quiet else _print_status,
-                      None if args.quiet else lambda text: print(f"{PROGRAM}: {text}", flush=True))
+                      None if args.quiet else lambda text: print(f"{PROGRAM}: {text}", flush=True), live)
     previous = {number: signal.signal(number, lambda *_: session.request_stop())
                 for number in (signal.SIGINT, signal.SIGTERM)}
     try:
@@ -113,6 +141,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
+        if live is not None:
+            live.close()
     if not args.quiet and sys.stdout.isatty():
         print()
     if outcome.message:

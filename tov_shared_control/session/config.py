@@ -62,8 +62,12 @@ OPTION_PARAMETERS: dict[str, tuple[str, str]] = {
     "seed": (HAPTIC_MASTER, "seed"),
     "scene": (PATH_PROVIDER, "scene"),
 }
-OPERATORS = ("passive", "goal", "regrasp", "none")
+OPERATORS = ("passive", "goal", "regrasp", "none", "foxglove")
 GOAL_OPERATORS = ("goal", "regrasp")  # both aim at tov_session.goal_grasp
+LIVE_OPERATOR = "foxglove"
+"""The session's operator option for a person in the Foxglove app: the master's ``teleop``
+operator, driven by the live server's clients (it needs the server)."""
+OPERATOR_OF_OPTION = {LIVE_OPERATOR: "teleop"}  # session option -> haptic_master's operator
 
 
 @dataclass
@@ -317,6 +321,12 @@ def _coupling_frames(parameters: dict[str, Any]) -> tuple[np.ndarray, np.ndarray
     return robot.tip_pose(q0[None])[0], object_start, coupling
 
 
+def master_base_rotation(parameters: dict[str, Any]) -> list[float]:
+    """The slave's ``master_base_rotation`` rRm (x, y, z, w) in the session's parameters."""
+    slave = parameters[SLAVE_ARM]["ros__parameters"]
+    return slave.get("master_base_rotation", node_default("slave_arm", "master_base_rotation"))
+
+
 SESSION_DEFAULTS = {"trajectory": "t2", "operator": "goal", "guidance": "on"}
 
 
@@ -329,7 +339,8 @@ def session_parameters(document: dict[str, Any], options: SessionOptions, source
     if "/**" in document:
         merged["/**"] = {"ros__parameters": dict(document["/**"]["ros__parameters"])}
     settings_section = dict(document.get(SETTINGS_SECTION, {}).get("ros__parameters", {}))
-    option_values = {"trajectory": options.trajectory, "operator": options.operator,
+    option_values = {"trajectory": options.trajectory, "operator": OPERATOR_OF_OPTION.get(options.operator,
+                                                                                       options.operator),
                      "guidance": None if options.guidance is None else options.guidance == "on",
                      "seed": options.seed, "scene": options.scene}
     for option, value in option_values.items():

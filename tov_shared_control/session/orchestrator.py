@@ -12,7 +12,9 @@
    concurrent sessions never hear each other;
 3. the recorder (:mod:`.recorder`) in this process, before the nodes (their discovery
    announcements then find it at once): its thread takes the messages, its node (discovery,
-   parameter clients, watchers) spins on an executor thread;
+   parameter clients, watchers) spins on an executor thread; a live server given to the
+   session (:mod:`.live`) is the recorder's second sink beside the bag, and with the ``foxglove``
+   operator its clients' twists go out on ``/operator/teleop`` (recorded too);
 4. the nodes, each its own process in its own process group, killed by the kernel if this
    process dies (``PR_SET_PDEATHSIG``), stdout/stderr to ``<bag>/logs/<node>.{stdout,stderr}``;
 5. start-up, in stages (the haptic master last), with the operator holding the master still
@@ -24,7 +26,8 @@
    operator loses that motion for good); then the session's operator and guidance are set
    through the nodes' parameter services, which starts the session;
 6. the run, until ``duration`` (from the end of start-up) or until the master has settled
-   (speed below ``settle_speed`` for ``settle_time_s`` after ``min_time_s``), a stop request
+   (speed below ``settle_speed`` for ``settle_time_s`` after ``min_time_s``; never while a
+   client of the live server may be driving the ``foxglove`` operator), a stop request
    (SIGINT/SIGTERM: :meth:`Session.request_stop`), or a node dying; a status line per second;
 7. the stop: SIGINT to every node, SIGTERM after ``stop_timeout_s``, SIGKILL after
    ``kill_timeout_s``; then the recorder stops and the bag is finalised.
@@ -43,9 +46,10 @@ from typing import Any, Callable
 
 import yaml
 
-from ..contract import RECORDED_TYPES, SLAVE_ARM, TF, TF_STATIC
+from ..contract import RECORDED_TYPES, TELEOP, TF, TF_STATIC, TOPICS
 from .bag import BagWriter
-from .config import NODES, SETTINGS_SECTION, SessionOptions, SessionSettings, held_parameters, node_default
+from .config import (LIVE_OPERATOR, NODES, SETTINGS_SECTION, SessionOptions, SessionSettings, held_parameters,
+                     master_base_rotation)
 from .domain import claim_domain
 from .launch import NodeProcess, stop_processes
 from .supervisor import Status, Supervisor, parameter_clients, watch_operator_decision, watch_slave_commands
@@ -77,8 +81,12 @@ class Session:
     """Runs one session; call :meth:`run` once (from the main thread)."""
 
     def __init__(self, options: SessionOptions, parameters: dict[str, Any], settings: SessionSettings,
-                 status_sink: Callable[[Status], None] | None = None, log: Callable[[str], None] | None = None):
+                 status_sink: Callable[[Status], None] | None = None, log: Callable[[str], None] | None = None,
+                 live=None):
+        """``live``: a :class:`.live.LiveServer` that serves the session as it records (the caller
+        starts and stops it)."""
         self.options = options
+        self._live = live
         self._log = log or (lambda text: None)
         self.parameters = parameters
         self.settings = settings
@@ -96,10 +104,13 @@ class Session:
         from rclpy.context import Context
 
         from ..nodes.params import events_executor
+        from ..nodes.qos import offered
+        from .bag import message_class
         from .recorder import Recorder
 
         supervisor = self._supervisor
         bag = self.options.bag
+        live = self._live
         writer = BagWriter(bag)
         kept = {**self.parameters, SETTINGS_SECTION: {"ros__parameters": asdict(self.settings)}}
         (bag / "session.yaml").write_text(yaml.safe_dump(kept, sort_keys=False))
@@ -126,7 +137,15 @@ class Session:
             # discovery announcements find it at once (no wait for the periodic re-announcement).
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
             node = rclpy.create_node("tov_session_recorder", context=context)
-            recorder = Recorder(node, writer, RECORDED_TYPES, self.settings.flush_period_s)
+            topics = dict(RECORDED_TYPES)
+            if live is not None:
+                if self.options.operator == LIVE_OPERATOR:
+                    live.teleop = node.create_publisher(message_class(TOPICS[TELEOP].type), TELEOP,
+                                                        offered(TELEOP)).publish
+                    topics[TELEOP] = TOPICS[TELEOP].type
+                self._log(f"serving the session live on ws://{live.host}:{live.port} (Foxglove)")
+            recorder = Recorder(node, [writer] + ([live] if live is not None else []), topics,
+                                self.settings.flush_period_s)
             commanded = watch_slave_commands(node)
             deciding = watch_operator_decision(node)
             clients = parameter_clients(node, self.parameters)
@@ -155,7 +174,8 @@ class Session:
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
                 if recorder.grant is not None and not recorder.grant.granted:
                     self._log(recorder.grant.describe())
-                failed, message = supervisor.supervise(recorder, processes, deciding)
+                attended = None if live is None or self.options.operator != LIVE_OPERATOR else lambda: live.clients > 0
+                failed, message = supervisor.supervise(recorder, processes, deciding, attended)
                 self._ended_ns = time.time_ns()
             elif failed is not None:
                 supervisor.reason = "startup_failed"
@@ -186,10 +206,8 @@ class Session:
         run, so that deriving them never competes with the nodes for the CPU."""
         from .transforms import add_tf_to_bag
 
-        slave = self.parameters[SLAVE_ARM]["ros__parameters"]
-        rotation = slave.get("master_base_rotation", node_default("slave_arm", "master_base_rotation"))
         try:
-            added = add_tf_to_bag(writer, rotation)
+            added = add_tf_to_bag(writer, master_base_rotation(self.parameters))
         except (ValueError, OSError) as error:  # a bag without its tree is still a bag
             self._log(f"no {TF} in the bag: {error}")
             return

@@ -1,10 +1,11 @@
 """Republish a recorded session: every message on its topic at the recorded timing.
 
-The player behind ``tov_replay`` (:mod:`.replay`) and the cue re-run (:mod:`.rerun`). Each
-message goes out at its recorded time scaled by ``rate``, with the QoS its publishers offered
-(``/object/path`` latched: reliable + transient-local); header stamps are shifted by the
-replay's start offset (so staleness checks see fresh inputs) unless ``restamp`` is off, and
-``clock`` also publishes ``/clock`` from the recorded times for nodes with ``use_sim_time``.
+The player behind ``tov_replay`` (:mod:`.replay`): :func:`replay` into ROS, :func:`serve` to the
+Foxglove app (:mod:`.live`), both paced by :func:`paced`. Each message goes out at its recorded
+time scaled by ``rate``. Into ROS, with the QoS its publishers offered (``/object/path`` latched:
+reliable + transient-local); header stamps are shifted by the replay's start offset (so
+staleness checks see fresh inputs) unless ``restamp`` is off, and ``clock`` also publishes
+``/clock`` from the recorded times for nodes with ``use_sim_time``.
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import threading
 import time
 import warnings
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 from ..contract import CLOCK, LATCHED_TOPICS, TOPICS
 from .bag import IncompleteBagWarning, bag_info, message_class, read_raw
@@ -56,6 +57,61 @@ def _restamped(data: bytes, type_name: str, offset_ns: int) -> bytes:
     return serialize_message(message)
 
 
+def paced(bag: Path, rate: float, topics: list[str], stop: threading.Event) -> Iterator[tuple[str, str, int, bytes]]:
+    """``(topic, type, recorded time ns, CDR)`` of ``bag``'s messages on ``topics``, each at its
+    recorded time scaled by ``rate`` from the first one; ends early when ``stop`` is set."""
+    first_ns = start_wall = None
+    for topic, type_name, t_ns, data in read_raw(bag, topics):
+        if stop.is_set():
+            return
+        if first_ns is None:  # the clock starts at the first message, once the bag is open
+            first_ns, start_wall = t_ns, time.time_ns()
+        due = start_wall + int((t_ns - first_ns) / rate)
+        delay = (due - time.time_ns()) / NANOSECONDS
+        if delay > 0 and stop.wait(delay):
+            return
+        yield topic, type_name, t_ns, data
+
+
+def _topics(bag: Path, topics: list[str] | None, rate: float):
+    """The bag's info and the topics to play (all by default); ValueError for a bad choice."""
+    if not rate > 0:
+        raise ValueError(f"--rate: expected a positive factor, got {rate}")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", IncompleteBagWarning)
+        info = bag_info(bag)
+    if topics:
+        unknown = sorted(set(topics) - set(info.topics))
+        if unknown:
+            raise ValueError(f"{bag}: no topic {unknown[0]!r} in the bag (topics: {', '.join(sorted(info.topics))})")
+    return info, [t for t in (topics or info.topics) if t in info.topics]
+
+
+def serve(bag: Path, port: int, rate: float = 1.0, topics: list[str] | None = None,
+          stop: threading.Event | None = None, on_ready: Callable[[int], None] | None = None) -> int:
+    """Serve ``bag`` to the Foxglove app at its recorded pace (:mod:`.live`: the same channels as a
+    live session, the bag's own ``/tf``); returns the number of messages sent. ``on_ready(port)``
+    is called once the server listens."""
+    from .live import LiveServer
+
+    stop = stop or threading.Event()
+    info, wanted = _topics(bag, topics, rate)
+    server = LiveServer(port, derive_tf=False)
+    sent = 0
+    try:
+        for topic in wanted:
+            server.add_topic(topic, info.topics[topic].type_name)
+        if on_ready is not None:
+            on_ready(server.port)
+        stop.wait(DISCOVERY_WAIT_S)  # a client that was waiting for the server subscribes
+        for topic, _, t_ns, data in paced(bag, rate, wanted, stop):
+            server.write(topic, t_ns, data)
+            sent += 1
+    finally:
+        server.close()
+    return sent
+
+
 def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restamp: bool = True,
            stop: threading.Event | None = None, context=None, clock: bool = False,
            on_time: Callable[[int], None] | None = None) -> int:
@@ -71,17 +127,8 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
 
     from ..nodes.qos import offered
 
-    if not rate > 0:
-        raise ValueError(f"--rate: expected a positive factor, got {rate}")
     stop = stop or threading.Event()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IncompleteBagWarning)
-        info = bag_info(bag)
-    wanted = [t for t in (topics or info.topics) if t in info.topics]
-    if topics:
-        unknown = sorted(set(topics) - set(info.topics))
-        if unknown:
-            raise ValueError(f"{bag}: no topic {unknown[0]!r} in the bag (topics: {', '.join(sorted(info.topics))})")
+    info, wanted = _topics(bag, topics, rate)
     own_context = context is None
     context = context or Context()
     if own_context:
@@ -94,16 +141,7 @@ def replay(bag: Path, rate: float = 1.0, topics: list[str] | None = None, restam
                                                _qos(t, info.topics[t].qos)) for t in wanted}
         clock_publisher = node.create_publisher(message_class(CLOCK_TYPE), CLOCK, offered(CLOCK)) if clock else None
         stop.wait(DISCOVERY_WAIT_S)
-        first_ns = start_wall = None
-        for topic, type_name, t_ns, data in read_raw(bag, wanted):
-            if stop.is_set():
-                break
-            if first_ns is None:  # the clock starts at the first message, once the bag is open
-                first_ns, start_wall = t_ns, time.time_ns()
-            due = start_wall + int((t_ns - first_ns) / rate)
-            delay = (due - time.time_ns()) / NANOSECONDS
-            if delay > 0 and stop.wait(delay):
-                break
+        for topic, type_name, t_ns, data in paced(bag, rate, wanted, stop):
             if on_time is not None:
                 on_time(t_ns)
             if clock_publisher is not None:

@@ -1,4 +1,5 @@
-"""Record ROS topics, serialized, into a :class:`~.bag.BagWriter` (a small ``ros2 bag record``).
+"""Record ROS topics, serialized, into a :class:`~.bag.BagWriter` (a small ``ros2 bag record``),
+and hand them to a live server (:class:`~.live.LiveServer`) beside it.
 
 The recorder subscribes with ``raw=True`` (the CDR bytes go straight into the bag, nothing is
 deserialised). Like rosbag2 it subscribes to a topic once a publisher of it appears, with a QoS
@@ -10,8 +11,9 @@ one: a callback per message through an executor costs about 96 µs of CPU here, 
 the messages queued on each subscription every :data:`POLL_PERIOD_S` costs about 47 µs (one
 wake-up for every ten or so). Its subscriptions belong to a node of their own that no
 executor serves (``<node>_streams``); a thread of its own (the ``recorder`` thread, at the
-recorder's real-time priority where allowed) takes what they queued, writes it into the bag in
-receive-time order and finishes the MCAP chunk every ``flush_period`` seconds, so that a killed
+recorder's real-time priority where allowed) takes what they queued, writes it into its sinks
+(the bag, a live server: :class:`Sink`) in receive-time order and finishes the MCAP chunk every
+``flush_period`` seconds, so that a killed
 recorder loses at most that much and the compression never delays a reception. The receive
 time of a message is its reception by the middleware (the ``received_timestamp`` of its message
 info, on the system clock), not the time the thread took it: a latency ``receive − stamp``
@@ -26,7 +28,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Any, Callable, Mapping
+from typing import Any, Iterable, Mapping, Protocol, Sequence
 
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -34,7 +36,7 @@ from rclpy.serialization import deserialize_message
 
 from .. import realtime
 from ..contract import RECORDED_TYPES
-from .bag import BagWriter, QosProfile, message_class
+from .bag import QosProfile, message_class
 
 DISCOVERY_PERIOD_S = 0.05
 POLL_PERIOD_S = 0.01
@@ -61,23 +63,30 @@ def adapted_qos(offers: list[QosProfile]) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
-class Recorder:
-    """Records ``topics`` (name -> type) of ``node``'s graph into ``writer`` (module docstring)."""
+class Sink(Protocol):
+    """Where the recorder writes: a :class:`~.bag.BagWriter`, a :class:`~.live.LiveServer`."""
 
-    def __init__(self, node: Node, writer: BagWriter, topics: Mapping[str, str] = RECORDED_TYPES,
-                 flush_period: float = 0.5, clock: Callable[[], int] | None = None):
-        """``clock()``: the receive time (ns) written into the bag (a replay's simulated time);
-        by default the middleware's reception time of each message."""
+    def add_topic(self, topic: str, type_name: str, offers: Iterable[QosProfile] = ()) -> None: ...
+
+    def write(self, topic: str, t_ns: int, data: bytes) -> None: ...
+
+    def flush(self) -> None: ...
+
+
+class Recorder:
+    """Records ``topics`` (name -> type) of ``node``'s graph into ``sinks`` (module docstring)."""
+
+    def __init__(self, node: Node, sinks: Sequence[Sink], topics: Mapping[str, str] = RECORDED_TYPES,
+                 flush_period: float = 0.5):
         if flush_period <= 0.0 or flush_period > 1.0:
             raise ValueError(f"flush_period: expected a value in (0, 1] s, got {flush_period}")
         self._node = node
         self._streams = Node(f"{node.get_name()}_streams", context=node.context)
-        self._writer = writer
+        self._sinks = tuple(sinks)
         self._types = dict(topics)
-        self._clock = clock
         self._flush_period = flush_period
         self._subscriptions: dict[str, Any] = {}
-        self._lock = threading.Lock()  # subscriptions, counts, latest and the writer
+        self._lock = threading.Lock()  # subscriptions, counts, latest and the sinks
         self._counts = {topic: 0 for topic in self._types}
         self._latest: dict[str, tuple[int, bytes]] = {}
         self._stopping = threading.Event()
@@ -98,7 +107,8 @@ class Recorder:
             subscription = self._streams.create_subscription(
                 message_class(type_name), topic, _never_called, adapted_qos(offers), raw=True)
             with self._lock:
-                self._writer.add_topic(topic, type_name, offers)
+                for sink in self._sinks:
+                    sink.add_topic(topic, type_name, offers)
                 self._subscriptions[topic] = subscription
         if len(self._subscriptions) == len(self._types):
             self._discovery.cancel()
@@ -111,11 +121,12 @@ class Recorder:
             if time.monotonic() >= flush_at:
                 flush_at += self._flush_period
                 with self._lock:
-                    self._writer.flush()
+                    for sink in self._sinks:
+                        sink.flush()
         self._take()  # what arrived before the stop
 
     def _take(self) -> None:
-        """Every queued message of every subscription into the bag, in receive-time order."""
+        """Every queued message of every subscription into the sinks, in receive-time order."""
         with self._lock:
             subscriptions = list(self._subscriptions.items())
         taken: list[tuple[int, str, bytes]] = []
@@ -124,13 +135,14 @@ class Recorder:
                 while (message := subscription.handle.take_message(subscription.msg_type, True)) is not None:
                     data, info = message
                     received = info.get("received_timestamp") or time.time_ns()  # 0: not provided
-                    taken.append((received if self._clock is None else self._clock(), topic, data))
+                    taken.append((received, topic, data))
         if not taken:
             return
         taken.sort(key=lambda message: message[0])  # stable: each topic keeps its order
         with self._lock:
             for t_ns, topic, data in taken:
-                self._writer.write(topic, t_ns, data)
+                for sink in self._sinks:
+                    sink.write(topic, t_ns, data)
                 self._counts[topic] += 1
                 self._latest[topic] = (t_ns, data)
 

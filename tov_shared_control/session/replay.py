@@ -1,6 +1,7 @@
 """``tov_replay``: republish a recorded session, or analyse it.
 
     tov_replay BAG [--rate R] [--topics T [T ...]] [--keep-stamps | --clock]
+    tov_replay BAG --foxglove [--foxglove-port P] [--rate R] [--topics T [T ...]]
     tov_replay BAG --rerun-cue [--param NAME=VALUE ...] --out NEWBAG
     tov_replay BAG --analyze [--out DIR] [--robot NAME|URDF] [--max-points N]
 
@@ -11,6 +12,10 @@ can be run again against a recorded session. Header stamps are shifted by the re
 start offset (so staleness checks see fresh inputs) unless ``--keep-stamps``. ``--clock``
 also publishes ``/clock`` from the recorded times (stamps kept), for nodes run with
 ``use_sim_time:=true``, as ``ros2 bag play --clock`` does.
+
+``--foxglove`` serves the bag to the Foxglove app instead, at its recorded pace (scaled by
+``--rate``), over the same WebSocket server and channels as a live session (``tov_session
+--foxglove``, :mod:`.live`; the bag's own ``/tf``), so the same layout works on it.
 
 ``--rerun-cue`` re-runs the cue on the recorded human motion with other parameters
 (:mod:`.rerun`): a ``tov_cue`` node stepped through the recorded inputs in their recorded
@@ -26,7 +31,7 @@ parent directory.
 
 A bag whose writer was killed is read up to its last complete chunk (with a warning).
 Exit codes: 0 done (or stopped by SIGINT/SIGTERM), 2 bad input (no such bag, no messages, a
-malformed ``--param`` or one the cue node refuses).
+malformed ``--param`` or one the cue node refuses, a port in use).
 """
 from __future__ import annotations
 
@@ -40,7 +45,8 @@ from pathlib import Path
 
 from ..contract import CLOCK
 from .bag import IncompleteBagWarning
-from .playback import replay
+from .live import DEFAULT_HOST, DEFAULT_PORT, PortInUseError
+from .playback import replay, serve
 from .rerun import format_comparison, rerun_cue
 
 PROGRAM = "tov_replay"
@@ -56,6 +62,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--keep-stamps", action="store_true", help="do not shift header stamps to the replay time")
     p.add_argument("--clock", action="store_true",
                    help=f"publish {CLOCK} from the recorded times (stamps kept), for nodes with use_sim_time")
+    p.add_argument("--foxglove", action="store_true", help="serve the bag to the Foxglove app instead of ROS")
+    p.add_argument("--foxglove-port", type=int, default=DEFAULT_PORT,
+                   help=f"--foxglove: the WebSocket port (default {DEFAULT_PORT})")
     p.add_argument("--rerun-cue", action="store_true",
                    help="re-run the cue on the recorded inputs in their recorded order, record its outputs into "
                         "--out NEWBAG and compare them with the recorded ones")
@@ -150,10 +159,15 @@ def main(argv: list[str] | None = None) -> int:
                 return EXIT_OK
             if args.param:
                 raise ValueError("--param: only with --rerun-cue")
+            if args.foxglove:
+                sent = serve(args.bag, args.foxglove_port, args.rate, args.topics, stop, lambda port: print(
+                    f"{PROGRAM}: serving {args.bag} on ws://{DEFAULT_HOST}:{port} (Foxglove)", flush=True))
+                print(f"{PROGRAM}: sent {sent} messages")
+                return EXIT_OK
             sent = replay(args.bag, args.rate, args.topics, not args.keep_stamps, stop, clock=args.clock)
             print(f"{PROGRAM}: sent {sent} messages")
             return EXIT_OK
-        except (FileNotFoundError, FileExistsError, ValueError) as error:
+        except (FileNotFoundError, FileExistsError, ValueError, PortInUseError) as error:
             print(f"{PROGRAM}: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
 

@@ -202,10 +202,11 @@ class Supervisor:
                 return target, f"node {target} refused the session's parameter {refused[0][0]}: {refused[0][1]}"
         return None, ""
 
-    def supervise(self, recorder, processes: list[NodeProcess],
-                  deciding: threading.Event | None = None) -> tuple[str | None, str]:
+    def supervise(self, recorder, processes: list[NodeProcess], deciding: threading.Event | None = None,
+                  attended: Callable[[], bool] | None = None) -> tuple[str | None, str]:
         """The run phase: the grants of every process, then :meth:`_run_phase` (which does not
-        call the run settled while ``deciding`` is set: the operator has not chosen its grasp)."""
+        call the run settled while ``deciding`` is set, the operator has not chosen its grasp, nor
+        while ``attended()``, a person may be driving the master)."""
         start = time.monotonic()
         cpu_start = self._cpu_sample(processes)
         self.realtime = {p.name: process_grant(p.pid) for p in processes}
@@ -213,10 +214,11 @@ class Supervisor:
         refused = [name for name, grant in self.realtime.items() if grant == "none"]
         self._log("real-time scheduling: " + ", ".join(f"{name} {grant}" for name, grant in self.realtime.items())
                   + (f" (not allowed for {', '.join(refused)}: normal priority)" if refused else ""))
-        return self._run_phase(recorder, processes, start, cpu_start, deciding or threading.Event())
+        return self._run_phase(recorder, processes, start, cpu_start, deciding or threading.Event(),
+                               attended or (lambda: False))
 
-    def _run_phase(self, recorder, processes: list[NodeProcess], start: float,
-                   cpu_start: dict[str, float | None], deciding: threading.Event) -> tuple[str | None, str]:
+    def _run_phase(self, recorder, processes: list[NodeProcess], start: float, cpu_start: dict[str, float | None],
+                   deciding: threading.Event, attended: Callable[[], bool]) -> tuple[str | None, str]:
         settings = self.settings
         next_status = start
         rest_since: float | None = None
@@ -242,7 +244,7 @@ class Supervisor:
                            and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2)
                            < settings.settle_angular_speed)
                 # a master at rest while its operator still decides is not the end of the trial
-                rest_since = (rest_since or now) if at_rest and not deciding.is_set() else None
+                rest_since = (rest_since or now) if at_rest and not deciding.is_set() and not attended() else None
                 if rest_since is not None and elapsed >= settings.min_time_s \
                         and now - rest_since >= settings.settle_time_s:
                     self.reason = "settled"

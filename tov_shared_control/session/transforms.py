@@ -13,13 +13,15 @@ but derived, the way ``robot_state_publisher`` derives it, from what the session
 The URDF is the one the slave published on ``/robot_description``; so the chain
 ``world → … → gripper`` at a stamp is the slave's forward kinematics at the joint state of
 that stamp, i.e. ``/slave/gripper_pose`` of the same stamp (a test checks it to 1e-6 m).
-Messages are serialised by rosbags' typestore (it knows tf2_msgs/msg/TFMessage), with the
-receive time of the message each one is derived from as its log time.
+Messages are serialised as rosbags' typestore does (it knows tf2_msgs/msg/TFMessage: a template
+per tree, :class:`TfEncoder`), with the receive time of the message each one is derived from as
+its log time.
 """
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
-from typing import Any, Iterable, Iterator, Sequence
+from typing import Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -32,6 +34,10 @@ from .bag import _typestore, message_class
 
 TF_TYPE = DERIVED_TYPES[TF]
 INPUT_TOPICS = (ROBOT_DESCRIPTION, JOINT_STATES, OBJECT_POSE)
+_STAMP = struct.Struct("<iI")
+_POSE = struct.Struct("<7d")  # translation x, y, z, rotation x, y, z, w: consecutive in CDR (8-byte aligned)
+_MARKER_SEC = 1_234_560_000  # the template's stamps and numbers: values no real field takes
+_MARKER_NUMBER = 987_654_321.0
 
 
 @dataclass(frozen=True)
@@ -45,43 +51,51 @@ class Transform:
 
 
 class TfEncoder:
-    """tf2_msgs/msg/TFMessage CDR bytes, by rosbags' typestore.
+    """tf2_msgs/msg/TFMessage CDR bytes.
 
-    One message object per list of edges is built once and filled in place for each stamp
-    (building the nested dataclasses costs more than serialising them).
+    Per list of edges, one message is serialised once by rosbags' typestore, with a distinct
+    marker in every stamp and number; afterwards a message is that template with the stamp and
+    the numbers written at the markers' offsets (``struct.pack_into``), as
+    :mod:`..nodes.messaging` does for the hot topics: the frame names fix the layout, and the
+    typestore's pure-Python serialiser took about 0.9 ms per message of the Viper's tree, the
+    template takes a few µs. The bytes are the typestore's own (a test compares them).
     """
 
     def __init__(self):
         self._store = _typestore()
         self._types = self._store.types
-        self._templates: dict[tuple[tuple[str, str], ...], Any] = {}
+        self._templates: dict[tuple[tuple[str, str], ...], tuple[bytearray, list[tuple[int, int]]]] = {}
 
-    def _template(self, edges: tuple[tuple[str, str], ...]):
+    def _template(self, edges: tuple[tuple[str, str], ...]) -> tuple[bytearray, list[tuple[int, int]]]:
+        """The template of ``edges`` and, per edge, the offsets of its stamp and of its 7 numbers."""
         template = self._templates.get(edges)
         if template is None:
             t = self._types
-            template = self._templates[edges] = t[TF_TYPE](transforms=[t["geometry_msgs/msg/TransformStamped"](
-                header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
+            markers = [(_MARKER_SEC + k, float(_MARKER_NUMBER + 8 * k)) for k in range(len(edges))]
+            message = t[TF_TYPE](transforms=[t["geometry_msgs/msg/TransformStamped"](
+                header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=0),
                                                 frame_id=parent),
                 child_frame_id=child,
                 transform=t["geometry_msgs/msg/Transform"](
-                    translation=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                    rotation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
-                for parent, child in edges])
+                    translation=t["geometry_msgs/msg/Vector3"](x=number, y=number + 1, z=number + 2),
+                    rotation=t["geometry_msgs/msg/Quaternion"](x=number + 3, y=number + 4, z=number + 5,
+                                                               w=number + 6)))
+                for (parent, child), (sec, number) in zip(edges, markers)])
+            data = bytes(self._store.serialize_cdr(message, TF_TYPE))
+            offsets = [(data.index(_STAMP.pack(sec, 0)), data.index(struct.pack("<d", number)))
+                       for sec, number in markers]
+            template = self._templates[edges] = (bytearray(data), offsets)
         return template
 
     def encode_arrays(self, edges: tuple[tuple[str, str], ...], translations: np.ndarray, quaternions: np.ndarray,
                       stamp_ns: int) -> bytes:
         """One message: ``edges[i] = (parent, child)`` at ``translations[i]``, ``quaternions[i]`` (x, y, z, w)."""
-        message = self._template(edges)
+        buffer, offsets = self._template(edges)
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        for stamped, (x, y, z), (qx, qy, qz, qw) in zip(message.transforms, translations.tolist(),
-                                                       quaternions.tolist()):
-            stamped.header.stamp.sec, stamped.header.stamp.nanosec = sec, nanosec
-            translation, rotation = stamped.transform.translation, stamped.transform.rotation
-            translation.x, translation.y, translation.z = x, y, z
-            rotation.x, rotation.y, rotation.z, rotation.w = qx, qy, qz, qw
-        return bytes(self._store.serialize_cdr(message, TF_TYPE))
+        for (stamp_at, numbers_at), translation, rotation in zip(offsets, translations.tolist(), quaternions.tolist()):
+            _STAMP.pack_into(buffer, stamp_at, sec, nanosec)
+            _POSE.pack_into(buffer, numbers_at, *translation, *rotation)
+        return bytes(buffer)
 
     def encode(self, transforms: Sequence[Transform]) -> bytes:
         """One message of ``transforms`` (stamped with the first one's stamp)."""
@@ -120,23 +134,40 @@ def derive_tf(records: Iterable[tuple[str, str, int, bytes]], master_base_rotati
         if topic == ROBOT_DESCRIPTION and tree is None:
             tree = LinkTree.from_urdf_text(message.data)
             yield TF_STATIC, t_ns, encoder.encode(static_transforms(tree, master_base_rotation, t_ns))
-        elif topic == JOINT_STATES and len(message.name) == len(message.position):
-            states.append((t_ns, time_to_nanoseconds(message.header.stamp), tuple(message.name),
-                           list(message.position)))
+        elif topic == JOINT_STATES:
+            state = joint_state(message, t_ns)
+            if state is not None:
+                states.append(state)
         elif topic == OBJECT_POSE:
-            try:
-                pose = pose_stamped_to_matrix(message)
-            except ValueError:
-                continue
-            stamp = time_to_nanoseconds(message.header.stamp)
-            yield TF, t_ns, encoder.encode([Transform(message.header.frame_id or WORLD, OBJECT, pose, stamp)])
+            data = object_message(encoder, message)
+            if data is not None:
+                yield TF, t_ns, data
     if tree is None:
         return
-    yield from _joint_messages(tree, states, encoder)
+    yield from joint_messages(tree, states, encoder)
 
 
-def _joint_messages(tree: LinkTree, states, encoder: TfEncoder) -> Iterator[tuple[str, int, bytes]]:
-    """The ``/tf`` messages of the joint states, batched per run of identical joint names."""
+def joint_state(message, t_ns: int) -> tuple[int, int, tuple[str, ...], list[float]] | None:
+    """``(receive ns, stamp ns, names, positions)`` of a JointState message, or None if its names
+    and positions do not pair up."""
+    if len(message.name) != len(message.position):
+        return None
+    return t_ns, time_to_nanoseconds(message.header.stamp), tuple(message.name), list(message.position)
+
+
+def object_message(encoder: TfEncoder, message) -> bytes | None:
+    """The ``/tf`` message ``world → object`` of an object pose (PoseStamped), or None if not finite."""
+    try:
+        pose = pose_stamped_to_matrix(message)
+    except ValueError:
+        return None
+    stamp = time_to_nanoseconds(message.header.stamp)
+    return encoder.encode([Transform(message.header.frame_id or WORLD, OBJECT, pose, stamp)])
+
+
+def joint_messages(tree: LinkTree, states, encoder: TfEncoder) -> Iterator[tuple[str, int, bytes]]:
+    """The ``/tf`` messages of the joint states (:func:`joint_state`), batched per run of identical
+    joint names."""
     needed = {j.name for j in tree.moving}
     edges = tuple((j.parent, j.child) for j in tree.moving)
     start = 0

@@ -34,6 +34,8 @@ Operators produce ``τ_h`` from the time and the master state:
   ``τ_h = sat(K_h (x_ref(t) ⊖ x) + D_h (ẋ_ref(t) − ẋ))``.
 - :class:`~.regrasp.RegraspOperator`: the goal operator whose intent yields to the cue onto
   the object's admissible grasps (its own module).
+- :class:`TeleopOperator`: a person's velocity command (a Twist from the Foxglove app's Teleop
+  panel) moves a reference that the hand follows with the goal operator's bounded impedance.
 
 Every operator is told the cue ``f`` it feels (:func:`advance` passes it); only the
 re-grasping operator uses it.
@@ -392,6 +394,86 @@ class ScriptedOperator:
                cue: np.ndarray | None = None) -> np.ndarray:
         reference, reference_twist = self.reference(time)
         return self.impedance.render(pose_error(reference, pose), reference_twist - np.asarray(twist), self._rng)
+
+
+@dataclass
+class TeleopOperator:
+    """A person commanding the hand's velocity, with no haptic device of their own (a keyboard or
+    a gamepad through the Foxglove app's Teleop panel).
+
+    The command ``u = (v, ω)`` (``master_base``, m/s and rad/s, saturated to ``max_speed`` and
+    ``max_rate``) moves a reference pose ``x_r``, ``p_r ← p_r + dt v``, ``R_r ← exp(dt ω) R_r``,
+    that the hand follows as the goal operator follows its goal, through the same bounded
+    impedance: ``τ_h = sat(K_h (x_r ⊖ x) + D_h (u − ẋ))``. So the cue still acts on the master as
+    on any operator (the person's pull is bounded at 5 N against the cue's 3 N: the person
+    decides), and at rest the hand settles where ``K_h (x_r ⊖ x) + f = 0``.
+
+    Safe by construction:
+
+    - a command counts for ``timeout`` s after it arrived: a person who lets go, a dropped
+      connection or a stalled client stops the reference (the hand settles, held by the impedance);
+    - the reference is kept within the impedance's reach of the hand, ``|p_r − p| ≤ F_max/K``
+      and ``|log(R_r Rᵀ)| ≤ τ_max/K_ω``: what holds the hand back (a workspace wall, the cue)
+      never winds the reference up, so the hand stops when the command stops, not later; and a
+      command against the reference's lead (``u·(x_r ⊖ x) < 0``, per part) drops the lead's
+      component along it, so that reversing away from a wall moves the hand at once;
+    - a command that is not six finite numbers is refused (``ValueError``) and changes nothing.
+    """
+
+    start: np.ndarray
+    impedance: Impedance = Impedance()
+    timeout: float = 0.5
+    max_speed: float = 0.1
+    max_rate: float = 1.0
+    seed: int | None = None
+    _reference: np.ndarray = field(init=False, repr=False)
+    _command: np.ndarray = field(init=False, repr=False)
+    _commanded_at: float = field(init=False, repr=False)
+    _time: float | None = field(init=False, repr=False)
+    _rng: np.random.Generator = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for name in ("timeout", "max_speed", "max_rate"):
+            positive(f"teleop_{name}", getattr(self, name))
+        self._reference = np.array(self.start, dtype=float)
+        self._command = np.zeros(6)
+        self._commanded_at = -math.inf
+        self._time = None
+        self._rng = np.random.default_rng(self.seed)
+
+    def command(self, time: float, twist: Sequence[float]) -> None:
+        """The person's twist ``(v, ω)`` at ``time`` (the master's time)."""
+        twist = np.asarray(twist, dtype=float).reshape(-1)
+        if twist.shape != (6,) or not np.all(np.isfinite(twist)):
+            raise ValueError(f"teleop command: expected 6 finite numbers (v, ω), got {twist.tolist()}")
+        self._command = np.concatenate([saturate(twist[:3], self.max_speed), saturate(twist[3:], self.max_rate)])
+        self._commanded_at = time
+
+    def commanded(self, time: float) -> np.ndarray:
+        """The command in force at ``time``: the last one, or zero once it is ``timeout`` old."""
+        return self._command if time - self._commanded_at <= self.timeout else np.zeros(6)
+
+    @property
+    def reference(self) -> np.ndarray:
+        return self._reference.copy()
+
+    def wrench(self, time: float, pose: np.ndarray, twist: np.ndarray,
+               cue: np.ndarray | None = None) -> np.ndarray:
+        dt = 0.0 if self._time is None else max(0.0, time - self._time)
+        self._time = time
+        command = self.commanded(time)
+        reference = make_transform(exp3(dt * command[3:]) @ self._reference[:3, :3],
+                                   self._reference[:3, 3] + dt * command[:3])
+        error = pose_error(reference, pose)
+        impedance = self.impedance
+        for part in (slice(0, 3), slice(3, 6)):  # a command against the reference's lead drops that lead
+            along = float(error[part] @ command[part])
+            if along < 0.0:
+                error[part] -= along / float(command[part] @ command[part]) * command[part]
+        error = np.concatenate([saturate(error[:3], impedance.max_force / impedance.stiffness_linear),
+                                saturate(error[3:], impedance.max_torque / impedance.stiffness_angular)])
+        self._reference = make_transform(exp3(error[3:]) @ pose[:3, :3], pose[:3, 3] + error[:3])
+        return impedance.render(error, command - np.asarray(twist), self._rng)
 
 
 def advance(master: HapticMaster, operator: Operator, cue: np.ndarray, steps: int = 1) -> np.ndarray:
