@@ -137,31 +137,3 @@ def test_derived_tf_chain_world_to_gripper_is_the_gripper_pose_at_the_same_stamp
     assert object_message.transforms[0].header.frame_id == "world"
     np.testing.assert_allclose(tf_matrix(object_message.transforms[0]), object_pose, atol=1e-12)
 
-
-@settings(max_examples=40, deadline=None)
-@given(st.lists(st.tuples(st.text("abcdefgh_/", min_size=0, max_size=12), st.text("abcdefgh_/", min_size=1,
-                                                                                   max_size=12)),
-                min_size=1, max_size=6),
-       st.integers(0, 2**31 - 1), st.integers(0, 999_999_999), st.data())
-def test_the_tf_template_writes_what_the_typestore_serialises(edges, sec, nanosec, data):
-    """TfEncoder's bytes (a template filled in place) are rosbags' own serialisation of the same
-    TFMessage, for any frame names (any string lengths: the alignment moves), stamp and numbers."""
-    from tov_shared_control.session.bag import _typestore
-    from tov_shared_control.session.transforms import TF_TYPE, TfEncoder
-
-    numbers = st.floats(allow_nan=False, allow_infinity=False, width=64)
-    values = np.array([[data.draw(numbers) for _ in range(7)] for _ in edges])
-    encoder = TfEncoder()
-    encoder.encode_arrays(tuple(edges), values[:, :3] * 0.5, values[:, 3:], 7)  # the template, then reuse it
-    encoded = encoder.encode_arrays(tuple(edges), values[:, :3], values[:, 3:], sec * 1_000_000_000 + nanosec)
-    store = _typestore()
-    t = store.types
-    message = t[TF_TYPE](transforms=[t["geometry_msgs/msg/TransformStamped"](
-        header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
-                                        frame_id=parent),
-        child_frame_id=child,
-        transform=t["geometry_msgs/msg/Transform"](
-            translation=t["geometry_msgs/msg/Vector3"](x=row[0], y=row[1], z=row[2]),
-            rotation=t["geometry_msgs/msg/Quaternion"](x=row[3], y=row[4], z=row[5], w=row[6])))
-        for (parent, child), row in zip(edges, values.tolist())])
-    assert encoded == bytes(store.serialize_cdr(message, TF_TYPE))

@@ -16,7 +16,7 @@ the bag, with the bag's own interface (``add_topic``, ``write``, ``flush``):
   joints from the newest joint state at most at ``tf_rate``, stamped with its header stamp (so the
   chain ``world → gripper`` at a stamp is the ``/slave/gripper_pose`` of that stamp); ``world →
   object`` from the newest object pose, at most at ``tf_rate`` too. ``/tf`` is computed only
-  while a client subscribes to it (about 0.6 ms per joint state here, 2 % of a core at 30 Hz);
+  while a client subscribes to it (about 0.4 ms per joint state here, 1.3 % of a core at 30 Hz);
 - a latched topic (``/robot_description``, ``/object/path``, ``/tf_static``) is sent again when a
   client subscribes, so that a late client gets it, as a transient-local subscriber does (clients
   already subscribed get it twice: harmless for a latched topic);

@@ -13,15 +13,13 @@ but derived, the way ``robot_state_publisher`` derives it, from what the session
 The URDF is the one the slave published on ``/robot_description``; so the chain
 ``world → … → gripper`` at a stamp is the slave's forward kinematics at the joint state of
 that stamp, i.e. ``/slave/gripper_pose`` of the same stamp (a test checks it to 1e-6 m).
-Messages are serialised as rosbags' typestore does (it knows tf2_msgs/msg/TFMessage: a template
-per tree, :class:`TfEncoder`), with the receive time of the message each one is derived from as
-its log time.
+Messages are serialised by rosbags' typestore (it knows tf2_msgs/msg/TFMessage), with the
+receive time of the message each one is derived from as its log time.
 """
 from __future__ import annotations
 
-import struct
 from dataclasses import dataclass
-from typing import Iterable, Iterator, Sequence
+from typing import Any, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -34,10 +32,6 @@ from .bag import _typestore, message_class
 
 TF_TYPE = DERIVED_TYPES[TF]
 INPUT_TOPICS = (ROBOT_DESCRIPTION, JOINT_STATES, OBJECT_POSE)
-_STAMP = struct.Struct("<iI")
-_POSE = struct.Struct("<7d")  # translation x, y, z, rotation x, y, z, w: consecutive in CDR (8-byte aligned)
-_MARKER_SEC = 1_234_560_000  # the template's stamps and numbers: values no real field takes
-_MARKER_NUMBER = 987_654_321.0
 
 
 @dataclass(frozen=True)
@@ -51,51 +45,43 @@ class Transform:
 
 
 class TfEncoder:
-    """tf2_msgs/msg/TFMessage CDR bytes.
+    """tf2_msgs/msg/TFMessage CDR bytes, by rosbags' typestore.
 
-    Per list of edges, one message is serialised once by rosbags' typestore, with a distinct
-    marker in every stamp and number; afterwards a message is that template with the stamp and
-    the numbers written at the markers' offsets (``struct.pack_into``), as
-    :mod:`..nodes.messaging` does for the hot topics: the frame names fix the layout, and the
-    typestore's pure-Python serialiser took about 0.9 ms per message of the Viper's tree, the
-    template takes a few µs. The bytes are the typestore's own (a test compares them).
+    One message object per list of edges is built once and filled in place for each stamp
+    (building the nested dataclasses costs more than serialising them).
     """
 
     def __init__(self):
         self._store = _typestore()
         self._types = self._store.types
-        self._templates: dict[tuple[tuple[str, str], ...], tuple[bytearray, list[tuple[int, int]]]] = {}
+        self._templates: dict[tuple[tuple[str, str], ...], Any] = {}
 
-    def _template(self, edges: tuple[tuple[str, str], ...]) -> tuple[bytearray, list[tuple[int, int]]]:
-        """The template of ``edges`` and, per edge, the offsets of its stamp and of its 7 numbers."""
+    def _template(self, edges: tuple[tuple[str, str], ...]):
         template = self._templates.get(edges)
         if template is None:
             t = self._types
-            markers = [(_MARKER_SEC + k, float(_MARKER_NUMBER + 8 * k)) for k in range(len(edges))]
-            message = t[TF_TYPE](transforms=[t["geometry_msgs/msg/TransformStamped"](
-                header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=sec, nanosec=0),
+            template = self._templates[edges] = t[TF_TYPE](transforms=[t["geometry_msgs/msg/TransformStamped"](
+                header=t["std_msgs/msg/Header"](stamp=t["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
                                                 frame_id=parent),
                 child_frame_id=child,
                 transform=t["geometry_msgs/msg/Transform"](
-                    translation=t["geometry_msgs/msg/Vector3"](x=number, y=number + 1, z=number + 2),
-                    rotation=t["geometry_msgs/msg/Quaternion"](x=number + 3, y=number + 4, z=number + 5,
-                                                               w=number + 6)))
-                for (parent, child), (sec, number) in zip(edges, markers)])
-            data = bytes(self._store.serialize_cdr(message, TF_TYPE))
-            offsets = [(data.index(_STAMP.pack(sec, 0)), data.index(struct.pack("<d", number)))
-                       for sec, number in markers]
-            template = self._templates[edges] = (bytearray(data), offsets)
+                    translation=t["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                    rotation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))
+                for parent, child in edges])
         return template
 
     def encode_arrays(self, edges: tuple[tuple[str, str], ...], translations: np.ndarray, quaternions: np.ndarray,
                       stamp_ns: int) -> bytes:
         """One message: ``edges[i] = (parent, child)`` at ``translations[i]``, ``quaternions[i]`` (x, y, z, w)."""
-        buffer, offsets = self._template(edges)
+        message = self._template(edges)
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        for (stamp_at, numbers_at), translation, rotation in zip(offsets, translations.tolist(), quaternions.tolist()):
-            _STAMP.pack_into(buffer, stamp_at, sec, nanosec)
-            _POSE.pack_into(buffer, numbers_at, *translation, *rotation)
-        return bytes(buffer)
+        for stamped, (x, y, z), (qx, qy, qz, qw) in zip(message.transforms, translations.tolist(),
+                                                       quaternions.tolist()):
+            stamped.header.stamp.sec, stamped.header.stamp.nanosec = sec, nanosec
+            translation, rotation = stamped.transform.translation, stamped.transform.rotation
+            translation.x, translation.y, translation.z = x, y, z
+            rotation.x, rotation.y, rotation.z, rotation.w = qx, qy, qz, qw
+        return bytes(self._store.serialize_cdr(message, TF_TYPE))
 
     def encode(self, transforms: Sequence[Transform]) -> bytes:
         """One message of ``transforms`` (stamped with the first one's stamp)."""
