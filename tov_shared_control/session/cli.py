@@ -4,6 +4,7 @@
                 [--operator passive|goal|regrasp|none] [--guidance on|off]
                 [--duration S] [--bag DIR] [--config FILE] [--set NODE.PARAM=VALUE ...]
                 [--seed N] [--quiet] [--no-plot] [--foxglove [--foxglove-port P]]
+                [--network two-hosts [--delay MS] [--jitter MS] [--loss PCT]]
 
 Writes ``DIR/`` (rosbag2 bag, MCAP storage: ``metadata.yaml``, ``DIR_0.mcap``), ``DIR/summary.json``
 (schema: :data:`.bag.SUMMARY_KEYS`), ``DIR/session.yaml`` (the parameters of the run),
@@ -19,6 +20,11 @@ An existing ``DIR`` is replaced if it is a bag (or empty), refused otherwise.
 Teleop panel (``/operator/teleop``); the session then ends on ``--duration`` or Ctrl-C, not on a
 resting master while a client is connected.
 
+``--network two-hosts`` runs the operator's side (haptic_master) and the robot's side (the
+other nodes and the recorder) in two network namespaces joined by a link with ``--delay`` (the
+round trip, ms), ``--jitter`` and ``--loss`` (:mod:`.network`); it needs root and removes the
+namespaces at the end, whatever ends the session.
+
 Exit codes: 0 the session ran (to ``--duration``, until the master settled, or until
 SIGINT/SIGTERM); 1 a node died or did not come up (named on stderr and in the summary);
 2 bad input (options, config file, path file, bag directory).
@@ -27,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from dataclasses import asdict
 import shutil
 import signal
 import sys
@@ -39,7 +46,7 @@ from .bag import METADATA_FILE, SUMMARY_FILE, write_summary
 from .config import (EXIT_BAD_INPUT, LIVE_OPERATOR, OPERATORS, SessionOptions, load_config, master_base_rotation,
                      session_parameters)
 from .live import DEFAULT_PORT
-from .orchestrator import Session
+from .orchestrator import EXIT_NODE_FAILED, Session
 from .supervisor import Status
 
 PROGRAM = "tov_session"
@@ -69,6 +76,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--foxglove", action="store_true", help="serve the session live to the Foxglove app")
     p.add_argument("--foxglove-port", type=int, default=DEFAULT_PORT,
                    help=f"--foxglove: the WebSocket port (default {DEFAULT_PORT}; 0: any free port)")
+    p.add_argument("--network", default="none", choices=("none", "two-hosts"),
+                   help="two-hosts: the operator's and the robot's side in two network namespaces joined by a "
+                        "link with --delay, --jitter and --loss (needs root)")
+    p.add_argument("--delay", type=float, default=0.0, help="--network two-hosts: round-trip delay (ms)")
+    p.add_argument("--jitter", type=float, default=0.0, help="--network two-hosts: round-trip jitter (ms)")
+    p.add_argument("--loss", type=float, default=0.0, help="--network two-hosts: loss per direction (%%)")
     return p
 
 
@@ -105,6 +118,28 @@ def _live_server(port: int, parameters: dict):
         raise InputError("--foxglove-port", "", str(error).removeprefix("--foxglove-port: ")) from None
 
 
+def _network(args):
+    """The link of ``--network two-hosts`` (:mod:`.network`), or None; InputError for a bad one."""
+    from .network import LinkSettings, has_permission, netem_available
+
+    if args.network == "none":
+        for option in ("delay", "jitter", "loss"):
+            if getattr(args, option):
+                raise InputError(f"--{option}", "", "only with --network two-hosts")
+        return None
+    try:
+        link = LinkSettings(args.delay, args.jitter, args.loss)
+    except ValueError as error:
+        option, _, problem = str(error).partition(": ")
+        raise InputError(option, "", problem) from None
+    if not has_permission():
+        raise InputError("--network", "two-hosts", "creating network namespaces needs root (CAP_NET_ADMIN)")
+    if link.shaped and not netem_available():
+        raise InputError("--delay" if link.delay_ms else "--loss", "", "this kernel has no netem queueing discipline "
+                         "(sch_netem): the two hosts can only be joined by a plain link here")
+    return link
+
+
 def _print_status(status: Status) -> None:
     end = "\r" if sys.stdout.isatty() else "\n"
     print(status.line(), end=end, flush=True)
@@ -123,6 +158,7 @@ def main(argv: list[str] | None = None) -> int:
             raise InputError("--duration", "", f"expected a positive number of seconds, got {args.duration}")
         parameters, settings, effective = session_parameters(load_config(config), options, str(config))
         robot = _robot(settings.robot, str(config))
+        network = _network(args)
         if args.foxglove or args.operator == LIVE_OPERATOR:  # before the bag: a port in use loses nothing
             live = _live_server(args.foxglove_port, parameters)
         prepare_bag_directory(bag)
@@ -133,11 +169,14 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
 
     session = Session(options, parameters, settings, None if args.quiet else _print_status,
-                      None if args.quiet else lambda text: print(f"{PROGRAM}: {text}", flush=True), live)
+                      None if args.quiet else lambda text: print(f"{PROGRAM}: {text}", flush=True), live, network)
     previous = {number: signal.signal(number, lambda *_: session.request_stop())
                 for number in (signal.SIGINT, signal.SIGTERM)}
     try:
         outcome = session.run()
+    except OSError as error:  # the two hosts could not be made (session/network.py)
+        print(f"{PROGRAM}: {error}", file=sys.stderr)
+        return EXIT_NODE_FAILED
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
@@ -161,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         (bag / "logs" / "run.json").write_text(json.dumps(
             {"run_started_ns": outcome.released_ns, "run_ended_ns": outcome.ended_ns,
              "cpu_percent_of_one_core": outcome.cpu, "cpu_total": sum(outcome.cpu.values()),
-             "realtime": outcome.realtime}, indent=2) + "\n")
+             "realtime": outcome.realtime, "network": None if network is None else asdict(network)},
+            indent=2) + "\n")
     if not args.quiet:
         print(f"session ended: {outcome.reason} (ROS_DOMAIN_ID {outcome.domain_id})")
         if outcome.cpu:

@@ -4,8 +4,9 @@ Each node runs its module's ``main()`` in this interpreter (the same code as the
 an install or from the source tree), in its own process group, with stdout and stderr in
 ``<bag>/logs/<node>.{stdout,stderr}``. It first asks the kernel to SIGKILL it when the session
 process dies (``PR_SET_PDEATHSIG`` = 1), and exits if the session already died before that;
-then it takes its own real-time priority (docs/design.md §7) before its slow imports, so that
-a node starting late is not starved by the session's nodes already running.
+then, in a two-host session, it enters its side's network namespace (:mod:`.network`), and it
+takes its own real-time priority (docs/design.md §7) before its slow imports, so that a node
+starting late is not starved by the session's nodes already running.
 """
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from pathlib import Path
 from typing import Iterable
 
 from .config import PACKAGE, NodeSpec
+from .network import NAMESPACE_VARIABLE
 
 _NODE_BOOT = """\
 import ctypes, os, signal, sys
@@ -26,6 +28,9 @@ ctypes.CDLL(None).prctl(1, signal.SIGKILL)
 if os.getppid() != int(sys.argv[1]):
     sys.exit(1)
 sys.argv = sys.argv[2:]
+if os.environ.get("{namespace_variable}"):  # a side of a two-host session (session/network.py)
+    from {package}.session.network import enter_namespace
+    enter_namespace(os.environ["{namespace_variable}"])
 from {package} import realtime
 realtime.request("{name}")  # the node's own priority from its first import on (not the recorder's)
 from {package}.nodes.{module} import main
@@ -38,7 +43,8 @@ def node_command(spec: NodeSpec, params_file: Path) -> tuple[list[str], dict[str
     import tov_shared_control
 
     source_root = str(Path(tov_shared_control.__file__).resolve().parent.parent)
-    code = _NODE_BOOT.format(package=PACKAGE, module=spec.module, name=spec.name)
+    code = _NODE_BOOT.format(package=PACKAGE, module=spec.module, name=spec.name,
+                             namespace_variable=NAMESPACE_VARIABLE)
     ros_args = ["--ros-args", "--params-file", str(params_file), "-r", f"__node:={spec.name}"]
     python_path = os.pathsep.join(filter(None, [source_root, os.environ.get("PYTHONPATH")]))
     return [sys.executable, "-c", code, str(os.getpid()), spec.executable, *ros_args], {"PYTHONPATH": python_path}

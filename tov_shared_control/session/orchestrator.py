@@ -14,9 +14,11 @@
    announcements then find it at once): its thread takes the messages, its node (discovery,
    parameter clients, watchers) spins on an executor thread; a live server given to the
    session (:mod:`.live`) is the recorder's second sink beside the bag, and with the ``foxglove``
-   operator its clients' twists go out on ``/operator/teleop`` (recorded too);
+   operator its clients' twists go out on ``/operator/teleop`` (recorded too); in a two-host
+   session (:mod:`.network`) the recorder runs on the robot's side of the link;
 4. the nodes, each its own process in its own process group, killed by the kernel if this
    process dies (``PR_SET_PDEATHSIG``), stdout/stderr to ``<bag>/logs/<node>.{stdout,stderr}``;
+   in a two-host session haptic_master in the operator's namespace, the others in the robot's;
 5. start-up, in stages (the haptic master last), with the operator holding the master still
    and the cue off (:data:`.config.HOLD_PARAMETERS`): bounded wait until every node is in the graph and
    every topic has delivered a message (the error names the nodes that did not come up and
@@ -46,16 +48,18 @@ from typing import Any, Callable
 
 import yaml
 
-from ..contract import RECORDED_TYPES, TELEOP, TF, TF_STATIC, TOPICS
+from ..contract import HAPTIC_MASTER, RECORDED_TYPES, TELEOP, TF, TF_STATIC, TOPICS
 from .bag import BagWriter
 from .config import (LIVE_OPERATOR, NODES, SETTINGS_SECTION, SessionOptions, SessionSettings, held_parameters,
                      master_base_rotation)
 from .domain import claim_domain
 from .launch import NodeProcess, stop_processes
+from .network import OPERATOR, ROBOT, TwoHosts
 from .supervisor import Status, Supervisor, parameter_clients, watch_operator_decision, watch_slave_commands
 
 EXIT_OK = 0
 EXIT_NODE_FAILED = 1
+NETWORK_VARIABLES = ("ROS_STATIC_PEERS", "FASTDDS_BUILTIN_TRANSPORTS")  # set by a two-host session only
 
 
 @dataclass
@@ -82,11 +86,13 @@ class Session:
 
     def __init__(self, options: SessionOptions, parameters: dict[str, Any], settings: SessionSettings,
                  status_sink: Callable[[Status], None] | None = None, log: Callable[[str], None] | None = None,
-                 live=None):
+                 live=None, network=None):
         """``live``: a :class:`.live.LiveServer` that serves the session as it records (the caller
-        starts and stops it)."""
+        starts and stops it); ``network``: the :class:`.network.LinkSettings` of a two-host session
+        (:mod:`.network`), or None for one host."""
         self.options = options
         self._live = live
+        self.network = network
         self._log = log or (lambda text: None)
         self.parameters = parameters
         self.settings = settings
@@ -120,8 +126,13 @@ class Session:
         lease = claim_domain()
         env = lease.environment()
         env["ROS_LOG_DIR"] = str((bag / "logs" / "ros").resolve())
-        for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR"):
-            os.environ[key] = env[key]
+        hosts = None if self.network is None else TwoHosts(lease.domain_id, self.network)
+        recorder_env = env if hosts is None else hosts.environment(ROBOT, env)
+        for key in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR", *NETWORK_VARIABLES):
+            if key in recorder_env:
+                os.environ[key] = recorder_env[key]
+            else:
+                os.environ.pop(key, None)
         os.environ.pop("ROS_LOCALHOST_ONLY", None)
         processes: list[NodeProcess] = []
         context = Context()
@@ -133,6 +144,12 @@ class Session:
         node = None
         failed, message = None, ""
         try:
+            if hosts is not None:  # the recorder is on the robot's side, with its DDS threads
+                hosts.__enter__()
+                hosts.enter(ROBOT)
+                self._log(f"two hosts: {hosts.namespaces[OPERATOR]} ({hosts.addresses[OPERATOR]}, haptic_master) and "
+                          f"{hosts.namespaces[ROBOT]} ({hosts.addresses[ROBOT]}); link {self.network.delay_ms:g} ms "
+                          f"round trip, jitter {self.network.jitter_ms:g} ms, loss {self.network.loss_percent:g} %")
             # The recorder's participant exists before the nodes start, so that each node's
             # discovery announcements find it at once (no wait for the periodic re-announcement).
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
@@ -159,7 +176,9 @@ class Session:
             for stage in sorted({spec.stage for spec in NODES}):
                 specs = [spec for spec in NODES if spec.stage == stage]
                 for spec in specs:
-                    processes.append(NodeProcess(spec, params_file, bag / "logs", env))
+                    side = OPERATOR if spec.name == HAPTIC_MASTER else ROBOT
+                    processes.append(NodeProcess(spec, params_file, bag / "logs",
+                                                 env if hosts is None else hosts.environment(side, env)))
                 self._log("started " + ", ".join(f"{p.name} (pid {p.pid})" for p in processes[-len(specs):]))
                 failed, message = supervisor.wait_until_up(node, recorder, processes, specs, deadline)
                 if failed is not None or self._stop.is_set():
@@ -195,6 +214,8 @@ class Session:
             rclpy.try_shutdown(context=context)
             for process in processes:
                 process.close()
+            if hosts is not None:
+                hosts.__exit__(None, None, None)
             domain_id = lease.domain_id
             lease.release()
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,

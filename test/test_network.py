@@ -1,0 +1,168 @@
+"""Two hosts on one machine: a session across network namespaces and a delayed link, and nothing
+left behind (namespaces, links, processes) however it ends."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tov_shared_control.contract import GRIPPER_POSE, MASTER_TWIST, TOPICS
+from tov_shared_control.session.bag import bag_info, read_messages, read_summary
+from tov_shared_control.session.network import LinkSettings, has_permission, netem_available
+
+SOURCE_ROOT = Path(__file__).resolve().parent.parent
+needs_root = pytest.mark.skipif(not has_permission(), reason="creating network namespaces needs root (CAP_NET_ADMIN)")
+needs_netem = pytest.mark.skipif(not (has_permission() and netem_available()),
+                                 reason="delay and loss need root and the kernel's netem qdisc (sch_netem)")
+
+
+def _namespaces() -> set[str]:
+    done = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True, timeout=10)
+    return {line.split()[0] for line in done.stdout.splitlines() if line.strip()}
+
+
+def _links() -> set[str]:
+    done = subprocess.run(["ip", "-o", "link", "show"], capture_output=True, text=True, timeout=10)
+    return {line.split(":")[1].strip().split("@")[0] for line in done.stdout.splitlines()}
+
+
+def _session(tmp_path: Path, *args: str) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(SOURCE_ROOT), "MPLBACKEND": "Agg"}
+    return subprocess.Popen([sys.executable, "-m", "tov_shared_control.session.cli", "--network", "two-hosts",
+                             "--bag", str(tmp_path / "bag"), "--no-plot", "--trajectory", "t1", "--operator", "goal",
+                             *args], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _ours(before: set[str], now: set[str]) -> set[str]:
+    return {name for name in now - before if name.startswith("tov")}
+
+
+def test_link_settings_split_the_round_trip_and_refuse_what_a_link_cannot_do():
+    assert LinkSettings(100.0, 10.0, 1.0).netem() == ["delay", "50ms", "5ms", "distribution", "normal", "loss", "1%"]
+    assert LinkSettings(20.0).netem() == ["delay", "10ms"]
+    for arguments, option in (((-1.0,), "--delay"), ((10.0, 20.0), "--jitter"), ((0.0, 0.0, 101.0), "--loss")):
+        with pytest.raises(ValueError, match=option):
+            LinkSettings(*arguments)
+
+
+def test_without_root_or_netem_the_session_says_so_in_one_line_and_exits_2(tmp_path, monkeypatch, capsys):
+    from tov_shared_control.session import network
+    from tov_shared_control.session.cli import main
+
+    monkeypatch.setattr(network.os, "geteuid", lambda: 1000)
+    assert main(["--network", "two-hosts", "--delay", "100", "--bag", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["tov_session: --network: two-hosts: creating network namespaces needs root (CAP_NET_ADMIN)"]
+    assert not (tmp_path / "b").exists()
+    assert main(["--delay", "100", "--bag", str(tmp_path / "b")]) == 2  # a link without two hosts
+    assert "--delay: only with --network two-hosts" in capsys.readouterr().err
+    monkeypatch.setattr(network.os, "geteuid", lambda: 0)
+    monkeypatch.setattr(network, "netem_available", lambda: False)
+    assert main(["--network", "two-hosts", "--loss", "1", "--bag", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("tov_session: --loss: this kernel has no netem")
+    assert not (tmp_path / "b").exists()
+
+
+def _veth_bytes(namespace: str) -> int:
+    """Bytes sent by the veth end in ``namespace``."""
+    done = subprocess.run(["ip", "-n", namespace, "-s", "-j", "link", "show"], capture_output=True, text=True,
+                          timeout=10)
+    return sum(link["stats64"]["tx"]["bytes"] for link in json.loads(done.stdout) if link["ifname"] != "lo")
+
+
+@needs_root
+@pytest.mark.ros
+def test_a_two_host_session_carries_the_master_over_the_link_and_leaves_nothing(tmp_path):
+    """haptic_master in one namespace, the rest in the other: the twists cross the veth (its
+    byte counters, not shared memory), the robot's side records at its nominal rates, and the
+    namespaces, the link and every process are gone after it."""
+    namespaces, links = _namespaces(), _links()
+    session = _session(tmp_path, "--duration", "8", "--set", "tov_session.hold_s=0.5",
+                       "--set", "tov_session.settle_time_s=30")
+    line = ""
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and not line.startswith("t="):
+        line = session.stdout.readline()
+        assert line or session.poll() is None, session.stderr.read()
+    operator_side = next(name for name in _ours(namespaces, _namespaces()) if name.endswith("_operator"))
+    before = _veth_bytes(operator_side)
+    time.sleep(1.0)
+    sent_per_s = _veth_bytes(operator_side) - before
+    out, err = session.communicate(timeout=120)
+    assert session.returncode == 0, err
+    # the master's 500 twists and 200 other messages a second, each at least 60 bytes of payload
+    assert sent_per_s > 700 * 60
+    bag = tmp_path / "bag"
+    summary = read_summary(bag)
+    assert summary["end_reason"] == "duration"
+    start = bag_info(bag).start_ns + int(summary["released_s"] * 1e9)
+    for topic in (GRIPPER_POSE, MASTER_TWIST):
+        times = np.array([t for _, t, _ in read_messages(bag, [topic])], dtype=np.int64)
+        window = times[times >= start]
+        assert (len(window) - 1) / ((window[-1] - window[0]) * 1e-9) > 0.95 * TOPICS[topic].rate_hz, topic
+    assert not _ours(namespaces, _namespaces()) and not _ours(links, _links())
+
+
+@needs_netem
+@pytest.mark.ros
+def test_a_two_host_session_at_100_ms_records_at_the_nominal_rates_and_leaves_nothing(tmp_path):
+    """The master's twists cross the link (half the round trip late at the robot's side), the
+    robot's side records at its nominal rates, and the namespaces, the link and every process are
+    gone after it."""
+    namespaces, links = _namespaces(), _links()
+    session = _session(tmp_path, "--delay", "100", "--jitter", "10", "--duration", "8",
+                       "--set", "tov_session.hold_s=0.5", "--set", "tov_session.settle_time_s=30")
+    out, err = session.communicate(timeout=180)
+    assert session.returncode == 0, err
+    assert "two hosts: tov" in out
+    bag = tmp_path / "bag"
+    summary = read_summary(bag)
+    assert summary["end_reason"] == "duration"
+    twists = [(t, m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)
+              for _, t, m in read_messages(bag, [MASTER_TWIST])]
+    latency_ms = np.array([t - stamp for t, stamp in twists]) / 1e6
+    assert 40.0 < np.median(latency_ms) < 80.0  # 50 ms one way, the recorder on the robot's side
+    poses = np.array([t for _, t, _ in read_messages(bag, [GRIPPER_POSE])], dtype=np.int64)
+    start = bag_info(bag).start_ns + int(summary["released_s"] * 1e9)
+    window = poses[poses >= start]
+    rate = (len(window) - 1) / ((window[-1] - window[0]) * 1e-9)
+    assert rate > 0.95 * TOPICS[GRIPPER_POSE].rate_hz
+    assert len(twists) > 0.9 * TOPICS[MASTER_TWIST].rate_hz * summary["duration_s"] * 0.5
+    assert not _ours(namespaces, _namespaces()) and not _ours(links, _links())
+
+
+@needs_root
+@pytest.mark.ros
+@pytest.mark.parametrize("ending", ["sigint", "node_died"])
+def test_nothing_is_left_after_a_stop_or_a_failure(tmp_path, ending):
+    namespaces, links = _namespaces(), _links()
+    session = _session(tmp_path, "--duration", "60", "--set", "tov_session.hold_s=0.5")
+    deadline = time.monotonic() + 90
+    line = ""
+    while time.monotonic() < deadline and not line.startswith("t="):
+        line = session.stdout.readline()
+        assert line or session.poll() is None, session.stderr.read()
+    created = _ours(namespaces, _namespaces())
+    assert len(created) == 2  # the operator's and the robot's
+    pids = {name: subprocess.run(["ip", "netns", "pids", name], capture_output=True, text=True).stdout.split()
+            for name in created}
+    assert all(pids.values())
+    if ending == "sigint":
+        session.send_signal(signal.SIGINT)
+    else:
+        operator_side = next(name for name in created if name.endswith("_operator"))
+        os.kill(int(pids[operator_side][0]), signal.SIGKILL)  # the haptic master dies
+    out, err = session.communicate(timeout=120)
+    assert session.returncode == (0 if ending == "sigint" else 1), err
+    assert not _ours(namespaces, _namespaces()) and not _ours(links, _links())
+    for pid in (int(p) for values in pids.values() for p in values):
+        assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/status").read_text().count("zombie")
+    assert read_summary(tmp_path / "bag")["end_reason"] == ("stopped" if ending == "sigint" else "node_died")
