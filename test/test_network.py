@@ -7,6 +7,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -15,12 +16,10 @@ import pytest
 
 from tov_shared_control.contract import GRIPPER_POSE, MASTER_TWIST, TOPICS
 from tov_shared_control.session.bag import bag_info, read_messages, read_summary
-from tov_shared_control.session.network import LinkSettings, has_permission, netem_available
+from tov_shared_control.session.network import LinkSettings, has_permission
 
 SOURCE_ROOT = Path(__file__).resolve().parent.parent
 needs_root = pytest.mark.skipif(not has_permission(), reason="creating network namespaces needs root (CAP_NET_ADMIN)")
-needs_netem = pytest.mark.skipif(not (has_permission() and netem_available()),
-                                 reason="delay and loss need root and the kernel's netem qdisc (sch_netem)")
 
 
 def _namespaces() -> set[str]:
@@ -52,7 +51,7 @@ def test_link_settings_split_the_round_trip_and_refuse_what_a_link_cannot_do():
             LinkSettings(*arguments)
 
 
-def test_without_root_or_netem_the_session_says_so_in_one_line_and_exits_2(tmp_path, monkeypatch, capsys):
+def test_without_root_the_session_says_so_in_one_line_and_exits_2(tmp_path, monkeypatch, capsys):
     from tov_shared_control.session import network
     from tov_shared_control.session.cli import main
 
@@ -63,12 +62,6 @@ def test_without_root_or_netem_the_session_says_so_in_one_line_and_exits_2(tmp_p
     assert not (tmp_path / "b").exists()
     assert main(["--delay", "100", "--bag", str(tmp_path / "b")]) == 2  # a link without two hosts
     assert "--delay: only with --network two-hosts" in capsys.readouterr().err
-    monkeypatch.setattr(network.os, "geteuid", lambda: 0)
-    monkeypatch.setattr(network, "netem_available", lambda: False)
-    assert main(["--network", "two-hosts", "--loss", "1", "--bag", str(tmp_path / "b")]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("tov_session: --loss: this kernel has no netem")
-    assert not (tmp_path / "b").exists()
 
 
 def _veth_bytes(namespace: str) -> int:
@@ -111,7 +104,7 @@ def test_a_two_host_session_carries_the_master_over_the_link_and_leaves_nothing(
     assert not _ours(namespaces, _namespaces()) and not _ours(links, _links())
 
 
-@needs_netem
+@needs_root
 @pytest.mark.ros
 def test_a_two_host_session_at_100_ms_records_at_the_nominal_rates_and_leaves_nothing(tmp_path):
     """The master's twists cross the link (half the round trip late at the robot's side), the
@@ -144,7 +137,8 @@ def test_a_two_host_session_at_100_ms_records_at_the_nominal_rates_and_leaves_no
 @pytest.mark.parametrize("ending", ["sigint", "node_died"])
 def test_nothing_is_left_after_a_stop_or_a_failure(tmp_path, ending):
     namespaces, links = _namespaces(), _links()
-    session = _session(tmp_path, "--duration", "60", "--set", "tov_session.hold_s=0.5")
+    link = ["--delay", "20"] if ending == "sigint" else []  # a shaped link (netem or the emulated one), a plain one
+    session = _session(tmp_path, *link, "--duration", "60", "--set", "tov_session.hold_s=0.5")
     deadline = time.monotonic() + 90
     line = ""
     while time.monotonic() < deadline and not line.startswith("t="):
@@ -166,3 +160,45 @@ def test_nothing_is_left_after_a_stop_or_a_failure(tmp_path, ending):
     for pid in (int(p) for values in pids.values() for p in values):
         assert not Path(f"/proc/{pid}").exists() or Path(f"/proc/{pid}/status").read_text().count("zombie")
     assert read_summary(tmp_path / "bag")["end_reason"] == ("stopped" if ending == "sigint" else "node_died")
+
+
+def test_the_emulated_link_delays_jitters_and_loses_as_asked():
+    """Datagrams through the user-space link (socket pairs stand in for the TUN devices): none
+    early, the delay's half on average, the jitter's spread, the loss rate, both directions."""
+    import socket
+    import statistics
+
+    from tov_shared_control.session.link import EmulatedLink
+
+    near = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    far = socket.socketpair(socket.AF_UNIX, socket.SOCK_DGRAM)
+    link = EmulatedLink((near[1].detach(), far[1].detach()), LinkSettings(40.0, 8.0, 10.0), seed=7)
+    count, sent, arrived = 400, {}, {}
+    far[0].settimeout(2.0)
+
+    def receive() -> None:  # as they come, so that the arrival times are the link's
+        try:
+            while True:
+                packet = far[0].recv(100)
+                arrived[int.from_bytes(packet[:4], "little")] = time.monotonic_ns()
+        except socket.timeout:
+            pass
+
+    receiver = threading.Thread(target=receive)
+    receiver.start()
+    try:
+        for k in range(count):
+            sent[k] = time.monotonic_ns()
+            near[0].send(k.to_bytes(4, "little") + b"x" * 60)
+            time.sleep(0.001)
+        far[0].send(b"back")
+        near[0].settimeout(2.0)
+        assert near[0].recv(100) == b"back"
+        receiver.join()
+    finally:
+        link.close()
+    delays = [(arrived[k] - sent[k]) * 1e-6 for k in arrived]
+    assert min(delays) >= 20.0 - 8.0 * 3  # never earlier than the jitter's tail allows
+    assert 19.0 <= statistics.median(delays) <= 26.0  # half of 40 ms, plus this machine's wake-up
+    assert 2.0 <= statistics.pstdev(delays) <= 7.0  # half of 8 ms
+    assert 0.05 * count <= count - len(delays) <= 0.16 * count  # 10 % lost

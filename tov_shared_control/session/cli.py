@@ -120,7 +120,7 @@ def _live_server(port: int, parameters: dict):
 
 def _network(args):
     """The link of ``--network two-hosts`` (:mod:`.network`), or None; InputError for a bad one."""
-    from .network import LinkSettings, has_permission, netem_available
+    from .network import LinkSettings, has_permission
 
     if args.network == "none":
         for option in ("delay", "jitter", "loss"):
@@ -134,9 +134,6 @@ def _network(args):
         raise InputError(option, "", problem) from None
     if not has_permission():
         raise InputError("--network", "two-hosts", "creating network namespaces needs root (CAP_NET_ADMIN)")
-    if link.shaped and not netem_available():
-        raise InputError("--delay" if link.delay_ms else "--loss", "", "this kernel has no netem queueing discipline "
-                         "(sch_netem): the two hosts can only be joined by a plain link here")
     return link
 
 

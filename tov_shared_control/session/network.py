@@ -8,7 +8,10 @@ namespaces, joined by a link with delay, jitter and loss (``tov_session --networ
 - a veth pair between them, ``10.77.<d>.1/24`` on the operator side and ``10.77.<d>.2/24`` on
   the robot side, and on each end a ``tc netem`` queue: half the round-trip ``delay``, half the
   ``jitter`` (normal distribution) and the ``loss`` (per direction, so a message and its answer
-  each risk it), as the two directions of a real link do;
+  each risk it), as the two directions of a real link do. On a kernel without netem
+  (``sch_netem``) a shaped link is a TUN device in each namespace instead, with the same
+  addresses, and a thread of the session moves the packets between them with the same delay,
+  jitter and loss (:mod:`.link`);
 
 and removes them when it is left, also after a failure or a stop (the veth goes with its
 namespace). Namespaces left by a session that was killed (SIGKILL) are removed by the next one
@@ -21,15 +24,14 @@ shared-memory transport would otherwise carry the messages between the sides pas
 A namespace holds only its loopback and its end of the veth, so nothing leaves the two.
 
 Creating namespaces needs ``CAP_NET_ADMIN`` (root): without it, :meth:`TwoHosts.__enter__`
-raises :class:`NetworkPermissionError`, whose text is the one line a tool prints. Delay, jitter
-and loss need the kernel's netem queueing discipline (``sch_netem``, :func:`netem_available`);
-a link with none of them is a plain veth and needs no queueing discipline.
+raises :class:`NetworkPermissionError`, whose text is the one line a tool prints.
 """
 from __future__ import annotations
 
 import ctypes
 import os
 import subprocess
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -128,6 +130,7 @@ class TwoHosts:
         self.addresses = {OPERATOR: f"10.77.{domain_id}.1", ROBOT: f"10.77.{domain_id}.2"}
         self._devices = {OPERATOR: f"tov{domain_id}o", ROBOT: f"tov{domain_id}r"}
         self._home: int | None = None  # this thread's own namespace, while it is in the robot's
+        self._emulated = None  # the user-space link (session/link.py), where the kernel has no netem
 
     def __enter__(self) -> "TwoHosts":
         if not has_permission():
@@ -137,19 +140,11 @@ class TwoHosts:
         try:
             for side in SIDES:
                 _ip("netns", "add", self.namespaces[side])
-            _ip("link", "add", self._devices[OPERATOR], "type", "veth", "peer", "name", self._devices[ROBOT])
-            for side in SIDES:
-                namespace, device = self.namespaces[side], self._devices[side]
-                _ip("link", "set", device, "netns", namespace)
-                _ip("addr", "add", f"{self.addresses[side]}/24", "dev", device, namespace=namespace)
-                _ip("link", "set", device, "up", namespace=namespace)
-                _ip("link", "set", "lo", "up", namespace=namespace)
-                if self.link.shaped:
-                    done = subprocess.run(["tc", "-n", namespace, "qdisc", "add", "dev", device, "root", "netem",
-                                           *self.link.netem()], capture_output=True, text=True,
-                                          timeout=COMMAND_TIMEOUT_S)
-                    if done.returncode != 0:
-                        raise OSError(f"tc netem on {device}: {done.stderr.strip()}")
+                _ip("link", "set", "lo", "up", namespace=self.namespaces[side])
+            if self.link.shaped and not netem_available():
+                self._join_by_emulated_link()
+            else:
+                self._join_by_veth()
         except PermissionError as error:
             self._remove()
             raise NetworkPermissionError(f"--network two-hosts: {error}") from None
@@ -158,9 +153,65 @@ class TwoHosts:
             raise
         return self
 
+    @property
+    def emulated(self) -> bool:
+        """Whether the link is the user-space one (:mod:`.link`), not a veth."""
+        return self._emulated is not None
+
+    def _configure(self, side: str) -> None:
+        namespace, device = self.namespaces[side], self._devices[side]
+        _ip("addr", "add", f"{self.addresses[side]}/24", "dev", device, namespace=namespace)
+        _ip("link", "set", device, "up", namespace=namespace)
+
+    def _join_by_veth(self) -> None:
+        """A veth pair, with netem on both ends if the link is shaped."""
+        _ip("link", "add", self._devices[OPERATOR], "type", "veth", "peer", "name", self._devices[ROBOT])
+        for side in SIDES:
+            namespace, device = self.namespaces[side], self._devices[side]
+            _ip("link", "set", device, "netns", namespace)
+            self._configure(side)
+            if self.link.shaped:
+                done = subprocess.run(["tc", "-n", namespace, "qdisc", "add", "dev", device, "root", "netem",
+                                       *self.link.netem()], capture_output=True, text=True,
+                                      timeout=COMMAND_TIMEOUT_S)
+                if done.returncode != 0:
+                    raise OSError(f"tc netem on {device}: {done.stderr.strip()}")
+
+    def _join_by_emulated_link(self) -> None:
+        """A TUN device in each namespace, made from a thread inside it, joined by :mod:`.link`."""
+        from .link import EmulatedLink, open_tun
+
+        fds: list[int] = []
+        result: list[BaseException] = []
+
+        def make(side: str) -> None:
+            try:
+                enter_namespace(self.namespaces[side])  # this short-lived thread only
+                fds.append(open_tun(self._devices[side]))
+            except OSError as error:
+                result.append(error)
+
+        for side in SIDES:
+            maker = threading.Thread(target=make, args=(side,))
+            maker.start()
+            maker.join()
+            if result:
+                for fd in fds:
+                    os.close(fd)
+                raise OSError(f"TUN device {self._devices[side]}: {result[0]}")
+            self._configure(side)
+        self._emulated = EmulatedLink((fds[0], fds[1]), self.link)
+
     def __exit__(self, *exc) -> None:
         self.leave()
         self._remove()
+
+    def link_counts(self) -> dict[str, dict[str, int]] | None:
+        """Packets forwarded and lost per direction by the user-space link, or None (a veth)."""
+        if self._emulated is None:
+            return None
+        counts = list(self._emulated.counts.values())
+        return {f"{OPERATOR}_to_{ROBOT}": vars(counts[0]), f"{ROBOT}_to_{OPERATOR}": vars(counts[1])}
 
     def environment(self, side: str, base: dict[str, str]) -> dict[str, str]:
         """``base`` for a process of ``side``: DDS over the link only (module docstring)."""
@@ -195,7 +246,11 @@ class TwoHosts:
         return found
 
     def _remove(self) -> None:
-        """Every process left in the namespaces killed, the namespaces (and so the veth) deleted."""
+        """The user-space link stopped, every process left in the namespaces killed, the namespaces
+        (and so their devices) deleted."""
+        if self._emulated is not None:
+            self._emulated.close()
+            self._emulated = None
         for pids in self.pids().values():
             for pid in set(pids) - {os.getpid()}:
                 try:

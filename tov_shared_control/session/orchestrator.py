@@ -149,7 +149,8 @@ class Session:
                 hosts.enter(ROBOT)
                 self._log(f"two hosts: {hosts.namespaces[OPERATOR]} ({hosts.addresses[OPERATOR]}, haptic_master) and "
                           f"{hosts.namespaces[ROBOT]} ({hosts.addresses[ROBOT]}); link {self.network.delay_ms:g} ms "
-                          f"round trip, jitter {self.network.jitter_ms:g} ms, loss {self.network.loss_percent:g} %")
+                          f"round trip, jitter {self.network.jitter_ms:g} ms, loss {self.network.loss_percent:g} %"
+                          + (" (a user-space link: this kernel has no netem)" if hosts.emulated else ""))
             # The recorder's participant exists before the nodes start, so that each node's
             # discovery announcements find it at once (no wait for the periodic re-announcement).
             rclpy.init(context=context, domain_id=lease.domain_id, signal_handler_options=_no_signal_handlers())
@@ -215,6 +216,10 @@ class Session:
             for process in processes:
                 process.close()
             if hosts is not None:
+                counts = hosts.link_counts()
+                if counts is not None:
+                    self._log("link: " + "; ".join(f"{direction} {c['forwarded']} packets, {c['lost']} lost"
+                                                   for direction, c in counts.items()))
                 hosts.__exit__(None, None, None)
             domain_id = lease.domain_id
             lease.release()
