@@ -278,3 +278,33 @@ def test_rerun_cue_names_a_parameter_the_cue_node_refuses(tmp_path, capsys):
     assert main([str(SAMPLE), "--rerun-cue", "--param", "stale_timeout=100", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--param: parameter stale_timeout" in err[0]
+
+
+def test_rerun_cue_with_another_rate_runs_the_nodes_own_cycles(tmp_path):
+    """With ``rate`` changed, the node's pacer chooses its cycles from every recorded pose: half
+    the rate gives about half the cues, and each one is computed from a recorded pose (its
+    stamp), with the H of that pose."""
+    from tov_shared_control.session.rerun import rerun_cue
+
+    result = rerun_cue(SAMPLE, tmp_path / "slow", ["rate=125.0"])
+    counts = result.comparison["counts"][CUE_WRENCH]
+    assert 0.4 * counts["recorded"] <= counts["rerun"] <= 0.6 * counts["recorded"]
+    poses = {m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for _, _, m in read_messages(SAMPLE, [GRIPPER_POSE])}
+    assert set(_cues_by_stamp(tmp_path / "slow")) <= poses
+    assert result.comparison["cost"]["compared"] > 500 and result.comparison["cost"]["max_rel"] <= 1e-9
+
+
+def test_replay_foxglove_serves_from_the_command_line(capsys):
+    """``tov_replay BAG --foxglove`` as a user runs it: it says where it serves and what it sent."""
+    import socket
+
+    from tov_shared_control.session.replay import main
+
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    assert main([str(SAMPLE), "--foxglove", "--foxglove-port", str(port), "--rate", "50",
+                 "--topics", ROBOT_DESCRIPTION, OBJECT_PATH, GRIPPER_POSE]) == 0
+    out = capsys.readouterr().out
+    sent = sum(1 for _ in read_messages(SAMPLE, [ROBOT_DESCRIPTION, OBJECT_PATH, GRIPPER_POSE]))
+    assert f"on ws://127.0.0.1:{port}" in out and f"sent {sent} messages" in out
