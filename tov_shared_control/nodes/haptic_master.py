@@ -299,7 +299,10 @@ class HapticMasterNode(Node):
     def _on_change(self, changed: dict[str, Any]) -> None:
         if any(name.startswith(("operator", "regrasp", "teleop")) or name == "script_waypoints" for name in changed):
             with self._lock:
-                self.operator = make_operator(self.params.values(), self.start_pose, self.master.time)
+                values = self.params.values()
+                # goals and scripts are displacements from the start pose; a person drives on from where the hand is
+                start = self.master.pose if values["operator"] == "teleop" else self.start_pose
+                self.operator = make_operator(values, start, self.master.time)
             self.get_logger().info(f"operator now {self.params['operator']}")
 
     def _on_cue(self, data: bytes) -> None:

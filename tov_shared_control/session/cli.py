@@ -33,11 +33,11 @@ from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import asdict
 import shutil
 import signal
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
 from ..errors import InputError

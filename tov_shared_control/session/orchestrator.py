@@ -172,7 +172,8 @@ class Session:
             spinner = threading.Thread(target=_spin_recorder, args=(executor, context, recording),
                                        name="recorder executor", daemon=True)
             spinner.start()
-            self._log(f"ROS_DOMAIN_ID {lease.domain_id} (localhost only); recording to {bag}")
+            heard = "localhost only" if hosts is None else "the two hosts' link only"
+            self._log(f"ROS_DOMAIN_ID {lease.domain_id} ({heard}); recording to {bag}")
             deadline = time.monotonic() + self.settings.startup_timeout_s
             for stage in sorted({spec.stage for spec in NODES}):
                 specs = [spec for spec in NODES if spec.stage == stage]
