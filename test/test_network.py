@@ -65,43 +65,10 @@ def test_without_root_the_session_says_so_in_one_line_and_exits_2(tmp_path, monk
 
 
 def _veth_bytes(namespace: str) -> int:
-    """Bytes sent by the veth end in ``namespace``."""
+    """Bytes sent by the link's device in ``namespace`` (a veth end or a TUN device)."""
     done = subprocess.run(["ip", "-n", namespace, "-s", "-j", "link", "show"], capture_output=True, text=True,
                           timeout=10)
     return sum(link["stats64"]["tx"]["bytes"] for link in json.loads(done.stdout) if link["ifname"] != "lo")
-
-
-@needs_root
-@pytest.mark.ros
-def test_a_two_host_session_carries_the_master_over_the_link_and_leaves_nothing(tmp_path):
-    """haptic_master in one namespace, the rest in the other: the twists cross the veth (its
-    byte counters, not shared memory), the robot's side records at its nominal rates, and the
-    namespaces, the link and every process are gone after it."""
-    namespaces, links = _namespaces(), _links()
-    session = _session(tmp_path, "--duration", "8", "--set", "tov_session.hold_s=0.5",
-                       "--set", "tov_session.settle_time_s=30")
-    line = ""
-    deadline = time.monotonic() + 90
-    while time.monotonic() < deadline and not line.startswith("t="):
-        line = session.stdout.readline()
-        assert line or session.poll() is None, session.stderr.read()
-    operator_side = next(name for name in _ours(namespaces, _namespaces()) if name.endswith("_operator"))
-    before = _veth_bytes(operator_side)
-    time.sleep(1.0)
-    sent_per_s = _veth_bytes(operator_side) - before
-    out, err = session.communicate(timeout=120)
-    assert session.returncode == 0, err
-    # the master's 500 twists and 200 other messages a second, each at least 60 bytes of payload
-    assert sent_per_s > 700 * 60
-    bag = tmp_path / "bag"
-    summary = read_summary(bag)
-    assert summary["end_reason"] == "duration"
-    start = bag_info(bag).start_ns + int(summary["released_s"] * 1e9)
-    for topic in (GRIPPER_POSE, MASTER_TWIST):
-        times = np.array([t for _, t, _ in read_messages(bag, [topic])], dtype=np.int64)
-        window = times[times >= start]
-        assert (len(window) - 1) / ((window[-1] - window[0]) * 1e-9) > 0.95 * TOPICS[topic].rate_hz, topic
-    assert not _ours(namespaces, _namespaces()) and not _ours(links, _links())
 
 
 @needs_root
@@ -135,7 +102,7 @@ def test_a_two_host_session_at_100_ms_records_at_the_nominal_rates_and_leaves_no
 @needs_root
 @pytest.mark.ros
 @pytest.mark.parametrize("ending", ["sigint", "node_died"])
-def test_nothing_is_left_after_a_stop_or_a_failure(tmp_path, ending):
+def test_the_link_carries_the_sides_and_nothing_is_left_after_a_stop_or_a_failure(tmp_path, ending):
     namespaces, links = _namespaces(), _links()
     link = ["--delay", "20"] if ending == "sigint" else []  # a shaped link (netem or the emulated one), a plain one
     session = _session(tmp_path, *link, "--duration", "60", "--set", "tov_session.hold_s=0.5")
@@ -146,13 +113,18 @@ def test_nothing_is_left_after_a_stop_or_a_failure(tmp_path, ending):
         assert line or session.poll() is None, session.stderr.read()
     created = _ours(namespaces, _namespaces())
     assert len(created) == 2  # the operator's and the robot's
+    operator_side = next(name for name in created if name.endswith("_operator"))
+    before = _veth_bytes(operator_side)
+    time.sleep(1.0)
+    # the master's 500 twists and 200 other messages a second cross the link (its device's byte
+    # counter, so not shared memory), each at least 60 bytes of payload
+    assert _veth_bytes(operator_side) - before > 700 * 60
     pids = {name: subprocess.run(["ip", "netns", "pids", name], capture_output=True, text=True).stdout.split()
             for name in created}
     assert all(pids.values())
     if ending == "sigint":
         session.send_signal(signal.SIGINT)
     else:
-        operator_side = next(name for name in created if name.endswith("_operator"))
         os.kill(int(pids[operator_side][0]), signal.SIGKILL)  # the haptic master dies
     out, err = session.communicate(timeout=120)
     assert session.returncode == (0 if ending == "sigint" else 1), err
