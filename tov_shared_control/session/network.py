@@ -13,7 +13,7 @@ namespaces, joined by a link with delay, jitter and loss (``tov_session --networ
   addresses, and a thread of the session moves the packets between them with the same delay,
   jitter and loss (:mod:`.link`);
 
-and removes them when it is left, also after a failure or a stop (the veth goes with its
+and removes them when it is left, also after a failure or a stop (a device goes with its
 namespace). Namespaces left by a session that was killed (SIGKILL) are removed by the next one
 that claims the same domain: it holds the domain's lock, so no live session owns them.
 
@@ -21,7 +21,7 @@ DDS across the link: every process of a side runs inside its namespace with
 ``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET`` and the other side's address in ``ROS_STATIC_PEERS``,
 and with Fast DDS's built-in transports limited to UDPv4 (``FASTDDS_BUILTIN_TRANSPORTS``): its
 shared-memory transport would otherwise carry the messages between the sides past the link.
-A namespace holds only its loopback and its end of the veth, so nothing leaves the two.
+A namespace holds only its loopback and its end of the link, so nothing leaves the two.
 
 Creating namespaces needs ``CAP_NET_ADMIN`` (root): without it, :meth:`TwoHosts.__enter__`
 raises :class:`NetworkPermissionError`, whose text is the one line a tool prints.
