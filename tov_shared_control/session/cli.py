@@ -110,12 +110,12 @@ def _robot(name: str, source: str):
 
 def _live_server(port: int, parameters: dict):
     """The live server on ``port`` (:mod:`.live`), or InputError naming ``--foxglove-port``."""
-    from .live import LiveServer, PortInUseError
+    from .live import LiveServer, ServeError
 
     try:
         return LiveServer(port, master_base_rotation=master_base_rotation(parameters))
-    except (PortInUseError, ValueError) as error:
-        raise InputError("--foxglove-port", "", str(error).removeprefix("--foxglove-port: ")) from None
+    except (ServeError, ValueError) as error:
+        raise InputError("--foxglove-port", "", str(error)) from None
 
 
 def _network(args):

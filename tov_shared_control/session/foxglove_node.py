@@ -20,7 +20,7 @@ from ..contract import RECORDED_TYPES, TELEOP, TOPICS
 from ..nodes.params import ParameterError, ParameterSpec, Parameters, check_quaternion, run_node
 from ..nodes.qos import offered
 from .bag import message_class
-from .live import DEFAULT_HOST, DEFAULT_PORT, TF_RATE_HZ, LiveServer, PortInUseError
+from .live import DEFAULT_HOST, DEFAULT_PORT, TF_RATE_HZ, LiveServer, ServeError
 from .recorder import Recorder
 
 NODE_NAME = "tov_foxglove"
@@ -49,8 +49,8 @@ class FoxgloveNode(Node):
             self.live = LiveServer(self.params["port"], self.params["host"], name=NODE_NAME,
                                    master_base_rotation=self.params["master_base_rotation"],
                                    tf_rate=self.params["tf_rate"])
-        except PortInUseError as error:
-            raise ParameterError("port", str(error).removeprefix("--foxglove-port: ")) from None
+        except ServeError as error:
+            raise ParameterError("port", str(error)) from None
         if self.params["teleop"]:
             self.live.teleop = self.create_publisher(message_class(TOPICS[TELEOP].type), TELEOP,
                                                      offered(TELEOP)).publish

@@ -53,8 +53,8 @@ _STRING, _POSE, _JOINT_STATE = (message_class(TOPICS[topic].type) for topic in (
                                                                                 JOINT_STATES))
 
 
-class PortInUseError(OSError):
-    """The server's port is taken (another server, another session)."""
+class ServeError(OSError):
+    """The server cannot listen on its address (the port is taken, the address is not this machine's)."""
 
 
 class LiveServer:
@@ -67,7 +67,7 @@ class LiveServer:
         from foxglove.websocket import Capability
 
         if not 0 <= port <= 65535:
-            raise ValueError(f"--foxglove-port: expected a port 0..65535, got {port}")
+            raise ValueError(f"expected a port 0..65535, got {port}")
         if not tf_rate > 0:
             raise ValueError(f"tf_rate: expected a positive rate, got {tf_rate}")
         self._foxglove = foxglove
@@ -93,7 +93,7 @@ class LiveServer:
                 name=name, host=host, port=port, capabilities=capabilities, server_listener=self,
                 supported_encodings=["cdr", "json"], context=self._context)
         except RuntimeError as error:  # the SDK's bind error
-            raise PortInUseError(f"--foxglove-port: cannot serve on {host}:{port}: {error}") from None
+            raise ServeError(f"cannot serve on {host}:{port}: {error}") from None
         if derive_tf:
             self._encoder = TfEncoder()
             for topic in (TF, TF_STATIC):

@@ -45,7 +45,7 @@ from pathlib import Path
 
 from ..contract import CLOCK
 from .bag import IncompleteBagWarning
-from .live import DEFAULT_HOST, DEFAULT_PORT, PortInUseError
+from .live import DEFAULT_HOST, DEFAULT_PORT, ServeError
 from .playback import replay, serve
 from .rerun import format_comparison, rerun_cue
 
@@ -160,14 +160,17 @@ def main(argv: list[str] | None = None) -> int:
             if args.param:
                 raise ValueError("--param: only with --rerun-cue")
             if args.foxglove:
-                sent = serve(args.bag, args.foxglove_port, args.rate, args.topics, stop, lambda port: print(
-                    f"{PROGRAM}: serving {args.bag} on ws://{DEFAULT_HOST}:{port} (Foxglove)", flush=True))
+                try:
+                    sent = serve(args.bag, args.foxglove_port, args.rate, args.topics, stop, lambda port: print(
+                        f"{PROGRAM}: serving {args.bag} on ws://{DEFAULT_HOST}:{port} (Foxglove)", flush=True))
+                except ServeError as error:
+                    raise ValueError(f"--foxglove-port: {error}") from None
                 print(f"{PROGRAM}: sent {sent} messages")
                 return EXIT_OK
             sent = replay(args.bag, args.rate, args.topics, not args.keep_stamps, stop, clock=args.clock)
             print(f"{PROGRAM}: sent {sent} messages")
             return EXIT_OK
-        except (FileNotFoundError, FileExistsError, ValueError, PortInUseError) as error:
+        except (FileNotFoundError, FileExistsError, ValueError) as error:
             print(f"{PROGRAM}: {error}", file=sys.stderr)
             return EXIT_BAD_INPUT
 
