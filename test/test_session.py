@@ -420,7 +420,7 @@ def test_a_master_at_rest_does_not_end_the_run_while_its_operator_decides(ros_do
         supervisor = Supervisor(settings, WAIT, threading.Event(), print)  # the duration: a bound, not reached
         started = time.monotonic()
         threading.Timer(0.8, deciding.clear).start()  # the operator decides 0.8 s in
-        supervisor._run_phase(recorder, [], started, {}, deciding, lambda: False)
+        supervisor._run_phase(recorder, [], started, {}, deciding.is_set)
         elapsed = time.monotonic() - started
         assert supervisor.reason == "settled" and 0.8 + settings.settle_time_s <= elapsed
         # a person at the wheel (a client of the live server) keeps it from settling too
@@ -428,7 +428,7 @@ def test_a_master_at_rest_does_not_end_the_run_while_its_operator_decides(ros_do
         attended.set()
         threading.Timer(0.6, attended.clear).start()
         started = time.monotonic()
-        supervisor._run_phase(recorder, [], started, {}, deciding, attended.is_set)
+        supervisor._run_phase(recorder, [], started, {}, attended.is_set)
         assert supervisor.reason == "settled" and 0.6 + settings.settle_time_s <= time.monotonic() - started
         report("haptic_master", "false")
         assert not deciding.is_set()

@@ -195,8 +195,12 @@ class Session:
                 self._log("all nodes up, every topic flowing, operator and cue released: session started")
                 if recorder.grant is not None and not recorder.grant.granted:
                     self._log(recorder.grant.describe())
-                attended = None if live is None or self.options.operator != LIVE_OPERATOR else lambda: live.clients > 0
-                failed, message = supervisor.supervise(recorder, processes, deciding, attended)
+                if live is not None and self.options.operator == LIVE_OPERATOR:  # or a person at the wheel
+                    def engaged() -> bool:
+                        return deciding.is_set() or live.clients > 0
+                else:
+                    engaged = deciding.is_set
+                failed, message = supervisor.supervise(recorder, processes, engaged)
                 self._ended_ns = time.time_ns()
             elif failed is not None:
                 supervisor.reason = "startup_failed"

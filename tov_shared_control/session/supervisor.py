@@ -14,7 +14,8 @@ phases of :mod:`.orchestrator`:
 - the run (:meth:`Supervisor.supervise`), until one of the end reasons of
   :attr:`Supervisor.reason`: ``duration``, ``settled`` (the master's speed below
   ``settle_speed`` and ``settle_angular_speed`` for ``settle_time_s`` after ``min_time_s``, and
-  its operator not deciding: :func:`watch_operator_decision`),
+  nobody engaged: an operator deciding, :func:`watch_operator_decision`, or a person who may be
+  driving the master),
   ``stopped`` (a stop request) or ``node_died``; a :class:`Status` per second, and the CPU
   use and real-time grant of every process.
 
@@ -42,7 +43,6 @@ from .processes import cpu_seconds
 # Which node publishes each topic of the contract (docs/design.md §4), for start-up errors.
 PUBLISHER_OF: dict[str, str] = {topic: TOPICS[topic].publisher for topic in RECORDED_TYPES}
 
-REQUIRED_TOPICS = STARTUP_TOPICS  # must deliver before the session starts
 
 RELEASE_TIMEOUT_S = 15.0  # real-time nodes beside a busy machine can starve the answer's delivery to us
 
@@ -150,7 +150,7 @@ class Supervisor:
                 return failed, text
             names = set(node.get_node_names())
             counts = recorder.counts()
-            silent = [topic for topic in REQUIRED_TOPICS if counts[topic] == 0]
+            silent = [topic for topic in STARTUP_TOPICS if counts[topic] == 0]
             down = [spec.name for spec in specs
                     if spec.name not in names or any(PUBLISHER_OF[t] == spec.name for t in silent)]
             if not down:
@@ -202,11 +202,11 @@ class Supervisor:
                 return target, f"node {target} refused the session's parameter {refused[0][0]}: {refused[0][1]}"
         return None, ""
 
-    def supervise(self, recorder, processes: list[NodeProcess], deciding: threading.Event | None = None,
-                  attended: Callable[[], bool] | None = None) -> tuple[str | None, str]:
+    def supervise(self, recorder, processes: list[NodeProcess],
+                  engaged: Callable[[], bool] | None = None) -> tuple[str | None, str]:
         """The run phase: the grants of every process, then :meth:`_run_phase` (which does not
-        call the run settled while ``deciding`` is set, the operator has not chosen its grasp, nor
-        while ``attended()``, a person may be driving the master)."""
+        call the run settled while ``engaged()``: an operator that has not chosen its grasp, a
+        person who may be driving the master)."""
         start = time.monotonic()
         cpu_start = self._cpu_sample(processes)
         self.realtime = {p.name: process_grant(p.pid) for p in processes}
@@ -214,11 +214,10 @@ class Supervisor:
         refused = [name for name, grant in self.realtime.items() if grant == "none"]
         self._log("real-time scheduling: " + ", ".join(f"{name} {grant}" for name, grant in self.realtime.items())
                   + (f" (not allowed for {', '.join(refused)}: normal priority)" if refused else ""))
-        return self._run_phase(recorder, processes, start, cpu_start, deciding or threading.Event(),
-                               attended or (lambda: False))
+        return self._run_phase(recorder, processes, start, cpu_start, engaged or (lambda: False))
 
     def _run_phase(self, recorder, processes: list[NodeProcess], start: float, cpu_start: dict[str, float | None],
-                   deciding: threading.Event, attended: Callable[[], bool]) -> tuple[str | None, str]:
+                   engaged: Callable[[], bool]) -> tuple[str | None, str]:
         settings = self.settings
         next_status = start
         rest_since: float | None = None
@@ -244,7 +243,7 @@ class Supervisor:
                            and math.sqrt(angular.x ** 2 + angular.y ** 2 + angular.z ** 2)
                            < settings.settle_angular_speed)
                 # a master at rest while its operator still decides is not the end of the trial
-                rest_since = (rest_since or now) if at_rest and not deciding.is_set() and not attended() else None
+                rest_since = (rest_since or now) if at_rest and not engaged() else None
                 if rest_since is not None and elapsed >= settings.min_time_s \
                         and now - rest_since >= settings.settle_time_s:
                     self.reason = "settled"
