@@ -155,7 +155,7 @@ def rerun_cue(bag: Path, out: Path, overrides: list[str] | None = None,
     stop = stop or threading.Event()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", IncompleteBagWarning)
-        if not bag_info(bag).topics:
+        if next(read_raw(bag), None) is None:
             raise ValueError(f"{bag}: the bag holds no message")
     if out.exists() and any(out.iterdir()):
         raise FileExistsError(f"{out}: bag directory exists and is not empty")
@@ -244,12 +244,12 @@ def _timeline(bag: Path, own_schedule: bool) -> Iterable[tuple[str, str, int, by
 
 
 # -- comparison -----------------------------------------------------------------------------------
-def _outputs(bag: Path) -> tuple[list[tuple[int, int, np.ndarray]], dict[tuple[int, int], float]]:
-    """The cues ``(receive ns, stamp ns, wrench)`` of a bag, and ``(stamp, k) -> H`` of the costs
-    published in the cycle of the k-th cue of that stamp."""
+def _outputs(bag: Path) -> tuple[dict[tuple[int, int], tuple[int, np.ndarray]], dict[tuple[int, int], float]]:
+    """The cues of a bag by ``(stamp, k)``, the k-th cue of that stamp, as ``(receive ns, wrench)``
+    in receive order, and the costs by the key of the cue whose cycle published them."""
     from ..nodes.messaging import decode_stamped
 
-    cues, costs = [], {}
+    cues, costs = {}, {}
     seen: dict[int, int] = defaultdict(int)
     key = None
     with warnings.catch_warnings():
@@ -259,22 +259,21 @@ def _outputs(bag: Path) -> tuple[list[tuple[int, int, np.ndarray]], dict[tuple[i
                 stamp, _, values = decode_stamped(data, 6)
                 key = (stamp, seen[stamp])
                 seen[stamp] += 1
-                cues.append((t_ns, stamp, np.array(values)))
+                cues[key] = (t_ns, np.array(values))
             elif key is not None:
                 costs[key] = float(np.frombuffer(data, dtype="<f8", count=1, offset=4)[0])
     return cues, costs
 
 
-def _run_phase(bag: Path) -> tuple[int, int] | None:
+def _run_phase(bag: Path, start_ns: int) -> tuple[int, int] | None:
+    """The run phase of ``summary.json`` in receive time (its times count from ``start_ns``, the
+    bag's first message), or None if the bag has none."""
     try:
         summary = read_summary(bag)
     except (FileNotFoundError, ValueError):
         return None
     if summary.get("released_s") is None or summary.get("ended_s") is None:
         return None
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", IncompleteBagWarning)
-        start_ns = bag_info(bag).start_ns
     return start_ns + int(summary["released_s"] * 1e9), start_ns + int(summary["ended_s"] * 1e9)
 
 
@@ -291,19 +290,9 @@ def compare(recorded: Path, rerun: Path) -> dict[str, Any]:
                       for which, info in infos.items()} for topic in CUE_OUTPUTS}
     cues, costs = _outputs(recorded)
     new_cues, new_costs = _outputs(rerun)
-    new_by_key = {}
-    seen: dict[int, int] = defaultdict(int)
-    for _, stamp, wrench in new_cues:
-        new_by_key[(stamp, seen[stamp])] = wrench
-        seen[stamp] += 1
-    phase = _run_phase(recorded)
-    seen.clear()
-    pairs = []
-    for t_ns, stamp, wrench in cues:
-        key = (stamp, seen[stamp])
-        seen[stamp] += 1
-        if phase is None or phase[0] <= t_ns <= phase[1]:
-            pairs.append((wrench, new_by_key.get(key)))
+    phase = _run_phase(recorded, infos["recorded"].start_ns)
+    pairs = [(wrench, new_cues[key][1] if key in new_cues else None) for key, (t_ns, wrench) in cues.items()
+             if phase is None or phase[0] <= t_ns <= phase[1]]
     matched = [(a, b) for a, b in pairs if b is not None]
     differences = np.array([np.max(np.abs(a - b)) for a, b in matched])
     same_state = sum((not a.any()) == (not b.any()) for a, b in matched)
