@@ -501,10 +501,11 @@ class TOVCueNode(Node):
         :meth:`run_cycle`); the shaper's ``dt`` is the time since the previous cycle's sample (0
         when time went back)."""
         start = time.perf_counter()
-        now = self.get_clock().now().nanoseconds * 1e-9  # the clock of the input stamps (sim time too)
+        now_ns = self.get_clock().now().nanoseconds  # the clock of the input stamps (sim time too)
+        now = now_ns * 1e-9
         dt = 0.0 if self._last_sample is None else max(0.0, (sample - self._last_sample) * 1e-9)
         self._last_sample, self._last_cycle_wall = sample, time.monotonic()
-        self.last_cycle_ns = int(round(now * 1e9))
+        self.last_cycle_ns = now_ns
         self.cycle_count += 1
         try:
             gradient, rotation, state, message, result = self._evaluate(now)

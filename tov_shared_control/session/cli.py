@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         outcome = session.run()
     except OSError as error:  # the two hosts could not be made (session/network.py)
-        print(f"{PROGRAM}: {error}", file=sys.stderr)
+        print(f"{PROGRAM}: --network two-hosts: {error}", file=sys.stderr)
         return EXIT_NODE_FAILED
     finally:
         for number, handler in previous.items():

@@ -23,7 +23,7 @@ and with Fast DDS's built-in transports limited to UDPv4 (``FASTDDS_BUILTIN_TRAN
 shared-memory transport would otherwise carry the messages between the sides past the link.
 A namespace holds only its loopback and its end of the link, so nothing leaves the two.
 
-Creating namespaces needs ``CAP_NET_ADMIN`` (root): without it, :meth:`TwoHosts.__enter__`
+Creating namespaces needs ``CAP_NET_ADMIN`` (root): without it, :meth:`TwoHosts.create`
 raises :class:`NetworkPermissionError`, whose text is the one line a tool prints.
 """
 from __future__ import annotations
@@ -132,10 +132,10 @@ class TwoHosts:
         self._home: int | None = None  # this thread's own namespace, while it is in the robot's
         self._emulated = None  # the user-space link (session/link.py), where the kernel has no netem
 
-    def __enter__(self) -> "TwoHosts":
+    def create(self) -> None:
+        """The namespaces and their link (module docstring); nothing is left if it fails."""
         if not has_permission():
-            raise NetworkPermissionError("--network two-hosts: creating network namespaces needs root "
-                                         "(CAP_NET_ADMIN)")
+            raise NetworkPermissionError("creating network namespaces needs root (CAP_NET_ADMIN)")
         self._remove()  # a killed session's, on this domain (module docstring)
         try:
             for side in SIDES:
@@ -147,11 +147,10 @@ class TwoHosts:
                 self._join_by_veth()
         except PermissionError as error:
             self._remove()
-            raise NetworkPermissionError(f"--network two-hosts: {error}") from None
+            raise NetworkPermissionError(str(error)) from None
         except (OSError, subprocess.TimeoutExpired):
             self._remove()
             raise
-        return self
 
     @property
     def emulated(self) -> bool:
@@ -202,7 +201,8 @@ class TwoHosts:
             self._configure(side)
         self._emulated = EmulatedLink((fds[0], fds[1]), self.link)
 
-    def __exit__(self, *exc) -> None:
+    def remove(self) -> None:
+        """This thread back home, then the namespaces, their link and every process in them gone."""
         self.leave()
         self._remove()
 

@@ -145,7 +145,7 @@ class Session:
         failed, message = None, ""
         try:
             if hosts is not None:  # the recorder is on the robot's side, with its DDS threads
-                hosts.__enter__()
+                hosts.create()
                 hosts.enter(ROBOT)
                 self._log(f"two hosts: {hosts.namespaces[OPERATOR]} ({hosts.addresses[OPERATOR]}, haptic_master) and "
                           f"{hosts.namespaces[ROBOT]} ({hosts.addresses[ROBOT]}); link {self.network.delay_ms:g} ms "
@@ -225,7 +225,7 @@ class Session:
                 if counts is not None:
                     self._log("link: " + "; ".join(f"{direction} {c['forwarded']} packets, {c['lost']} lost"
                                                    for direction, c in counts.items()))
-                hosts.__exit__(None, None, None)
+                hosts.remove()
             domain_id = lease.domain_id
             lease.release()
         return SessionOutcome(EXIT_OK if failed is None else EXIT_NODE_FAILED, failed, message,
