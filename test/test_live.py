@@ -10,7 +10,6 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -20,6 +19,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from tov_shared_control.cli.foxglove_client import FoxgloveClient
+from tov_shared_control.cli.session_bench import free_port
 from rosbags.typesys import Stores, get_typestore
 from test_transforms import compose, tf_matrix
 
@@ -32,12 +32,6 @@ SOURCE_ROOT = Path(__file__).resolve().parent.parent
 SAMPLE = SOURCE_ROOT / "bags" / "sample_session"
 STORE = get_typestore(Stores.ROS2_JAZZY)
 CONNECT_TIMEOUT = 60.0
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def decode(topic: str, payload: bytes):
@@ -219,7 +213,7 @@ def test_client_channels_other_than_the_teleop_twist_are_refused(capsys):
     from tov_shared_control.session.live import LiveServer
 
     received = []
-    server = LiveServer(free_port(), derive_tf=False, teleop=received.append)
+    server = LiveServer(0, derive_tf=False, teleop=received.append)  # any free port
 
     async def publish() -> None:
         async with FoxgloveClient(f"ws://127.0.0.1:{server.port}") as client:
@@ -251,7 +245,7 @@ def test_a_port_in_use_is_refused_in_one_line_before_anything_starts(tmp_path, c
     from tov_shared_control.session.cli import main
     from tov_shared_control.session.live import LiveServer
 
-    taken = LiveServer(free_port(), derive_tf=False)
+    taken = LiveServer(0, derive_tf=False)
     try:
         assert main(["--foxglove", "--foxglove-port", str(taken.port), "--bag", str(tmp_path / "b")]) == 2
     finally:

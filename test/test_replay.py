@@ -296,13 +296,10 @@ def test_rerun_cue_with_another_rate_runs_the_nodes_own_cycles(tmp_path):
 
 def test_replay_foxglove_serves_from_the_command_line(capsys):
     """``tov_replay BAG --foxglove`` as a user runs it: it says where it serves and what it sent."""
-    import socket
-
+    from tov_shared_control.cli.session_bench import free_port
     from tov_shared_control.session.replay import main
 
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
+    port = free_port()
     assert main([str(SAMPLE), "--foxglove", "--foxglove-port", str(port), "--rate", "50",
                  "--topics", ROBOT_DESCRIPTION, OBJECT_PATH, GRIPPER_POSE]) == 0
     out = capsys.readouterr().out

@@ -36,7 +36,7 @@ import sys
 import threading
 from typing import Any, Callable, Iterable, Sequence
 
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 
 from ..contract import (JOINT_STATES, LATCHED_TOPICS, OBJECT_POSE, ROBOT_DESCRIPTION, TELEOP, TF, TF_STATIC,
                         TOPICS)
@@ -84,9 +84,8 @@ class LiveServer:
         self._next_tf = {JOINT_STATES: 0, OBJECT_POSE: 0}  # receive time (ns) of the next one that gives /tf
         self._next_time = 0  # ... and of the next server time sent
         self._rotation = tuple(master_base_rotation)
-        self._derive = derive_tf
         self._tree = None
-        self._encoder = None
+        self._encoder = TfEncoder() if derive_tf else None  # None: the tree comes with the messages (a bag)
         capabilities = [Capability.Time, Capability.ClientPublish]
         try:
             self._server = foxglove.start_server(
@@ -95,7 +94,6 @@ class LiveServer:
         except RuntimeError as error:  # the SDK's bind error
             raise ServeError(f"cannot serve on {host}:{port}: {error}") from None
         if derive_tf:
-            self._encoder = TfEncoder()
             for topic in (TF, TF_STATIC):
                 self.add_topic(topic, TOPICS[topic].type)
 
@@ -129,7 +127,7 @@ class LiveServer:
                 self._latched[topic] = (t_ns, data)
         if channel.has_sinks():
             channel.log(data, log_time=t_ns)
-        if self._derive:
+        if self._encoder is not None:
             self._derive_tf(topic, t_ns, data)
         if t_ns >= self._next_time:
             self._next_time = t_ns + self._tf_period_ns
@@ -213,7 +211,6 @@ def twist_from_json(data: bytes) -> bytes:
     """A ``geometry_msgs/msg/Twist`` in JSON (``{"linear": {"x": …}, "angular": {…}}``, missing
     fields zero) as CDR; ``ValueError`` for anything else."""
     from geometry_msgs.msg import Twist
-    from rclpy.serialization import serialize_message
 
     try:
         document = json.loads(data)
